@@ -1,0 +1,27 @@
+//! LTLZero's domain: LTLf tasks on grid worlds.
+//!
+//! A map of the pieces, in the order data flows through them:
+//!
+//! - [`ltlf`]: formulas — parser (Spot/LTLf2DFA syntax), tree, reference semantics.
+//! - [`dfa`]: the minimal DFA of a formula, its accepting and rejecting sinks, and its
+//!   JSON/Graphviz exports.
+//! - [`world`]: grid worlds and the case files that describe them (map, legend, traps,
+//!   slip, horizon, unlocks such as the craft world's bridge).
+//! - [`product`]: the product MDP of a world and a DFA, and the success semantics.
+//! - [`solver`]: exact finite-horizon backward induction: the optimum, valid starts, and
+//!   exact evaluation of any policy.
+//! - [`encoding`]: the network's tensor view of a product state.
+//!
+//! Invariant: only [`solver`] (and evaluation built on it) reads the world's
+//! probabilities through [`world::World::transition`]; learning code samples with
+//! [`world::World::sample`].
+
+pub mod dfa;
+pub mod encoding;
+pub mod letter;
+pub mod ltlf;
+pub mod product;
+pub mod solver;
+pub mod world;
+
+pub use letter::Letter;

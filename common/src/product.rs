@@ -1,0 +1,184 @@
+//! The product of a grid world and the minimal DFA of its formula.
+//!
+//! A [`ProductState`] is a world state (cell and unlock progress) with the DFA state after
+//! reading the letters of every state visited so far, the current one included. The DFA is
+//! built over the letters this world can emit only. Time-aware callers add the remaining
+//! steps with [`TimedProductState`].
+
+use crate::dfa::{Dfa, DfaState, TranslateError, atom_order};
+use crate::letter::Letter;
+use crate::world::{Case, CellIndex, World, WorldState};
+use serde::{Deserialize, Serialize};
+
+/// How a trajectory of at most T states is judged.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Semantics {
+    /// The run succeeds, and stops, as soon as the trace so far satisfies the formula.
+    /// This is what the paper's evaluation does and what its figures report.
+    #[default]
+    FirstAcceptance,
+    /// The whole trace of T states must satisfy the formula.
+    EndOfHorizon,
+}
+
+impl Semantics {
+    pub fn name(self) -> &'static str {
+        match self {
+            Semantics::FirstAcceptance => "first-acceptance",
+            Semantics::EndOfHorizon => "end-of-horizon",
+        }
+    }
+}
+
+impl std::str::FromStr for Semantics {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "first-acceptance" => Ok(Semantics::FirstAcceptance),
+            "end-of-horizon" => Ok(Semantics::EndOfHorizon),
+            other => Err(format!(
+                "unknown semantics `{other}`: expected first-acceptance or end-of-horizon"
+            )),
+        }
+    }
+}
+
+/// A state of the product MDP.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct ProductState {
+    pub world: WorldState,
+    pub dfa: DfaState,
+}
+
+/// A product state with the number of steps (moves) still allowed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct TimedProductState {
+    pub state: ProductState,
+    pub remaining: u32,
+}
+
+/// What a product state means for a run that is in it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// The run goes on.
+    Running,
+    /// The run has succeeded and ends.
+    Succeeded,
+    /// The run has failed and ends.
+    Failed,
+}
+
+/// The product MDP of a world and a formula.
+#[derive(Clone, Debug)]
+pub struct Product {
+    world: World,
+    dfa: Dfa,
+    /// Letter index in the DFA's alphabet of every world state.
+    letter: Vec<u32>,
+}
+
+impl Product {
+    /// The product of a case's world and formula.
+    pub fn of_case(case: &Case) -> Result<Product, TranslateError> {
+        Product::new(case.world.clone(), &case.formula)
+    }
+
+    pub fn new(world: World, formula: &crate::ltlf::Formula) -> Result<Product, TranslateError> {
+        let atoms = atom_order(formula);
+        // World label id → atom bit, for the labels the formula mentions.
+        let bit: Vec<Option<usize>> = world
+            .labels()
+            .iter()
+            .map(|l| atoms.iter().position(|a| a == l))
+            .collect();
+        let letters: Vec<Letter> = (0..world.states() as WorldState)
+            .map(|s| {
+                let labels = world.state_labels(s);
+                bit.iter()
+                    .enumerate()
+                    .filter(|&(id, b)| b.is_some() && labels >> id & 1 == 1)
+                    .fold(Letter::EMPTY, |l, (_, b)| l.with(b.expect("filtered")))
+            })
+            .collect();
+        let dfa = Dfa::for_letters(formula, letters.iter().copied())?;
+        let letter = letters
+            .iter()
+            .map(|&l| dfa.letter_index(l).expect("alphabet built from these") as u32)
+            .collect();
+        Ok(Product { world, dfa, letter })
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn dfa(&self) -> &Dfa {
+        &self.dfa
+    }
+
+    /// Number of product states (world states × DFA states).
+    pub fn states(&self) -> usize {
+        self.world.states() * self.dfa.states()
+    }
+
+    /// Dense index of a product state, in `0..states()`.
+    #[inline]
+    pub fn index(&self, state: ProductState) -> usize {
+        state.world as usize * self.dfa.states() + state.dfa as usize
+    }
+
+    /// The product state with dense index `index`.
+    pub fn state_at(&self, index: usize) -> ProductState {
+        let q = self.dfa.states();
+        ProductState {
+            world: (index / q) as WorldState,
+            dfa: (index % q) as DfaState,
+        }
+    }
+
+    /// The product state of a run starting in `cell`: the start's letter already read.
+    pub fn start(&self, cell: CellIndex) -> ProductState {
+        let world = self.world.initial_state(cell);
+        ProductState {
+            world,
+            dfa: self
+                .dfa
+                .step(self.dfa.initial(), self.letter[world as usize] as usize),
+        }
+    }
+
+    /// The product state after the world moved to `next`.
+    #[inline]
+    pub fn advance(&self, state: ProductState, next: WorldState) -> ProductState {
+        ProductState {
+            world: next,
+            dfa: self
+                .dfa
+                .step(state.dfa, self.letter[next as usize] as usize),
+        }
+    }
+
+    /// The letter (over the DFA's atoms) a world state emits.
+    pub fn letter(&self, state: WorldState) -> Letter {
+        self.dfa.letters()[self.letter[state as usize] as usize]
+    }
+
+    /// What `state` means for a run, before the horizon is reached.
+    #[inline]
+    pub fn status(&self, state: ProductState, semantics: Semantics) -> Status {
+        let q = state.dfa;
+        match semantics {
+            Semantics::FirstAcceptance if self.dfa.is_accepting(q) => Status::Succeeded,
+            Semantics::EndOfHorizon if Some(q) == self.dfa.accepting_sink() => Status::Succeeded,
+            _ if Some(q) == self.dfa.rejecting_sink() => Status::Failed,
+            _ => Status::Running,
+        }
+    }
+
+    /// Whether a run that reached the horizon in `state` succeeded.
+    #[inline]
+    pub fn succeeds_at_horizon(&self, state: ProductState) -> bool {
+        self.dfa.is_accepting(state.dfa)
+    }
+}

@@ -1,0 +1,279 @@
+//! The exact finite-horizon solver: backward induction over the product MDP with the
+//! world's true probabilities. It gives the optimal probability of success within T states
+//! from every start — the ceiling no learner can beat — and scores any given policy
+//! exactly, without sampling noise.
+//!
+//! Time index `t` is the position in the trajectory `s0 … s_{T-1}`: at `t` the run has
+//! made `t` moves and may make `T − 1 − t` more.
+
+use crate::product::{Product, ProductState, Semantics, Status};
+use crate::world::{Action, CellIndex, WorldState};
+
+const NO_ACTION: u8 = u8::MAX;
+
+/// Success probabilities (and the actions behind them) at every time index and product state.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    horizon: usize,
+    semantics: Semantics,
+    states: usize,
+    /// `[t * states + index]`.
+    values: Vec<f64>,
+    actions: Vec<u8>,
+}
+
+/// Every start's success probability under one solution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StartValues {
+    /// (start cell, probability of success), for every candidate start.
+    pub values: Vec<(CellIndex, f64)>,
+}
+
+impl StartValues {
+    /// Starts from which success is possible (probability > 0).
+    pub fn valid(&self) -> Vec<CellIndex> {
+        self.values
+            .iter()
+            .filter(|(_, v)| *v > 0.0)
+            .map(|(c, _)| *c)
+            .collect()
+    }
+
+    /// The mean over the given starts (0 when there are none).
+    pub fn mean_over(&self, starts: &[CellIndex]) -> f64 {
+        let picked: Vec<f64> = self
+            .values
+            .iter()
+            .filter(|(c, _)| starts.contains(c))
+            .map(|(_, v)| *v)
+            .collect();
+        if picked.is_empty() {
+            0.0
+        } else {
+            picked.iter().sum::<f64>() / picked.len() as f64
+        }
+    }
+
+    /// The mean over the valid starts: the paper's success rate from uniformly random
+    /// valid starts.
+    pub fn mean_over_valid(&self) -> f64 {
+        self.mean_over(&self.valid())
+    }
+}
+
+/// The optimal success probabilities and a time-indexed optimal policy.
+pub fn solve(product: &Product, horizon: usize, semantics: Semantics) -> Solution {
+    backward(product, horizon, semantics, None)
+}
+
+/// The exact success probabilities of `policy`, which picks the action at time index `t`
+/// in a product state (stationary policies ignore `t`).
+pub fn evaluate(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    policy: &dyn Fn(usize, ProductState) -> Action,
+) -> Solution {
+    backward(product, horizon, semantics, Some(policy))
+}
+
+fn backward(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    policy: Option<&dyn Fn(usize, ProductState) -> Action>,
+) -> Solution {
+    assert!(horizon >= 1, "a trajectory has at least one state");
+    let world = product.world();
+    let states = product.states();
+    // The next-state distribution of every (world state, action), once.
+    let transitions: Vec<[Vec<(WorldState, f64)>; 4]> = (0..world.states() as WorldState)
+        .map(|w| {
+            if world.is_wall(world.cell_of(w)) {
+                Default::default()
+            } else {
+                Action::ALL.map(|a| world.transition(w, a))
+            }
+        })
+        .collect();
+    let mut values = vec![0.0; horizon * states];
+    let mut actions = vec![NO_ACTION; horizon * states];
+    for t in (0..horizon).rev() {
+        let (now, later) = values.split_at_mut((t + 1) * states);
+        let now = &mut now[t * states..];
+        for index in 0..states {
+            let state = product.state_at(index);
+            if world.is_wall(world.cell_of(state.world)) {
+                continue;
+            }
+            if t == horizon - 1 {
+                now[index] = f64::from(u8::from(product.succeeds_at_horizon(state)));
+                continue;
+            }
+            match product.status(state, semantics) {
+                Status::Succeeded => now[index] = 1.0,
+                Status::Failed => {}
+                Status::Running => {
+                    let next = &later[..states];
+                    let worth = |a: Action| -> f64 {
+                        transitions[state.world as usize][a as usize]
+                            .iter()
+                            .map(|&(w, p)| p * next[product.index(product.advance(state, w))])
+                            .sum()
+                    };
+                    let (action, value) = match policy {
+                        Some(policy) => {
+                            let a = policy(t, state);
+                            (a, worth(a))
+                        }
+                        None => Action::ALL
+                            .iter()
+                            .map(|&a| (a, worth(a)))
+                            .fold((Action::Up, f64::NEG_INFINITY), |best, (a, v)| {
+                                if v > best.1 { (a, v) } else { best }
+                            }),
+                    };
+                    now[index] = value;
+                    actions[t * states + index] = action as u8;
+                }
+            }
+        }
+    }
+    Solution {
+        horizon,
+        semantics,
+        states,
+        values,
+        actions,
+    }
+}
+
+impl Solution {
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    pub fn semantics(&self) -> Semantics {
+        self.semantics
+    }
+
+    /// The success probability from `state` at time index `t`.
+    pub fn value(&self, product: &Product, t: usize, state: ProductState) -> f64 {
+        self.values[t * self.states + product.index(state)]
+    }
+
+    /// The action taken at time index `t` in `state`, or `None` where the run has ended.
+    pub fn action(&self, product: &Product, t: usize, state: ProductState) -> Option<Action> {
+        Action::from_index(self.actions[t * self.states + product.index(state)] as usize)
+    }
+
+    /// The success probability from every candidate start of the world.
+    pub fn start_values(&self, product: &Product) -> StartValues {
+        let values = product
+            .world()
+            .starts()
+            .iter()
+            .map(|&cell| (cell, self.value(product, 0, product.start(cell))))
+            .collect();
+        StartValues { values }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ltlf::parse;
+    use crate::world::{CellSpec, World};
+
+    /// A 1×n corridor with label `g` at the right end; start at the left end.
+    fn corridor(n: usize, slip: f64) -> Product {
+        let mut cells = vec![CellSpec::default(); n];
+        cells[n - 1].labels = vec![0];
+        let world = World::new(1, n, cells, vec!["g".into()], vec![], slip, vec![0]);
+        Product::new(world, &parse("F g").unwrap()).unwrap()
+    }
+
+    #[test]
+    fn horizon_counts_states_not_moves() {
+        // Reaching the end of a 4-cell corridor takes 3 moves, so 4 states.
+        let p = corridor(4, 1.0);
+        assert_eq!(
+            solve(&p, 3, Semantics::FirstAcceptance)
+                .start_values(&p)
+                .values,
+            vec![(0, 0.0)]
+        );
+        assert_eq!(
+            solve(&p, 4, Semantics::FirstAcceptance)
+                .start_values(&p)
+                .values,
+            vec![(0, 1.0)]
+        );
+    }
+
+    #[test]
+    fn slippery_corridor_matches_hand_computation() {
+        // Moving right in a 1×2 corridor: a slip goes up or down, into the border, so stays.
+        // Success within T states = 1 - 0.2^(T-1).
+        let p = corridor(2, 0.8);
+        for t in 1..6 {
+            let v = solve(&p, t, Semantics::FirstAcceptance)
+                .start_values(&p)
+                .values[0]
+                .1;
+            assert!(
+                (v - (1.0 - 0.2f64.powi(t as i32 - 1))).abs() < 1e-12,
+                "T={t}: {v}"
+            );
+        }
+    }
+
+    #[test]
+    fn end_of_horizon_needs_the_last_state_accepted() {
+        // G F-style task on finite traces: "F g" accepts once g seen; "g at the end" differs.
+        let mut cells = vec![CellSpec::default(); 3];
+        cells[2].labels = vec![0];
+        let world = World::new(1, 3, cells, vec!["g".into()], vec![], 1.0, vec![0]);
+        let p = Product::new(world, &parse("F G g").unwrap()).unwrap();
+        // Staying on g is possible (push right into the border), so both semantics reach it.
+        assert_eq!(
+            solve(&p, 3, Semantics::EndOfHorizon)
+                .start_values(&p)
+                .values[0]
+                .1,
+            1.0
+        );
+        let p2 = Product::new(
+            p.world().clone(),
+            &parse("F g & F !g & G (g -> X !g)").unwrap(),
+        )
+        .unwrap();
+        // Under end-of-horizon the trace must end off g after visiting it; 4 states suffice.
+        assert_eq!(
+            solve(&p2, 3, Semantics::EndOfHorizon)
+                .start_values(&p2)
+                .values[0]
+                .1,
+            0.0
+        );
+        assert_eq!(
+            solve(&p2, 4, Semantics::EndOfHorizon)
+                .start_values(&p2)
+                .values[0]
+                .1,
+            1.0
+        );
+    }
+
+    #[test]
+    fn evaluating_the_optimal_policy_gives_the_optimum() {
+        let p = corridor(5, 0.8);
+        let best = solve(&p, 9, Semantics::FirstAcceptance);
+        let policy = |t: usize, s: ProductState| best.action(&p, t, s).unwrap_or(Action::Up);
+        let scored = evaluate(&p, 9, Semantics::FirstAcceptance, &policy);
+        assert_eq!(scored.start_values(&p), best.start_values(&p));
+        // Always going left never succeeds.
+        let left = evaluate(&p, 9, Semantics::FirstAcceptance, &|_, _| Action::Left);
+        assert_eq!(left.start_values(&p).values[0].1, 0.0);
+    }
+}

@@ -1,0 +1,102 @@
+//! Raw command-line flags, as typed. Validation happens in `commands`.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// LTLZero: policies that satisfy an LTLf task within T steps on a grid world.
+///
+/// A case file (see cases/ and docs/formats.md) holds a map, a formula and a horizon.
+/// Start with `learner solve cases/sequential_delivery_0.toml` to see the best success
+/// rate any policy can reach, or `learner dfa "F (a & F b)"` to see an automaton.
+#[derive(Parser, Debug)]
+#[command(name = "learner", version, about, long_about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Translate an LTLf formula into its minimal DFA and print it.
+    ///
+    /// The JSON form is a stable interface (docs/formats.md): atoms, state count, initial
+    /// and accepting states, the accepting and rejecting sinks, and one transition per
+    /// (from, to) pair with a guard over the atoms. The guards leaving a state cover every
+    /// letter exactly once. Traces are non-empty: the initial state never accepts.
+    ///
+    /// Example: learner dfa "(G !d) & ((!c) U b) & ((!b) U a) & (F G c)" --format dot | dot -Tpng > dfa.png
+    Dfa {
+        /// The formula, in Spot/LTLf2DFA syntax: atoms [a-z_][a-z0-9_]*, ! & | -> <->,
+        /// X (strong next), WX/N (weak next), F, G, U, R, W, M, last, true, false.
+        formula: String,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = DfaFormat::Json)]
+        format: DfaFormat,
+    },
+    /// Compute the exact optimal success probability of a case within T states.
+    ///
+    /// Backward induction over the product of the world and the formula's DFA, with the
+    /// world's true probabilities. Prints, per horizon, the optimum averaged over the valid
+    /// starts (those from which success is possible) — the ceiling for every learner.
+    ///
+    /// Example: learner solve cases/office_world.toml --slip 0.8 --horizon 60,100,200
+    Solve {
+        /// Case files; several print one table (or one JSON object per line).
+        #[arg(required = true)]
+        cases: Vec<PathBuf>,
+        /// Probability that the intended move happens (the paper's p), overriding the file.
+        #[arg(long)]
+        slip: Option<f64>,
+        /// Horizons T (states per trajectory), comma-separated; default: the file's horizon.
+        #[arg(long, value_delimiter = ',', conflicts_with = "paper_horizons")]
+        horizon: Vec<i64>,
+        /// Use the horizons the paper's figures sweep for this case ([paper] horizons).
+        #[arg(long)]
+        paper_horizons: bool,
+        /// How success is judged, overriding the file.
+        #[arg(long, value_enum)]
+        semantics: Option<SemanticsArg>,
+        /// Print JSON on stdout instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Validate case files and summarise them: map, labels, automaton, starts.
+    ///
+    /// Example: learner check cases/*.toml
+    Check {
+        #[arg(required = true)]
+        cases: Vec<PathBuf>,
+    },
+    /// Print speed figures (medians over repeated runs).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Time LTLf → minimal DFA translation for every case file's formula.
+    ///
+    /// Example: learner bench translate --cases cases --repeat 200
+    Translate {
+        /// Directory of case files.
+        #[arg(long, default_value = "cases")]
+        cases: PathBuf,
+        /// Timed repetitions per formula.
+        #[arg(long, default_value_t = 200)]
+        repeat: usize,
+    },
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum DfaFormat {
+    Json,
+    Dot,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SemanticsArg {
+    /// Success as soon as the trace so far satisfies the formula (the paper's).
+    FirstAcceptance,
+    /// The whole trace of T states must satisfy the formula.
+    EndOfHorizon,
+}

@@ -1,0 +1,50 @@
+//! One module per subcommand: each validates its raw flags and runs.
+
+mod bench;
+mod check;
+mod dfa;
+mod solve;
+
+use crate::cli::{BenchCommand, Cli, Command};
+use anyhow::Context;
+use ltlzero::world::Case;
+use std::path::Path;
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Dfa { formula, format } => dfa::run(&formula, format),
+        Command::Solve {
+            cases,
+            slip,
+            horizon,
+            paper_horizons,
+            semantics,
+            json,
+        } => {
+            let request =
+                solve::SolveRequest::new(&cases, slip, &horizon, paper_horizons, semantics)?;
+            solve::run(&request, json)
+        }
+        Command::Check { cases } => check::run(&cases),
+        Command::Bench(BenchCommand::Translate { cases, repeat }) => {
+            bench::translate(&cases, repeat)
+        }
+    }
+}
+
+/// Loads a case file; its error already names the file, line and column.
+fn load_case(path: &Path) -> anyhow::Result<Case> {
+    Case::load(path).map_err(anyhow::Error::new)
+}
+
+/// Loads every `*.toml` in a directory, sorted by name.
+fn load_case_dir(dir: &Path) -> anyhow::Result<Vec<Case>> {
+    let mut paths: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list case files", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    paths.sort();
+    anyhow::ensure!(!paths.is_empty(), "{}: no *.toml case files", dir.display());
+    paths.iter().map(|p| load_case(p)).collect()
+}

@@ -1,0 +1,22 @@
+//! The `learner` binary: the command line over the `ltlzero` library.
+//!
+//! `cli` holds the raw flags as clap parses them; each module under `commands` validates
+//! them into a request and runs it. Errors reach `main` as `anyhow` errors and are printed
+//! to stderr; machine-readable output goes to stdout alone.
+
+mod cli;
+mod commands;
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args = cli::Cli::parse();
+    match commands::run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
