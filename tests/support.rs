@@ -1,1 +1,73 @@
-//! Shared helpers for the end-to-end tests.
+//! Shared helpers for the end-to-end tests: paths, the built binaries, and inputs that
+//! only exist beside the repository (../shared) or after .ci/run installed them.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+/// The workspace root.
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the workspace")
+        .to_path_buf()
+}
+
+/// A shipped case file, by name.
+pub fn case_path(name: &str) -> PathBuf {
+    workspace().join("cases").join(format!("{name}.toml"))
+}
+
+/// Whether this is a CI run, where inputs that local runs may lack are required.
+pub fn in_ci() -> bool {
+    std::env::var_os("CI").is_some_and(|v| !v.is_empty() && v != "false")
+}
+
+/// Returns `Some(path)` if it exists. Otherwise fails under CI, and locally prints why
+/// the caller is skipped and returns `None`.
+pub fn required_input(path: PathBuf, what: &str) -> Option<PathBuf> {
+    if path.exists() {
+        return Some(path);
+    }
+    assert!(
+        !in_ci(),
+        "{what} is missing at {} (CI must provide it)",
+        path.display()
+    );
+    eprintln!("skipped: {what} is missing at {}", path.display());
+    None
+}
+
+/// The path of a workspace binary, built (once per test process) with the profile these
+/// tests were built with.
+pub fn binary(name: &str) -> PathBuf {
+    static BUILT: OnceLock<std::sync::Mutex<Vec<(String, PathBuf)>>> = OnceLock::new();
+    let built = BUILT.get_or_init(Default::default);
+    let mut built = built
+        .lock()
+        .expect("no test panics while holding this lock");
+    if let Some((_, path)) = built.iter().find(|(n, _)| n == name) {
+        return path.clone();
+    }
+    let mut build = escargot::CargoBuild::new()
+        .package(name)
+        .bin(name)
+        .manifest_path(workspace().join("Cargo.toml"));
+    if !cfg!(debug_assertions) {
+        build = build.release();
+    }
+    let path = build
+        .run()
+        .unwrap_or_else(|e| panic!("building {name}: {e}"))
+        .path()
+        .to_path_buf();
+    built.push((name.to_string(), path.clone()));
+    path
+}
+
+/// A command for a workspace binary, run from the workspace root.
+pub fn command(name: &str) -> Command {
+    let mut command = Command::new(binary(name));
+    command.current_dir(workspace());
+    command
+}

@@ -126,12 +126,12 @@ fn backward(
                             let a = policy(t, state);
                             (a, worth(a))
                         }
-                        None => Action::ALL
-                            .iter()
-                            .map(|&a| (a, worth(a)))
-                            .fold((Action::Up, f64::NEG_INFINITY), |best, (a, v)| {
+                        None => Action::ALL.iter().map(|&a| (a, worth(a))).fold(
+                            (Action::Up, f64::NEG_INFINITY),
+                            |best, (a, v)| {
                                 if v > best.1 { (a, v) } else { best }
-                            }),
+                            },
+                        ),
                     };
                     now[index] = value;
                     actions[t * states + index] = action as u8;

@@ -1,0 +1,177 @@
+//! The `learner` binary as a user runs it: exit codes, stdout for data, stderr for errors.
+
+use ltlzero_tests::command;
+use serde_json::Value;
+use std::process::Output;
+
+fn learner(args: &[&str]) -> Output {
+    command("learner")
+        .args(args)
+        .output()
+        .expect("learner runs")
+}
+
+fn stdout_json(output: &Output) -> Value {
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("stdout is JSON alone")
+}
+
+#[test]
+fn dfa_prints_the_documented_json() {
+    let out = learner(&["dfa", "G !d & F a"]);
+    let json = stdout_json(&out);
+    assert_eq!(json["atoms"], serde_json::json!(["a", "d"]));
+    assert_eq!(json["initial"], 0);
+    assert!(json["rejecting_sink"].is_u64());
+    assert!(
+        json["accepting_sink"].is_null(),
+        "G !d can still fail after F a holds"
+    );
+    let states = json["states"].as_u64().unwrap();
+    let transitions = json["transitions"].as_array().unwrap();
+    assert!(
+        transitions
+            .iter()
+            .all(|t| t["from"].as_u64().unwrap() < states && t["guard"].is_string())
+    );
+}
+
+#[test]
+fn dfa_dot_is_graphviz() {
+    let out = learner(&["dfa", "F a", "--format", "dot"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.starts_with("digraph dfa {") && text.contains("doublecircle"),
+        "{text}"
+    );
+}
+
+#[test]
+fn bad_formula_is_an_error_with_a_caret_not_a_panic() {
+    let out = learner(&["dfa", "F (a U"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("expected a formula after `U`"), "{err}");
+    assert!(err.contains("  F (a U\n        ^"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn solve_json_has_the_documented_fields_and_the_reference_value() {
+    let out = learner(&[
+        "solve",
+        "cases/sequential_delivery_0.toml",
+        "--slip",
+        "0.8",
+        "--horizon",
+        "50",
+        "--json",
+    ]);
+    let json = stdout_json(&out);
+    assert_eq!(json["case"], "sequential_delivery_0");
+    assert_eq!(json["slip"], 0.8);
+    assert_eq!(json["semantics"], "first-acceptance");
+    let result = &json["results"][0];
+    assert_eq!(result["horizon"], 50);
+    assert_eq!(result["valid_starts"], 20);
+    assert_eq!(result["candidate_starts"], 20);
+    assert!((result["optimum"].as_f64().unwrap() - 0.9862).abs() < 5e-5);
+}
+
+#[test]
+fn solve_table_lists_every_requested_horizon() {
+    let out = learner(&[
+        "solve",
+        "cases/office_world.toml",
+        "--slip",
+        "0.8",
+        "--horizon",
+        "60,100,200",
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("office_world"))
+        .collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    assert!(
+        rows[0].contains(" 60 ") && rows[2].contains(" 200 "),
+        "{text}"
+    );
+}
+
+#[test]
+fn broken_case_file_names_file_line_and_column() {
+    let dir = std::env::temp_dir().join(format!("ltlzero-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("broken.toml");
+    std::fs::write(&path, "formula = \"F a\"\nhorizon = 5\nslip = 1\nmap = \"\"\"\n. a\n. q\n\"\"\"\n[legend]\na = \"a\"\n").unwrap();
+    let out = learner(&["solve", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains(&format!("{}:6:3: map: unknown symbol `q`", path.display())),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_flags_are_refused_before_any_work() {
+    let out = learner(&["solve", "cases/office_world.toml", "--slip", "1.2"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8(out.stderr)
+            .unwrap()
+            .contains("--slip 1.2: not a probability")
+    );
+    let out = learner(&["solve", "cases/office_world.toml", "--horizon", "0"]);
+    assert!(
+        String::from_utf8(out.stderr)
+            .unwrap()
+            .contains("at least 1")
+    );
+}
+
+#[test]
+fn check_accepts_every_shipped_case() {
+    let paths: Vec<String> = std::fs::read_dir(ltlzero_tests::workspace().join("cases"))
+        .unwrap()
+        .map(|e| e.unwrap().path().display().to_string())
+        .collect();
+    assert_eq!(paths.len(), 18);
+    let mut args = vec!["check"];
+    args.extend(paths.iter().map(String::as_str));
+    let out = learner(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .matches(": ok")
+            .count(),
+        18
+    );
+}
+
+#[test]
+fn help_teaches_with_examples() {
+    let out = learner(&["solve", "--help"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("Example: learner solve"), "{text}");
+    let out = learner(&["--help"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    for sub in ["dfa", "solve", "check", "bench"] {
+        assert!(text.contains(sub), "{text}");
+    }
+}
