@@ -53,7 +53,7 @@ struct Translator<'a> {
     obligation_ids: HashMap<(NodeId, bool), usize>,
     /// Bits of the strong obligations.
     strong: Cube,
-    unfolded: HashMap<(NodeId, Letter), Dnf>,
+    unfolded: HashMap<NodeId, Symbolic>,
 }
 
 /// Builds the minimal DFA of `formula` over `letters`, each a bitmask over `atoms`
@@ -84,9 +84,9 @@ pub fn translate(
     let mut delta: Vec<u32> = Vec::new();
     let mut next = 0;
     while next < states.len() {
-        let state = states[next].clone();
+        let successors = t.successors(&states[next].clone())?;
         for &letter in &letters {
-            let successor = t.step(&state, letter)?;
+            let successor = on_letter(&successors, letter);
             let id = match index.get(&successor) {
                 Some(&id) => id,
                 None => {
@@ -268,51 +268,63 @@ impl Translator<'_> {
         Ok(1 << index)
     }
 
-    /// What `node` owes after reading `letter` at the current position.
-    fn unfold(&mut self, node: NodeId, letter: Letter) -> Result<Dnf, TranslateError> {
-        if let Some(dnf) = self.unfolded.get(&(node, letter)) {
-            return Ok(dnf.clone());
+    /// What `node` owes, for every letter at once: terms pair letter literals with the
+    /// obligations that remain when the current letter satisfies them.
+    fn unfold(&mut self, node: NodeId) -> Result<Symbolic, TranslateError> {
+        if let Some(terms) = self.unfolded.get(&node) {
+            return Ok(terms.clone());
         }
-        let dnf = match self.nodes[node as usize] {
-            Nnf::True => vec![0],
+        let only = |obligations: Cube| {
+            vec![Term {
+                obligations,
+                ..Term::TRUE
+            }]
+        };
+        let terms = match self.nodes[node as usize] {
+            Nnf::True => vec![Term::TRUE],
             Nnf::False => vec![],
-            Nnf::Literal { atom, positive } => {
-                if letter.contains(atom) == positive {
-                    vec![0]
-                } else {
-                    vec![]
-                }
-            }
-            Nnf::And(a, b) => and(&self.unfold(a, letter)?, &self.unfold(b, letter)?),
-            Nnf::Or(a, b) => or(&self.unfold(a, letter)?, &self.unfold(b, letter)?),
-            Nnf::Next(a) => vec![self.obligation(a, true)?],
-            Nnf::WeakNext(a) => vec![self.obligation(a, false)?],
+            Nnf::Literal {
+                atom,
+                positive: true,
+            } => vec![Term {
+                positive: 1 << atom,
+                ..Term::TRUE
+            }],
+            Nnf::Literal {
+                atom,
+                positive: false,
+            } => vec![Term {
+                negative: 1 << atom,
+                ..Term::TRUE
+            }],
+            Nnf::And(a, b) => and(&self.unfold(a)?, &self.unfold(b)?),
+            Nnf::Or(a, b) => or(&self.unfold(a)?, &self.unfold(b)?),
+            Nnf::Next(a) => only(self.obligation(a, true)?),
+            Nnf::WeakNext(a) => only(self.obligation(a, false)?),
             Nnf::Until(a, b) => {
-                let again = vec![self.obligation(node, true)?];
-                let hold = and(&self.unfold(a, letter)?, &again);
-                or(&self.unfold(b, letter)?, &hold)
+                let hold = and(&self.unfold(a)?, &only(self.obligation(node, true)?));
+                or(&self.unfold(b)?, &hold)
             }
             Nnf::Release(a, b) => {
-                let again = vec![self.obligation(node, false)?];
-                let released = or(&self.unfold(a, letter)?, &again);
-                and(&self.unfold(b, letter)?, &released)
+                let released = or(&self.unfold(a)?, &only(self.obligation(node, false)?));
+                and(&self.unfold(b)?, &released)
             }
         };
-        self.unfolded.insert((node, letter), dnf.clone());
-        Ok(dnf)
+        self.unfolded.insert(node, terms.clone());
+        Ok(terms)
     }
 
-    /// The state after reading `letter`: every obligation of every cube discharged.
-    fn step(&mut self, state: &Dnf, letter: Letter) -> Result<Dnf, TranslateError> {
-        let mut result: Dnf = vec![];
+    /// What `state` owes after the current letter, for every letter at once.
+    fn successors(&mut self, state: &Dnf) -> Result<Symbolic, TranslateError> {
+        let mut result: Symbolic = vec![];
         for &cube in state {
-            let mut conjunction: Dnf = vec![0];
+            let mut conjunction: Symbolic = vec![Term::TRUE];
             let mut bits = cube;
             while bits != 0 && !conjunction.is_empty() {
                 let i = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
                 let (node, _) = self.obligations[i];
-                conjunction = and(&conjunction, &self.unfold(node, letter)?);
+                conjunction = and(&conjunction, &self.unfold(node)?);
             }
             result = or(&result, &conjunction);
         }
@@ -320,28 +332,96 @@ impl Translator<'_> {
     }
 }
 
-/// Sorts, deduplicates and drops every cube that contains another (absorption).
-fn minimal(mut cubes: Vec<Cube>) -> Dnf {
-    cubes.sort_by_key(|c| (c.count_ones(), *c));
-    cubes.dedup();
-    let mut kept: Vec<Cube> = Vec::with_capacity(cubes.len());
-    for cube in cubes {
-        if !kept.iter().any(|&k| k & cube == k) {
-            kept.push(cube);
+/// A conjunction of literals on the current letter and obligations on the next position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+struct Term {
+    obligations: Cube,
+    positive: u64,
+    negative: u64,
+}
+
+/// A DNF of terms; absorbed like [`Dnf`], but not canonical (literals interact).
+type Symbolic = Vec<Term>;
+
+impl Term {
+    const TRUE: Term = Term {
+        obligations: 0,
+        positive: 0,
+        negative: 0,
+    };
+
+    fn size(&self) -> u32 {
+        self.obligations.count_ones() + self.positive.count_ones() + self.negative.count_ones()
+    }
+
+    /// Whether every conjunct of `self` is also in `other` (so `self` absorbs `other`).
+    fn within(&self, other: &Term) -> bool {
+        self.obligations & other.obligations == self.obligations
+            && self.positive & other.positive == self.positive
+            && self.negative & other.negative == self.negative
+    }
+
+    /// The conjunction, or `None` if it needs an atom both true and false.
+    fn conjoin(self, other: Term) -> Option<Term> {
+        let positive = self.positive | other.positive;
+        let negative = self.negative | other.negative;
+        (positive & negative == 0).then_some(Term {
+            obligations: self.obligations | other.obligations,
+            positive,
+            negative,
+        })
+    }
+
+    fn holds_on(&self, letter: Letter) -> bool {
+        self.positive & !letter.0 == 0 && self.negative & letter.0 == 0
+    }
+}
+
+/// The state reached on `letter`: the obligations of the terms that letter satisfies.
+fn on_letter(successors: &Symbolic, letter: Letter) -> Dnf {
+    absorb(
+        successors
+            .iter()
+            .filter(|t| t.holds_on(letter))
+            .map(|t| t.obligations)
+            .collect(),
+        |c| c.count_ones(),
+        |a, b| a & b == *a,
+    )
+}
+
+/// Sorts, deduplicates and drops every item that contains another (absorption).
+fn absorb<T: Copy + Ord>(
+    mut items: Vec<T>,
+    size: impl Fn(&T) -> u32,
+    within: impl Fn(&T, &T) -> bool,
+) -> Vec<T> {
+    items.sort_by_key(|x| (size(x), *x));
+    items.dedup();
+    let mut kept: Vec<T> = Vec::with_capacity(items.len());
+    for item in items {
+        if !kept.iter().any(|k| within(k, &item)) {
+            kept.push(item);
         }
     }
     kept.sort_unstable();
     kept
 }
 
-fn or(a: &Dnf, b: &Dnf) -> Dnf {
-    minimal(a.iter().chain(b).copied().collect())
+fn or(a: &Symbolic, b: &Symbolic) -> Symbolic {
+    absorb(
+        a.iter().chain(b).copied().collect(),
+        Term::size,
+        Term::within,
+    )
 }
 
-fn and(a: &Dnf, b: &Dnf) -> Dnf {
-    minimal(
+fn and(a: &Symbolic, b: &Symbolic) -> Symbolic {
+    absorb(
         a.iter()
-            .flat_map(|&x| b.iter().map(move |&y| x | y))
+            .flat_map(|&x| b.iter().filter_map(move |&y| x.conjoin(y)))
             .collect(),
+        Term::size,
+        Term::within,
     )
 }
