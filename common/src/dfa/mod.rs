@@ -38,6 +38,8 @@ pub enum TranslateError {
     TooManyObligations,
     #[error("the alphabet is empty")]
     EmptyAlphabet,
+    #[error("not a complete DFA table: {reason}")]
+    InvalidTable { reason: String },
 }
 
 /// A complete minimal DFA over a listed alphabet, states numbered breadth-first from the
@@ -85,6 +87,52 @@ impl Dfa {
             return Err(TranslateError::EmptyAlphabet);
         }
         translate::translate(formula, atoms, letters)
+    }
+
+    /// The minimal DFA equivalent to a complete one given as a table: `delta` is row-major
+    /// `accepting.len() × letters.len()`, `letters` sorted bitmasks over `atoms`. For
+    /// automata that come from elsewhere (another tool, a file).
+    pub fn from_table(
+        atoms: Vec<String>,
+        letters: Vec<Letter>,
+        initial: DfaState,
+        accepting: Vec<bool>,
+        delta: Vec<DfaState>,
+    ) -> Result<Dfa, TranslateError> {
+        let invalid = |reason: String| Err(TranslateError::InvalidTable { reason });
+        if atoms.len() > MAX_ATOMS {
+            return Err(TranslateError::TooManyAtoms { count: atoms.len() });
+        }
+        if letters.is_empty() {
+            return Err(TranslateError::EmptyAlphabet);
+        }
+        if letters.windows(2).any(|w| w[0] >= w[1]) {
+            return invalid("letters must be sorted and distinct".into());
+        }
+        if let Some(l) = letters
+            .iter()
+            .find(|l| atoms.len() < 64 && l.0 >> atoms.len() != 0)
+        {
+            return invalid(format!(
+                "letter {:#b} uses bits beyond the {} atoms",
+                l.0,
+                atoms.len()
+            ));
+        }
+        let states = accepting.len();
+        if delta.len() != states * letters.len() {
+            return invalid(format!(
+                "{} transitions for {states} states × {} letters",
+                delta.len(),
+                letters.len()
+            ));
+        }
+        if initial as usize >= states || delta.iter().any(|&t| t as usize >= states) {
+            return invalid("a state index is out of range".into());
+        }
+        Ok(minimize::minimize(
+            atoms, letters, initial, accepting, delta,
+        ))
     }
 
     fn from_parts(
@@ -235,6 +283,24 @@ mod tests {
         assert!(d.accepts(&[Letter(0), Letter(1), Letter(2), Letter(4)]));
         assert!(!d.accepts(&[Letter(1), Letter(2), Letter(4), Letter(0)]));
         assert!(!d.accepts(&[Letter(1), Letter(8), Letter(2), Letter(4)]));
+    }
+
+    #[test]
+    fn from_table_minimizes_and_validates() {
+        // Two equivalent accepting states for "F a" collapse into one.
+        let atoms = vec!["a".to_string()];
+        let letters = vec![Letter(0), Letter(1)];
+        let d = Dfa::from_table(
+            atoms.clone(),
+            letters.clone(),
+            0,
+            vec![false, true, true],
+            vec![0, 1, 2, 2, 1, 1],
+        )
+        .unwrap();
+        assert_eq!(d, dfa("F a"));
+        let e = Dfa::from_table(atoms, letters, 0, vec![false], vec![0, 5]).unwrap_err();
+        assert!(matches!(e, TranslateError::InvalidTable { .. }));
     }
 
     #[test]

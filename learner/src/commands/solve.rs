@@ -82,7 +82,10 @@ struct CaseReport {
 #[derive(Serialize)]
 struct HorizonReport {
     horizon: usize,
+    /// Mean optimal success over the valid starts (the paper's protocol).
     optimum: f64,
+    /// Mean optimal success over all candidate starts, valid or not.
+    optimum_over_candidates: f64,
     valid_starts: usize,
     candidate_starts: usize,
 }
@@ -113,6 +116,7 @@ fn report(case: &Case, request: &SolveRequest) -> anyhow::Result<CaseReport> {
             HorizonReport {
                 horizon,
                 optimum: starts.mean_over_valid(),
+                optimum_over_candidates: starts.mean_over(product.world().starts()),
                 valid_starts: starts.valid().len(),
                 candidate_starts: starts.values.len(),
             }
@@ -149,13 +153,14 @@ pub fn run(request: &SolveRequest, json: bool) -> anyhow::Result<()> {
     for r in &reports {
         for h in &r.results {
             println!(
-                "{:<24} {:>5}  {:<17} {:>5}  {:>8.4}  {:>13}",
+                "{:<24} {:>5}  {:<17} {:>5}  {:>8.4}  {:>13}  {:>10.4}",
                 r.case,
                 r.slip,
                 r.semantics.name(),
                 h.horizon,
                 h.optimum,
-                format!("{}/{}", h.valid_starts, h.candidate_starts)
+                format!("{}/{}", h.valid_starts, h.candidate_starts),
+                h.optimum_over_candidates
             );
         }
     }
