@@ -20,6 +20,8 @@ pub mod dfa;
 pub mod encoding;
 pub mod letter;
 pub mod ltlf;
+pub mod method;
+pub mod network;
 pub mod product;
 pub mod solver;
 pub mod world;

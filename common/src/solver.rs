@@ -8,6 +8,7 @@
 
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, CellIndex, WorldState};
+use std::collections::HashMap;
 
 const NO_ACTION: u8 = u8::MAX;
 
@@ -63,26 +64,84 @@ impl StartValues {
 
 /// The optimal success probabilities and a time-indexed optimal policy.
 pub fn solve(product: &Product, horizon: usize, semantics: Semantics) -> Solution {
-    backward(product, horizon, semantics, None)
+    backward(product, horizon, semantics)
 }
 
-/// The exact success probabilities of `policy`, which picks the action at time index `t`
-/// in a product state (stationary policies ignore `t`).
+/// The exact success probability of `policy` from each of `starts`. `policy` picks the
+/// action at time index `t` in a product state (stationary policies ignore `t`); it is
+/// asked only about the (t, state) pairs the policy can actually reach, once each.
 pub fn evaluate(
     product: &Product,
     horizon: usize,
     semantics: Semantics,
-    policy: &dyn Fn(usize, ProductState) -> Action,
-) -> Solution {
-    backward(product, horizon, semantics, Some(policy))
+    starts: &[CellIndex],
+    policy: &mut dyn FnMut(usize, ProductState) -> Action,
+) -> StartValues {
+    assert!(horizon >= 1, "a trajectory has at least one state");
+    let mut memo: HashMap<(usize, usize), f64> = HashMap::new();
+    let values = starts
+        .iter()
+        .map(|&cell| {
+            (
+                cell,
+                reachable_value(
+                    product,
+                    horizon,
+                    semantics,
+                    0,
+                    product.start(cell),
+                    policy,
+                    &mut memo,
+                ),
+            )
+        })
+        .collect();
+    StartValues { values }
 }
 
-fn backward(
+fn reachable_value(
     product: &Product,
     horizon: usize,
     semantics: Semantics,
-    policy: Option<&dyn Fn(usize, ProductState) -> Action>,
-) -> Solution {
+    t: usize,
+    state: ProductState,
+    policy: &mut dyn FnMut(usize, ProductState) -> Action,
+    memo: &mut HashMap<(usize, usize), f64>,
+) -> f64 {
+    if t == horizon - 1 {
+        return f64::from(u8::from(product.succeeds_at_horizon(state)));
+    }
+    match product.status(state, semantics) {
+        Status::Succeeded => return 1.0,
+        Status::Failed => return 0.0,
+        Status::Running => {}
+    }
+    let key = (t, product.index(state));
+    if let Some(&v) = memo.get(&key) {
+        return v;
+    }
+    let action = policy(t, state);
+    let value = product
+        .world()
+        .transition(state.world, action)
+        .into_iter()
+        .map(|(w, p)| {
+            p * reachable_value(
+                product,
+                horizon,
+                semantics,
+                t + 1,
+                product.advance(state, w),
+                policy,
+                memo,
+            )
+        })
+        .sum();
+    memo.insert(key, value);
+    value
+}
+
+fn backward(product: &Product, horizon: usize, semantics: Semantics) -> Solution {
     assert!(horizon >= 1, "a trajectory has at least one state");
     let world = product.world();
     let states = product.states();
@@ -121,18 +180,12 @@ fn backward(
                             .map(|&(w, p)| p * next[product.index(product.advance(state, w))])
                             .sum()
                     };
-                    let (action, value) = match policy {
-                        Some(policy) => {
-                            let a = policy(t, state);
-                            (a, worth(a))
-                        }
-                        None => Action::ALL.iter().map(|&a| (a, worth(a))).fold(
-                            (Action::Up, f64::NEG_INFINITY),
-                            |best, (a, v)| {
-                                if v > best.1 { (a, v) } else { best }
-                            },
-                        ),
-                    };
+                    let (action, value) = Action::ALL
+                        .iter()
+                        .map(|&a| (a, worth(a)))
+                        .fold((Action::Up, f64::NEG_INFINITY), |best, (a, v)| {
+                            if v > best.1 { (a, v) } else { best }
+                        });
                     now[index] = value;
                     actions[t * states + index] = action as u8;
                 }
@@ -269,11 +322,26 @@ mod tests {
     fn evaluating_the_optimal_policy_gives_the_optimum() {
         let p = corridor(5, 0.8);
         let best = solve(&p, 9, Semantics::FirstAcceptance);
-        let policy = |t: usize, s: ProductState| best.action(&p, t, s).unwrap_or(Action::Up);
-        let scored = evaluate(&p, 9, Semantics::FirstAcceptance, &policy);
-        assert_eq!(scored.start_values(&p), best.start_values(&p));
+        let mut asked = 0;
+        let mut policy = |t: usize, s: ProductState| {
+            asked += 1;
+            best.action(&p, t, s)
+                .expect("asked only where the run goes on")
+        };
+        let scored = evaluate(
+            &p,
+            9,
+            Semantics::FirstAcceptance,
+            p.world().starts(),
+            &mut policy,
+        );
+        assert_eq!(scored, best.start_values(&p));
+        // Only reachable pairs are asked about: at most 5 cells at each of 8 time indices.
+        assert!(asked <= 5 * 8, "{asked}");
         // Always going left never succeeds.
-        let left = evaluate(&p, 9, Semantics::FirstAcceptance, &|_, _| Action::Left);
-        assert_eq!(left.start_values(&p).values[0].1, 0.0);
+        let left = evaluate(&p, 9, Semantics::FirstAcceptance, &[0], &mut |_, _| {
+            Action::Left
+        });
+        assert_eq!(left.values[0].1, 0.0);
     }
 }

@@ -60,6 +60,65 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Train a policy for a case with MCTS and the network, evaluate it and save the run.
+    ///
+    /// Episodes start from valid starts not yet solved; after each, the network trains on
+    /// the search's policies and the episode's reward. Training stops when the policy
+    /// read off the search statistics succeeds from every valid start (deterministic
+    /// worlds) or reaches --target of the exact optimum, or when a budget runs out. The
+    /// policy is then scored exactly and by 1000 sampled runs, beside the optimum.
+    ///
+    /// The run directory holds config.json, case.toml, network.safetensors, policy.json,
+    /// metrics.jsonl (one line per episode) and summary.json.
+    ///
+    /// Example: learner train cases/sequential_delivery_0.toml --slip 1 --horizon 30
+    Train {
+        /// The case file.
+        case: PathBuf,
+        /// Probability that the intended move happens, overriding the file.
+        #[arg(long)]
+        slip: Option<f64>,
+        /// Horizon T (states per trajectory), overriding the file.
+        #[arg(long)]
+        horizon: Option<i64>,
+        /// Seed: the same seed and configuration give the same run.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// `paper`: the published method; `best`: ours (time-aware search).
+        #[arg(long, value_enum, default_value_t = PresetArg::Best)]
+        preset: PresetArg,
+        /// Stop after this many episodes.
+        #[arg(long)]
+        max_episodes: Option<usize>,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        max_seconds: Option<f64>,
+        /// Stochastic worlds: stop at this fraction of the optimum.
+        #[arg(long)]
+        target: Option<f64>,
+        /// Run directory (default: runs/<case>-<preset>-p<slip>-T<horizon>-s<seed>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print summary.json on stdout instead of a report.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-evaluate a saved run, exactly and by sampled runs, at other horizons.
+    ///
+    /// Example: learner eval runs/office_world-best-p0.8-T100-s0 --horizon 60,100,200
+    Eval {
+        /// A directory written by `learner train`.
+        run: PathBuf,
+        /// Horizons T, comma-separated; default: the run's own.
+        #[arg(long, value_delimiter = ',')]
+        horizon: Vec<i64>,
+        /// Sampled runs per horizon.
+        #[arg(long, default_value_t = 1000)]
+        runs: usize,
+        /// Print JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Validate case files and summarise them: map, labels, automaton, starts.
     ///
     /// Example: learner check cases/*.toml
@@ -85,6 +144,12 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 200)]
         repeat: usize,
     },
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum PresetArg {
+    Paper,
+    Best,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]

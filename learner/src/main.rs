@@ -6,6 +6,7 @@
 
 mod cli;
 mod commands;
+mod run_dir;
 
 use clap::Parser;
 use std::process::ExitCode;

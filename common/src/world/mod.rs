@@ -38,7 +38,10 @@ impl fmt::Display for Position {
 }
 
 /// The robot's four moves, in the order the network's policy head uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
 pub enum Action {
     Up = 0,
     Right = 1,

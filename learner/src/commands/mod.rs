@@ -3,7 +3,9 @@
 mod bench;
 mod check;
 mod dfa;
+mod eval;
 mod solve;
+mod train;
 
 use crate::cli::{BenchCommand, Cli, Command};
 use anyhow::Context;
@@ -25,6 +27,38 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 solve::SolveRequest::new(&cases, slip, &horizon, paper_horizons, semantics)?;
             solve::run(&request, json)
         }
+        Command::Train {
+            case,
+            slip,
+            horizon,
+            seed,
+            preset,
+            max_episodes,
+            max_seconds,
+            target,
+            out,
+            json,
+        } => {
+            let request = train::TrainRequest::new(
+                &case,
+                slip,
+                horizon,
+                seed,
+                preset,
+                max_episodes,
+                max_seconds,
+                target,
+                out,
+                json,
+            )?;
+            train::run(&request)
+        }
+        Command::Eval {
+            run,
+            horizon,
+            runs,
+            json,
+        } => eval::run(&run, &horizon, runs, json),
         Command::Check { cases } => check::run(&cases),
         Command::Bench(BenchCommand::Translate { cases, repeat }) => {
             bench::translate(&cases, repeat)

@@ -1,0 +1,126 @@
+//! Every constant of the method, with the paper's value as the default, and the presets.
+//!
+//! `paper` is the published method as faithfully as its text and code allow; `best` is
+//! ours. The differences, and why, are listed on [`Preset::Best`].
+
+use crate::network::NetworkConfig;
+use serde::{Deserialize, Serialize};
+
+/// MCTS constants (paper Sec. 4.2–4.4 and its code).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SearchConfig {
+    /// c in PUCT's `Q + c·P·sqrt(ΣN)/(1+N)`.
+    pub c_puct: f64,
+    /// Factor applied to c after every smart-start episode (the paper's code: 1.02).
+    pub c_growth: f64,
+    /// Simulations per step.
+    pub simulations: usize,
+    /// Once a step's policy and the root's value both exceed this, the paper's code uses a
+    /// single simulation for that step (it does so in the deterministic case only).
+    pub confident_threshold: Option<f32>,
+    /// The value of a new leaf until the first satisfying episode.
+    pub unknown_leaf_value: f32,
+    /// The value backed up by an accepted trace (≥ 1).
+    pub success_reward: f32,
+    /// The value backed up at the depth limit unaccepted or at the rejecting sink.
+    pub failure_value: f32,
+    /// τ in the step's policy `π ∝ N^(1/τ)`.
+    pub temperature: f64,
+    /// Whether the remaining steps are part of a node's identity (and of the encoding).
+    pub time_aware: bool,
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        SearchConfig {
+            c_puct: 0.5,
+            c_growth: 1.0,
+            simulations: 100,
+            confident_threshold: None,
+            unknown_leaf_value: 0.6,
+            success_reward: 1.0,
+            failure_value: -0.5,
+            temperature: 0.2,
+            time_aware: false,
+        }
+    }
+}
+
+/// The training loop's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainingConfig {
+    pub seed: u64,
+    /// Stop after this many episodes.
+    pub max_episodes: usize,
+    /// Stop after this many seconds of training.
+    pub max_seconds: f64,
+    /// Stochastic worlds: stop once the extracted policy reaches this fraction of the
+    /// optimum. Deterministic worlds stop when every valid start is solved.
+    pub target_fraction: f64,
+    /// Examples kept for training (oldest dropped first).
+    pub replay_capacity: usize,
+    pub batch_size: usize,
+    /// Minibatch steps after each episode.
+    pub train_steps_per_episode: usize,
+    /// Evaluate the extracted policy (exactly) every this many episodes.
+    pub evaluate_every: usize,
+    pub search: SearchConfig,
+    pub network: NetworkConfig,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        TrainingConfig {
+            seed: 0,
+            max_episodes: 2000,
+            max_seconds: 60.0,
+            target_fraction: 0.98,
+            replay_capacity: 20_000,
+            batch_size: 32,
+            train_steps_per_episode: 1,
+            evaluate_every: 1,
+            search: SearchConfig::default(),
+            network: NetworkConfig::default(),
+        }
+    }
+}
+
+/// Named configurations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The published method: the constants above, c growing 2% per smart-start episode,
+    /// one simulation per confident step in deterministic worlds, no notion of time.
+    Paper,
+    /// Ours: the paper's constants, plus time-aware nodes (a finite horizon makes the best
+    /// move depend on the time left) and no growth of c.
+    Best,
+}
+
+impl Preset {
+    /// The training configuration of this preset for a world with intended-move
+    /// probability `slip`.
+    pub fn config(self, slip: f64) -> TrainingConfig {
+        let deterministic = slip >= 1.0;
+        let mut config = TrainingConfig::default();
+        match self {
+            Preset::Paper => {
+                config.search.c_growth = 1.02;
+                config.search.confident_threshold = deterministic.then_some(0.99);
+            }
+            Preset::Best => {
+                config.search.time_aware = true;
+            }
+        }
+        config
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+            Preset::Best => "best",
+        }
+    }
+}

@@ -1,0 +1,250 @@
+//! Episode generation (Alg. 1): from a start, search at every step, record the step's
+//! policy, sample the move from it, until acceptance, the rejecting sink or the horizon.
+//!
+//! An [`EpisodeGenerator`] needs only the product (the world as a simulator and the
+//! automaton), the current network and its own search statistics: what an actor process
+//! holds.
+
+use super::config::SearchConfig;
+use super::search::{LeafEvaluator, Search, SearchTree, visit_policy};
+use crate::encoding::Encoder;
+use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
+use crate::product::{Product, ProductState, Semantics, Status};
+use crate::world::{Action, CellIndex};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// One step of an episode: where the robot was, how many moves were left, and the
+/// search's policy there (the network's policy target).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStep {
+    pub state: ProductState,
+    pub remaining: u32,
+    pub policy: [f32; ACTIONS],
+}
+
+/// A finished episode and its LTLf reward.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    pub start: CellIndex,
+    pub steps: Vec<EpisodeStep>,
+    /// Whether the trace satisfied the formula (the reward r of Eq. 4.1 is 1 or 0).
+    pub success: bool,
+    /// Search steps (simulated moves) spent on it.
+    pub search_steps: u64,
+}
+
+impl Episode {
+    /// Training examples: every step's encoded state with the episode's reward.
+    pub fn examples(&self, product: &Product, encoder: &Encoder, horizon: usize) -> Vec<Example> {
+        let reward = f32::from(u8::from(self.success));
+        self.steps
+            .iter()
+            .map(|step| {
+                let mut input = vec![0.0; encoder.shape().len()];
+                encoder.encode(
+                    product,
+                    step.state,
+                    (step.remaining as usize, horizon),
+                    &mut input,
+                );
+                Example {
+                    input,
+                    policy: step.policy,
+                    reward,
+                }
+            })
+            .collect()
+    }
+}
+
+/// The network as the search's leaf evaluator.
+pub struct NetworkLeaf<'a> {
+    pub net: &'a PolicyValueNet,
+    pub encoder: &'a Encoder,
+    pub product: &'a Product,
+    pub horizon: usize,
+    buffer: Vec<f32>,
+}
+
+impl<'a> NetworkLeaf<'a> {
+    pub fn new(
+        net: &'a PolicyValueNet,
+        encoder: &'a Encoder,
+        product: &'a Product,
+        horizon: usize,
+    ) -> Self {
+        NetworkLeaf {
+            net,
+            encoder,
+            product,
+            horizon,
+            buffer: vec![0.0; encoder.shape().len()],
+        }
+    }
+}
+
+impl LeafEvaluator for NetworkLeaf<'_> {
+    fn evaluate(
+        &mut self,
+        state: ProductState,
+        remaining: usize,
+    ) -> Result<([f32; ACTIONS], f32), NetworkError> {
+        self.encoder.encode(
+            self.product,
+            state,
+            (remaining, self.horizon),
+            &mut self.buffer,
+        );
+        let prediction = self.net.predict(&self.buffer, 1)?[0];
+        Ok((prediction.policy, prediction.value))
+    }
+}
+
+/// Generates episodes with persistent search statistics.
+pub struct EpisodeGenerator<'a> {
+    product: &'a Product,
+    horizon: usize,
+    semantics: Semantics,
+    config: SearchConfig,
+    tree: SearchTree,
+    encoder: Encoder,
+    c_puct: f64,
+    seen_success: bool,
+    rng: ChaCha8Rng,
+}
+
+impl<'a> EpisodeGenerator<'a> {
+    pub fn new(
+        product: &'a Product,
+        horizon: usize,
+        semantics: Semantics,
+        config: SearchConfig,
+        seed: u64,
+    ) -> Self {
+        let tree = SearchTree::new(product, horizon, config.time_aware);
+        let encoder = Encoder::new(product, config.time_aware);
+        let c_puct = config.c_puct;
+        EpisodeGenerator {
+            product,
+            horizon,
+            semantics,
+            config,
+            tree,
+            encoder,
+            c_puct,
+            seen_success: false,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    pub fn tree(&self) -> &SearchTree {
+        &self.tree
+    }
+
+    pub fn encoder(&self) -> &Encoder {
+        &self.encoder
+    }
+
+    pub fn seen_success(&self) -> bool {
+        self.seen_success
+    }
+
+    /// Multiplies c by the configured growth (after a smart-start episode).
+    pub fn grow_exploration(&mut self) {
+        self.c_puct *= self.config.c_growth;
+    }
+
+    /// Whether the root is already confidently solved: one simulation will do.
+    fn confident(&self, state: ProductState, remaining: usize) -> bool {
+        let Some(threshold) = self.config.confident_threshold else {
+            return false;
+        };
+        let Some(stats) = self.tree.get(self.tree.key(self.product, state, remaining)) else {
+            return false;
+        };
+        let policy = visit_policy(stats, self.config.temperature);
+        let best = (0..ACTIONS)
+            .max_by(|&a, &b| policy[a].total_cmp(&policy[b]))
+            .expect("four actions");
+        policy[best] > threshold && stats.q(best) > threshold
+    }
+
+    /// Plays one episode from `start` with `net` guiding the search.
+    pub fn run(&mut self, start: CellIndex, net: &PolicyValueNet) -> Result<Episode, NetworkError> {
+        let mut leaf = NetworkLeaf::new(net, &self.encoder, self.product, self.horizon);
+        let mut search = Search {
+            product: self.product,
+            semantics: self.semantics,
+            config: &self.config,
+            c_puct: self.c_puct,
+            seen_success: self.seen_success,
+            steps: 0,
+        };
+        let mut state = self.product.start(start);
+        let mut steps = Vec::new();
+        let mut t = 0;
+        let success = loop {
+            match self.product.status(state, self.semantics) {
+                Status::Succeeded => break true,
+                Status::Failed => break false,
+                Status::Running if t + 1 >= self.horizon => {
+                    break self.product.succeeds_at_horizon(state);
+                }
+                Status::Running => {}
+            }
+            let remaining = self.horizon - 1 - t;
+            let confident = {
+                let key = self.tree.key(self.product, state, remaining);
+                self.tree.get(key).is_some() && self.confident(state, remaining)
+            };
+            let simulations = if confident {
+                1
+            } else {
+                self.config.simulations
+            };
+            let policy = search.policy(
+                &mut self.tree,
+                state,
+                remaining,
+                simulations,
+                &mut leaf,
+                &mut self.rng,
+            )?;
+            steps.push(EpisodeStep {
+                state,
+                remaining: remaining as u32,
+                policy,
+            });
+            let action = sample(&policy, &mut self.rng);
+            let next = self
+                .product
+                .world()
+                .sample(state.world, action, &mut self.rng);
+            state = self.product.advance(state, next);
+            t += 1;
+        };
+        self.seen_success |= success;
+        Ok(Episode {
+            start,
+            steps,
+            success,
+            search_steps: search.steps,
+        })
+    }
+}
+
+/// Samples an action from a distribution over the four moves.
+fn sample(policy: &[f32; ACTIONS], rng: &mut impl Rng) -> Action {
+    let u: f32 = rng.random::<f32>() * policy.iter().sum::<f32>();
+    let mut acc = 0.0;
+    for (a, &p) in policy.iter().enumerate() {
+        acc += p;
+        if u < acc {
+            return Action::ALL[a];
+        }
+    }
+    let last = (0..ACTIONS).rev().find(|&a| policy[a] > 0.0).unwrap_or(0);
+    Action::ALL[last]
+}

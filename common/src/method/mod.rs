@@ -1,0 +1,13 @@
+//! The learning method (paper Sec. 4, Alg. 1, Eq. 4.1–4.2).
+//!
+//! - [`config`]: every constant, with the paper's values as defaults, and the presets.
+//! - [`search`]: MCTS over product states with a persistent transposition table.
+//! - [`episode`]: Alg. 1 — one episode from a start, the actor's job.
+//! - [`training`]: smart starts, the replay buffer and training, the stopping rule.
+//! - [`policy`]: policy extraction (Eq. 4.2) and its exact and sampled evaluation.
+
+pub mod config;
+pub mod episode;
+pub mod policy;
+pub mod search;
+pub mod training;

@@ -1,0 +1,245 @@
+//! Policy extraction (Eq. 4.2) and its evaluation.
+//!
+//! The extracted policy plays `argmax_a N(s*, a)` where the search has statistics and the
+//! network's most probable move elsewhere. It is scored exactly by the solver's policy
+//! evaluation (the number we report) and by sampled runs from uniformly random valid
+//! starts (the paper's protocol), which must agree within sampling error.
+
+use super::search::{NodeKey, SearchTree, node_key};
+use crate::encoding::Encoder;
+use crate::network::{NetworkError, PolicyValueNet};
+use crate::product::{Product, ProductState, Semantics, Status};
+use crate::solver;
+use crate::world::{Action, CellIndex};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// `argmax_a N(s*, a)` for every node the search visited.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyTable {
+    time_slots: usize,
+    actions: HashMap<NodeKey, Action>,
+}
+
+/// One row of a saved policy table, readable without the code.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PolicyEntry {
+    pub row: usize,
+    pub col: usize,
+    /// Unlock progress (0 when the world has no unlock rules).
+    pub progress: u32,
+    pub dfa: u32,
+    /// Remaining moves, in time-aware tables (the last slot stands for "this many or more").
+    pub remaining: Option<usize>,
+    pub action: Action,
+}
+
+impl PolicyTable {
+    pub fn from_tree(tree: &SearchTree) -> PolicyTable {
+        let actions = tree
+            .nodes()
+            .filter_map(|(key, stats)| Some((key, stats.most_visited()?)))
+            .collect();
+        PolicyTable {
+            time_slots: tree.time_slots(),
+            actions,
+        }
+    }
+
+    pub fn get(&self, product: &Product, state: ProductState, remaining: usize) -> Option<Action> {
+        self.actions
+            .get(&node_key(product, state, remaining, self.time_slots))
+            .copied()
+    }
+
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    pub fn time_slots(&self) -> usize {
+        self.time_slots
+    }
+
+    /// The table as readable rows, sorted by key.
+    pub fn entries(&self, product: &Product) -> Vec<PolicyEntry> {
+        let mut keys: Vec<&NodeKey> = self.actions.keys().collect();
+        keys.sort();
+        keys.into_iter()
+            .map(|&key| {
+                let slots = self.time_slots as u64;
+                let state = product.state_at((key / slots) as usize);
+                let world = product.world();
+                let position = world.position(world.cell_of(state.world));
+                PolicyEntry {
+                    row: position.row,
+                    col: position.col,
+                    progress: world.progress_of(state.world),
+                    dfa: state.dfa,
+                    remaining: (slots > 1).then_some((key % slots) as usize),
+                    action: self.actions[&key],
+                }
+            })
+            .collect()
+    }
+
+    /// Rebuilds a table from its rows; `None` if a row names no state of `product`.
+    pub fn from_entries(
+        product: &Product,
+        time_slots: usize,
+        entries: &[PolicyEntry],
+    ) -> Option<PolicyTable> {
+        let world = product.world();
+        let mut actions = HashMap::new();
+        for e in entries {
+            let cell = world.cell_at(crate::world::Position {
+                row: e.row,
+                col: e.col,
+            })?;
+            if e.progress >= world.progress_states() || e.dfa as usize >= product.dfa().states() {
+                return None;
+            }
+            let state = ProductState {
+                world: cell as u32 * world.progress_states() + e.progress,
+                dfa: e.dfa,
+            };
+            actions.insert(
+                node_key(product, state, e.remaining.unwrap_or(0), time_slots),
+                e.action,
+            );
+        }
+        Some(PolicyTable {
+            time_slots,
+            actions,
+        })
+    }
+}
+
+/// The policy read off the search statistics, with the network as fallback.
+pub struct ExtractedPolicy<'a> {
+    pub table: &'a PolicyTable,
+    pub net: &'a PolicyValueNet,
+    pub encoder: &'a Encoder,
+    pub product: &'a Product,
+    /// The horizon the tree was built for (the network's time scale).
+    pub train_horizon: usize,
+    fallback: HashMap<u64, Action>,
+    /// How often the network had to decide.
+    pub fallbacks: usize,
+}
+
+impl<'a> ExtractedPolicy<'a> {
+    pub fn new(
+        table: &'a PolicyTable,
+        net: &'a PolicyValueNet,
+        encoder: &'a Encoder,
+        product: &'a Product,
+        train_horizon: usize,
+    ) -> Self {
+        ExtractedPolicy {
+            table,
+            net,
+            encoder,
+            product,
+            train_horizon,
+            fallback: HashMap::new(),
+            fallbacks: 0,
+        }
+    }
+
+    /// The move in `state` with `remaining` moves left.
+    pub fn action(
+        &mut self,
+        state: ProductState,
+        remaining: usize,
+    ) -> Result<Action, NetworkError> {
+        if let Some(action) = self.table.get(self.product, state, remaining) {
+            return Ok(action);
+        }
+        let key = node_key(self.product, state, remaining, self.table.time_slots);
+        if let Some(&action) = self.fallback.get(&key) {
+            return Ok(action);
+        }
+        let mut input = vec![0.0; self.encoder.shape().len()];
+        self.encoder.encode(
+            self.product,
+            state,
+            (remaining.min(self.train_horizon - 1), self.train_horizon),
+            &mut input,
+        );
+        let p = self.net.predict(&input, 1)?[0].policy;
+        let best = (0..4)
+            .max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a)))
+            .expect("four actions");
+        let action = Action::ALL[best];
+        self.fallback.insert(key, action);
+        self.fallbacks += 1;
+        Ok(action)
+    }
+}
+
+/// Exact success probability of `policy` at `horizon` from each of `starts`.
+pub fn evaluate_exact(
+    policy: &mut ExtractedPolicy,
+    horizon: usize,
+    semantics: Semantics,
+    starts: &[CellIndex],
+) -> Result<solver::StartValues, NetworkError> {
+    let product = policy.product;
+    let mut error = None;
+    let values = solver::evaluate(
+        product,
+        horizon,
+        semantics,
+        starts,
+        &mut |t, state| match policy.action(state, horizon - 1 - t) {
+            Ok(a) => a,
+            Err(e) => {
+                error.get_or_insert(e);
+                Action::Up
+            }
+        },
+    );
+    match error {
+        Some(e) => Err(e),
+        None => Ok(values),
+    }
+}
+
+/// The fraction of `runs` sampled runs, from uniformly random starts among `starts`, that
+/// succeed.
+pub fn evaluate_sampled(
+    policy: &mut ExtractedPolicy,
+    horizon: usize,
+    semantics: Semantics,
+    starts: &[CellIndex],
+    runs: usize,
+    rng: &mut impl Rng,
+) -> Result<f64, NetworkError> {
+    if starts.is_empty() || runs == 0 {
+        return Ok(0.0);
+    }
+    let product = policy.product;
+    let mut successes = 0;
+    for _ in 0..runs {
+        let mut state = product.start(starts[rng.random_range(0..starts.len())]);
+        let mut t = 0;
+        let success = loop {
+            match product.status(state, semantics) {
+                Status::Succeeded => break true,
+                Status::Failed => break false,
+                Status::Running if t + 1 >= horizon => break product.succeeds_at_horizon(state),
+                Status::Running => {}
+            }
+            let action = policy.action(state, horizon - 1 - t)?;
+            state = product.advance(state, product.world().sample(state.world, action, rng));
+            t += 1;
+        };
+        successes += usize::from(success);
+    }
+    Ok(successes as f64 / runs as f64)
+}

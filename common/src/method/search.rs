@@ -1,0 +1,475 @@
+//! Monte-Carlo tree search over product states with a transposition table (paper Sec. 4.2–4.4).
+//!
+//! Statistics live per node — a product state, plus the remaining moves in time-aware
+//! mode — and persist across steps and episodes, because the product graph revisits
+//! states. A simulation descends by PUCT, `Q + c·P·sqrt(ΣN)/(1+N)` with random tie-breaks,
+//! samples each move from the simulator, and stops at acceptance (the success reward), the
+//! rejecting sink or the depth limit (the failure value), or a node never seen (expanded
+//! with the evaluator's prior; its value is a constant until the first satisfying episode,
+//! the network's after). The value is backed up along the path.
+
+use super::config::SearchConfig;
+use crate::network::{ACTIONS, NetworkError};
+use crate::product::{Product, ProductState, Semantics, Status};
+use crate::world::Action;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// The search statistics of one node.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NodeStats {
+    /// N(s, a).
+    pub visits: [u32; ACTIONS],
+    /// W(s, a): the sum of backed-up values.
+    pub value_sum: [f32; ACTIONS],
+    /// P(s, a): the prior from the network when the node was expanded.
+    pub prior: [f32; ACTIONS],
+}
+
+impl NodeStats {
+    pub fn total_visits(&self) -> u32 {
+        self.visits.iter().sum()
+    }
+
+    /// Q(s, a) = W/N, or 0 for an action never tried.
+    pub fn q(&self, action: usize) -> f32 {
+        if self.visits[action] == 0 {
+            0.0
+        } else {
+            self.value_sum[action] / self.visits[action] as f32
+        }
+    }
+
+    /// The most visited action (Eq. 4.2), lowest index on ties; `None` if never visited.
+    pub fn most_visited(&self) -> Option<Action> {
+        let best = (0..ACTIONS).max_by_key(|&a| (self.visits[a], std::cmp::Reverse(a)))?;
+        (self.visits[best] > 0).then(|| Action::from_index(best).expect("four actions"))
+    }
+}
+
+/// Where the search's statistics are kept: a node per product state (and remaining moves,
+/// in time-aware mode).
+#[derive(Clone, Debug)]
+pub struct SearchTree {
+    /// 1, or T in time-aware mode.
+    time_slots: usize,
+    /// Node key → index into `nodes`, `u32::MAX` for none.
+    index: Vec<u32>,
+    nodes: Vec<NodeStats>,
+    keys: Vec<u64>,
+}
+
+/// The identity of a node: a dense product-state index and, in time-aware mode, the
+/// remaining moves.
+pub type NodeKey = u64;
+
+/// The key of `state` with `remaining` moves left among `time_slots` slots (1 when the
+/// remaining time is not part of the state; larger remainders share the last slot).
+#[inline]
+pub fn node_key(
+    product: &Product,
+    state: ProductState,
+    remaining: usize,
+    time_slots: usize,
+) -> NodeKey {
+    let slot = if time_slots > 1 {
+        remaining.min(time_slots - 1)
+    } else {
+        0
+    };
+    (product.index(state) * time_slots + slot) as NodeKey
+}
+
+impl SearchTree {
+    /// An empty tree for `product`; `horizon` bounds the remaining moves in time-aware mode.
+    pub fn new(product: &Product, horizon: usize, time_aware: bool) -> SearchTree {
+        let time_slots = if time_aware { horizon.max(1) } else { 1 };
+        SearchTree {
+            time_slots,
+            index: vec![u32::MAX; product.states() * time_slots],
+            nodes: Vec::new(),
+            keys: Vec::new(),
+        }
+    }
+
+    pub fn time_aware(&self) -> bool {
+        self.time_slots > 1
+    }
+
+    /// The key of `state` with `remaining` moves left (clamped to the tree's horizon).
+    #[inline]
+    pub fn key(&self, product: &Product, state: ProductState, remaining: usize) -> NodeKey {
+        node_key(product, state, remaining, self.time_slots)
+    }
+
+    /// 1, or the horizon in time-aware mode.
+    pub fn time_slots(&self) -> usize {
+        self.time_slots
+    }
+
+    #[inline]
+    pub fn get(&self, key: NodeKey) -> Option<&NodeStats> {
+        let i = *self.index.get(key as usize)?;
+        (i != u32::MAX).then(|| &self.nodes[i as usize])
+    }
+
+    #[inline]
+    fn slot(&self, key: NodeKey) -> Option<usize> {
+        let i = self.index[key as usize];
+        (i != u32::MAX).then_some(i as usize)
+    }
+
+    fn insert(&mut self, key: NodeKey, prior: [f32; ACTIONS]) -> usize {
+        let i = self.nodes.len();
+        self.index[key as usize] = i as u32;
+        self.nodes.push(NodeStats {
+            prior,
+            ..NodeStats::default()
+        });
+        self.keys.push(key);
+        i
+    }
+
+    /// Number of expanded nodes.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// Every expanded node with its key.
+    pub fn nodes(&self) -> impl Iterator<Item = (NodeKey, &NodeStats)> {
+        self.keys.iter().copied().zip(&self.nodes)
+    }
+}
+
+/// What the search asks of the network about a new node: a prior and a value.
+pub trait LeafEvaluator {
+    fn evaluate(
+        &mut self,
+        state: ProductState,
+        remaining: usize,
+    ) -> Result<([f32; ACTIONS], f32), NetworkError>;
+}
+
+/// A leaf evaluator with uniform priors and a constant value: the search before any
+/// network exists, and in tests.
+pub struct UniformLeaf(pub f32);
+
+impl LeafEvaluator for UniformLeaf {
+    fn evaluate(
+        &mut self,
+        _: ProductState,
+        _: usize,
+    ) -> Result<([f32; ACTIONS], f32), NetworkError> {
+        Ok(([1.0 / ACTIONS as f32; ACTIONS], self.0))
+    }
+}
+
+/// One search: the product, the run's semantics, the constants, and the current c.
+pub struct Search<'a> {
+    pub product: &'a Product,
+    pub semantics: Semantics,
+    pub config: &'a SearchConfig,
+    /// The exploration constant now (the paper's code grows it during training).
+    pub c_puct: f64,
+    /// Whether an episode has satisfied the formula yet: leaves then ask the network's value.
+    pub seen_success: bool,
+    /// Search steps taken (one per simulated move), for speed figures.
+    pub steps: u64,
+}
+
+impl Search<'_> {
+    /// Makes sure the node for `state` exists; returns its slot and, if it was new, the
+    /// evaluator's value.
+    fn expand(
+        &mut self,
+        tree: &mut SearchTree,
+        key: NodeKey,
+        state: ProductState,
+        remaining: usize,
+        evaluator: &mut dyn LeafEvaluator,
+    ) -> Result<(usize, Option<f32>), NetworkError> {
+        if let Some(slot) = tree.slot(key) {
+            return Ok((slot, None));
+        }
+        let (prior, value) = evaluator.evaluate(state, remaining)?;
+        Ok((tree.insert(key, prior), Some(value)))
+    }
+
+    /// PUCT selection with random tie-breaks.
+    fn select(&self, stats: &NodeStats, rng: &mut impl Rng) -> usize {
+        let total = stats.total_visits() as f64;
+        let sqrt_total = total.sqrt();
+        let mut best = f64::NEG_INFINITY;
+        let mut chosen = 0;
+        let mut ties = 0;
+        for a in 0..ACTIONS {
+            let u =
+                self.c_puct * stats.prior[a] as f64 * sqrt_total / (1.0 + stats.visits[a] as f64);
+            let score = stats.q(a) as f64 + u;
+            if score > best + 1e-12 {
+                best = score;
+                chosen = a;
+                ties = 1;
+            } else if (score - best).abs() <= 1e-12 {
+                ties += 1;
+                if rng.random_range(0..ties) == 0 {
+                    chosen = a;
+                }
+            }
+        }
+        chosen
+    }
+
+    /// One simulation from `root` with `remaining` moves left.
+    pub fn simulate(
+        &mut self,
+        tree: &mut SearchTree,
+        root: ProductState,
+        remaining: usize,
+        evaluator: &mut dyn LeafEvaluator,
+        rng: &mut impl Rng,
+    ) -> Result<(), NetworkError> {
+        let mut path: Vec<(usize, usize)> = Vec::with_capacity(remaining.min(64));
+        let mut state = root;
+        let mut left = remaining;
+        let root_key = tree.key(self.product, root, left);
+        let (mut slot, _) = self.expand(tree, root_key, root, left, evaluator)?;
+        let value = loop {
+            let action = self.select(&tree.nodes[slot], rng);
+            path.push((slot, action));
+            self.steps += 1;
+            let next = self
+                .product
+                .world()
+                .sample(state.world, Action::ALL[action], rng);
+            state = self.product.advance(state, next);
+            left -= 1;
+            match self.product.status(state, self.semantics) {
+                Status::Succeeded => break self.config.success_reward,
+                Status::Failed => break self.config.failure_value,
+                Status::Running if left == 0 => {
+                    break if self.product.succeeds_at_horizon(state) {
+                        self.config.success_reward
+                    } else {
+                        self.config.failure_value
+                    };
+                }
+                Status::Running => {}
+            }
+            let key = tree.key(self.product, state, left);
+            let (next_slot, new_value) = self.expand(tree, key, state, left, evaluator)?;
+            if let Some(v) = new_value {
+                break if self.seen_success {
+                    v
+                } else {
+                    self.config.unknown_leaf_value
+                };
+            }
+            slot = next_slot;
+        };
+        for (slot, action) in path {
+            let node = &mut tree.nodes[slot];
+            node.visits[action] += 1;
+            node.value_sum[action] += value;
+        }
+        Ok(())
+    }
+
+    /// Runs the configured number of simulations from `root` and returns the step's policy
+    /// `π ∝ N^(1/τ)` over the root's actions.
+    pub fn policy(
+        &mut self,
+        tree: &mut SearchTree,
+        root: ProductState,
+        remaining: usize,
+        simulations: usize,
+        evaluator: &mut dyn LeafEvaluator,
+        rng: &mut impl Rng,
+    ) -> Result<[f32; ACTIONS], NetworkError> {
+        for _ in 0..simulations.max(1) {
+            self.simulate(tree, root, remaining, evaluator, rng)?;
+        }
+        let key = tree.key(self.product, root, remaining);
+        Ok(visit_policy(
+            tree.get(key).expect("the root was expanded"),
+            self.config.temperature,
+        ))
+    }
+}
+
+/// `π(a) ∝ N(s, a)^(1/τ)`; τ → 0 is the argmax.
+pub fn visit_policy(stats: &NodeStats, temperature: f64) -> [f32; ACTIONS] {
+    let max = *stats.visits.iter().max().expect("four actions") as f64;
+    let mut policy = [0.0f32; ACTIONS];
+    if max == 0.0 {
+        return [1.0 / ACTIONS as f32; ACTIONS];
+    }
+    // Scale by the maximum first so that N^(1/τ) cannot overflow.
+    for a in 0..ACTIONS {
+        policy[a] = (stats.visits[a] as f64 / max).powf(1.0 / temperature.max(1e-3)) as f32;
+    }
+    let sum: f32 = policy.iter().sum();
+    policy.map(|p| p / sum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ltlf::parse;
+    use crate::world::{CellSpec, World};
+    use rand::SeedableRng;
+
+    /// A 1×4 corridor with `g` at the right end and `x` (forbidden) at the left.
+    fn corridor() -> Product {
+        let mut cells = vec![CellSpec::default(); 4];
+        cells[0].labels = vec![1];
+        cells[3].labels = vec![0];
+        let world = World::new(
+            1,
+            4,
+            cells,
+            vec!["g".into(), "x".into()],
+            vec![],
+            1.0,
+            vec![1, 2],
+        );
+        Product::new(world, &parse("F g & G !x").unwrap()).unwrap()
+    }
+
+    #[test]
+    fn puct_prefers_prior_when_unvisited_and_value_after() {
+        let p = corridor();
+        let config = SearchConfig::default();
+        let search = Search {
+            product: &p,
+            semantics: Semantics::FirstAcceptance,
+            config: &config,
+            c_puct: 0.5,
+            seen_success: false,
+            steps: 0,
+        };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let mut stats = NodeStats {
+            prior: [0.1, 0.6, 0.2, 0.1],
+            ..NodeStats::default()
+        };
+        // All N = 0: U = 0 for every action (sqrt ΣN = 0), so ties are broken at random.
+        let picks: std::collections::HashSet<usize> =
+            (0..64).map(|_| search.select(&stats, &mut rng)).collect();
+        assert_eq!(picks.len(), 4, "random tie-breaks at a fresh node");
+        stats.visits = [1, 1, 1, 1];
+        assert_eq!(
+            search.select(&stats, &mut rng),
+            1,
+            "equal Q: the prior decides"
+        );
+        stats.value_sum = [1.0, -0.5, 0.0, 0.0];
+        assert_eq!(search.select(&stats, &mut rng), 0, "a high Q wins");
+    }
+
+    #[test]
+    fn backup_adds_the_leaf_value_along_the_path() {
+        let p = corridor();
+        let config = SearchConfig {
+            unknown_leaf_value: 0.6,
+            ..SearchConfig::default()
+        };
+        let mut search = Search {
+            product: &p,
+            semantics: Semantics::FirstAcceptance,
+            config: &config,
+            c_puct: 0.5,
+            seen_success: false,
+            steps: 0,
+        };
+        let mut tree = SearchTree::new(&p, 10, false);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        let root = p.start(1);
+        search
+            .simulate(&mut tree, root, 5, &mut UniformLeaf(0.0), &mut rng)
+            .unwrap();
+        let stats = tree.get(tree.key(&p, root, 5)).unwrap();
+        assert_eq!(stats.total_visits(), 1);
+        let tried = stats.visits.iter().position(|&n| n == 1).unwrap();
+        // Left reaches x (failure), anything else reaches a new node (0.6).
+        let expected = if tried == 3 {
+            config.failure_value
+        } else {
+            config.unknown_leaf_value
+        };
+        assert_eq!(stats.value_sum[tried], expected);
+    }
+
+    #[test]
+    fn leaf_value_switches_to_the_network_after_the_first_success() {
+        let p = corridor();
+        let config = SearchConfig::default();
+        for (seen, expected) in [(false, config.unknown_leaf_value), (true, 0.25)] {
+            let mut search = Search {
+                product: &p,
+                semantics: Semantics::FirstAcceptance,
+                config: &config,
+                c_puct: 0.5,
+                seen_success: seen,
+                steps: 0,
+            };
+            let mut tree = SearchTree::new(&p, 10, false);
+            let root = p.start(1);
+            // Make "right" the only choice: the other actions look bad.
+            let slot = tree.insert(tree.key(&p, root, 5), [0.25; 4]);
+            tree.nodes[slot].visits = [1, 0, 1, 1];
+            tree.nodes[slot].value_sum = [-5.0, 0.0, -5.0, -5.0];
+            let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+            search
+                .simulate(&mut tree, root, 5, &mut UniformLeaf(0.25), &mut rng)
+                .unwrap();
+            // Right from cell 1 reaches cell 2, a node never seen.
+            assert_eq!(tree.nodes[slot].visits[1], 1);
+            assert_eq!(
+                tree.nodes[slot].value_sum[1], expected,
+                "seen_success = {seen}"
+            );
+        }
+    }
+
+    #[test]
+    fn success_gets_the_reward_and_the_search_finds_the_goal() {
+        let p = corridor();
+        let config = SearchConfig::default();
+        let mut search = Search {
+            product: &p,
+            semantics: Semantics::FirstAcceptance,
+            config: &config,
+            c_puct: 0.5,
+            seen_success: false,
+            steps: 0,
+        };
+        let mut tree = SearchTree::new(&p, 10, false);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let root = p.start(2);
+        let policy = search
+            .policy(&mut tree, root, 5, 100, &mut UniformLeaf(0.0), &mut rng)
+            .unwrap();
+        assert!(policy[Action::Right as usize] > 0.9, "{policy:?}");
+        let stats = tree.get(tree.key(&p, root, 5)).unwrap();
+        assert_eq!(stats.q(Action::Right as usize), config.success_reward);
+        assert_eq!(stats.most_visited(), Some(Action::Right));
+    }
+
+    #[test]
+    fn visit_policy_sharpens_with_temperature() {
+        let stats = NodeStats {
+            visits: [10, 20, 0, 0],
+            ..NodeStats::default()
+        };
+        let warm = visit_policy(&stats, 1.0);
+        assert!((warm[1] - 2.0 / 3.0).abs() < 1e-6);
+        let cold = visit_policy(&stats, 0.2);
+        assert!((cold[1] - 32.0 / 33.0).abs() < 1e-6);
+        assert_eq!(cold[2], 0.0);
+    }
+}

@@ -1,0 +1,401 @@
+//! The policy/value network (paper Sec. 4.1), in candle on the CPU.
+//!
+//! Default architecture, the paper's: Conv2D(32, 2×2, same) → Conv2D(8, 2×2, same) →
+//! Dense(32) → Dense(16) → a policy head (softmax over the four moves) and a value head
+//! (sigmoid), ReLU between layers. Input: the [`encoding`](crate::encoding) of a product
+//! state. Loss (Eq. 4.1): `(r − v)² − πᵀ log p + c‖θ‖²`, minimised with Adam.
+//!
+//! candle's CPU random generator cannot be seeded, so weights are initialised here from a
+//! seeded generator: the same seed gives the same network.
+
+use crate::encoding::EncodingShape;
+use candle_core::{DType, Device, Module, Tensor, Var};
+use candle_nn::{Conv2d, Conv2dConfig, Linear, Optimizer, VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Number of policy outputs: the four moves.
+pub const ACTIONS: usize = 4;
+
+/// Layer sizes and optimiser settings; the defaults are the paper's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkConfig {
+    /// Filters of the first and second 2×2 convolution.
+    pub conv_filters: [usize; 2],
+    /// Widths of the two dense layers.
+    pub dense: [usize; 2],
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// c in Eq. 4.1: the L2 penalty on every weight.
+    pub l2: f64,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        NetworkConfig {
+            conv_filters: [32, 8],
+            dense: [32, 16],
+            learning_rate: 1e-3,
+            l2: 1e-4,
+        }
+    }
+}
+
+/// A network failure: shapes that do not fit, or weights that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum NetworkError {
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+    #[error("weights do not fit this network: {0}")]
+    Incompatible(String),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// One prediction: move probabilities and the estimated probability of success.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prediction {
+    pub policy: [f32; ACTIONS],
+    pub value: f32,
+}
+
+/// A training example: an encoded state, the search's policy there, the episode's reward.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Example {
+    pub input: Vec<f32>,
+    pub policy: [f32; ACTIONS],
+    pub reward: f32,
+}
+
+/// The policy/value network with its own Adam state.
+pub struct PolicyValueNet {
+    shape: EncodingShape,
+    varmap: VarMap,
+    conv: [Conv2d; 2],
+    dense: [Linear; 2],
+    policy: Linear,
+    value: Linear,
+    optimizer: candle_nn::AdamW,
+    l2: f64,
+    device: Device,
+}
+
+impl PolicyValueNet {
+    /// A freshly initialised network for inputs of `shape`.
+    pub fn new(
+        shape: EncodingShape,
+        config: &NetworkConfig,
+        seed: u64,
+    ) -> Result<PolicyValueNet, NetworkError> {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let conv_config = Conv2dConfig {
+            padding: 1,
+            ..Conv2dConfig::default()
+        };
+        let [f1, f2] = config.conv_filters;
+        let [d1, d2] = config.dense;
+        let conv = [
+            candle_nn::conv2d(shape.channels, f1, 2, conv_config, vb.pp("conv1"))?,
+            candle_nn::conv2d(f1, f2, 2, conv_config, vb.pp("conv2"))?,
+        ];
+        let flat = f2 * shape.height * shape.width;
+        let dense = [
+            candle_nn::linear(flat, d1, vb.pp("dense1"))?,
+            candle_nn::linear(d1, d2, vb.pp("dense2"))?,
+        ];
+        let policy = candle_nn::linear(d2, ACTIONS, vb.pp("policy"))?;
+        let value = candle_nn::linear(d2, 1, vb.pp("value"))?;
+        reinitialise(&varmap, seed)?;
+        let params = candle_nn::ParamsAdamW {
+            lr: config.learning_rate,
+            weight_decay: 0.0,
+            ..Default::default()
+        };
+        let optimizer = candle_nn::AdamW::new(varmap.all_vars(), params)?;
+        Ok(PolicyValueNet {
+            shape,
+            varmap,
+            conv,
+            dense,
+            policy,
+            value,
+            optimizer,
+            l2: config.l2,
+            device,
+        })
+    }
+
+    pub fn shape(&self) -> EncodingShape {
+        self.shape
+    }
+
+    /// Policy logits `[B, 4]` and value logits `[B]` for inputs `[B, C, H, W]`.
+    fn forward(&self, input: &Tensor) -> Result<(Tensor, Tensor), NetworkError> {
+        let EncodingShape { height, width, .. } = self.shape;
+        // Padding 1 and keeping the last H×W outputs is TensorFlow's "same" for a 2×2 kernel.
+        let same = |conv: &Conv2d, x: &Tensor| -> candle_core::Result<Tensor> {
+            conv.forward(x)?
+                .narrow(2, 1, height)?
+                .narrow(3, 1, width)?
+                .relu()
+        };
+        let x = same(&self.conv[0], input)?;
+        let x = same(&self.conv[1], &x)?;
+        let x = x.flatten_from(1)?;
+        let x = self.dense[0].forward(&x)?.relu()?;
+        let x = self.dense[1].forward(&x)?.relu()?;
+        Ok((
+            self.policy.forward(&x)?,
+            self.value.forward(&x)?.squeeze(1)?,
+        ))
+    }
+
+    fn batch(&self, inputs: &[f32], count: usize) -> Result<Tensor, NetworkError> {
+        let EncodingShape {
+            channels,
+            height,
+            width,
+        } = self.shape;
+        if inputs.len() != count * self.shape.len() {
+            return Err(NetworkError::Incompatible(format!(
+                "{} input values for {count} states of {channels}×{height}×{width}",
+                inputs.len()
+            )));
+        }
+        Ok(Tensor::from_slice(
+            inputs,
+            (count, channels, height, width),
+            &self.device,
+        )?)
+    }
+
+    /// Predictions for `count` encoded states laid end to end in `inputs`.
+    pub fn predict(&self, inputs: &[f32], count: usize) -> Result<Vec<Prediction>, NetworkError> {
+        let (policy, value) = self.forward(&self.batch(inputs, count)?)?;
+        let policy: Vec<Vec<f32>> = candle_nn::ops::softmax(&policy, 1)?.to_vec2()?;
+        let value: Vec<f32> = candle_nn::ops::sigmoid(&value)?.to_vec1()?;
+        Ok(policy
+            .into_iter()
+            .zip(value)
+            .map(|(p, value)| Prediction {
+                policy: [p[0], p[1], p[2], p[3]],
+                value,
+            })
+            .collect())
+    }
+
+    /// The loss of Eq. 4.1 on a minibatch, as a scalar tensor.
+    fn loss(&self, examples: &[&Example]) -> Result<Tensor, NetworkError> {
+        let n = examples.len();
+        let inputs: Vec<f32> = examples
+            .iter()
+            .flat_map(|e| e.input.iter().copied())
+            .collect();
+        let targets: Vec<f32> = examples.iter().flat_map(|e| e.policy).collect();
+        let rewards: Vec<f32> = examples.iter().map(|e| e.reward).collect();
+        let (policy, value) = self.forward(&self.batch(&inputs, n)?)?;
+        let targets = Tensor::from_vec(targets, (n, ACTIONS), &self.device)?;
+        let rewards = Tensor::from_vec(rewards, n, &self.device)?;
+        let value_loss = (candle_nn::ops::sigmoid(&value)? - rewards)?
+            .sqr()?
+            .mean_all()?;
+        let policy_loss = (candle_nn::ops::log_softmax(&policy, 1)? * targets)?
+            .sum(1)?
+            .mean_all()?
+            .neg()?;
+        let mut l2 = Tensor::zeros((), DType::F32, &self.device)?;
+        for var in self.varmap.all_vars() {
+            l2 = (l2 + var.as_tensor().sqr()?.sum_all()?)?;
+        }
+        Ok(((value_loss + policy_loss)? + (l2 * self.l2)?)?)
+    }
+
+    /// One Adam step on a minibatch; returns the loss before the step.
+    pub fn train_step(&mut self, examples: &[&Example]) -> Result<f32, NetworkError> {
+        let loss = self.loss(examples)?;
+        self.optimizer.backward_step(&loss)?;
+        Ok(loss.to_scalar::<f32>()?)
+    }
+
+    /// The weights as safetensors bytes (bit-exact round trip through [`Self::load_bytes`]).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, NetworkError> {
+        let tensors: Vec<(String, Tensor)> = self
+            .named_vars()
+            .into_iter()
+            .map(|(k, v)| (k, v.as_tensor().clone()))
+            .collect();
+        safetensors::tensor::serialize(tensors, None)
+            .map_err(|e| NetworkError::Incompatible(e.to_string()))
+    }
+
+    /// Replaces the weights with safetensors bytes from a network of the same shape.
+    pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
+        let loaded = candle_core::safetensors::load_buffer(bytes, &self.device)?;
+        let vars = self.named_vars();
+        if loaded.len() != vars.len() {
+            return Err(NetworkError::Incompatible(format!(
+                "{} tensors for {} variables",
+                loaded.len(),
+                vars.len()
+            )));
+        }
+        for (name, var) in vars {
+            let tensor = loaded
+                .get(&name)
+                .ok_or_else(|| NetworkError::Incompatible(format!("no tensor `{name}`")))?;
+            if tensor.dims() != var.dims() {
+                return Err(NetworkError::Incompatible(format!(
+                    "`{name}` is {:?}, expected {:?}",
+                    tensor.dims(),
+                    var.dims()
+                )));
+            }
+            var.set(tensor)?;
+        }
+        Ok(())
+    }
+
+    pub fn save(&self, path: &std::path::Path) -> Result<(), NetworkError> {
+        Ok(std::fs::write(path, self.to_bytes()?)?)
+    }
+
+    pub fn load(&mut self, path: &std::path::Path) -> Result<(), NetworkError> {
+        self.load_bytes(&std::fs::read(path)?)
+    }
+
+    fn named_vars(&self) -> Vec<(String, Var)> {
+        let data = self
+            .varmap
+            .data()
+            .lock()
+            .expect("no panics while holding the varmap lock");
+        let mut vars: Vec<(String, Var)> =
+            data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        vars
+    }
+}
+
+/// Re-draws every variable from a seeded generator: weights uniform in ±sqrt(6/fan_in)
+/// (He), biases zero.
+fn reinitialise(varmap: &VarMap, seed: u64) -> Result<(), NetworkError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let data = varmap
+        .data()
+        .lock()
+        .expect("no panics while holding the varmap lock");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        let count: usize = dims.iter().product();
+        let values: Vec<f32> = if name.ends_with("bias") {
+            vec![0.0; count]
+        } else {
+            let fan_in: usize = dims[1..].iter().product::<usize>().max(1);
+            let bound = (6.0 / fan_in as f64).sqrt() as f32;
+            (0..count)
+                .map(|_| rng.random_range(-bound..bound))
+                .collect()
+        };
+        var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shape() -> EncodingShape {
+        EncodingShape {
+            channels: 3,
+            height: 4,
+            width: 5,
+        }
+    }
+
+    #[test]
+    fn same_seed_same_network_and_bytes_round_trip() {
+        let a = PolicyValueNet::new(shape(), &NetworkConfig::default(), 7).unwrap();
+        let b = PolicyValueNet::new(shape(), &NetworkConfig::default(), 7).unwrap();
+        let c = PolicyValueNet::new(shape(), &NetworkConfig::default(), 8).unwrap();
+        assert_eq!(a.to_bytes().unwrap(), b.to_bytes().unwrap());
+        assert_ne!(a.to_bytes().unwrap(), c.to_bytes().unwrap());
+        let mut d = PolicyValueNet::new(shape(), &NetworkConfig::default(), 9).unwrap();
+        d.load_bytes(&a.to_bytes().unwrap()).unwrap();
+        let input = vec![0.5; shape().len()];
+        assert_eq!(d.predict(&input, 1).unwrap(), a.predict(&input, 1).unwrap());
+    }
+
+    #[test]
+    fn predictions_are_distributions_and_values_probabilities() {
+        let net = PolicyValueNet::new(shape(), &NetworkConfig::default(), 1).unwrap();
+        let input: Vec<f32> = (0..2 * shape().len()).map(|i| (i % 3) as f32).collect();
+        for p in net.predict(&input, 2).unwrap() {
+            assert!((p.policy.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+            assert!(p.value > 0.0 && p.value < 1.0);
+        }
+        assert!(
+            net.predict(&input, 3).is_err(),
+            "wrong input length is refused"
+        );
+    }
+
+    #[test]
+    fn training_fits_policy_and_value_targets() {
+        let mut net = PolicyValueNet::new(
+            shape(),
+            &NetworkConfig {
+                learning_rate: 1e-2,
+                ..Default::default()
+            },
+            3,
+        )
+        .unwrap();
+        let example = |x: f32, action: usize, reward: f32| {
+            let mut policy = [0.0; ACTIONS];
+            policy[action] = 1.0;
+            Example {
+                input: vec![x; shape().len()],
+                policy,
+                reward,
+            }
+        };
+        let examples = [example(1.0, 2, 1.0), example(-1.0, 0, 0.0)];
+        let batch: Vec<&Example> = examples.iter().collect();
+        let first = net.train_step(&batch).unwrap();
+        let mut last = first;
+        for _ in 0..200 {
+            last = net.train_step(&batch).unwrap();
+        }
+        assert!(last < first * 0.5, "loss {first} → {last}");
+        let p = net
+            .predict(
+                &[examples[0].input.clone(), examples[1].input.clone()].concat(),
+                2,
+            )
+            .unwrap();
+        assert!(p[0].policy[2] > 0.8 && p[0].value > 0.8, "{p:?}");
+        assert!(p[1].policy[0] > 0.8 && p[1].value < 0.2, "{p:?}");
+    }
+
+    #[test]
+    fn incompatible_weights_are_refused() {
+        let a = PolicyValueNet::new(shape(), &NetworkConfig::default(), 1).unwrap();
+        let other = EncodingShape {
+            channels: 4,
+            ..shape()
+        };
+        let mut b = PolicyValueNet::new(other, &NetworkConfig::default(), 1).unwrap();
+        assert!(matches!(
+            b.load_bytes(&a.to_bytes().unwrap()),
+            Err(NetworkError::Incompatible(_))
+        ));
+    }
+}
