@@ -33,8 +33,7 @@ fn formula() -> impl Strategy<Value = Formula> {
             (inner.clone(), inner.clone()).prop_map(move |(x, y)| Formula::Until(b(x), b(y))),
             (inner.clone(), inner.clone()).prop_map(move |(x, y)| Formula::Release(b(x), b(y))),
             (inner.clone(), inner.clone()).prop_map(move |(x, y)| Formula::WeakUntil(b(x), b(y))),
-            (inner.clone(), inner.clone())
-                .prop_map(move |(x, y)| Formula::StrongRelease(b(x), b(y))),
+            (inner.clone(), inner.clone()).prop_map(move |(x, y)| Formula::StrongRelease(b(x), b(y))),
         ]
     })
 }
@@ -47,9 +46,7 @@ fn agree_on_all_traces(formula: &Formula) -> Result<usize, String> {
     let dfa = Dfa::from_formula(formula).map_err(|e| e.to_string())?;
     let evaluator = Evaluator::new(formula, dfa.atoms());
     let letters: Vec<Letter> = dfa.letters().to_vec();
-    let accepting: Vec<bool> = (0..dfa.states() as u32)
-        .map(|q| dfa.is_accepting(q))
-        .collect();
+    let accepting: Vec<bool> = (0..dfa.states() as u32).map(|q| dfa.is_accepting(q)).collect();
     let mut later: Vec<Satisfaction> = Vec::new();
     let mut suffix: Vec<Letter> = Vec::new();
     let mut checked = 0;
@@ -67,9 +64,7 @@ fn agree_on_all_traces(formula: &Formula) -> Result<usize, String> {
         }
         for (index, &letter) in letters.iter().enumerate() {
             let here = evaluator.position(letter, later);
-            let from: Vec<bool> = (0..dfa.states() as u32)
-                .map(|q| accepts_from[dfa.step(q, index) as usize])
-                .collect();
+            let from: Vec<bool> = (0..dfa.states() as u32).map(|q| accepts_from[dfa.step(q, index) as usize]).collect();
             suffix.push(letter);
             if from[dfa.initial() as usize] != evaluator.root(&here) {
                 let trace: Vec<Letter> = suffix.iter().rev().copied().collect();
@@ -87,25 +82,13 @@ fn agree_on_all_traces(formula: &Formula) -> Result<usize, String> {
         }
         Ok(())
     }
-    go(
-        &dfa,
-        &evaluator,
-        &letters,
-        &accepting,
-        &mut later,
-        &mut suffix,
-        &mut checked,
-    )?;
+    go(&dfa, &evaluator, &letters, &accepting, &mut later, &mut suffix, &mut checked)?;
     Ok(checked)
 }
 
 #[test]
 fn dfa_accepts_exactly_the_traces_that_satisfy_the_formula() {
-    let config = Config {
-        cases: 700,
-        failure_persistence: None,
-        ..Config::default()
-    };
+    let config = Config { cases: 700, failure_persistence: None, ..Config::default() };
     let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]);
     let mut runner = TestRunner::new_with_rng(config, rng);
     let atom_counts = std::cell::RefCell::new([0usize; 4]);
@@ -115,8 +98,7 @@ fn dfa_accepts_exactly_the_traces_that_satisfy_the_formula() {
             atom_counts.borrow_mut()[f.atoms().len()] += 1;
             // The printer and the parser agree on every generated tree.
             prop_assert_eq!(parse(&f.to_string()).map_err(|e| e.message), Ok(f.clone()));
-            let checked =
-                agree_on_all_traces(&f).map_err(|e| TestCaseError::fail(format!("{f}: {e}")))?;
+            let checked = agree_on_all_traces(&f).map_err(|e| TestCaseError::fail(format!("{f}: {e}")))?;
             total.set(total.get() + checked);
             Ok(())
         })

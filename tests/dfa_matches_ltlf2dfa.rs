@@ -51,11 +51,7 @@ fn same_nonempty_language(ours: &Dfa, theirs: &Dfa) -> Result<(), String> {
     let mut seen = HashSet::new();
     let mut queue = VecDeque::new();
     for i in 0..width {
-        let pair = (
-            ours.step(ours.initial(), i),
-            theirs.step(theirs.initial(), i),
-            vec![ours.letters()[i]],
-        );
+        let pair = (ours.step(ours.initial(), i), theirs.step(theirs.initial(), i), vec![ours.letters()[i]]);
         queue.push_back(pair);
     }
     while let Some((p, q, word)) = queue.pop_front() {
@@ -81,37 +77,18 @@ fn same_nonempty_language(ours: &Dfa, theirs: &Dfa) -> Result<(), String> {
 /// Our automaton with the empty trace accepted or not, minimised again.
 fn with_empty_trace(dfa: &Dfa, accepted: bool) -> Dfa {
     let width = dfa.letters().len();
-    let mut accepting: Vec<bool> = (0..dfa.states() as u32)
-        .map(|q| dfa.is_accepting(q))
-        .collect();
+    let mut accepting: Vec<bool> = (0..dfa.states() as u32).map(|q| dfa.is_accepting(q)).collect();
     // A fresh initial state, so that only the empty word changes.
     let fresh = dfa.states() as u32;
     accepting.push(accepted);
-    let mut delta: Vec<u32> = (0..fresh)
-        .flat_map(|q| (0..width).map(move |i| dfa.step(q, i)))
-        .collect();
+    let mut delta: Vec<u32> = (0..fresh).flat_map(|q| (0..width).map(move |i| dfa.step(q, i))).collect();
     delta.extend((0..width).map(|i| dfa.step(dfa.initial(), i)));
-    Dfa::from_table(
-        dfa.atoms().to_vec(),
-        dfa.letters().to_vec(),
-        fresh,
-        accepting,
-        delta,
-    )
-    .unwrap()
+    Dfa::from_table(dfa.atoms().to_vec(), dfa.letters().to_vec(), fresh, accepting, delta).unwrap()
 }
 
 fn oracle_available() -> bool {
-    let python = Command::new("python3")
-        .args(["-c", "import ltlf2dfa"])
-        .status()
-        .is_ok_and(|s| s.success());
-    let mona = Command::new("mona")
-        .arg("-h")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok();
+    let python = Command::new("python3").args(["-c", "import ltlf2dfa"]).status().is_ok_and(|s| s.success());
+    let mona = Command::new("mona").arg("-h").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok();
     python && mona
 }
 
@@ -131,10 +108,8 @@ fn dfa_matches_ltlf2dfa_and_mona() {
             formulas.push(f);
         }
     }
-    let requests: Vec<Value> = formulas
-        .iter()
-        .map(|f| json!({"formula": f.to_string(), "atoms": atom_order(f)}))
-        .collect();
+    let requests: Vec<Value> =
+        formulas.iter().map(|f| json!({"formula": f.to_string(), "atoms": atom_order(f)})).collect();
     let mut child = Command::new("python3")
         .arg(workspace().join("tests/oracle/ltlf2dfa_oracle.py"))
         .stdin(Stdio::piped())
@@ -142,63 +117,32 @@ fn dfa_matches_ltlf2dfa_and_mona() {
         .stderr(Stdio::inherit())
         .spawn()
         .expect("python3 runs");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(serde_json::to_string(&requests).unwrap().as_bytes())
-        .unwrap();
+    child.stdin.take().unwrap().write_all(serde_json::to_string(&requests).unwrap().as_bytes()).unwrap();
     let output = child.wait_with_output().unwrap();
     assert!(output.status.success(), "the oracle failed");
-    let answers: Vec<Value> =
-        serde_json::from_slice(&output.stdout).expect("the oracle prints JSON");
+    let answers: Vec<Value> = serde_json::from_slice(&output.stdout).expect("the oracle prints JSON");
     assert_eq!(answers.len(), formulas.len());
 
     let (mut equal_states, mut explained) = (0, 0);
     for (formula, answer) in formulas.iter().zip(&answers) {
-        assert!(
-            answer.get("error").is_none(),
-            "{formula}: oracle error {}",
-            answer["error"]
-        );
+        assert!(answer.get("error").is_none(), "{formula}: oracle error {}", answer["error"]);
         // The printed formula is what the oracle read; it must be the same tree for us.
         assert_eq!(&parse(&formula.to_string()).unwrap(), formula);
         let ours = Dfa::from_formula(formula).unwrap();
         let states = answer["states"].as_u64().unwrap() as usize;
-        let accepting: HashSet<u64> = answer["accepting"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_u64().unwrap())
-            .collect();
+        let accepting: HashSet<u64> =
+            answer["accepting"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
         let delta: Vec<u32> = answer["delta"]
             .as_array()
             .unwrap()
             .iter()
-            .flat_map(|row| {
-                row.as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|t| t.as_u64().unwrap() as u32)
-                    .collect::<Vec<_>>()
-            })
+            .flat_map(|row| row.as_array().unwrap().iter().map(|t| t.as_u64().unwrap() as u32).collect::<Vec<_>>())
             .collect();
         let letters: Vec<Letter> = (0..1u64 << ours.atoms().len()).map(Letter).collect();
         let table_accepting = (0..states as u64).map(|q| accepting.contains(&q)).collect();
         let initial = answer["initial"].as_u64().unwrap() as u32;
-        let theirs = Dfa::from_table(
-            ours.atoms().to_vec(),
-            letters,
-            initial,
-            table_accepting,
-            delta,
-        )
-        .unwrap();
-        assert_eq!(
-            theirs.states(),
-            states,
-            "{formula}: MONA's automaton is minimal"
-        );
+        let theirs = Dfa::from_table(ours.atoms().to_vec(), letters, initial, table_accepting, delta).unwrap();
+        assert_eq!(theirs.states(), states, "{formula}: MONA's automaton is minimal");
         same_nonempty_language(&ours, &theirs).unwrap_or_else(|e| panic!("{formula}: {e}"));
 
         let mona_accepts_empty = theirs.is_accepting(theirs.initial());
@@ -208,16 +152,8 @@ fn dfa_matches_ltlf2dfa_and_mona() {
         } else {
             // Only the empty trace differs: our automaton, made to accept it too, is MONA's.
             let adjusted = with_empty_trace(&ours, true);
-            assert_eq!(
-                adjusted.states(),
-                states,
-                "{formula}: state counts once ε is accepted"
-            );
-            assert!(
-                ours.states().abs_diff(states) <= 1,
-                "{formula}: {} vs {states}",
-                ours.states()
-            );
+            assert_eq!(adjusted.states(), states, "{formula}: state counts once ε is accepted");
+            assert!(ours.states().abs_diff(states) <= 1, "{formula}: {} vs {states}", ours.states());
             if ours.states() == states {
                 equal_states += 1;
             } else {
@@ -225,8 +161,6 @@ fn dfa_matches_ltlf2dfa_and_mona() {
             }
         }
     }
-    eprintln!(
-        "{equal_states} formulas with equal state counts, {explained} differing by the empty trace"
-    );
+    eprintln!("{equal_states} formulas with equal state counts, {explained} differing by the empty trace");
     assert!(equal_states > FORMULAS / 2);
 }

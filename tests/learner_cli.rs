@@ -5,18 +5,11 @@ use serde_json::Value;
 use std::process::Output;
 
 fn learner(args: &[&str]) -> Output {
-    command("learner")
-        .args(args)
-        .output()
-        .expect("learner runs")
+    command("learner").args(args).output().expect("learner runs")
 }
 
 fn stdout_json(output: &Output) -> Value {
-    assert!(
-        output.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
     serde_json::from_slice(&output.stdout).expect("stdout is JSON alone")
 }
 
@@ -27,17 +20,10 @@ fn dfa_prints_the_documented_json() {
     assert_eq!(json["atoms"], serde_json::json!(["a", "d"]));
     assert_eq!(json["initial"], 0);
     assert!(json["rejecting_sink"].is_u64());
-    assert!(
-        json["accepting_sink"].is_null(),
-        "G !d can still fail after F a holds"
-    );
+    assert!(json["accepting_sink"].is_null(), "G !d can still fail after F a holds");
     let states = json["states"].as_u64().unwrap();
     let transitions = json["transitions"].as_array().unwrap();
-    assert!(
-        transitions
-            .iter()
-            .all(|t| t["from"].as_u64().unwrap() < states && t["guard"].is_string())
-    );
+    assert!(transitions.iter().all(|t| t["from"].as_u64().unwrap() < states && t["guard"].is_string()));
 }
 
 #[test]
@@ -45,10 +31,7 @@ fn dfa_dot_is_graphviz() {
     let out = learner(&["dfa", "F a", "--format", "dot"]);
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(
-        text.starts_with("digraph dfa {") && text.contains("doublecircle"),
-        "{text}"
-    );
+    assert!(text.starts_with("digraph dfa {") && text.contains("doublecircle"), "{text}");
 }
 
 #[test]
@@ -64,15 +47,7 @@ fn bad_formula_is_an_error_with_a_caret_not_a_panic() {
 
 #[test]
 fn solve_json_has_the_documented_fields_and_the_reference_value() {
-    let out = learner(&[
-        "solve",
-        "cases/sequential_delivery_0.toml",
-        "--slip",
-        "0.8",
-        "--horizon",
-        "50",
-        "--json",
-    ]);
+    let out = learner(&["solve", "cases/sequential_delivery_0.toml", "--slip", "0.8", "--horizon", "50", "--json"]);
     let json = stdout_json(&out);
     assert_eq!(json["case"], "sequential_delivery_0");
     assert_eq!(json["slip"], 0.8);
@@ -86,25 +61,12 @@ fn solve_json_has_the_documented_fields_and_the_reference_value() {
 
 #[test]
 fn solve_table_lists_every_requested_horizon() {
-    let out = learner(&[
-        "solve",
-        "cases/office_world.toml",
-        "--slip",
-        "0.8",
-        "--horizon",
-        "60,100,200",
-    ]);
+    let out = learner(&["solve", "cases/office_world.toml", "--slip", "0.8", "--horizon", "60,100,200"]);
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
-    let rows: Vec<&str> = text
-        .lines()
-        .filter(|l| l.starts_with("office_world"))
-        .collect();
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("office_world")).collect();
     assert_eq!(rows.len(), 3, "{text}");
-    assert!(
-        rows[0].contains(" 60 ") && rows[2].contains(" 200 "),
-        "{text}"
-    );
+    assert!(rows[0].contains(" 60 ") && rows[2].contains(" 200 "), "{text}");
 }
 
 #[test]
@@ -112,14 +74,15 @@ fn broken_case_file_names_file_line_and_column() {
     let dir = std::env::temp_dir().join(format!("ltlzero-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("broken.toml");
-    std::fs::write(&path, "formula = \"F a\"\nhorizon = 5\nslip = 1\nmap = \"\"\"\n. a\n. q\n\"\"\"\n[legend]\na = \"a\"\n").unwrap();
+    std::fs::write(
+        &path,
+        "formula = \"F a\"\nhorizon = 5\nslip = 1\nmap = \"\"\"\n. a\n. q\n\"\"\"\n[legend]\na = \"a\"\n",
+    )
+    .unwrap();
     let out = learner(&["solve", path.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8(out.stderr).unwrap();
-    assert!(
-        err.contains(&format!("{}:6:3: map: unknown symbol `q`", path.display())),
-        "{err}"
-    );
+    assert!(err.contains(&format!("{}:6:3: map: unknown symbol `q`", path.display())), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -127,17 +90,9 @@ fn broken_case_file_names_file_line_and_column() {
 fn bad_flags_are_refused_before_any_work() {
     let out = learner(&["solve", "cases/office_world.toml", "--slip", "1.2"]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(
-        String::from_utf8(out.stderr)
-            .unwrap()
-            .contains("--slip 1.2: not a probability")
-    );
+    assert!(String::from_utf8(out.stderr).unwrap().contains("--slip 1.2: not a probability"));
     let out = learner(&["solve", "cases/office_world.toml", "--horizon", "0"]);
-    assert!(
-        String::from_utf8(out.stderr)
-            .unwrap()
-            .contains("at least 1")
-    );
+    assert!(String::from_utf8(out.stderr).unwrap().contains("at least 1"));
 }
 
 #[test]
@@ -150,18 +105,8 @@ fn check_accepts_every_shipped_case() {
     let mut args = vec!["check"];
     args.extend(paths.iter().map(String::as_str));
     let out = learner(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_eq!(
-        String::from_utf8(out.stdout)
-            .unwrap()
-            .matches(": ok")
-            .count(),
-        18
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8(out.stdout).unwrap().matches(": ok").count(), 18);
 }
 
 #[test]

@@ -7,10 +7,7 @@ use std::sync::OnceLock;
 
 /// The workspace root.
 pub fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("tests/ sits in the workspace")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ sits in the workspace").to_path_buf()
 }
 
 /// A shipped case file, by name.
@@ -29,11 +26,7 @@ pub fn required_input(path: PathBuf, what: &str) -> Option<PathBuf> {
     if path.exists() {
         return Some(path);
     }
-    assert!(
-        !in_ci(),
-        "{what} is missing at {} (CI must provide it)",
-        path.display()
-    );
+    assert!(!in_ci(), "{what} is missing at {} (CI must provide it)", path.display());
     eprintln!("skipped: {what} is missing at {}", path.display());
     None
 }
@@ -43,24 +36,15 @@ pub fn required_input(path: PathBuf, what: &str) -> Option<PathBuf> {
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: OnceLock<std::sync::Mutex<Vec<(String, PathBuf)>>> = OnceLock::new();
     let built = BUILT.get_or_init(Default::default);
-    let mut built = built
-        .lock()
-        .expect("no test panics while holding this lock");
+    let mut built = built.lock().expect("no test panics while holding this lock");
     if let Some((_, path)) = built.iter().find(|(n, _)| n == name) {
         return path.clone();
     }
-    let mut build = escargot::CargoBuild::new()
-        .package(name)
-        .bin(name)
-        .manifest_path(workspace().join("Cargo.toml"));
+    let mut build = escargot::CargoBuild::new().package(name).bin(name).manifest_path(workspace().join("Cargo.toml"));
     if !cfg!(debug_assertions) {
         build = build.release();
     }
-    let path = build
-        .run()
-        .unwrap_or_else(|e| panic!("building {name}: {e}"))
-        .path()
-        .to_path_buf();
+    let path = build.run().unwrap_or_else(|e| panic!("building {name}: {e}")).path().to_path_buf();
     built.push((name.to_string(), path.clone()));
     path
 }

@@ -11,7 +11,5 @@ struct Args {}
 
 fn main() -> anyhow::Result<()> {
     let _ = Args::parse();
-    anyhow::bail!(
-        "the actor has no episode generator yet; see `learner --help` for what works today"
-    )
+    anyhow::bail!("the actor has no episode generator yet; see `learner --help` for what works today")
 }

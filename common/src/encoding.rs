@@ -56,11 +56,7 @@ impl Encoder {
         let dfa_base = unlock_base + unlock_planes;
         let channels = dfa_base + product.dfa().states() + usize::from(time_aware);
         Encoder {
-            shape: EncodingShape {
-                channels,
-                height: world.rows(),
-                width: world.cols(),
-            },
+            shape: EncodingShape { channels, height: world.rows(), width: world.cols() },
             time_aware,
             atom_base,
             unlock_base,
@@ -78,26 +74,15 @@ impl Encoder {
 
     /// Writes the encoding of `state` into `out` (length [`EncodingShape::len`]);
     /// `time` is `(remaining, horizon)` and is read only by time-aware encoders.
-    pub fn encode(
-        &self,
-        product: &Product,
-        state: ProductState,
-        time: (usize, usize),
-        out: &mut [f32],
-    ) {
+    pub fn encode(&self, product: &Product, state: ProductState, time: (usize, usize), out: &mut [f32]) {
         let EncodingShape { height, width, .. } = self.shape;
         let plane = height * width;
-        assert_eq!(
-            out.len(),
-            self.shape.len(),
-            "output buffer of the encoding's length"
-        );
+        assert_eq!(out.len(), self.shape.len(), "output buffer of the encoding's length");
         out.fill(0.0);
         let world = product.world();
         let progress = world.progress_of(state.world);
-        let fill = |out: &mut [f32], channel: usize, value: f32| {
-            out[channel * plane..(channel + 1) * plane].fill(value)
-        };
+        let fill =
+            |out: &mut [f32], channel: usize, value: f32| out[channel * plane..(channel + 1) * plane].fill(value);
 
         out[world.cell_of(state.world)] = 1.0;
         for cell in 0..world.cells() {
@@ -132,11 +117,7 @@ impl Encoder {
         fill(out, self.dfa_base + state.dfa as usize, 1.0);
         if self.time_aware {
             let (remaining, horizon) = time;
-            fill(
-                out,
-                self.shape.channels - 1,
-                remaining as f32 / horizon.max(1) as f32,
-            );
+            fill(out, self.shape.channels - 1, remaining as f32 / horizon.max(1) as f32);
         }
     }
 }

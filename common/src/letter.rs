@@ -29,10 +29,7 @@ impl Letter {
 
     /// Renders the letter as `{a, b}` using the given atom names.
     pub fn display<'a>(self, atoms: &'a [String]) -> impl fmt::Display + 'a {
-        LetterDisplay {
-            letter: self,
-            atoms,
-        }
+        LetterDisplay { letter: self, atoms }
     }
 }
 
@@ -43,10 +40,8 @@ struct LetterDisplay<'a> {
 
 impl fmt::Display for LetterDisplay<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let names: Vec<&str> = (0..self.atoms.len())
-            .filter(|&i| self.letter.contains(i))
-            .map(|i| self.atoms[i].as_str())
-            .collect();
+        let names: Vec<&str> =
+            (0..self.atoms.len()).filter(|&i| self.letter.contains(i)).map(|i| self.atoms[i].as_str()).collect();
         write!(f, "{{{}}}", names.join(", "))
     }
 }

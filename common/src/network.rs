@@ -34,12 +34,7 @@ pub struct NetworkConfig {
 
 impl Default for NetworkConfig {
     fn default() -> Self {
-        NetworkConfig {
-            conv_filters: [32, 8],
-            dense: [32, 16],
-            learning_rate: 1e-3,
-            l2: 1e-4,
-        }
+        NetworkConfig { conv_filters: [32, 8], dense: [32, 16], learning_rate: 1e-3, l2: 1e-4 }
     }
 }
 
@@ -84,18 +79,11 @@ pub struct PolicyValueNet {
 
 impl PolicyValueNet {
     /// A freshly initialised network for inputs of `shape`.
-    pub fn new(
-        shape: EncodingShape,
-        config: &NetworkConfig,
-        seed: u64,
-    ) -> Result<PolicyValueNet, NetworkError> {
+    pub fn new(shape: EncodingShape, config: &NetworkConfig, seed: u64) -> Result<PolicyValueNet, NetworkError> {
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let conv_config = Conv2dConfig {
-            padding: 1,
-            ..Conv2dConfig::default()
-        };
+        let conv_config = Conv2dConfig { padding: 1, ..Conv2dConfig::default() };
         let [f1, f2] = config.conv_filters;
         let [d1, d2] = config.dense;
         let conv = [
@@ -103,30 +91,13 @@ impl PolicyValueNet {
             candle_nn::conv2d(f1, f2, 2, conv_config, vb.pp("conv2"))?,
         ];
         let flat = f2 * shape.height * shape.width;
-        let dense = [
-            candle_nn::linear(flat, d1, vb.pp("dense1"))?,
-            candle_nn::linear(d1, d2, vb.pp("dense2"))?,
-        ];
+        let dense = [candle_nn::linear(flat, d1, vb.pp("dense1"))?, candle_nn::linear(d1, d2, vb.pp("dense2"))?];
         let policy = candle_nn::linear(d2, ACTIONS, vb.pp("policy"))?;
         let value = candle_nn::linear(d2, 1, vb.pp("value"))?;
         reinitialise(&varmap, seed)?;
-        let params = candle_nn::ParamsAdamW {
-            lr: config.learning_rate,
-            weight_decay: 0.0,
-            ..Default::default()
-        };
+        let params = candle_nn::ParamsAdamW { lr: config.learning_rate, weight_decay: 0.0, ..Default::default() };
         let optimizer = candle_nn::AdamW::new(varmap.all_vars(), params)?;
-        Ok(PolicyValueNet {
-            shape,
-            varmap,
-            conv,
-            dense,
-            policy,
-            value,
-            optimizer,
-            l2: config.l2,
-            device,
-        })
+        Ok(PolicyValueNet { shape, varmap, conv, dense, policy, value, optimizer, l2: config.l2, device })
     }
 
     pub fn shape(&self) -> EncodingShape {
@@ -138,39 +109,25 @@ impl PolicyValueNet {
         let EncodingShape { height, width, .. } = self.shape;
         // Padding 1 and keeping the last H×W outputs is TensorFlow's "same" for a 2×2 kernel.
         let same = |conv: &Conv2d, x: &Tensor| -> candle_core::Result<Tensor> {
-            conv.forward(x)?
-                .narrow(2, 1, height)?
-                .narrow(3, 1, width)?
-                .relu()
+            conv.forward(x)?.narrow(2, 1, height)?.narrow(3, 1, width)?.relu()
         };
         let x = same(&self.conv[0], input)?;
         let x = same(&self.conv[1], &x)?;
         let x = x.flatten_from(1)?;
         let x = self.dense[0].forward(&x)?.relu()?;
         let x = self.dense[1].forward(&x)?.relu()?;
-        Ok((
-            self.policy.forward(&x)?,
-            self.value.forward(&x)?.squeeze(1)?,
-        ))
+        Ok((self.policy.forward(&x)?, self.value.forward(&x)?.squeeze(1)?))
     }
 
     fn batch(&self, inputs: &[f32], count: usize) -> Result<Tensor, NetworkError> {
-        let EncodingShape {
-            channels,
-            height,
-            width,
-        } = self.shape;
+        let EncodingShape { channels, height, width } = self.shape;
         if inputs.len() != count * self.shape.len() {
             return Err(NetworkError::Incompatible(format!(
                 "{} input values for {count} states of {channels}×{height}×{width}",
                 inputs.len()
             )));
         }
-        Ok(Tensor::from_slice(
-            inputs,
-            (count, channels, height, width),
-            &self.device,
-        )?)
+        Ok(Tensor::from_slice(inputs, (count, channels, height, width), &self.device)?)
     }
 
     /// Predictions for `count` encoded states laid end to end in `inputs`.
@@ -181,32 +138,21 @@ impl PolicyValueNet {
         Ok(policy
             .into_iter()
             .zip(value)
-            .map(|(p, value)| Prediction {
-                policy: [p[0], p[1], p[2], p[3]],
-                value,
-            })
+            .map(|(p, value)| Prediction { policy: [p[0], p[1], p[2], p[3]], value })
             .collect())
     }
 
     /// The loss of Eq. 4.1 on a minibatch, as a scalar tensor.
     fn loss(&self, examples: &[&Example]) -> Result<Tensor, NetworkError> {
         let n = examples.len();
-        let inputs: Vec<f32> = examples
-            .iter()
-            .flat_map(|e| e.input.iter().copied())
-            .collect();
+        let inputs: Vec<f32> = examples.iter().flat_map(|e| e.input.iter().copied()).collect();
         let targets: Vec<f32> = examples.iter().flat_map(|e| e.policy).collect();
         let rewards: Vec<f32> = examples.iter().map(|e| e.reward).collect();
         let (policy, value) = self.forward(&self.batch(&inputs, n)?)?;
         let targets = Tensor::from_vec(targets, (n, ACTIONS), &self.device)?;
         let rewards = Tensor::from_vec(rewards, n, &self.device)?;
-        let value_loss = (candle_nn::ops::sigmoid(&value)? - rewards)?
-            .sqr()?
-            .mean_all()?;
-        let policy_loss = (candle_nn::ops::log_softmax(&policy, 1)? * targets)?
-            .sum(1)?
-            .mean_all()?
-            .neg()?;
+        let value_loss = (candle_nn::ops::sigmoid(&value)? - rewards)?.sqr()?.mean_all()?;
+        let policy_loss = (candle_nn::ops::log_softmax(&policy, 1)? * targets)?.sum(1)?.mean_all()?.neg()?;
         let mut l2 = Tensor::zeros((), DType::F32, &self.device)?;
         for var in self.varmap.all_vars() {
             l2 = (l2 + var.as_tensor().sqr()?.sum_all()?)?;
@@ -223,13 +169,9 @@ impl PolicyValueNet {
 
     /// The weights as safetensors bytes (bit-exact round trip through [`Self::load_bytes`]).
     pub fn to_bytes(&self) -> Result<Vec<u8>, NetworkError> {
-        let tensors: Vec<(String, Tensor)> = self
-            .named_vars()
-            .into_iter()
-            .map(|(k, v)| (k, v.as_tensor().clone()))
-            .collect();
-        safetensors::tensor::serialize(tensors, None)
-            .map_err(|e| NetworkError::Incompatible(e.to_string()))
+        let tensors: Vec<(String, Tensor)> =
+            self.named_vars().into_iter().map(|(k, v)| (k, v.as_tensor().clone())).collect();
+        safetensors::tensor::serialize(tensors, None).map_err(|e| NetworkError::Incompatible(e.to_string()))
     }
 
     /// Replaces the weights with safetensors bytes from a network of the same shape.
@@ -237,16 +179,10 @@ impl PolicyValueNet {
         let loaded = candle_core::safetensors::load_buffer(bytes, &self.device)?;
         let vars = self.named_vars();
         if loaded.len() != vars.len() {
-            return Err(NetworkError::Incompatible(format!(
-                "{} tensors for {} variables",
-                loaded.len(),
-                vars.len()
-            )));
+            return Err(NetworkError::Incompatible(format!("{} tensors for {} variables", loaded.len(), vars.len())));
         }
         for (name, var) in vars {
-            let tensor = loaded
-                .get(&name)
-                .ok_or_else(|| NetworkError::Incompatible(format!("no tensor `{name}`")))?;
+            let tensor = loaded.get(&name).ok_or_else(|| NetworkError::Incompatible(format!("no tensor `{name}`")))?;
             if tensor.dims() != var.dims() {
                 return Err(NetworkError::Incompatible(format!(
                     "`{name}` is {:?}, expected {:?}",
@@ -268,13 +204,8 @@ impl PolicyValueNet {
     }
 
     fn named_vars(&self) -> Vec<(String, Var)> {
-        let data = self
-            .varmap
-            .data()
-            .lock()
-            .expect("no panics while holding the varmap lock");
-        let mut vars: Vec<(String, Var)> =
-            data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let data = self.varmap.data().lock().expect("no panics while holding the varmap lock");
+        let mut vars: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
         vars
     }
@@ -284,10 +215,7 @@ impl PolicyValueNet {
 /// (He), biases zero.
 fn reinitialise(varmap: &VarMap, seed: u64) -> Result<(), NetworkError> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let data = varmap
-        .data()
-        .lock()
-        .expect("no panics while holding the varmap lock");
+    let data = varmap.data().lock().expect("no panics while holding the varmap lock");
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
     for name in names {
@@ -299,9 +227,7 @@ fn reinitialise(varmap: &VarMap, seed: u64) -> Result<(), NetworkError> {
         } else {
             let fan_in: usize = dims[1..].iter().product::<usize>().max(1);
             let bound = (6.0 / fan_in as f64).sqrt() as f32;
-            (0..count)
-                .map(|_| rng.random_range(-bound..bound))
-                .collect()
+            (0..count).map(|_| rng.random_range(-bound..bound)).collect()
         };
         var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
     }
@@ -313,11 +239,7 @@ mod tests {
     use super::*;
 
     fn shape() -> EncodingShape {
-        EncodingShape {
-            channels: 3,
-            height: 4,
-            width: 5,
-        }
+        EncodingShape { channels: 3, height: 4, width: 5 }
     }
 
     #[test]
@@ -341,31 +263,17 @@ mod tests {
             assert!((p.policy.iter().sum::<f32>() - 1.0).abs() < 1e-5);
             assert!(p.value > 0.0 && p.value < 1.0);
         }
-        assert!(
-            net.predict(&input, 3).is_err(),
-            "wrong input length is refused"
-        );
+        assert!(net.predict(&input, 3).is_err(), "wrong input length is refused");
     }
 
     #[test]
     fn training_fits_policy_and_value_targets() {
-        let mut net = PolicyValueNet::new(
-            shape(),
-            &NetworkConfig {
-                learning_rate: 1e-2,
-                ..Default::default()
-            },
-            3,
-        )
-        .unwrap();
+        let mut net =
+            PolicyValueNet::new(shape(), &NetworkConfig { learning_rate: 1e-2, ..Default::default() }, 3).unwrap();
         let example = |x: f32, action: usize, reward: f32| {
             let mut policy = [0.0; ACTIONS];
             policy[action] = 1.0;
-            Example {
-                input: vec![x; shape().len()],
-                policy,
-                reward,
-            }
+            Example { input: vec![x; shape().len()], policy, reward }
         };
         let examples = [example(1.0, 2, 1.0), example(-1.0, 0, 0.0)];
         let batch: Vec<&Example> = examples.iter().collect();
@@ -375,12 +283,7 @@ mod tests {
             last = net.train_step(&batch).unwrap();
         }
         assert!(last < first * 0.5, "loss {first} → {last}");
-        let p = net
-            .predict(
-                &[examples[0].input.clone(), examples[1].input.clone()].concat(),
-                2,
-            )
-            .unwrap();
+        let p = net.predict(&[examples[0].input.clone(), examples[1].input.clone()].concat(), 2).unwrap();
         assert!(p[0].policy[2] > 0.8 && p[0].value > 0.8, "{p:?}");
         assert!(p[1].policy[0] > 0.8 && p[1].value < 0.2, "{p:?}");
     }
@@ -388,14 +291,8 @@ mod tests {
     #[test]
     fn incompatible_weights_are_refused() {
         let a = PolicyValueNet::new(shape(), &NetworkConfig::default(), 1).unwrap();
-        let other = EncodingShape {
-            channels: 4,
-            ..shape()
-        };
+        let other = EncodingShape { channels: 4, ..shape() };
         let mut b = PolicyValueNet::new(other, &NetworkConfig::default(), 1).unwrap();
-        assert!(matches!(
-            b.load_bytes(&a.to_bytes().unwrap()),
-            Err(NetworkError::Incompatible(_))
-        ));
+        assert!(matches!(b.load_bytes(&a.to_bytes().unwrap()), Err(NetworkError::Incompatible(_))));
     }
 }

@@ -37,9 +37,7 @@ impl std::str::FromStr for Semantics {
         match s {
             "first-acceptance" => Ok(Semantics::FirstAcceptance),
             "end-of-horizon" => Ok(Semantics::EndOfHorizon),
-            other => Err(format!(
-                "unknown semantics `{other}`: expected first-acceptance or end-of-horizon"
-            )),
+            other => Err(format!("unknown semantics `{other}`: expected first-acceptance or end-of-horizon")),
         }
     }
 }
@@ -87,11 +85,7 @@ impl Product {
     pub fn new(world: World, formula: &crate::ltlf::Formula) -> Result<Product, TranslateError> {
         let atoms = atom_order(formula);
         // World label id → atom bit, for the labels the formula mentions.
-        let bit: Vec<Option<usize>> = world
-            .labels()
-            .iter()
-            .map(|l| atoms.iter().position(|a| a == l))
-            .collect();
+        let bit: Vec<Option<usize>> = world.labels().iter().map(|l| atoms.iter().position(|a| a == l)).collect();
         let letters: Vec<Letter> = (0..world.states() as WorldState)
             .map(|s| {
                 let labels = world.state_labels(s);
@@ -102,10 +96,7 @@ impl Product {
             })
             .collect();
         let dfa = Dfa::for_letters(formula, letters.iter().copied())?;
-        let letter = letters
-            .iter()
-            .map(|&l| dfa.letter_index(l).expect("alphabet built from these") as u32)
-            .collect();
+        let letter = letters.iter().map(|&l| dfa.letter_index(l).expect("alphabet built from these") as u32).collect();
         Ok(Product { world, dfa, letter })
     }
 
@@ -131,32 +122,19 @@ impl Product {
     /// The product state with dense index `index`.
     pub fn state_at(&self, index: usize) -> ProductState {
         let q = self.dfa.states();
-        ProductState {
-            world: (index / q) as WorldState,
-            dfa: (index % q) as DfaState,
-        }
+        ProductState { world: (index / q) as WorldState, dfa: (index % q) as DfaState }
     }
 
     /// The product state of a run starting in `cell`: the start's letter already read.
     pub fn start(&self, cell: CellIndex) -> ProductState {
         let world = self.world.initial_state(cell);
-        ProductState {
-            world,
-            dfa: self
-                .dfa
-                .step(self.dfa.initial(), self.letter[world as usize] as usize),
-        }
+        ProductState { world, dfa: self.dfa.step(self.dfa.initial(), self.letter[world as usize] as usize) }
     }
 
     /// The product state after the world moved to `next`.
     #[inline]
     pub fn advance(&self, state: ProductState, next: WorldState) -> ProductState {
-        ProductState {
-            world: next,
-            dfa: self
-                .dfa
-                .step(state.dfa, self.letter[next as usize] as usize),
-        }
+        ProductState { world: next, dfa: self.dfa.step(state.dfa, self.letter[next as usize] as usize) }
     }
 
     /// The letter (over the DFA's atoms) a world state emits.

@@ -33,26 +33,13 @@ pub struct StartValues {
 impl StartValues {
     /// Starts from which success is possible (probability > 0).
     pub fn valid(&self) -> Vec<CellIndex> {
-        self.values
-            .iter()
-            .filter(|(_, v)| *v > 0.0)
-            .map(|(c, _)| *c)
-            .collect()
+        self.values.iter().filter(|(_, v)| *v > 0.0).map(|(c, _)| *c).collect()
     }
 
     /// The mean over the given starts (0 when there are none).
     pub fn mean_over(&self, starts: &[CellIndex]) -> f64 {
-        let picked: Vec<f64> = self
-            .values
-            .iter()
-            .filter(|(c, _)| starts.contains(c))
-            .map(|(_, v)| *v)
-            .collect();
-        if picked.is_empty() {
-            0.0
-        } else {
-            picked.iter().sum::<f64>() / picked.len() as f64
-        }
+        let picked: Vec<f64> = self.values.iter().filter(|(c, _)| starts.contains(c)).map(|(_, v)| *v).collect();
+        if picked.is_empty() { 0.0 } else { picked.iter().sum::<f64>() / picked.len() as f64 }
     }
 
     /// The mean over the valid starts: the paper's success rate from uniformly random
@@ -81,20 +68,7 @@ pub fn evaluate(
     let mut memo: HashMap<(usize, usize), f64> = HashMap::new();
     let values = starts
         .iter()
-        .map(|&cell| {
-            (
-                cell,
-                reachable_value(
-                    product,
-                    horizon,
-                    semantics,
-                    0,
-                    product.start(cell),
-                    policy,
-                    &mut memo,
-                ),
-            )
-        })
+        .map(|&cell| (cell, reachable_value(product, horizon, semantics, 0, product.start(cell), policy, &mut memo)))
         .collect();
     StartValues { values }
 }
@@ -125,17 +99,7 @@ fn reachable_value(
         .world()
         .transition(state.world, action)
         .into_iter()
-        .map(|(w, p)| {
-            p * reachable_value(
-                product,
-                horizon,
-                semantics,
-                t + 1,
-                product.advance(state, w),
-                policy,
-                memo,
-            )
-        })
+        .map(|(w, p)| p * reachable_value(product, horizon, semantics, t + 1, product.advance(state, w), policy, memo))
         .sum();
     memo.insert(key, value);
     value
@@ -180,25 +144,19 @@ fn backward(product: &Product, horizon: usize, semantics: Semantics) -> Solution
                             .map(|&(w, p)| p * next[product.index(product.advance(state, w))])
                             .sum()
                     };
-                    let (action, value) = Action::ALL
-                        .iter()
-                        .map(|&a| (a, worth(a)))
-                        .fold((Action::Up, f64::NEG_INFINITY), |best, (a, v)| {
+                    let (action, value) = Action::ALL.iter().map(|&a| (a, worth(a))).fold(
+                        (Action::Up, f64::NEG_INFINITY),
+                        |best, (a, v)| {
                             if v > best.1 { (a, v) } else { best }
-                        });
+                        },
+                    );
                     now[index] = value;
                     actions[t * states + index] = action as u8;
                 }
             }
         }
     }
-    Solution {
-        horizon,
-        semantics,
-        states,
-        values,
-        actions,
-    }
+    Solution { horizon, semantics, states, values, actions }
 }
 
 impl Solution {
@@ -222,12 +180,8 @@ impl Solution {
 
     /// The success probability from every candidate start of the world.
     pub fn start_values(&self, product: &Product) -> StartValues {
-        let values = product
-            .world()
-            .starts()
-            .iter()
-            .map(|&cell| (cell, self.value(product, 0, product.start(cell))))
-            .collect();
+        let values =
+            product.world().starts().iter().map(|&cell| (cell, self.value(product, 0, product.start(cell)))).collect();
         StartValues { values }
     }
 }
@@ -250,18 +204,8 @@ mod tests {
     fn horizon_counts_states_not_moves() {
         // Reaching the end of a 4-cell corridor takes 3 moves, so 4 states.
         let p = corridor(4, 1.0);
-        assert_eq!(
-            solve(&p, 3, Semantics::FirstAcceptance)
-                .start_values(&p)
-                .values,
-            vec![(0, 0.0)]
-        );
-        assert_eq!(
-            solve(&p, 4, Semantics::FirstAcceptance)
-                .start_values(&p)
-                .values,
-            vec![(0, 1.0)]
-        );
+        assert_eq!(solve(&p, 3, Semantics::FirstAcceptance).start_values(&p).values, vec![(0, 0.0)]);
+        assert_eq!(solve(&p, 4, Semantics::FirstAcceptance).start_values(&p).values, vec![(0, 1.0)]);
     }
 
     #[test]
@@ -270,14 +214,8 @@ mod tests {
         // Success within T states = 1 - 0.2^(T-1).
         let p = corridor(2, 0.8);
         for t in 1..6 {
-            let v = solve(&p, t, Semantics::FirstAcceptance)
-                .start_values(&p)
-                .values[0]
-                .1;
-            assert!(
-                (v - (1.0 - 0.2f64.powi(t as i32 - 1))).abs() < 1e-12,
-                "T={t}: {v}"
-            );
+            let v = solve(&p, t, Semantics::FirstAcceptance).start_values(&p).values[0].1;
+            assert!((v - (1.0 - 0.2f64.powi(t as i32 - 1))).abs() < 1e-12, "T={t}: {v}");
         }
     }
 
@@ -289,33 +227,11 @@ mod tests {
         let world = World::new(1, 3, cells, vec!["g".into()], vec![], 1.0, vec![0]);
         let p = Product::new(world, &parse("F G g").unwrap()).unwrap();
         // Staying on g is possible (push right into the border), so both semantics reach it.
-        assert_eq!(
-            solve(&p, 3, Semantics::EndOfHorizon)
-                .start_values(&p)
-                .values[0]
-                .1,
-            1.0
-        );
-        let p2 = Product::new(
-            p.world().clone(),
-            &parse("F g & F !g & G (g -> X !g)").unwrap(),
-        )
-        .unwrap();
+        assert_eq!(solve(&p, 3, Semantics::EndOfHorizon).start_values(&p).values[0].1, 1.0);
+        let p2 = Product::new(p.world().clone(), &parse("F g & F !g & G (g -> X !g)").unwrap()).unwrap();
         // Under end-of-horizon the trace must end off g after visiting it; 4 states suffice.
-        assert_eq!(
-            solve(&p2, 3, Semantics::EndOfHorizon)
-                .start_values(&p2)
-                .values[0]
-                .1,
-            0.0
-        );
-        assert_eq!(
-            solve(&p2, 4, Semantics::EndOfHorizon)
-                .start_values(&p2)
-                .values[0]
-                .1,
-            1.0
-        );
+        assert_eq!(solve(&p2, 3, Semantics::EndOfHorizon).start_values(&p2).values[0].1, 0.0);
+        assert_eq!(solve(&p2, 4, Semantics::EndOfHorizon).start_values(&p2).values[0].1, 1.0);
     }
 
     #[test]
@@ -325,23 +241,14 @@ mod tests {
         let mut asked = 0;
         let mut policy = |t: usize, s: ProductState| {
             asked += 1;
-            best.action(&p, t, s)
-                .expect("asked only where the run goes on")
+            best.action(&p, t, s).expect("asked only where the run goes on")
         };
-        let scored = evaluate(
-            &p,
-            9,
-            Semantics::FirstAcceptance,
-            p.world().starts(),
-            &mut policy,
-        );
+        let scored = evaluate(&p, 9, Semantics::FirstAcceptance, p.world().starts(), &mut policy);
         assert_eq!(scored, best.start_values(&p));
         // Only reachable pairs are asked about: at most 5 cells at each of 8 time indices.
         assert!(asked <= 5 * 8, "{asked}");
         // Always going left never succeeds.
-        let left = evaluate(&p, 9, Semantics::FirstAcceptance, &[0], &mut |_, _| {
-            Action::Left
-        });
+        let left = evaluate(&p, 9, Semantics::FirstAcceptance, &[0], &mut |_, _| Action::Left);
         assert_eq!(left.values[0].1, 0.0);
     }
 }

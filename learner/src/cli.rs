@@ -99,6 +99,10 @@ pub enum Command {
         /// Run directory (default: runs/<case>-<preset>-p<slip>-T<horizon>-s<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Override one setting of the preset, by its name in config.json, e.g.
+        /// `--set search.simulations=400`; repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
         /// Print summary.json on stdout instead of a report.
         #[arg(long)]
         json: bool,
@@ -133,6 +137,57 @@ pub enum Command {
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
+    /// Search steps per second on one core: select, simulate one move, step the
+    /// automaton, and the backup's share, with uniform priors (no network).
+    ///
+    /// Example: learner bench search --cases cases
+    Search {
+        /// Directory of case files.
+        #[arg(long, default_value = "cases")]
+        cases: PathBuf,
+        /// Simulations per timed repetition.
+        #[arg(long, default_value_t = 20_000)]
+        simulations: usize,
+        /// Timed repetitions per case.
+        #[arg(long, default_value_t = 7)]
+        repeat: usize,
+    },
+    /// Train every case from scratch and report success and time to solve.
+    ///
+    /// Deterministic worlds (--slip 1) train at the horizon the paper claims solves them
+    /// ([paper] deterministic_horizon); others at the file's horizon unless --horizon is given.
+    /// Set RAYON_NUM_THREADS=1 for one core.
+    ///
+    /// Example: RAYON_NUM_THREADS=1 learner bench train --slip 1 --preset best --seeds 3
+    Train {
+        /// Directory of case files.
+        #[arg(long, default_value = "cases")]
+        cases: PathBuf,
+        #[arg(long, default_value_t = 1.0)]
+        slip: f64,
+        /// Horizon for every case (default: as described above).
+        #[arg(long)]
+        horizon: Option<usize>,
+        #[arg(long, value_enum, default_value_t = PresetArg::Best)]
+        preset: PresetArg,
+        /// Seeds 0..N per case.
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// Budget per run.
+        #[arg(long, default_value_t = 60.0)]
+        max_seconds: f64,
+    },
+    /// Network forward latency at batch 1 and 64, and one training step at batch 32.
+    ///
+    /// Example: learner bench network --case cases/office_world.toml
+    Network {
+        /// The case whose encoding shape to use.
+        #[arg(long, default_value = "cases/office_world.toml")]
+        case: PathBuf,
+        /// Timed repetitions.
+        #[arg(long, default_value_t = 200)]
+        repeat: usize,
+    },
     /// Time LTLf → minimal DFA translation for every case file's formula.
     ///
     /// Example: learner bench translate --cases cases --repeat 200

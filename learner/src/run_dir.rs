@@ -57,6 +57,10 @@ pub struct Summary {
     pub train_seconds: f64,
     pub search_steps: u64,
     pub search_steps_per_second: f64,
+    /// Seconds spent generating episodes, training the network, and evaluating the policy.
+    pub seconds_episodes: f64,
+    pub seconds_training: f64,
+    pub seconds_evaluation: f64,
     pub stop_reason: ltlzero::method::training::StopReason,
     pub valid_starts: usize,
     /// Nodes with search statistics (rows of policy.json).
@@ -71,7 +75,6 @@ pub fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> anyhow::Res
 
 pub fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> anyhow::Result<T> {
     let path = dir.join(name);
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a valid {name}", path.display()))
 }

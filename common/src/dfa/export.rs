@@ -51,13 +51,7 @@ fn isop(lower: &[bool], upper: &[bool], vars: usize) -> (Vec<Cube>, Vec<bool>) {
         return (vec![], vec![false; lower.len()]);
     }
     if upper.iter().all(|&b| b) {
-        return (
-            vec![Cube {
-                positive: 0,
-                negative: 0,
-            }],
-            vec![true; lower.len()],
-        );
+        return (vec![Cube { positive: 0, negative: 0 }], vec![true; lower.len()]);
     }
     let v = vars - 1;
     let half = lower.len() / 2;
@@ -67,27 +61,14 @@ fn isop(lower: &[bool], upper: &[bool], vars: usize) -> (Vec<Cube>, Vec<bool>) {
     let (c0, r0) = isop(&only0, u0, v);
     let only1: Vec<bool> = l1.iter().zip(u0).map(|(&l, &u)| l && !u).collect();
     let (c1, r1) = isop(&only1, u1, v);
-    let rest: Vec<bool> = (0..half)
-        .map(|i| (l0[i] && !r0[i]) || (l1[i] && !r1[i]))
-        .collect();
+    let rest: Vec<bool> = (0..half).map(|i| (l0[i] && !r0[i]) || (l1[i] && !r1[i])).collect();
     let both: Vec<bool> = u0.iter().zip(u1).map(|(&a, &b)| a && b).collect();
     let (cs, rs) = isop(&rest, &both, v);
     let mut cubes = Vec::with_capacity(c0.len() + c1.len() + cs.len());
-    cubes.extend(c0.into_iter().map(|c| Cube {
-        negative: c.negative | 1 << v,
-        ..c
-    }));
-    cubes.extend(c1.into_iter().map(|c| Cube {
-        positive: c.positive | 1 << v,
-        ..c
-    }));
+    cubes.extend(c0.into_iter().map(|c| Cube { negative: c.negative | 1 << v, ..c }));
+    cubes.extend(c1.into_iter().map(|c| Cube { positive: c.positive | 1 << v, ..c }));
     cubes.extend(cs);
-    let cover = r0
-        .iter()
-        .chain(&r1)
-        .enumerate()
-        .map(|(i, &r)| r || rs[i % half])
-        .collect();
+    let cover = r0.iter().chain(&r1).enumerate().map(|(i, &r)| r || rs[i % half]).collect();
     (cubes, cover)
 }
 
@@ -97,11 +78,7 @@ fn render(cubes: &[Cube], atoms: &[String]) -> String {
     }
     let mut sorted = cubes.to_vec();
     sorted.sort_by_key(|c| {
-        (
-            (c.positive | c.negative).count_ones(),
-            (c.positive | c.negative).reverse_bits(),
-            c.negative,
-        )
+        ((c.positive | c.negative).count_ones(), (c.positive | c.negative).reverse_bits(), c.negative)
     });
     let terms: Vec<String> = sorted
         .iter()
@@ -117,11 +94,7 @@ fn render(cubes: &[Cube], atoms: &[String]) -> String {
                     }
                 })
                 .collect();
-            if literals.is_empty() {
-                "true".into()
-            } else {
-                literals.join(" & ")
-            }
+            if literals.is_empty() { "true".into() } else { literals.join(" & ") }
         })
         .collect();
     terms.join(" | ")
@@ -131,9 +104,7 @@ impl Dfa {
     /// For each state, the targets and the letters (truth tables) leading there.
     fn grouped_transitions(&self) -> Result<Vec<(u32, u32, Vec<bool>)>, TranslateError> {
         if self.atoms.len() > MAX_FULL_ALPHABET_ATOMS {
-            return Err(TranslateError::AlphabetTooLarge {
-                count: self.atoms.len(),
-            });
+            return Err(TranslateError::AlphabetTooLarge { count: self.atoms.len() });
         }
         let size = 1usize << self.atoms.len();
         let mut groups = Vec::new();
@@ -161,19 +132,13 @@ impl Dfa {
         let transitions = self
             .grouped_transitions()?
             .into_iter()
-            .map(|(from, to, on)| TransitionJson {
-                from,
-                to,
-                guard: guard_cover(&on, &self.atoms),
-            })
+            .map(|(from, to, on)| TransitionJson { from, to, guard: guard_cover(&on, &self.atoms) })
             .collect();
         Ok(DfaJson {
             atoms: self.atoms.clone(),
             states: self.states(),
             initial: self.initial,
-            accepting: (0..self.states() as u32)
-                .filter(|&q| self.is_accepting(q))
-                .collect(),
+            accepting: (0..self.states() as u32).filter(|&q| self.is_accepting(q)).collect(),
             accepting_sink: self.accepting_sink,
             rejecting_sink: self.rejecting_sink,
             transitions,
@@ -185,11 +150,7 @@ impl Dfa {
         let mut out = String::from("digraph dfa {\n  rankdir=LR;\n  node [shape=circle];\n");
         out.push_str("  start [shape=point];\n");
         for q in 0..self.states() as u32 {
-            let shape = if self.is_accepting(q) {
-                "doublecircle"
-            } else {
-                "circle"
-            };
+            let shape = if self.is_accepting(q) { "doublecircle" } else { "circle" };
             let note = if Some(q) == self.accepting_sink {
                 ", xlabel=\"accepting sink\""
             } else if Some(q) == self.rejecting_sink {
@@ -249,18 +210,11 @@ mod tests {
                     let hits: Vec<u32> = json
                         .transitions
                         .iter()
-                        .filter(|t| {
-                            t.from == from
-                                && guard_holds(&parse(&t.guard).unwrap(), &json.atoms, *letter)
-                        })
+                        .filter(|t| t.from == from && guard_holds(&parse(&t.guard).unwrap(), &json.atoms, *letter))
                         .map(|t| t.to)
                         .collect();
                     let index = dfa.letter_index(*letter).unwrap();
-                    assert_eq!(
-                        hits,
-                        vec![dfa.step(from, index)],
-                        "{formula}: state {from}, letter {letter:?}"
-                    );
+                    assert_eq!(hits, vec![dfa.step(from, index)], "{formula}: state {from}, letter {letter:?}");
                 }
             }
         }
@@ -268,10 +222,7 @@ mod tests {
 
     #[test]
     fn dot_marks_sinks_and_accepting_states() {
-        let dot = Dfa::from_formula(&parse("F a & G !b").unwrap())
-            .unwrap()
-            .to_dot()
-            .unwrap();
+        let dot = Dfa::from_formula(&parse("F a & G !b").unwrap()).unwrap().to_dot().unwrap();
         assert!(dot.contains("rejecting sink"), "{dot}");
         assert!(dot.contains("doublecircle"), "{dot}");
         assert!(dot.starts_with("digraph dfa {"));

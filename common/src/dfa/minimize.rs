@@ -25,11 +25,7 @@ pub(super) fn minimize(
             .map(|q| {
                 let mut signature = Vec::with_capacity(width + 1);
                 signature.push(class[q]);
-                signature.extend(
-                    delta[q * width..(q + 1) * width]
-                        .iter()
-                        .map(|&t| class[t as usize]),
-                );
+                signature.extend(delta[q * width..(q + 1) * width].iter().map(|&t| class[t as usize]));
                 let next_id = signatures.len() as u32;
                 *signatures.entry(signature).or_insert(next_id)
             })
@@ -70,11 +66,7 @@ pub(super) fn minimize(
     for &b in &order {
         let q = representative[b as usize];
         new_accepting.push(accepting[q]);
-        new_delta.extend(
-            delta[q * width..(q + 1) * width]
-                .iter()
-                .map(|&t| number[class[t as usize] as usize]),
-        );
+        new_delta.extend(delta[q * width..(q + 1) * width].iter().map(|&t| number[class[t as usize] as usize]));
     }
     Dfa::from_parts(atoms, letters, 0, new_accepting, new_delta)
 }

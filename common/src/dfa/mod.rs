@@ -75,10 +75,7 @@ impl Dfa {
 
     /// The minimal DFA of `formula` over the given letters only (bitmasks over
     /// [`atom_order`]`(formula)`; duplicates are ignored).
-    pub fn for_letters(
-        formula: &Formula,
-        letters: impl IntoIterator<Item = Letter>,
-    ) -> Result<Dfa, TranslateError> {
+    pub fn for_letters(formula: &Formula, letters: impl IntoIterator<Item = Letter>) -> Result<Dfa, TranslateError> {
         let atoms = atom_order(formula);
         let mut letters: Vec<Letter> = letters.into_iter().collect();
         letters.sort_unstable();
@@ -109,30 +106,17 @@ impl Dfa {
         if letters.windows(2).any(|w| w[0] >= w[1]) {
             return invalid("letters must be sorted and distinct".into());
         }
-        if let Some(l) = letters
-            .iter()
-            .find(|l| atoms.len() < 64 && l.0 >> atoms.len() != 0)
-        {
-            return invalid(format!(
-                "letter {:#b} uses bits beyond the {} atoms",
-                l.0,
-                atoms.len()
-            ));
+        if let Some(l) = letters.iter().find(|l| atoms.len() < 64 && l.0 >> atoms.len() != 0) {
+            return invalid(format!("letter {:#b} uses bits beyond the {} atoms", l.0, atoms.len()));
         }
         let states = accepting.len();
         if delta.len() != states * letters.len() {
-            return invalid(format!(
-                "{} transitions for {states} states × {} letters",
-                delta.len(),
-                letters.len()
-            ));
+            return invalid(format!("{} transitions for {states} states × {} letters", delta.len(), letters.len()));
         }
         if initial as usize >= states || delta.iter().any(|&t| t as usize >= states) {
             return invalid("a state index is out of range".into());
         }
-        Ok(minimize::minimize(
-            atoms, letters, initial, accepting, delta,
-        ))
+        Ok(minimize::minimize(atoms, letters, initial, accepting, delta))
     }
 
     fn from_parts(
@@ -144,24 +128,12 @@ impl Dfa {
     ) -> Dfa {
         let width = letters.len();
         let sink = |want: bool| {
-            (0..accepting.len()).find(|&q| {
-                accepting[q] == want
-                    && delta[q * width..(q + 1) * width]
-                        .iter()
-                        .all(|&t| t as usize == q)
-            })
+            (0..accepting.len())
+                .find(|&q| accepting[q] == want && delta[q * width..(q + 1) * width].iter().all(|&t| t as usize == q))
         };
         let accepting_sink = sink(true).map(|q| q as DfaState);
         let rejecting_sink = sink(false).map(|q| q as DfaState);
-        Dfa {
-            atoms,
-            letters,
-            initial,
-            accepting,
-            delta,
-            accepting_sink,
-            rejecting_sink,
-        }
+        Dfa { atoms, letters, initial, accepting, delta, accepting_sink, rejecting_sink }
     }
 
     pub fn atoms(&self) -> &[String] {
@@ -214,9 +186,7 @@ impl Dfa {
     /// The state after reading `trace` from the initial state, or `None` if some letter is
     /// outside the alphabet.
     pub fn run(&self, trace: &[Letter]) -> Option<DfaState> {
-        trace.iter().try_fold(self.initial, |q, &letter| {
-            Some(self.step(q, self.letter_index(letter)?))
-        })
+        trace.iter().try_fold(self.initial, |q, &letter| Some(self.step(q, self.letter_index(letter)?)))
     }
 
     /// Whether the automaton accepts `trace` (false for letters outside the alphabet).
@@ -290,14 +260,8 @@ mod tests {
         // Two equivalent accepting states for "F a" collapse into one.
         let atoms = vec!["a".to_string()];
         let letters = vec![Letter(0), Letter(1)];
-        let d = Dfa::from_table(
-            atoms.clone(),
-            letters.clone(),
-            0,
-            vec![false, true, true],
-            vec![0, 1, 2, 2, 1, 1],
-        )
-        .unwrap();
+        let d = Dfa::from_table(atoms.clone(), letters.clone(), 0, vec![false, true, true], vec![0, 1, 2, 2, 1, 1])
+            .unwrap();
         assert_eq!(d, dfa("F a"));
         let e = Dfa::from_table(atoms, letters, 0, vec![false], vec![0, 5]).unwrap_err();
         assert!(matches!(e, TranslateError::InvalidTable { .. }));

@@ -58,11 +58,7 @@ struct Translator<'a> {
 
 /// Builds the minimal DFA of `formula` over `letters`, each a bitmask over `atoms`
 /// (which must contain every atom of the formula).
-pub fn translate(
-    formula: &Formula,
-    atoms: Vec<String>,
-    letters: Vec<Letter>,
-) -> Result<Dfa, TranslateError> {
+pub fn translate(formula: &Formula, atoms: Vec<String>, letters: Vec<Letter>) -> Result<Dfa, TranslateError> {
     if atoms.len() > MAX_ATOMS {
         return Err(TranslateError::TooManyAtoms { count: atoms.len() });
     }
@@ -100,10 +96,7 @@ pub fn translate(
         }
         next += 1;
     }
-    let accepting: Vec<bool> = states
-        .iter()
-        .map(|s| s.iter().any(|&cube| cube & t.strong == 0))
-        .collect();
+    let accepting: Vec<bool> = states.iter().map(|s| s.iter().any(|&cube| cube & t.strong == 0)).collect();
     Ok(minimize::minimize(atoms, letters, 0, accepting, delta))
 }
 
@@ -188,11 +181,7 @@ impl Translator<'_> {
             F::Not(a) => self.nnf(a, !p)?,
             F::And(a, b) | F::Or(a, b) => {
                 let (a, b) = (self.nnf(a, p)?, self.nnf(b, p)?);
-                if matches!(formula, F::And(..)) == p {
-                    self.and(a, b)
-                } else {
-                    self.or(a, b)
-                }
+                if matches!(formula, F::And(..)) == p { self.and(a, b) } else { self.or(a, b) }
             }
             F::Implies(a, b) => {
                 // a -> b ≡ !a | b; its negation a & !b.
@@ -219,19 +208,11 @@ impl Translator<'_> {
             // F a ≡ true U a; G a ≡ false R a; negation swaps them.
             F::Eventually(a) | F::Always(a) => {
                 let a = self.nnf(a, p)?;
-                if matches!(formula, F::Eventually(_)) == p {
-                    self.until(TRUE, a)
-                } else {
-                    self.release(FALSE, a)
-                }
+                if matches!(formula, F::Eventually(_)) == p { self.until(TRUE, a) } else { self.release(FALSE, a) }
             }
             F::Until(a, b) | F::Release(a, b) => {
                 let (a, b) = (self.nnf(a, p)?, self.nnf(b, p)?);
-                if matches!(formula, F::Until(..)) == p {
-                    self.until(a, b)
-                } else {
-                    self.release(a, b)
-                }
+                if matches!(formula, F::Until(..)) == p { self.until(a, b) } else { self.release(a, b) }
             }
             // a W b ≡ b R (b | a);  ¬(a W b) ≡ ¬a M ¬b ≡ ¬b U (¬a & ¬b).
             // a M b ≡ b U (a & b);  ¬(a M b) ≡ ¬a W ¬b ≡ ¬b R (¬b | ¬a).
@@ -274,29 +255,12 @@ impl Translator<'_> {
         if let Some(terms) = self.unfolded.get(&node) {
             return Ok(terms.clone());
         }
-        let only = |obligations: Cube| {
-            vec![Term {
-                obligations,
-                ..Term::TRUE
-            }]
-        };
+        let only = |obligations: Cube| vec![Term { obligations, ..Term::TRUE }];
         let terms = match self.nodes[node as usize] {
             Nnf::True => vec![Term::TRUE],
             Nnf::False => vec![],
-            Nnf::Literal {
-                atom,
-                positive: true,
-            } => vec![Term {
-                positive: 1 << atom,
-                ..Term::TRUE
-            }],
-            Nnf::Literal {
-                atom,
-                positive: false,
-            } => vec![Term {
-                negative: 1 << atom,
-                ..Term::TRUE
-            }],
+            Nnf::Literal { atom, positive: true } => vec![Term { positive: 1 << atom, ..Term::TRUE }],
+            Nnf::Literal { atom, positive: false } => vec![Term { negative: 1 << atom, ..Term::TRUE }],
             Nnf::And(a, b) => and(&self.unfold(a)?, &self.unfold(b)?),
             Nnf::Or(a, b) => or(&self.unfold(a)?, &self.unfold(b)?),
             Nnf::Next(a) => only(self.obligation(a, true)?),
@@ -344,11 +308,7 @@ struct Term {
 type Symbolic = Vec<Term>;
 
 impl Term {
-    const TRUE: Term = Term {
-        obligations: 0,
-        positive: 0,
-        negative: 0,
-    };
+    const TRUE: Term = Term { obligations: 0, positive: 0, negative: 0 };
 
     fn size(&self) -> u32 {
         self.obligations.count_ones() + self.positive.count_ones() + self.negative.count_ones()
@@ -380,22 +340,14 @@ impl Term {
 /// The state reached on `letter`: the obligations of the terms that letter satisfies.
 fn on_letter(successors: &Symbolic, letter: Letter) -> Dnf {
     absorb(
-        successors
-            .iter()
-            .filter(|t| t.holds_on(letter))
-            .map(|t| t.obligations)
-            .collect(),
+        successors.iter().filter(|t| t.holds_on(letter)).map(|t| t.obligations).collect(),
         |c| c.count_ones(),
         |a, b| a & b == *a,
     )
 }
 
 /// Sorts, deduplicates and drops every item that contains another (absorption).
-fn absorb<T: Copy + Ord>(
-    mut items: Vec<T>,
-    size: impl Fn(&T) -> u32,
-    within: impl Fn(&T, &T) -> bool,
-) -> Vec<T> {
+fn absorb<T: Copy + Ord>(mut items: Vec<T>, size: impl Fn(&T) -> u32, within: impl Fn(&T, &T) -> bool) -> Vec<T> {
     items.sort_by_key(|x| (size(x), *x));
     items.dedup();
     let mut kept: Vec<T> = Vec::with_capacity(items.len());
@@ -409,19 +361,9 @@ fn absorb<T: Copy + Ord>(
 }
 
 fn or(a: &Symbolic, b: &Symbolic) -> Symbolic {
-    absorb(
-        a.iter().chain(b).copied().collect(),
-        Term::size,
-        Term::within,
-    )
+    absorb(a.iter().chain(b).copied().collect(), Term::size, Term::within)
 }
 
 fn and(a: &Symbolic, b: &Symbolic) -> Symbolic {
-    absorb(
-        a.iter()
-            .flat_map(|&x| b.iter().filter_map(move |&y| x.conjoin(y)))
-            .collect(),
-        Term::size,
-        Term::within,
-    )
+    absorb(a.iter().flat_map(|&x| b.iter().filter_map(move |&y| x.conjoin(y))).collect(), Term::size, Term::within)
 }

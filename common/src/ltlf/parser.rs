@@ -30,10 +30,7 @@ pub struct ParseError {
 
 impl ParseError {
     fn new(message: impl Into<String>, span: Range<usize>) -> Self {
-        ParseError {
-            message: message.into(),
-            span,
-        }
+        ParseError { message: message.into(), span }
     }
 
     /// The column (0-based, in characters) where the error starts in `source`.
@@ -50,38 +47,21 @@ impl ParseError {
     /// ```
     pub fn render(&self, source: &str) -> String {
         let start = self.column(source);
-        let width = source
-            .get(self.span.clone())
-            .map_or(1, |s| s.chars().count().max(1));
-        format!(
-            "{}\n  {}\n  {}{}",
-            self.message,
-            source,
-            " ".repeat(start),
-            "^".repeat(width)
-        )
+        let width = source.get(self.span.clone()).map_or(1, |s| s.chars().count().max(1));
+        format!("{}\n  {}\n  {}{}", self.message, source, " ".repeat(start), "^".repeat(width))
     }
 }
 
 /// Parses an LTLf formula.
 pub fn parse(source: &str) -> Result<Formula, ParseError> {
     let tokens = lex(source)?;
-    let mut parser = Parser {
-        tokens,
-        position: 0,
-        source_len: source.len(),
-    };
+    let mut parser = Parser { tokens, position: 0, source_len: source.len() };
     let formula = parser.expression(0)?;
     match parser.peek() {
         None => Ok(formula),
-        Some(token) if token.kind == Kind::RightParen => {
-            Err(ParseError::new("unmatched `)`", token.span.clone()))
-        }
+        Some(token) if token.kind == Kind::RightParen => Err(ParseError::new("unmatched `)`", token.span.clone())),
         Some(token) => Err(ParseError::new(
-            format!(
-                "expected an operator or the end of the formula, found {}",
-                token.kind
-            ),
+            format!("expected an operator or the end of the formula, found {}", token.kind),
             token.span.clone(),
         )),
     }
@@ -176,9 +156,7 @@ fn lex(source: &str) -> Result<Vec<Token>, ParseError> {
             i += c.len_utf8();
             continue;
         } else if c.is_ascii_lowercase() || c == '_' {
-            while i < bytes.len()
-                && (bytes[i].is_ascii_lowercase() || bytes[i].is_ascii_digit() || bytes[i] == b'_')
-            {
+            while i < bytes.len() && (bytes[i].is_ascii_lowercase() || bytes[i].is_ascii_digit() || bytes[i] == b'_') {
                 i += 1;
             }
             match &source[start..i] {
@@ -209,20 +187,10 @@ fn lex(source: &str) -> Result<Vec<Token>, ParseError> {
                 }
             }
         } else {
-            let hint = if c.is_ascii_digit() {
-                ": atoms start with a lower-case letter or `_`"
-            } else {
-                ""
-            };
-            return Err(ParseError::new(
-                format!("unexpected character `{c}`{hint}"),
-                start..start + c.len_utf8(),
-            ));
+            let hint = if c.is_ascii_digit() { ": atoms start with a lower-case letter or `_`" } else { "" };
+            return Err(ParseError::new(format!("unexpected character `{c}`{hint}"), start..start + c.len_utf8()));
         };
-        tokens.push(Token {
-            kind,
-            span: start..i,
-        });
+        tokens.push(Token { kind, span: start..i });
     }
     Ok(tokens)
 }
@@ -291,10 +259,7 @@ impl Parser {
     fn operand_after(&mut self, op: &Token, min_power: u8) -> Result<Formula, ParseError> {
         match self.peek() {
             None => Err(ParseError::new(
-                format!(
-                    "expected a formula after {}, found the end of the formula",
-                    op.kind
-                ),
+                format!("expected a formula after {}, found the end of the formula", op.kind),
                 self.end_span(),
             )),
             Some(_) => self.expression(min_power),
@@ -303,18 +268,12 @@ impl Parser {
 
     fn unary(&mut self) -> Result<Formula, ParseError> {
         let Some(token) = self.advance() else {
-            return Err(ParseError::new(
-                "expected a formula, found the end of the formula",
-                self.end_span(),
-            ));
+            return Err(ParseError::new("expected a formula, found the end of the formula", self.end_span()));
         };
         let wrap = |parser: &mut Parser, make: fn(Box<Formula>) -> Formula| {
             if parser.peek().is_none() {
                 return Err(ParseError::new(
-                    format!(
-                        "expected a formula after {}, found the end of the formula",
-                        token.kind
-                    ),
+                    format!("expected a formula after {}, found the end of the formula", token.kind),
                     parser.end_span(),
                 ));
             }
@@ -333,21 +292,14 @@ impl Parser {
             Kind::LeftParen => {
                 let inner = self.expression(0)?;
                 match self.advance() {
-                    Some(Token {
-                        kind: Kind::RightParen,
-                        ..
-                    }) => Ok(inner),
-                    Some(other) => Err(ParseError::new(
-                        format!("expected `)` or an operator, found {}", other.kind),
-                        other.span,
-                    )),
+                    Some(Token { kind: Kind::RightParen, .. }) => Ok(inner),
+                    Some(other) => {
+                        Err(ParseError::new(format!("expected `)` or an operator, found {}", other.kind), other.span))
+                    }
                     None => Err(ParseError::new("unclosed `(`", token.span)),
                 }
             }
-            other => Err(ParseError::new(
-                format!("expected a formula, found {other}"),
-                token.span,
-            )),
+            other => Err(ParseError::new(format!("expected a formula, found {other}"), token.span)),
         }
     }
 }
@@ -357,9 +309,7 @@ mod tests {
     use super::*;
 
     fn p(s: &str) -> String {
-        parse(s)
-            .unwrap_or_else(|e| panic!("{}", e.render(s)))
-            .to_string()
+        parse(s).unwrap_or_else(|e| panic!("{}", e.render(s))).to_string()
     }
 
     #[test]
@@ -392,20 +342,13 @@ mod tests {
 
     #[test]
     fn two_letter_labels_are_atoms() {
-        assert_eq!(
-            p("F (tr & F (wt | or)) & G (! wt | br)"),
-            "(F (tr & F (wt | or)) & G (!wt | br))"
-        );
+        assert_eq!(p("F (tr & F (wt | or)) & G (! wt | br)"), "(F (tr & F (wt | or)) & G (!wt | br))");
         assert_eq!(p("last | x_1"), "(last | x_1)");
     }
 
     #[test]
     fn printed_formulas_parse_back() {
-        for s in [
-            "(G !d) & ((!c) U b) & ((!b) U a) & (F G c)",
-            "a R X WX last",
-            "!(a M b) W c",
-        ] {
+        for s in ["(G !d) & ((!c) U b) & ((!b) U a) & (F G c)", "a R X WX last", "!(a M b) W c"] {
             let f = parse(s).unwrap();
             assert_eq!(parse(&f.to_string()).unwrap(), f);
         }
@@ -416,10 +359,7 @@ mod tests {
         let e = parse("F a &").unwrap_err();
         assert_eq!(e.span, 5..5);
         assert!(e.message.contains("after `&`"), "{}", e.message);
-        assert_eq!(
-            e.render("F a &"),
-            "expected a formula after `&`, found the end of the formula\n  F a &\n       ^"
-        );
+        assert_eq!(e.render("F a &"), "expected a formula after `&`, found the end of the formula\n  F a &\n       ^");
 
         let e = parse("a & Q b").unwrap_err();
         assert_eq!(e.span, 4..5);

@@ -73,8 +73,7 @@ impl Evaluator {
         let mut here = vec![false; self.nodes.len()];
         for (index, node) in self.nodes.iter().enumerate() {
             // Position j ≥ 0 counted from here; operands of `node` are already in `here`.
-            let at =
-                |j: usize, n: usize, here: &[bool]| if j == 0 { here[n] } else { later[m - j][n] };
+            let at = |j: usize, n: usize, here: &[bool]| if j == 0 { here[n] } else { later[m - j][n] };
             let positions = 0..=m;
             let value = match *node {
                 Node::True => true,
@@ -90,21 +89,15 @@ impl Evaluator {
                 Node::WeakNext(a) => m == 0 || at(1, a, &here),
                 Node::Eventually(a) => positions.clone().any(|j| at(j, a, &here)),
                 Node::Always(a) => positions.clone().all(|j| at(j, a, &here)),
-                Node::Until(a, b) => positions
-                    .clone()
-                    .any(|j| at(j, b, &here) && (0..j).all(|k| at(k, a, &here))),
-                Node::Release(a, b) => positions
-                    .clone()
-                    .all(|j| at(j, b, &here) || (0..j).any(|k| at(k, a, &here))),
+                Node::Until(a, b) => positions.clone().any(|j| at(j, b, &here) && (0..j).all(|k| at(k, a, &here))),
+                Node::Release(a, b) => positions.clone().all(|j| at(j, b, &here) || (0..j).any(|k| at(k, a, &here))),
                 Node::WeakUntil(a, b) => {
-                    positions
-                        .clone()
-                        .any(|j| at(j, b, &here) && (0..j).all(|k| at(k, a, &here)))
+                    positions.clone().any(|j| at(j, b, &here) && (0..j).all(|k| at(k, a, &here)))
                         || positions.clone().all(|j| at(j, a, &here))
                 }
-                Node::StrongRelease(a, b) => positions
-                    .clone()
-                    .any(|j| at(j, a, &here) && at(j, b, &here) && (0..j).all(|k| at(k, b, &here))),
+                Node::StrongRelease(a, b) => {
+                    positions.clone().any(|j| at(j, a, &here) && at(j, b, &here) && (0..j).all(|k| at(k, b, &here)))
+                }
             };
             here[index] = value;
         }
@@ -161,12 +154,7 @@ mod tests {
             .iter()
             .map(|set| {
                 set.iter().fold(Letter::EMPTY, |l, name| {
-                    l.with(
-                        atoms
-                            .iter()
-                            .position(|a| a == name)
-                            .expect("atom of the formula"),
-                    )
+                    l.with(atoms.iter().position(|a| a == name).expect("atom of the formula"))
                 })
             })
             .collect();

@@ -79,9 +79,7 @@ impl Formula {
 impl fmt::Display for Formula {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use Formula::*;
-        let binary = |f: &mut fmt::Formatter<'_>, op: &str, a: &Formula, b: &Formula| {
-            write!(f, "({a} {op} {b})")
-        };
+        let binary = |f: &mut fmt::Formatter<'_>, op: &str, a: &Formula, b: &Formula| write!(f, "({a} {op} {b})");
         match self {
             True => write!(f, "true"),
             False => write!(f, "false"),

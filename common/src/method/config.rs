@@ -62,9 +62,11 @@ pub struct TrainingConfig {
     /// Examples kept for training (oldest dropped first).
     pub replay_capacity: usize,
     pub batch_size: usize,
-    /// Minibatch steps after each episode.
-    pub train_steps_per_episode: usize,
-    /// Evaluate the extracted policy (exactly) every this many episodes.
+    /// Minibatch steps per episode; a fraction trains every few episodes (0.25: one step
+    /// every fourth episode).
+    pub train_steps_per_episode: f64,
+    /// Evaluate the extracted policy (exactly) every this many episodes, and whenever
+    /// every smart start's last episode succeeded.
     pub evaluate_every: usize,
     pub search: SearchConfig,
     pub network: NetworkConfig,
@@ -79,8 +81,8 @@ impl Default for TrainingConfig {
             target_fraction: 0.98,
             replay_capacity: 20_000,
             batch_size: 32,
-            train_steps_per_episode: 1,
-            evaluate_every: 1,
+            train_steps_per_episode: 1.0,
+            evaluate_every: 10,
             search: SearchConfig::default(),
             network: NetworkConfig::default(),
         }
@@ -94,8 +96,11 @@ pub enum Preset {
     /// The published method: the constants above, c growing 2% per smart-start episode,
     /// one simulation per confident step in deterministic worlds, no notion of time.
     Paper,
-    /// Ours: the paper's constants, plus time-aware nodes (a finite horizon makes the best
-    /// move depend on the time left) and no growth of c.
+    /// Ours: the paper's constants, without the growth of c; time-aware nodes (a finite
+    /// horizon makes the best move depend on the time left); one simulation per confident
+    /// step in deterministic worlds, as the paper's code does; a network training step every
+    /// 32nd episode (a step costs 30–40 ms on a CPU core, while the search statistics carry
+    /// most of the learning).
     Best,
 }
 
@@ -112,6 +117,8 @@ impl Preset {
             }
             Preset::Best => {
                 config.search.time_aware = true;
+                config.search.confident_threshold = deterministic.then_some(0.99);
+                config.train_steps_per_episode = 1.0 / 32.0;
             }
         }
         config
@@ -122,5 +129,49 @@ impl Preset {
             Preset::Paper => "paper",
             Preset::Best => "best",
         }
+    }
+}
+
+impl TrainingConfig {
+    /// The configuration with one field replaced, named by its dotted path as in
+    /// config.json (`search.simulations`, `network.learning_rate`, `batch_size`); the value
+    /// is read as JSON, or as a string if it is not JSON.
+    pub fn with(&self, path: &str, value: &str) -> Result<TrainingConfig, String> {
+        let mut tree = serde_json::to_value(self).map_err(|e| e.to_string())?;
+        let mut slot = &mut tree;
+        for part in path.split('.') {
+            slot = slot
+                .as_object_mut()
+                .and_then(|o| o.get_mut(part))
+                .ok_or_else(|| format!("`{path}`: no such setting (see config.json of a run for the names)"))?;
+        }
+        *slot = serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+        serde_json::from_value(tree).map_err(|e| format!("`{path} = {value}`: {e}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_are_replaced_by_dotted_path_and_checked() {
+        let config = TrainingConfig::default();
+        let changed = config.with("search.simulations", "400").unwrap();
+        assert_eq!(changed.search.simulations, 400);
+        assert_eq!(config.with("search.time_aware", "true").unwrap().search.time_aware, true);
+        assert!(config.with("search.simulatons", "4").unwrap_err().contains("no such setting"));
+        assert!(config.with("batch_size", "many").unwrap_err().contains("batch_size"));
+    }
+
+    #[test]
+    fn presets_differ_as_documented() {
+        let paper = Preset::Paper.config(1.0);
+        assert_eq!(paper.search.c_growth, 1.02);
+        assert_eq!(paper.search.confident_threshold, Some(0.99));
+        assert!(!paper.search.time_aware);
+        assert_eq!(Preset::Paper.config(0.8).search.confident_threshold, None);
+        assert_eq!((paper.search.c_puct, paper.search.simulations, paper.search.temperature), (0.5, 100, 0.2));
+        assert_eq!((paper.search.unknown_leaf_value, paper.search.failure_value), (0.6, -0.5));
     }
 }

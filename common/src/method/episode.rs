@@ -43,17 +43,8 @@ impl Episode {
             .iter()
             .map(|step| {
                 let mut input = vec![0.0; encoder.shape().len()];
-                encoder.encode(
-                    product,
-                    step.state,
-                    (step.remaining as usize, horizon),
-                    &mut input,
-                );
-                Example {
-                    input,
-                    policy: step.policy,
-                    reward,
-                }
+                encoder.encode(product, step.state, (step.remaining as usize, horizon), &mut input);
+                Example { input, policy: step.policy, reward }
             })
             .collect()
     }
@@ -69,34 +60,14 @@ pub struct NetworkLeaf<'a> {
 }
 
 impl<'a> NetworkLeaf<'a> {
-    pub fn new(
-        net: &'a PolicyValueNet,
-        encoder: &'a Encoder,
-        product: &'a Product,
-        horizon: usize,
-    ) -> Self {
-        NetworkLeaf {
-            net,
-            encoder,
-            product,
-            horizon,
-            buffer: vec![0.0; encoder.shape().len()],
-        }
+    pub fn new(net: &'a PolicyValueNet, encoder: &'a Encoder, product: &'a Product, horizon: usize) -> Self {
+        NetworkLeaf { net, encoder, product, horizon, buffer: vec![0.0; encoder.shape().len()] }
     }
 }
 
 impl LeafEvaluator for NetworkLeaf<'_> {
-    fn evaluate(
-        &mut self,
-        state: ProductState,
-        remaining: usize,
-    ) -> Result<([f32; ACTIONS], f32), NetworkError> {
-        self.encoder.encode(
-            self.product,
-            state,
-            (remaining, self.horizon),
-            &mut self.buffer,
-        );
+    fn evaluate(&mut self, state: ProductState, remaining: usize) -> Result<([f32; ACTIONS], f32), NetworkError> {
+        self.encoder.encode(self.product, state, (remaining, self.horizon), &mut self.buffer);
         let prediction = self.net.predict(&self.buffer, 1)?[0];
         Ok((prediction.policy, prediction.value))
     }
@@ -116,13 +87,7 @@ pub struct EpisodeGenerator<'a> {
 }
 
 impl<'a> EpisodeGenerator<'a> {
-    pub fn new(
-        product: &'a Product,
-        horizon: usize,
-        semantics: Semantics,
-        config: SearchConfig,
-        seed: u64,
-    ) -> Self {
+    pub fn new(product: &'a Product, horizon: usize, semantics: Semantics, config: SearchConfig, seed: u64) -> Self {
         let tree = SearchTree::new(product, horizon, config.time_aware);
         let encoder = Encoder::new(product, config.time_aware);
         let c_puct = config.c_puct;
@@ -165,9 +130,7 @@ impl<'a> EpisodeGenerator<'a> {
             return false;
         };
         let policy = visit_policy(stats, self.config.temperature);
-        let best = (0..ACTIONS)
-            .max_by(|&a, &b| policy[a].total_cmp(&policy[b]))
-            .expect("four actions");
+        let best = (0..ACTIONS).max_by(|&a, &b| policy[a].total_cmp(&policy[b])).expect("four actions");
         policy[best] > threshold && stats.q(best) > threshold
     }
 
@@ -199,39 +162,16 @@ impl<'a> EpisodeGenerator<'a> {
                 let key = self.tree.key(self.product, state, remaining);
                 self.tree.get(key).is_some() && self.confident(state, remaining)
             };
-            let simulations = if confident {
-                1
-            } else {
-                self.config.simulations
-            };
-            let policy = search.policy(
-                &mut self.tree,
-                state,
-                remaining,
-                simulations,
-                &mut leaf,
-                &mut self.rng,
-            )?;
-            steps.push(EpisodeStep {
-                state,
-                remaining: remaining as u32,
-                policy,
-            });
+            let simulations = if confident { 1 } else { self.config.simulations };
+            let policy = search.policy(&mut self.tree, state, remaining, simulations, &mut leaf, &mut self.rng)?;
+            steps.push(EpisodeStep { state, remaining: remaining as u32, policy });
             let action = sample(&policy, &mut self.rng);
-            let next = self
-                .product
-                .world()
-                .sample(state.world, action, &mut self.rng);
+            let next = self.product.world().sample(state.world, action, &mut self.rng);
             state = self.product.advance(state, next);
             t += 1;
         };
         self.seen_success |= success;
-        Ok(Episode {
-            start,
-            steps,
-            success,
-            search_steps: search.steps,
-        })
+        Ok(Episode { start, steps, success, search_steps: search.steps })
     }
 }
 

@@ -15,11 +15,14 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
-/// `argmax_a N(s*, a)` for every node the search visited.
+/// `argmax_a N(s*, a)` for every node the search visited. In time-aware tables a state
+/// seen with another time left answers for the times it was not seen with, nearest first.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolicyTable {
     time_slots: usize,
     actions: HashMap<NodeKey, Action>,
+    /// Product-state index → the slots it has actions for, sorted.
+    slots: HashMap<usize, Vec<usize>>,
 }
 
 /// One row of a saved policy table, readable without the code.
@@ -37,20 +40,44 @@ pub struct PolicyEntry {
 
 impl PolicyTable {
     pub fn from_tree(tree: &SearchTree) -> PolicyTable {
-        let actions = tree
-            .nodes()
-            .filter_map(|(key, stats)| Some((key, stats.most_visited()?)))
-            .collect();
-        PolicyTable {
-            time_slots: tree.time_slots(),
-            actions,
-        }
+        let actions = tree.nodes().filter_map(|(key, stats)| Some((key, stats.most_visited()?))).collect();
+        PolicyTable::new(tree.time_slots(), actions)
     }
 
+    fn new(time_slots: usize, actions: HashMap<NodeKey, Action>) -> PolicyTable {
+        let mut slots: HashMap<usize, Vec<usize>> = HashMap::new();
+        for &key in actions.keys() {
+            let key = key as usize;
+            slots.entry(key / time_slots).or_default().push(key % time_slots);
+        }
+        slots.values_mut().for_each(|s| s.sort_unstable());
+        PolicyTable { time_slots, actions, slots }
+    }
+
+    /// The action for `state` with `remaining` moves left: the exact node's, else (time-aware)
+    /// the nearest time the state was seen with, preferring more time left on ties.
     pub fn get(&self, product: &Product, state: ProductState, remaining: usize) -> Option<Action> {
-        self.actions
-            .get(&node_key(product, state, remaining, self.time_slots))
-            .copied()
+        let key = node_key(product, state, remaining, self.time_slots);
+        if let Some(&action) = self.actions.get(&key) {
+            return Some(action);
+        }
+        let slot = key as usize % self.time_slots;
+        let seen = self.slots.get(&product.index(state))?;
+        let at = seen.partition_point(|&s| s < slot);
+        let below = at.checked_sub(1).map(|i| seen[i]);
+        let above = seen.get(at).copied();
+        let nearest = match (below, above) {
+            (Some(b), Some(a)) => {
+                if slot - b < a - slot {
+                    b
+                } else {
+                    a
+                }
+            }
+            (Some(b), None) => b,
+            (None, a) => a?,
+        };
+        self.actions.get(&((product.index(state) * self.time_slots + nearest) as NodeKey)).copied()
     }
 
     pub fn len(&self) -> usize {
@@ -88,34 +115,18 @@ impl PolicyTable {
     }
 
     /// Rebuilds a table from its rows; `None` if a row names no state of `product`.
-    pub fn from_entries(
-        product: &Product,
-        time_slots: usize,
-        entries: &[PolicyEntry],
-    ) -> Option<PolicyTable> {
+    pub fn from_entries(product: &Product, time_slots: usize, entries: &[PolicyEntry]) -> Option<PolicyTable> {
         let world = product.world();
         let mut actions = HashMap::new();
         for e in entries {
-            let cell = world.cell_at(crate::world::Position {
-                row: e.row,
-                col: e.col,
-            })?;
+            let cell = world.cell_at(crate::world::Position { row: e.row, col: e.col })?;
             if e.progress >= world.progress_states() || e.dfa as usize >= product.dfa().states() {
                 return None;
             }
-            let state = ProductState {
-                world: cell as u32 * world.progress_states() + e.progress,
-                dfa: e.dfa,
-            };
-            actions.insert(
-                node_key(product, state, e.remaining.unwrap_or(0), time_slots),
-                e.action,
-            );
+            let state = ProductState { world: cell as u32 * world.progress_states() + e.progress, dfa: e.dfa };
+            actions.insert(node_key(product, state, e.remaining.unwrap_or(0), time_slots), e.action);
         }
-        Some(PolicyTable {
-            time_slots,
-            actions,
-        })
+        Some(PolicyTable::new(time_slots, actions))
     }
 }
 
@@ -140,27 +151,16 @@ impl<'a> ExtractedPolicy<'a> {
         product: &'a Product,
         train_horizon: usize,
     ) -> Self {
-        ExtractedPolicy {
-            table,
-            net,
-            encoder,
-            product,
-            train_horizon,
-            fallback: HashMap::new(),
-            fallbacks: 0,
-        }
+        ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::new(), fallbacks: 0 }
     }
 
     /// The move in `state` with `remaining` moves left.
-    pub fn action(
-        &mut self,
-        state: ProductState,
-        remaining: usize,
-    ) -> Result<Action, NetworkError> {
+    pub fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
         if let Some(action) = self.table.get(self.product, state, remaining) {
             return Ok(action);
         }
-        let key = node_key(self.product, state, remaining, self.table.time_slots);
+        // The network decides once per product state, whatever the time left.
+        let key = self.product.index(state) as NodeKey;
         if let Some(&action) = self.fallback.get(&key) {
             return Ok(action);
         }
@@ -172,9 +172,7 @@ impl<'a> ExtractedPolicy<'a> {
             &mut input,
         );
         let p = self.net.predict(&input, 1)?[0].policy;
-        let best = (0..4)
-            .max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a)))
-            .expect("four actions");
+        let best = (0..4).max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a))).expect("four actions");
         let action = Action::ALL[best];
         self.fallback.insert(key, action);
         self.fallbacks += 1;
@@ -191,19 +189,15 @@ pub fn evaluate_exact(
 ) -> Result<solver::StartValues, NetworkError> {
     let product = policy.product;
     let mut error = None;
-    let values = solver::evaluate(
-        product,
-        horizon,
-        semantics,
-        starts,
-        &mut |t, state| match policy.action(state, horizon - 1 - t) {
-            Ok(a) => a,
-            Err(e) => {
-                error.get_or_insert(e);
-                Action::Up
-            }
-        },
-    );
+    let values = solver::evaluate(product, horizon, semantics, starts, &mut |t, state| match policy
+        .action(state, horizon - 1 - t)
+    {
+        Ok(a) => a,
+        Err(e) => {
+            error.get_or_insert(e);
+            Action::Up
+        }
+    });
     match error {
         Some(e) => Err(e),
         None => Ok(values),

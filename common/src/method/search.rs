@@ -33,11 +33,7 @@ impl NodeStats {
 
     /// Q(s, a) = W/N, or 0 for an action never tried.
     pub fn q(&self, action: usize) -> f32 {
-        if self.visits[action] == 0 {
-            0.0
-        } else {
-            self.value_sum[action] / self.visits[action] as f32
-        }
+        if self.visits[action] == 0 { 0.0 } else { self.value_sum[action] / self.visits[action] as f32 }
     }
 
     /// The most visited action (Eq. 4.2), lowest index on ties; `None` if never visited.
@@ -66,17 +62,8 @@ pub type NodeKey = u64;
 /// The key of `state` with `remaining` moves left among `time_slots` slots (1 when the
 /// remaining time is not part of the state; larger remainders share the last slot).
 #[inline]
-pub fn node_key(
-    product: &Product,
-    state: ProductState,
-    remaining: usize,
-    time_slots: usize,
-) -> NodeKey {
-    let slot = if time_slots > 1 {
-        remaining.min(time_slots - 1)
-    } else {
-        0
-    };
+pub fn node_key(product: &Product, state: ProductState, remaining: usize, time_slots: usize) -> NodeKey {
+    let slot = if time_slots > 1 { remaining.min(time_slots - 1) } else { 0 };
     (product.index(state) * time_slots + slot) as NodeKey
 }
 
@@ -122,10 +109,7 @@ impl SearchTree {
     fn insert(&mut self, key: NodeKey, prior: [f32; ACTIONS]) -> usize {
         let i = self.nodes.len();
         self.index[key as usize] = i as u32;
-        self.nodes.push(NodeStats {
-            prior,
-            ..NodeStats::default()
-        });
+        self.nodes.push(NodeStats { prior, ..NodeStats::default() });
         self.keys.push(key);
         i
     }
@@ -147,11 +131,7 @@ impl SearchTree {
 
 /// What the search asks of the network about a new node: a prior and a value.
 pub trait LeafEvaluator {
-    fn evaluate(
-        &mut self,
-        state: ProductState,
-        remaining: usize,
-    ) -> Result<([f32; ACTIONS], f32), NetworkError>;
+    fn evaluate(&mut self, state: ProductState, remaining: usize) -> Result<([f32; ACTIONS], f32), NetworkError>;
 }
 
 /// A leaf evaluator with uniform priors and a constant value: the search before any
@@ -159,11 +139,7 @@ pub trait LeafEvaluator {
 pub struct UniformLeaf(pub f32);
 
 impl LeafEvaluator for UniformLeaf {
-    fn evaluate(
-        &mut self,
-        _: ProductState,
-        _: usize,
-    ) -> Result<([f32; ACTIONS], f32), NetworkError> {
+    fn evaluate(&mut self, _: ProductState, _: usize) -> Result<([f32; ACTIONS], f32), NetworkError> {
         Ok(([1.0 / ACTIONS as f32; ACTIONS], self.0))
     }
 }
@@ -207,8 +183,7 @@ impl Search<'_> {
         let mut chosen = 0;
         let mut ties = 0;
         for a in 0..ACTIONS {
-            let u =
-                self.c_puct * stats.prior[a] as f64 * sqrt_total / (1.0 + stats.visits[a] as f64);
+            let u = self.c_puct * stats.prior[a] as f64 * sqrt_total / (1.0 + stats.visits[a] as f64);
             let score = stats.q(a) as f64 + u;
             if score > best + 1e-12 {
                 best = score;
@@ -242,10 +217,7 @@ impl Search<'_> {
             let action = self.select(&tree.nodes[slot], rng);
             path.push((slot, action));
             self.steps += 1;
-            let next = self
-                .product
-                .world()
-                .sample(state.world, Action::ALL[action], rng);
+            let next = self.product.world().sample(state.world, Action::ALL[action], rng);
             state = self.product.advance(state, next);
             left -= 1;
             match self.product.status(state, self.semantics) {
@@ -263,11 +235,7 @@ impl Search<'_> {
             let key = tree.key(self.product, state, left);
             let (next_slot, new_value) = self.expand(tree, key, state, left, evaluator)?;
             if let Some(v) = new_value {
-                break if self.seen_success {
-                    v
-                } else {
-                    self.config.unknown_leaf_value
-                };
+                break if self.seen_success { v } else { self.config.unknown_leaf_value };
             }
             slot = next_slot;
         };
@@ -294,10 +262,7 @@ impl Search<'_> {
             self.simulate(tree, root, remaining, evaluator, rng)?;
         }
         let key = tree.key(self.product, root, remaining);
-        Ok(visit_policy(
-            tree.get(key).expect("the root was expanded"),
-            self.config.temperature,
-        ))
+        Ok(visit_policy(tree.get(key).expect("the root was expanded"), self.config.temperature))
     }
 }
 
@@ -328,15 +293,7 @@ mod tests {
         let mut cells = vec![CellSpec::default(); 4];
         cells[0].labels = vec![1];
         cells[3].labels = vec![0];
-        let world = World::new(
-            1,
-            4,
-            cells,
-            vec!["g".into(), "x".into()],
-            vec![],
-            1.0,
-            vec![1, 2],
-        );
+        let world = World::new(1, 4, cells, vec!["g".into(), "x".into()], vec![], 1.0, vec![1, 2]);
         Product::new(world, &parse("F g & G !x").unwrap()).unwrap()
     }
 
@@ -353,20 +310,12 @@ mod tests {
             steps: 0,
         };
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-        let mut stats = NodeStats {
-            prior: [0.1, 0.6, 0.2, 0.1],
-            ..NodeStats::default()
-        };
+        let mut stats = NodeStats { prior: [0.1, 0.6, 0.2, 0.1], ..NodeStats::default() };
         // All N = 0: U = 0 for every action (sqrt ΣN = 0), so ties are broken at random.
-        let picks: std::collections::HashSet<usize> =
-            (0..64).map(|_| search.select(&stats, &mut rng)).collect();
+        let picks: std::collections::HashSet<usize> = (0..64).map(|_| search.select(&stats, &mut rng)).collect();
         assert_eq!(picks.len(), 4, "random tie-breaks at a fresh node");
         stats.visits = [1, 1, 1, 1];
-        assert_eq!(
-            search.select(&stats, &mut rng),
-            1,
-            "equal Q: the prior decides"
-        );
+        assert_eq!(search.select(&stats, &mut rng), 1, "equal Q: the prior decides");
         stats.value_sum = [1.0, -0.5, 0.0, 0.0];
         assert_eq!(search.select(&stats, &mut rng), 0, "a high Q wins");
     }
@@ -374,10 +323,7 @@ mod tests {
     #[test]
     fn backup_adds_the_leaf_value_along_the_path() {
         let p = corridor();
-        let config = SearchConfig {
-            unknown_leaf_value: 0.6,
-            ..SearchConfig::default()
-        };
+        let config = SearchConfig { unknown_leaf_value: 0.6, ..SearchConfig::default() };
         let mut search = Search {
             product: &p,
             semantics: Semantics::FirstAcceptance,
@@ -389,18 +335,12 @@ mod tests {
         let mut tree = SearchTree::new(&p, 10, false);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let root = p.start(1);
-        search
-            .simulate(&mut tree, root, 5, &mut UniformLeaf(0.0), &mut rng)
-            .unwrap();
+        search.simulate(&mut tree, root, 5, &mut UniformLeaf(0.0), &mut rng).unwrap();
         let stats = tree.get(tree.key(&p, root, 5)).unwrap();
         assert_eq!(stats.total_visits(), 1);
         let tried = stats.visits.iter().position(|&n| n == 1).unwrap();
         // Left reaches x (failure), anything else reaches a new node (0.6).
-        let expected = if tried == 3 {
-            config.failure_value
-        } else {
-            config.unknown_leaf_value
-        };
+        let expected = if tried == 3 { config.failure_value } else { config.unknown_leaf_value };
         assert_eq!(stats.value_sum[tried], expected);
     }
 
@@ -424,15 +364,10 @@ mod tests {
             tree.nodes[slot].visits = [1, 0, 1, 1];
             tree.nodes[slot].value_sum = [-5.0, 0.0, -5.0, -5.0];
             let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-            search
-                .simulate(&mut tree, root, 5, &mut UniformLeaf(0.25), &mut rng)
-                .unwrap();
+            search.simulate(&mut tree, root, 5, &mut UniformLeaf(0.25), &mut rng).unwrap();
             // Right from cell 1 reaches cell 2, a node never seen.
             assert_eq!(tree.nodes[slot].visits[1], 1);
-            assert_eq!(
-                tree.nodes[slot].value_sum[1], expected,
-                "seen_success = {seen}"
-            );
+            assert_eq!(tree.nodes[slot].value_sum[1], expected, "seen_success = {seen}");
         }
     }
 
@@ -451,9 +386,7 @@ mod tests {
         let mut tree = SearchTree::new(&p, 10, false);
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         let root = p.start(2);
-        let policy = search
-            .policy(&mut tree, root, 5, 100, &mut UniformLeaf(0.0), &mut rng)
-            .unwrap();
+        let policy = search.policy(&mut tree, root, 5, 100, &mut UniformLeaf(0.0), &mut rng).unwrap();
         assert!(policy[Action::Right as usize] > 0.9, "{policy:?}");
         let stats = tree.get(tree.key(&p, root, 5)).unwrap();
         assert_eq!(stats.q(Action::Right as usize), config.success_reward);
@@ -462,10 +395,7 @@ mod tests {
 
     #[test]
     fn visit_policy_sharpens_with_temperature() {
-        let stats = NodeStats {
-            visits: [10, 20, 0, 0],
-            ..NodeStats::default()
-        };
+        let stats = NodeStats { visits: [10, 20, 0, 0], ..NodeStats::default() };
         let warm = visit_policy(&stats, 1.0);
         assert!((warm[1] - 2.0 / 3.0).abs() < 1e-6);
         let cold = visit_policy(&stats, 0.2);

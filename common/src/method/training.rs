@@ -32,13 +32,7 @@ pub struct Trainer {
 
 impl Trainer {
     pub fn new(net: PolicyValueNet, capacity: usize, batch_size: usize, seed: u64) -> Self {
-        Trainer {
-            net,
-            buffer: VecDeque::new(),
-            capacity,
-            batch_size,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-        }
+        Trainer { net, buffer: VecDeque::new(), capacity, batch_size, rng: ChaCha8Rng::seed_from_u64(seed) }
     }
 
     pub fn add(&mut self, examples: impl IntoIterator<Item = Example>) {
@@ -59,9 +53,8 @@ impl Trainer {
         if self.buffer.is_empty() {
             return Ok(None);
         }
-        let batch: Vec<&Example> = (0..self.batch_size)
-            .map(|_| &self.buffer[self.rng.random_range(0..self.buffer.len())])
-            .collect();
+        let batch: Vec<&Example> =
+            (0..self.batch_size).map(|_| &self.buffer[self.rng.random_range(0..self.buffer.len())]).collect();
         self.net.train_step(&batch).map(Some)
     }
 }
@@ -117,6 +110,10 @@ pub struct TrainingOutcome {
     pub successful_episodes: usize,
     pub train_seconds: f64,
     pub search_steps: u64,
+    /// Where the time went: generating episodes, training the network, evaluating.
+    pub seconds_episodes: f64,
+    pub seconds_training: f64,
+    pub seconds_evaluation: f64,
     pub stop_reason: StopReason,
     /// Exact success of the extracted policy at the training horizon, over valid starts.
     pub success_exact: f64,
@@ -139,20 +136,9 @@ pub fn train(
     let deterministic = product.world().slip() >= 1.0;
 
     let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut generator = EpisodeGenerator::new(
-        product,
-        horizon,
-        semantics,
-        config.search.clone(),
-        seeds.random(),
-    );
+    let mut generator = EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), seeds.random());
     let net = PolicyValueNet::new(generator.encoder().shape(), &config.network, seeds.random())?;
-    let mut trainer = Trainer::new(
-        net,
-        config.replay_capacity,
-        config.batch_size,
-        seeds.random(),
-    );
+    let mut trainer = Trainer::new(net, config.replay_capacity, config.batch_size, seeds.random());
     let mut starts_rng = ChaCha8Rng::seed_from_u64(seeds.random());
 
     // Smart starts: a start counts as solved while its last episode succeeded.
@@ -161,6 +147,9 @@ pub fn train(
     let mut successful = 0;
     let mut search_steps = 0;
     let mut success_exact = 0.0;
+    let (mut seconds_episodes, mut seconds_training, mut seconds_evaluation) = (0.0, 0.0, 0.0);
+    let mut evaluated_last = false;
+    let mut training_credit = 0.0;
     let stop_reason = loop {
         if valid.is_empty() {
             break StopReason::Impossible;
@@ -177,25 +166,35 @@ pub fn train(
         } else {
             *unsolved.choose(&mut starts_rng).expect("not empty")
         };
+        let clock = Instant::now();
         let episode: Episode = generator.run(valid[pick], &trainer.net)?;
+        seconds_episodes += clock.elapsed().as_secs_f64();
         generator.grow_exploration();
         solved[pick] = episode.success;
         episodes += 1;
         successful += usize::from(episode.success);
         search_steps += episode.search_steps;
         trainer.add(episode.examples(product, generator.encoder(), horizon));
+        let clock = Instant::now();
         let mut loss = None;
-        for _ in 0..config.train_steps_per_episode {
+        training_credit += config.train_steps_per_episode;
+        while training_credit >= 1.0 {
+            training_credit -= 1.0;
             loss = trainer.step()?;
         }
+        seconds_training += clock.elapsed().as_secs_f64();
 
-        let evaluate = config.evaluate_every > 0 && episodes % config.evaluate_every == 0;
+        // Evaluating costs a pass over every start: do it every `evaluate_every` episodes, and
+        // as soon as every smart start has just been solved (the likely moment to stop).
+        let all_solved = solved.iter().all(|&s| s);
+        let evaluate = all_solved || (config.evaluate_every > 0 && episodes % config.evaluate_every == 0);
         let mut record_exact = None;
         let mut done = None;
+        evaluated_last = evaluate;
         if evaluate {
+            let clock = Instant::now();
             let table = PolicyTable::from_tree(generator.tree());
-            let mut policy =
-                ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
+            let mut policy = ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
             let values = evaluate_exact(&mut policy, horizon, semantics, &valid)?;
             success_exact = values.mean_over(&valid);
             record_exact = Some(success_exact);
@@ -204,6 +203,7 @@ pub fn train(
             } else if !deterministic && success_exact >= config.target_fraction * optimum_mean {
                 done = Some(StopReason::TargetReached);
             }
+            seconds_evaluation += clock.elapsed().as_secs_f64();
         }
         observe(&EpisodeRecord {
             episode: episodes,
@@ -219,10 +219,9 @@ pub fn train(
             break reason;
         }
     };
-    if !(config.evaluate_every > 0 && episodes % config.evaluate_every == 0) && !valid.is_empty() {
+    if !evaluated_last && !valid.is_empty() {
         let table = PolicyTable::from_tree(generator.tree());
-        let mut policy =
-            ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
+        let mut policy = ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
         success_exact = evaluate_exact(&mut policy, horizon, semantics, &valid)?.mean_over(&valid);
     }
     let outcome = TrainingOutcome {
@@ -230,6 +229,9 @@ pub fn train(
         successful_episodes: successful,
         train_seconds: started.elapsed().as_secs_f64(),
         search_steps,
+        seconds_episodes,
+        seconds_training,
+        seconds_evaluation,
         stop_reason,
         success_exact,
         optimum: optimum_mean,
@@ -238,14 +240,5 @@ pub fn train(
     let encoder = generator.encoder().clone();
     let tree = generator.tree().clone();
     let table = PolicyTable::from_tree(&tree);
-    Ok((
-        TrainedModel {
-            tree,
-            table,
-            net: trainer.net,
-            encoder,
-            horizon,
-        },
-        outcome,
-    ))
+    Ok((TrainedModel { tree, table, net: trainer.net, encoder, horizon }, outcome))
 }

@@ -65,18 +65,10 @@ pub struct PaperReference {
 #[derive(Debug, thiserror::Error)]
 pub enum CaseError {
     #[error("{path}: cannot read: {source}")]
-    Read {
-        path: String,
-        source: std::io::Error,
-    },
+    Read { path: String, source: std::io::Error },
     /// `path:line:column: message`; line and column are 1-based.
     #[error("{path}:{line}:{column}: {message}")]
-    Invalid {
-        path: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Invalid { path: String, line: usize, column: usize, message: String },
 }
 
 impl CaseError {
@@ -124,10 +116,7 @@ struct RawUnlock {
 fn string_origin(source: &str, span: &Range<usize>, content: &str) -> Option<usize> {
     let raw = source.get(span.clone())?;
     for delimiter in ["\"\"\"", "'''", "\"", "'"] {
-        if let Some(inner) = raw
-            .strip_prefix(delimiter)
-            .and_then(|r| r.strip_suffix(delimiter))
-        {
+        if let Some(inner) = raw.strip_prefix(delimiter).and_then(|r| r.strip_suffix(delimiter)) {
             let skip = if delimiter.len() == 3 {
                 if inner.starts_with("\r\n") {
                     2
@@ -155,23 +144,12 @@ impl Located<'_> {
         let before = &self.source[..offset.min(self.source.len())];
         let line = before.matches('\n').count() + 1;
         let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-        CaseError::Invalid {
-            path: self.path.to_string(),
-            line,
-            column,
-            message: message.into(),
-        }
+        CaseError::Invalid { path: self.path.to_string(), line, column, message: message.into() }
     }
 
     /// An error at byte `offset` inside the string value spanned by `span`, or at the
     /// value itself when the string's text cannot be mapped.
-    fn inside(
-        &self,
-        span: &Range<usize>,
-        content: &str,
-        offset: usize,
-        message: impl Into<String>,
-    ) -> CaseError {
+    fn inside(&self, span: &Range<usize>, content: &str, offset: usize, message: impl Into<String>) -> CaseError {
         match string_origin(self.source, span, content) {
             Some(origin) => self.at(origin + offset, message),
             None => self.at(span.start, message),
@@ -181,9 +159,7 @@ impl Located<'_> {
 
 fn is_atom_name(name: &str) -> bool {
     let mut chars = name.chars();
-    chars
-        .next()
-        .is_some_and(|c| c.is_ascii_lowercase() || c == '_')
+    chars.next().is_some_and(|c| c.is_ascii_lowercase() || c == '_')
         && chars.all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
         && !matches!(name, "true" | "false" | "tt" | "ff" | "last")
 }
@@ -194,27 +170,17 @@ struct Symbol {
     trap: bool,
 }
 
-fn legend_entry(
-    key: &str,
-    value: &Spanned<toml::Value>,
-    at: &Located,
-) -> Result<Symbol, CaseError> {
+fn legend_entry(key: &str, value: &Spanned<toml::Value>, at: &Located) -> Result<Symbol, CaseError> {
     let here = |message: String| at.at(value.span().start, format!("legend.{key}: {message}"));
     let label_list = |v: &toml::Value| -> Result<Vec<String>, CaseError> {
         let names: Vec<String> = match v {
             toml::Value::String(s) => vec![s.clone()],
             toml::Value::Array(items) => items
                 .iter()
-                .map(|i| {
-                    i.as_str()
-                        .map(String::from)
-                        .ok_or_else(|| here("labels must be strings".into()))
-                })
+                .map(|i| i.as_str().map(String::from).ok_or_else(|| here("labels must be strings".into())))
                 .collect::<Result<_, _>>()?,
             _ => {
-                return Err(here(
-                    "expected a label, a list of labels, or { labels = [...], trap = true }".into(),
-                ));
+                return Err(here("expected a label, a list of labels, or { labels = [...], trap = true }".into()));
             }
         };
         for name in &names {
@@ -228,19 +194,10 @@ fn legend_entry(
     };
     match value.get_ref() {
         toml::Value::Table(table) => {
-            if let Some(unknown) = table
-                .keys()
-                .find(|k| !matches!(k.as_str(), "labels" | "trap"))
-            {
-                return Err(here(format!(
-                    "unknown key `{unknown}`, expected `labels` or `trap`"
-                )));
+            if let Some(unknown) = table.keys().find(|k| !matches!(k.as_str(), "labels" | "trap")) {
+                return Err(here(format!("unknown key `{unknown}`, expected `labels` or `trap`")));
             }
-            let labels = table
-                .get("labels")
-                .map(label_list)
-                .transpose()?
-                .unwrap_or_default();
+            let labels = table.get("labels").map(label_list).transpose()?.unwrap_or_default();
             let trap = match table.get("trap") {
                 None => false,
                 Some(toml::Value::Boolean(b)) => *b,
@@ -248,10 +205,7 @@ fn legend_entry(
             };
             Ok(Symbol { labels, trap })
         }
-        other => Ok(Symbol {
-            labels: label_list(other)?,
-            trap: false,
-        }),
+        other => Ok(Symbol { labels: label_list(other)?, trap: false }),
     }
 }
 
@@ -259,14 +213,9 @@ impl Case {
     /// Reads and validates a case file.
     pub fn load(path: impl AsRef<Path>) -> Result<Case, CaseError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| CaseError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| CaseError::Read { path: path.display().to_string(), source })?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         Case::parse(&text, &path.display().to_string(), &stem)
     }
 
@@ -281,14 +230,13 @@ impl Case {
 
         // Legend.
         let mut labels: Vec<String> = Vec::new();
-        let label_id =
-            |name: &str, labels: &mut Vec<String>| match labels.iter().position(|l| l == name) {
-                Some(i) => i,
-                None => {
-                    labels.push(name.to_string());
-                    labels.len() - 1
-                }
-            };
+        let label_id = |name: &str, labels: &mut Vec<String>| match labels.iter().position(|l| l == name) {
+            Some(i) => i,
+            None => {
+                labels.push(name.to_string());
+                labels.len() - 1
+            }
+        };
         let mut symbols: BTreeMap<&str, (Vec<usize>, bool)> = BTreeMap::new();
         for (key, value) in &raw.legend {
             if key == "#" || key == "." || key.chars().any(char::is_whitespace) || key.is_empty() {
@@ -298,11 +246,7 @@ impl Case {
                 ));
             }
             let symbol = legend_entry(key, value, &at)?;
-            let ids = symbol
-                .labels
-                .iter()
-                .map(|l| label_id(l, &mut labels))
-                .collect();
+            let ids = symbol.labels.iter().map(|l| label_id(l, &mut labels)).collect();
             symbols.insert(key.as_str(), (ids, symbol.trap));
         }
 
@@ -311,20 +255,13 @@ impl Case {
         for rule in &raw.unlock {
             let r = rule.get_ref();
             let here = |m: String| at.at(rule.span().start, format!("unlock: {m}"));
-            for name in std::iter::once(&r.label)
-                .chain([&r.on, &r.then])
-                .chain(&r.after)
-            {
+            for name in std::iter::once(&r.label).chain([&r.on, &r.then]).chain(&r.after) {
                 if !is_atom_name(name) {
                     return Err(here(format!("`{name}` is not a label name")));
                 }
             }
             let known = |name: &String| labels.contains(name);
-            if let Some(missing) = std::iter::once(&r.on)
-                .chain(&r.after)
-                .chain([&r.then])
-                .find(|n| !known(n))
-            {
+            if let Some(missing) = std::iter::once(&r.on).chain(&r.after).chain([&r.then]).find(|n| !known(n)) {
                 return Err(here(format!("label `{missing}` is on no legend entry")));
             }
             if r.after.is_empty() || r.after.len() > 8 {
@@ -334,18 +271,10 @@ impl Case {
             let on = label_id(&r.on, &mut labels);
             let then = label_id(&r.then, &mut labels);
             let after = r.after.iter().map(|n| label_id(n, &mut labels)).collect();
-            unlocks.push(Unlock {
-                label,
-                on,
-                after,
-                then,
-            });
+            unlocks.push(Unlock { label, on, after, then });
         }
         if labels.len() > MAX_ATOMS {
-            return Err(at.at(
-                0,
-                format!("{} labels; at most {MAX_ATOMS} are supported", labels.len()),
-            ));
+            return Err(at.at(0, format!("{} labels; at most {MAX_ATOMS} are supported", labels.len())));
         }
 
         // Map.
@@ -365,12 +294,7 @@ impl Case {
             }
             if content.contains('\t') {
                 let tab = line_start + content.find('\t').expect("contains");
-                return Err(at.inside(
-                    &map_span,
-                    map,
-                    tab,
-                    "map: separate symbols with spaces, not tabs",
-                ));
+                return Err(at.inside(&map_span, map, tab, "map: separate symbols with spaces, not tabs"));
             }
             rows.push(tokens);
             line_start += line.len();
@@ -378,10 +302,7 @@ impl Case {
         while rows.last().is_some_and(Vec::is_empty) {
             rows.pop();
         }
-        let first_row = rows
-            .iter()
-            .position(|r| !r.is_empty())
-            .unwrap_or(rows.len());
+        let first_row = rows.iter().position(|r| !r.is_empty()).unwrap_or(rows.len());
         let rows: Vec<_> = rows.split_off(first_row);
         if rows.is_empty() {
             return Err(at.at(map_span.start, "map: the map is empty"));
@@ -390,9 +311,7 @@ impl Case {
         let mut cells = Vec::with_capacity(rows.len() * cols);
         for (r, row) in rows.iter().enumerate() {
             if row.len() != cols {
-                let offset = row
-                    .first()
-                    .map_or_else(|| line_offset(map, first_row + r), |t| t.0);
+                let offset = row.first().map_or_else(|| line_offset(map, first_row + r), |t| t.0);
                 return Err(at.inside(
                     &map_span,
                     map,
@@ -402,17 +321,10 @@ impl Case {
             }
             for &(offset, token) in row {
                 let cell = match token {
-                    "#" => CellSpec {
-                        wall: true,
-                        ..CellSpec::default()
-                    },
+                    "#" => CellSpec { wall: true, ..CellSpec::default() },
                     "." => CellSpec::default(),
                     symbol => match symbols.get(symbol) {
-                        Some((ids, trap)) => CellSpec {
-                            wall: false,
-                            trap: *trap,
-                            labels: ids.clone(),
-                        },
+                        Some((ids, trap)) => CellSpec { wall: false, trap: *trap, labels: ids.clone() },
                         None => {
                             let known: Vec<&str> = symbols.keys().copied().collect();
                             return Err(at.inside(
@@ -435,17 +347,11 @@ impl Case {
         // Dynamics, horizon.
         let slip = *raw.slip.get_ref();
         if !(0.0..=1.0).contains(&slip) {
-            return Err(at.at(
-                raw.slip.span().start,
-                format!("slip: {slip} is not a probability in [0, 1]"),
-            ));
+            return Err(at.at(raw.slip.span().start, format!("slip: {slip} is not a probability in [0, 1]")));
         }
         let horizon = *raw.horizon.get_ref();
         if horizon < 1 {
-            return Err(at.at(
-                raw.horizon.span().start,
-                format!("horizon: {horizon} must be at least 1 (T states)"),
-            ));
+            return Err(at.at(raw.horizon.span().start, format!("horizon: {horizon} must be at least 1 (T states)")));
         }
 
         // Starts.
@@ -458,12 +364,7 @@ impl Case {
         let formula_text = raw.formula.get_ref();
         let formula_span = raw.formula.span();
         let formula = ltlf::parse(formula_text).map_err(|e| {
-            at.inside(
-                &formula_span,
-                formula_text,
-                e.span.start,
-                format!("formula: {}", e.render(formula_text)),
-            )
+            at.inside(&formula_span, formula_text, e.span.start, format!("formula: {}", e.render(formula_text)))
         })?;
         for atom in formula.atoms() {
             if !labels.contains(&atom) {
@@ -504,22 +405,14 @@ fn line_offset(text: &str, line: usize) -> usize {
 fn find_word(text: &str, word: &str) -> Option<usize> {
     let is_atom_char = |c: char| c.is_ascii_alphanumeric() || c == '_';
     text.match_indices(word).map(|(i, _)| i).find(|&i| {
-        !text[..i]
-            .chars()
-            .next_back()
-            .is_some_and(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
-            && !text[i + word.len()..]
-                .chars()
-                .next()
-                .is_some_and(is_atom_char)
+        !text[..i].chars().next_back().is_some_and(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+            && !text[i + word.len()..].chars().next().is_some_and(is_atom_char)
     })
 }
 
 /// The paper's starts: free cells that are neither traps nor labeled.
 fn default_starts(cells: &[CellSpec]) -> Vec<usize> {
-    (0..cells.len())
-        .filter(|&i| !cells[i].wall && !cells[i].trap && cells[i].labels.is_empty())
-        .collect()
+    (0..cells.len()).filter(|&i| !cells[i].wall && !cells[i].trap && cells[i].labels.is_empty()).collect()
 }
 
 fn parse_starts(
@@ -536,12 +429,8 @@ fn parse_starts(
         toml::Value::Array(items) => {
             let mut starts = Vec::new();
             for item in items {
-                let pair = item
-                    .as_array()
-                    .filter(|p| p.len() == 2)
-                    .ok_or_else(|| here(shape.into()))?;
-                let coordinate =
-                    |v: &toml::Value| v.as_integer().filter(|&x| x >= 0).map(|x| x as usize);
+                let pair = item.as_array().filter(|p| p.len() == 2).ok_or_else(|| here(shape.into()))?;
+                let coordinate = |v: &toml::Value| v.as_integer().filter(|&x| x >= 0).map(|x| x as usize);
                 let (Some(r), Some(c)) = (coordinate(&pair[0]), coordinate(&pair[1])) else {
                     return Err(here(shape.into()));
                 };
@@ -599,48 +488,33 @@ d = { labels = ["d"], trap = true }
     #[test]
     fn unknown_map_symbol_is_located() {
         let text = GOOD.replace(". a .", ". a x");
-        assert_eq!(
-            error(&text),
-            "w.toml:5:5: map: unknown symbol `x`: not `#`, `.` or a [legend] key (a, d)"
-        );
+        assert_eq!(error(&text), "w.toml:5:5: map: unknown symbol `x`: not `#`, `.` or a [legend] key (a, d)");
     }
 
     #[test]
     fn ragged_rows_are_located() {
         let text = GOOD.replace("d # .", "d #");
-        assert_eq!(
-            error(&text),
-            "w.toml:6:1: map: row 1 has 2 cells but row 0 has 3"
-        );
+        assert_eq!(error(&text), "w.toml:6:1: map: row 1 has 2 cells but row 0 has 3");
     }
 
     #[test]
     fn bad_probability_is_located() {
         let text = GOOD.replace("slip = 0.8", "slip = 1.5");
-        assert_eq!(
-            error(&text),
-            "w.toml:3:8: slip: 1.5 is not a probability in [0, 1]"
-        );
+        assert_eq!(error(&text), "w.toml:3:8: slip: 1.5 is not a probability in [0, 1]");
     }
 
     #[test]
     fn formula_atom_without_cells_is_located() {
         let text = GOOD.replace("F a & G !d", "F a & G !e");
         let e = error(&text);
-        assert!(
-            e.starts_with("w.toml:1:21: formula: atom `e` is no label"),
-            "{e}"
-        );
+        assert!(e.starts_with("w.toml:1:21: formula: atom `e` is no label"), "{e}");
     }
 
     #[test]
     fn formula_syntax_error_points_at_the_column() {
         let text = GOOD.replace("F a & G !d", "F a & & d");
         let e = error(&text);
-        assert!(
-            e.starts_with("w.toml:1:18: formula: expected a formula, found `&`"),
-            "{e}"
-        );
+        assert!(e.starts_with("w.toml:1:18: formula: expected a formula, found `&`"), "{e}");
         assert!(e.contains("\n  F a & & d\n        ^"), "{e}");
     }
 
@@ -655,10 +529,7 @@ d = { labels = ["d"], trap = true }
     #[test]
     fn bad_semantics_and_missing_keys_are_named() {
         let e = error(&format!("semantics = \"sometimes\"\n{GOOD}"));
-        assert!(
-            e.starts_with("w.toml:1:13: unknown variant `sometimes`"),
-            "{e}"
-        );
+        assert!(e.starts_with("w.toml:1:13: unknown variant `sometimes`"), "{e}");
         let e = error(&GOOD.replace("horizon = 10\n", ""));
         assert!(e.contains("missing field `horizon`"), "{e}");
     }
@@ -667,8 +538,7 @@ d = { labels = ["d"], trap = true }
     fn explicit_starts_are_checked() {
         let e = error(&format!("starts = [[1, 1]]\n{GOOD}"));
         assert_eq!(e, "w.toml:1:10: starts: [1, 1] is a wall");
-        let case =
-            Case::parse(&format!("starts = [[0, 0], [1, 2]]\n{GOOD}"), "w.toml", "w").unwrap();
+        let case = Case::parse(&format!("starts = [[0, 0], [1, 2]]\n{GOOD}"), "w.toml", "w").unwrap();
         assert_eq!(case.world.starts(), &[0, 5]);
     }
 }

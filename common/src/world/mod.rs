@@ -38,9 +38,7 @@ impl fmt::Display for Position {
 }
 
 /// The robot's four moves, in the order the network's policy head uses.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Action {
     Up = 0,
@@ -97,16 +95,12 @@ impl Unlock {
         if value == self.built() || (value == all_seen && labels >> self.then & 1 == 1) {
             return self.built();
         }
-        self.after
-            .iter()
-            .enumerate()
-            .fold(value, |v, (bit, &label)| {
-                if labels >> label & 1 == 1 {
-                    v | 1 << bit
-                } else {
-                    v
-                }
-            })
+        self.after.iter().enumerate().fold(
+            value,
+            |v, (bit, &label)| {
+                if labels >> label & 1 == 1 { v | 1 << bit } else { v }
+            },
+        )
     }
 }
 
@@ -154,23 +148,10 @@ impl World {
         assert_eq!(cells.len(), rows * cols, "one CellSpec per cell");
         let cells = cells
             .into_iter()
-            .map(|c| Cell {
-                wall: c.wall,
-                trap: c.trap,
-                labels: c.labels.iter().fold(0, |m, &l| m | 1 << l),
-            })
+            .map(|c| Cell { wall: c.wall, trap: c.trap, labels: c.labels.iter().fold(0, |m, &l| m | 1 << l) })
             .collect();
         let progress_states = unlocks.iter().map(|u| u.built() + 1).product();
-        World {
-            rows,
-            cols,
-            cells,
-            labels,
-            unlocks,
-            slip,
-            starts,
-            progress_states,
-        }
+        World { rows, cols, cells, labels, unlocks, slip, starts, progress_states }
     }
 
     pub fn rows(&self) -> usize {
@@ -211,15 +192,11 @@ impl World {
     }
 
     pub fn position(&self, cell: CellIndex) -> Position {
-        Position {
-            row: cell / self.cols,
-            col: cell % self.cols,
-        }
+        Position { row: cell / self.cols, col: cell % self.cols }
     }
 
     pub fn cell_at(&self, position: Position) -> Option<CellIndex> {
-        (position.row < self.rows && position.col < self.cols)
-            .then(|| position.row * self.cols + position.col)
+        (position.row < self.rows && position.col < self.cols).then(|| position.row * self.cols + position.col)
     }
 
     pub fn is_wall(&self, cell: CellIndex) -> bool {
@@ -277,11 +254,7 @@ impl World {
         let labels = self.cells[cell].labels;
         let mut encoded = 0;
         let mut scale = 1;
-        for (rule, value) in self
-            .unlocks
-            .iter()
-            .zip(self.unlock_values(progress).collect::<Vec<_>>())
-        {
+        for (rule, value) in self.unlocks.iter().zip(self.unlock_values(progress).collect::<Vec<_>>()) {
             encoded += rule.advance(value, labels) * scale;
             scale *= rule.built() + 1;
         }
@@ -298,16 +271,9 @@ impl World {
         let cell = self.cell_of(state);
         let progress = self.progress_of(state);
         let base = self.cells[cell].labels;
-        self.unlocks
-            .iter()
-            .enumerate()
-            .fold(base, |labels, (i, u)| {
-                if base >> u.on & 1 == 1 && self.unlocked(progress, i) {
-                    labels | 1 << u.label
-                } else {
-                    labels
-                }
-            })
+        self.unlocks.iter().enumerate().fold(base, |labels, (i, u)| {
+            if base >> u.on & 1 == 1 && self.unlocked(progress, i) { labels | 1 << u.label } else { labels }
+        })
     }
 
     /// Where a move in `direction` from `cell` ends, ignoring slips: blocked moves stay.
@@ -357,11 +323,7 @@ impl World {
             action
         } else {
             let [left, right] = action.perpendicular();
-            if u < self.slip + (1.0 - self.slip) / 2.0 {
-                left
-            } else {
-                right
-            }
+            if u < self.slip + (1.0 - self.slip) / 2.0 { left } else { right }
         };
         self.enter(self.target(cell, direction), self.progress_of(state))
     }
@@ -375,18 +337,8 @@ mod tests {
     /// A 1×4 corridor: `tr ir fa wt`, with the bridge rule.
     fn corridor() -> World {
         let labels: Vec<String> = ["tr", "ir", "fa", "wt", "br"].map(String::from).to_vec();
-        let cells = (0..4)
-            .map(|i| CellSpec {
-                labels: vec![i],
-                ..CellSpec::default()
-            })
-            .collect();
-        let unlock = Unlock {
-            label: 4,
-            on: 3,
-            after: vec![0, 1],
-            then: 2,
-        };
+        let cells = (0..4).map(|i| CellSpec { labels: vec![i], ..CellSpec::default() }).collect();
+        let unlock = Unlock { label: 4, on: 3, after: vec![0, 1], then: 2 };
         World::new(1, 4, cells, labels, vec![unlock], 0.8, vec![])
     }
 
@@ -394,10 +346,7 @@ mod tests {
     fn blocked_moves_stay_and_slips_are_perpendicular() {
         let cells = vec![
             CellSpec::default(),
-            CellSpec {
-                wall: true,
-                ..CellSpec::default()
-            },
+            CellSpec { wall: true, ..CellSpec::default() },
             CellSpec::default(),
             CellSpec::default(),
         ];
@@ -414,13 +363,7 @@ mod tests {
 
     #[test]
     fn traps_absorb() {
-        let cells = vec![
-            CellSpec {
-                trap: true,
-                ..CellSpec::default()
-            },
-            CellSpec::default(),
-        ];
+        let cells = vec![CellSpec { trap: true, ..CellSpec::default() }, CellSpec::default()];
         let w = World::new(1, 2, cells, vec![], vec![], 0.8, vec![1]);
         assert_eq!(w.transition(0, Action::Right), vec![(0, 1.0)]);
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
@@ -438,10 +381,7 @@ mod tests {
             s
         };
         let bridge = |s: WorldState| w.state_labels(s) >> 4 & 1 == 1;
-        assert!(
-            bridge(walk(&[0, 1, 2, 3])),
-            "tr, ir, fa, then water is a bridge"
-        );
+        assert!(bridge(walk(&[0, 1, 2, 3])), "tr, ir, fa, then water is a bridge");
         assert!(bridge(walk(&[1, 0, 2, 3])), "either order of materials");
         assert!(!bridge(walk(&[0, 2, 1, 3])), "fa before ir does not build");
         assert!(bridge(walk(&[0, 2, 1, 2, 3])), "fa again after both builds");
@@ -456,9 +396,7 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let s = w.initial_state(1);
         let n = 20_000;
-        let stayed = (0..n)
-            .filter(|_| w.sample(s, Action::Up, &mut rng) == s)
-            .count();
+        let stayed = (0..n).filter(|_| w.sample(s, Action::Up, &mut rng) == s).count();
         // Up hits the border (0.8); the slips go left or right.
         assert!((stayed as f64 / n as f64 - 0.8).abs() < 0.02);
     }

@@ -14,11 +14,7 @@ pub fn run(paths: &[PathBuf]) -> anyhow::Result<()> {
         let dfa = product.dfa();
         println!("{}: ok", path.display());
         println!("  name       {}", case.name);
-        println!(
-            "  map        {}×{}, {walls} walls, {traps} traps",
-            world.rows(),
-            world.cols()
-        );
+        println!("  map        {}×{}, {walls} walls, {traps} traps", world.rows(), world.cols());
         println!("  labels     {}", world.labels().join(", "));
         println!("  formula    {}", case.formula_text);
         println!(

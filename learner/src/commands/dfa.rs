@@ -6,8 +6,7 @@ use ltlzero::dfa::Dfa;
 use ltlzero::ltlf;
 
 pub fn run(formula: &str, format: DfaFormat) -> anyhow::Result<()> {
-    let parsed =
-        ltlf::parse(formula).map_err(|e| anyhow!("invalid formula: {}", e.render(formula)))?;
+    let parsed = ltlf::parse(formula).map_err(|e| anyhow!("invalid formula: {}", e.render(formula)))?;
     let dfa = Dfa::from_formula(&parsed)?;
     match format {
         DfaFormat::Json => println!("{}", serde_json::to_string_pretty(&dfa.to_json()?)?),

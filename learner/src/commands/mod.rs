@@ -15,16 +15,8 @@ use std::path::Path;
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Dfa { formula, format } => dfa::run(&formula, format),
-        Command::Solve {
-            cases,
-            slip,
-            horizon,
-            paper_horizons,
-            semantics,
-            json,
-        } => {
-            let request =
-                solve::SolveRequest::new(&cases, slip, &horizon, paper_horizons, semantics)?;
+        Command::Solve { cases, slip, horizon, paper_horizons, semantics, json } => {
+            let request = solve::SolveRequest::new(&cases, slip, &horizon, paper_horizons, semantics)?;
             solve::run(&request, json)
         }
         Command::Train {
@@ -37,6 +29,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             max_seconds,
             target,
             out,
+            settings,
             json,
         } => {
             let request = train::TrainRequest::new(
@@ -49,19 +42,20 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
                 max_seconds,
                 target,
                 out,
+                &settings,
                 json,
             )?;
             train::run(&request)
         }
-        Command::Eval {
-            run,
-            horizon,
-            runs,
-            json,
-        } => eval::run(&run, &horizon, runs, json),
+        Command::Eval { run, horizon, runs, json } => eval::run(&run, &horizon, runs, json),
         Command::Check { cases } => check::run(&cases),
-        Command::Bench(BenchCommand::Translate { cases, repeat }) => {
-            bench::translate(&cases, repeat)
+        Command::Bench(BenchCommand::Translate { cases, repeat }) => bench::translate(&cases, repeat),
+        Command::Bench(BenchCommand::Search { cases, simulations, repeat }) => {
+            bench::search(&cases, simulations, repeat)
+        }
+        Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
+        Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds }) => {
+            bench::train(&cases, slip, horizon, preset, seeds, max_seconds)
         }
     }
 }

@@ -37,10 +37,7 @@ impl SolveRequest {
         semantics: Option<SemanticsArg>,
     ) -> anyhow::Result<SolveRequest> {
         if let Some(p) = slip {
-            ensure!(
-                (0.0..=1.0).contains(&p),
-                "--slip {p}: not a probability in [0, 1]"
-            );
+            ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
         }
         let horizons = if paper_horizons {
             Horizons::Paper
@@ -48,9 +45,7 @@ impl SolveRequest {
             Horizons::FromFile
         } else {
             if let Some(bad) = horizon.iter().find(|&&t| t < 1) {
-                bail!(
-                    "--horizon {bad}: a horizon counts the states of a trajectory and is at least 1"
-                );
+                bail!("--horizon {bad}: a horizon counts the states of a trajectory and is at least 1");
             }
             Horizons::Listed(horizon.iter().map(|&t| t as usize).collect())
         };
@@ -58,16 +53,8 @@ impl SolveRequest {
             SemanticsArg::FirstAcceptance => Semantics::FirstAcceptance,
             SemanticsArg::EndOfHorizon => Semantics::EndOfHorizon,
         });
-        let cases = paths
-            .iter()
-            .map(|p| load_case(p))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        Ok(SolveRequest {
-            cases,
-            slip,
-            horizons,
-            semantics,
-        })
+        let cases = paths.iter().map(|p| load_case(p)).collect::<anyhow::Result<Vec<_>>>()?;
+        Ok(SolveRequest { cases, slip, horizons, semantics })
     }
 }
 
@@ -91,20 +78,13 @@ struct HorizonReport {
 }
 
 fn report(case: &Case, request: &SolveRequest) -> anyhow::Result<CaseReport> {
-    let world = case
-        .world
-        .clone()
-        .with_slip(request.slip.unwrap_or(case.world.slip()));
+    let world = case.world.clone().with_slip(request.slip.unwrap_or(case.world.slip()));
     let semantics = request.semantics.unwrap_or(case.semantics);
     let product = Product::new(world, &case.formula)?;
     let horizons = match &request.horizons {
         Horizons::FromFile => vec![case.horizon],
         Horizons::Paper => {
-            ensure!(
-                !case.paper.horizons.is_empty(),
-                "{}: the case file has no [paper] horizons",
-                case.name
-            );
+            ensure!(!case.paper.horizons.is_empty(), "{}: the case file has no [paper] horizons", case.name);
             case.paper.horizons.clone()
         }
         Horizons::Listed(list) => list.clone(),
@@ -122,20 +102,11 @@ fn report(case: &Case, request: &SolveRequest) -> anyhow::Result<CaseReport> {
             }
         })
         .collect();
-    Ok(CaseReport {
-        case: case.name.clone(),
-        slip: product.world().slip(),
-        semantics,
-        results,
-    })
+    Ok(CaseReport { case: case.name.clone(), slip: product.world().slip(), semantics, results })
 }
 
 pub fn run(request: &SolveRequest, json: bool) -> anyhow::Result<()> {
-    let reports = request
-        .cases
-        .iter()
-        .map(|c| report(c, request))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let reports = request.cases.iter().map(|c| report(c, request)).collect::<anyhow::Result<Vec<_>>>()?;
     if json {
         for r in &reports {
             if reports.len() == 1 {
@@ -146,10 +117,7 @@ pub fn run(request: &SolveRequest, json: bool) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    println!(
-        "{:<24} {:>5}  {:<17} {:>5}  {:>8}  {:>13}",
-        "case", "slip", "semantics", "T", "optimum", "valid/starts"
-    );
+    println!("{:<24} {:>5}  {:<17} {:>5}  {:>8}  {:>13}", "case", "slip", "semantics", "T", "optimum", "valid/starts");
     for r in &reports {
         for h in &r.results {
             println!(

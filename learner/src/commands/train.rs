@@ -40,28 +40,20 @@ impl TrainRequest {
         max_seconds: Option<f64>,
         target: Option<f64>,
         out: Option<PathBuf>,
+        settings: &[String],
         json: bool,
     ) -> anyhow::Result<TrainRequest> {
         if let Some(p) = slip {
-            ensure!(
-                (0.0..=1.0).contains(&p),
-                "--slip {p}: not a probability in [0, 1]"
-            );
+            ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
         }
         if let Some(t) = horizon {
-            ensure!(
-                t >= 1,
-                "--horizon {t}: a horizon counts the states of a trajectory and is at least 1"
-            );
+            ensure!(t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
         }
         if let Some(s) = max_seconds {
             ensure!(s > 0.0, "--max-seconds {s}: must be positive");
         }
         if let Some(f) = target {
-            ensure!(
-                f > 0.0 && f <= 1.0,
-                "--target {f}: a fraction of the optimum in (0, 1]"
-            );
+            ensure!(f > 0.0 && f <= 1.0, "--target {f}: a fraction of the optimum in (0, 1]");
         }
         let case = load_case(case)?;
         let slip = slip.unwrap_or(case.world.slip());
@@ -81,22 +73,16 @@ impl TrainRequest {
         if let Some(f) = target {
             config.target_fraction = f;
         }
+        for setting in settings {
+            let (key, value) = setting
+                .split_once('=')
+                .with_context(|| format!("--set {setting}: expected KEY=VALUE, e.g. search.simulations=400"))?;
+            config = config.with(key.trim(), value.trim()).map_err(|e| anyhow::anyhow!("--set {e}"))?;
+        }
         let out = out.unwrap_or_else(|| {
-            PathBuf::from("runs").join(format!(
-                "{}-{}-p{slip}-T{horizon}-s{seed}",
-                case.name,
-                preset.name()
-            ))
+            PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{seed}", case.name, preset.name()))
         });
-        Ok(TrainRequest {
-            case,
-            slip,
-            horizon,
-            preset,
-            config,
-            out,
-            json,
-        })
+        Ok(TrainRequest { case, slip, horizon, preset, config, out, json })
     }
 }
 
@@ -113,45 +99,27 @@ fn progress_bar(max_episodes: usize) -> ProgressBar {
 }
 
 pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
-    let TrainRequest {
-        case,
-        slip,
-        horizon,
-        preset,
-        config,
-        out,
-        json,
-    } = request;
+    let TrainRequest { case, slip, horizon, preset, config, out, json } = request;
     let product = Product::new(case.world.clone().with_slip(*slip), &case.formula)?;
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("{}: cannot create the run directory", out.display()))?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     let mut metrics = std::io::BufWriter::new(
-        std::fs::File::create(out.join("metrics.jsonl"))
-            .with_context(|| format!("{}: cannot write", out.display()))?,
+        std::fs::File::create(out.join("metrics.jsonl")).with_context(|| format!("{}: cannot write", out.display()))?,
     );
     let bar = progress_bar(config.max_episodes);
     let mut successes = 0;
     let mut write_error = None;
-    let (model, outcome) = train(
-        &product,
-        *horizon,
-        case.semantics,
-        config,
-        &mut |record: &EpisodeRecord| {
-            successes += usize::from(record.success);
-            bar.inc(1);
-            let exact = record
-                .success_exact
-                .map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
-            bar.set_message(format!("{successes} successful episodes{exact}"));
-            if let Err(e) = serde_json::to_writer(&mut metrics, record)
-                .map_err(anyhow::Error::from)
-                .and_then(|()| Ok(writeln!(metrics)?))
-            {
-                write_error.get_or_insert(e);
-            }
-        },
-    )?;
+    let (model, outcome) = train(&product, *horizon, case.semantics, config, &mut |record: &EpisodeRecord| {
+        successes += usize::from(record.success);
+        bar.inc(1);
+        let exact = record.success_exact.map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
+        bar.set_message(format!("{successes} successful episodes{exact}"));
+        if let Err(e) = serde_json::to_writer(&mut metrics, record)
+            .map_err(anyhow::Error::from)
+            .and_then(|()| Ok(writeln!(metrics)?))
+        {
+            write_error.get_or_insert(e);
+        }
+    })?;
     bar.finish_and_clear();
     if let Some(e) = write_error {
         return Err(e.context(format!("{}: cannot write metrics.jsonl", out.display())));
@@ -160,14 +128,8 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
 
     let mut policy = model.policy(&product);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed);
-    let success_sampled = evaluate_sampled(
-        &mut policy,
-        *horizon,
-        case.semantics,
-        &outcome.valid_starts,
-        SAMPLED_RUNS,
-        &mut rng,
-    )?;
+    let success_sampled =
+        evaluate_sampled(&mut policy, *horizon, case.semantics, &outcome.valid_starts, SAMPLED_RUNS, &mut rng)?;
 
     std::fs::write(out.join("case.toml"), &case.source)?;
     write_json(
@@ -202,16 +164,15 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
         success_exact: outcome.success_exact,
         success_sampled,
         optimum: outcome.optimum,
-        ratio: if outcome.optimum > 0.0 {
-            outcome.success_exact / outcome.optimum
-        } else {
-            0.0
-        },
+        ratio: if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 },
         episodes: outcome.episodes,
         successful_episodes: outcome.successful_episodes,
         train_seconds: outcome.train_seconds,
         search_steps: outcome.search_steps,
-        search_steps_per_second: outcome.search_steps as f64 / outcome.train_seconds.max(1e-9),
+        search_steps_per_second: outcome.search_steps as f64 / outcome.seconds_episodes.max(1e-9),
+        seconds_episodes: outcome.seconds_episodes,
+        seconds_training: outcome.seconds_training,
+        seconds_evaluation: outcome.seconds_evaluation,
         stop_reason: outcome.stop_reason,
         valid_starts: outcome.valid_starts.len(),
         policy_entries: model.table.len(),
@@ -220,18 +181,10 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
     if *json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        println!(
-            "{} ({} preset, p = {slip}, T = {horizon}, seed {})",
-            case.name,
-            preset.name(),
-            config.seed
-        );
+        println!("{} ({} preset, p = {slip}, T = {horizon}, seed {})", case.name, preset.name(), config.seed);
         println!(
             "  trained {} episodes ({} successful) in {:.2} s, stopped: {:?}",
-            summary.episodes,
-            summary.successful_episodes,
-            summary.train_seconds,
-            summary.stop_reason
+            summary.episodes, summary.successful_episodes, summary.train_seconds, summary.stop_reason
         );
         println!(
             "  success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {:.3}",
