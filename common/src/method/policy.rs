@@ -237,3 +237,38 @@ pub fn evaluate_sampled(
     }
     Ok(successes as f64 / runs as f64)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ltlf::parse;
+    use crate::world::{CellSpec, World};
+
+    fn corridor() -> Product {
+        let mut cells = vec![CellSpec::default(); 3];
+        cells[2].labels = vec![0];
+        let world = World::new(1, 3, cells, vec!["g".into()], vec![], 1.0, vec![0]);
+        Product::new(world, &parse("F g").unwrap()).unwrap()
+    }
+
+    #[test]
+    fn table_round_trips_through_entries_and_answers_for_the_nearest_time() {
+        let p = corridor();
+        let state = p.start(0);
+        let mut actions = HashMap::new();
+        actions.insert(node_key(&p, state, 2, 10), Action::Right);
+        actions.insert(node_key(&p, state, 7, 10), Action::Left);
+        let table = PolicyTable::new(10, actions);
+        assert_eq!(table.get(&p, state, 2), Some(Action::Right));
+        assert_eq!(table.get(&p, state, 4), Some(Action::Right), "2 is nearer than 7");
+        assert_eq!(table.get(&p, state, 6), Some(Action::Left));
+        assert_eq!(table.get(&p, state, 9), Some(Action::Left));
+        assert_eq!(table.get(&p, p.start(1), 2), None, "a state never seen");
+        let rows = table.entries(&p);
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].remaining, Some(2));
+        assert_eq!(PolicyTable::from_entries(&p, 10, &rows), Some(table));
+        let bad = PolicyEntry { row: 5, ..rows[0].clone() };
+        assert_eq!(PolicyTable::from_entries(&p, 10, &[bad]), None);
+    }
+}

@@ -332,7 +332,8 @@ mod tests {
             seen_success: false,
             steps: 0,
         };
-        let mut tree = SearchTree::new(&p, 10, false);
+        // Time-aware, so that even a blocked move reaches a new node (less time left).
+        let mut tree = SearchTree::new(&p, 10, true);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let root = p.start(1);
         search.simulate(&mut tree, root, 5, &mut UniformLeaf(0.0), &mut rng).unwrap();

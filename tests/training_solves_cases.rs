@@ -1,0 +1,114 @@
+//! The method end to end: training solves deterministic cases, the same seed gives the same
+//! run, the extracted policy's exact and sampled scores agree, and `learner train` writes a
+//! run directory that `learner eval` reads back.
+
+use ltlzero::method::config::Preset;
+use ltlzero::method::policy::evaluate_sampled;
+use ltlzero::method::training::{StopReason, train};
+use ltlzero::product::Product;
+use ltlzero::world::Case;
+use ltlzero_tests::{case_path, command};
+use rand::SeedableRng;
+use serde_json::Value;
+
+fn product(name: &str, slip: f64) -> (Case, Product) {
+    let case = Case::load(case_path(name)).unwrap();
+    let product = Product::new(case.world.clone().with_slip(slip), &case.formula).unwrap();
+    (case, product)
+}
+
+#[test]
+fn both_presets_solve_deterministic_sequential_delivery_with_six_unsafe_zones() {
+    let (case, product) = product("sequential_delivery_6", 1.0);
+    for preset in [Preset::Paper, Preset::Best] {
+        let config = preset.config(1.0);
+        let (model, outcome) = train(&product, 30, case.semantics, &config, &mut |_| {}).unwrap();
+        assert_eq!(outcome.stop_reason, StopReason::Solved, "{preset:?}");
+        assert_eq!(outcome.success_exact, 1.0);
+        assert_eq!(outcome.valid_starts.len(), 14);
+        // The extracted policy alone (no search) solves every start.
+        let mut policy = model.policy(&product);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let sampled = evaluate_sampled(&mut policy, 30, case.semantics, &outcome.valid_starts, 200, &mut rng).unwrap();
+        assert_eq!(sampled, 1.0);
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run() {
+    let (case, product) = product("craft_world_1", 1.0);
+    let config = Preset::Best.config(1.0);
+    let run = || {
+        let mut log = Vec::new();
+        let (model, outcome) =
+            train(&product, 40, case.semantics, &config, &mut |r| log.push((r.start, r.success, r.search_steps)))
+                .unwrap();
+        (log, outcome.episodes, model.table.entries(&product), model.net.to_bytes().unwrap())
+    };
+    let first = run();
+    assert!(first.0.len() > 1);
+    assert_eq!(first, run());
+    let mut other = config.clone();
+    other.seed = 1;
+    let (_, outcome) = train(&product, 40, case.semantics, &other, &mut |_| {}).unwrap();
+    assert_eq!(outcome.success_exact, 1.0, "another seed solves it too");
+}
+
+#[test]
+fn exact_and_sampled_success_agree_within_sampling_error_when_stochastic() {
+    let (case, product) = product("sequential_delivery_0", 0.8);
+    let mut config = Preset::Paper.config(0.8);
+    config.max_episodes = 30;
+    let (model, outcome) = train(&product, 50, case.semantics, &config, &mut |_| {}).unwrap();
+    let mut policy = model.policy(&product);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let runs = 4000;
+    let sampled = evaluate_sampled(&mut policy, 50, case.semantics, &outcome.valid_starts, runs, &mut rng).unwrap();
+    let p = outcome.success_exact;
+    let sigma = (p * (1.0 - p) / runs as f64).sqrt().max(1e-3);
+    assert!((sampled - p).abs() < 4.0 * sigma, "exact {p}, sampled {sampled}");
+    assert!(p <= outcome.optimum + 1e-9, "no policy beats the optimum");
+}
+
+#[test]
+fn learner_train_writes_a_run_that_eval_reads() {
+    let out = std::env::temp_dir().join(format!("ltlzero-train-{}", std::process::id()));
+    let status = command("learner")
+        .args(["train", "cases/sequential_delivery_1.toml", "--slip", "1", "--horizon", "30", "--json", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let summary: Value = serde_json::from_slice(&status.stdout).unwrap();
+    for key in ["success_exact", "success_sampled", "optimum", "ratio", "episodes", "train_seconds"] {
+        assert!(summary[key].is_number(), "summary.json lacks {key}: {summary}");
+    }
+    assert_eq!(summary["success_exact"], 1.0);
+    for file in ["config.json", "case.toml", "network.safetensors", "policy.json", "metrics.jsonl", "summary.json"] {
+        assert!(out.join(file).is_file(), "{file} missing");
+    }
+    let lines = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    assert_eq!(lines.lines().count() as u64, summary["episodes"].as_u64().unwrap());
+
+    let eval = command("learner").arg("eval").arg(&out).args(["--horizon", "30,40", "--json"]).output().unwrap();
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    let results: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    assert_eq!(results[0]["horizon"], 30);
+    assert_eq!(results[0]["success_exact"], 1.0, "the saved policy reproduces the run's score");
+    assert_eq!(results[1]["horizon"], 40);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn bad_settings_are_refused_with_their_name() {
+    let out = command("learner")
+        .args(["train", "cases/sequential_delivery_1.toml", "--set", "search.simulatons=5"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("search.simulatons"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
