@@ -76,7 +76,7 @@ impl Default for TrainingConfig {
     fn default() -> Self {
         TrainingConfig {
             seed: 0,
-            max_episodes: 2000,
+            max_episodes: 20_000,
             max_seconds: 60.0,
             target_fraction: 0.98,
             replay_capacity: 20_000,
