@@ -29,6 +29,30 @@ pub struct SearchConfig {
     pub temperature: f64,
     /// Whether the remaining steps are part of a node's identity (and of the encoding).
     pub time_aware: bool,
+    /// How simulated values reach the nodes on the path.
+    pub backup: Backup,
+    /// How the policy is read off the statistics.
+    pub extraction: Extraction,
+}
+
+/// How a simulation's value is backed up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backup {
+    /// Q is the mean of the values backed up through the edge (AlphaGo Zero; the paper).
+    Mean,
+    /// Q is the mean over the successors observed so far of their best value.
+    Bellman,
+}
+
+/// How the policy is read off the search statistics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Extraction {
+    /// `argmax_a N(s*, a)` (Eq. 4.2).
+    Visits,
+    /// The tried action with the highest Q.
+    Value,
 }
 
 impl Default for SearchConfig {
@@ -43,6 +67,8 @@ impl Default for SearchConfig {
             failure_value: -0.5,
             temperature: 0.2,
             time_aware: false,
+            backup: Backup::Mean,
+            extraction: Extraction::Visits,
         }
     }
 }
@@ -65,8 +91,9 @@ pub struct TrainingConfig {
     /// Minibatch steps per episode; a fraction trains every few episodes (0.25: one step
     /// every fourth episode).
     pub train_steps_per_episode: f64,
-    /// Evaluate the extracted policy (exactly) every this many episodes, and whenever
-    /// every smart start's last episode succeeded.
+    /// Evaluate the extracted policy (exactly) every this many episodes while evaluation
+    /// has taken at most a tenth of the time, and in deterministic worlds whenever every
+    /// smart start's last episode succeeded.
     pub evaluate_every: usize,
     pub search: SearchConfig,
     pub network: NetworkConfig,
@@ -100,7 +127,9 @@ pub enum Preset {
     /// horizon makes the best move depend on the time left); one simulation per confident
     /// step in deterministic worlds, as the paper's code does; a network training step every
     /// 32nd episode (a step costs 30–40 ms on a CPU core, while the search statistics carry
-    /// most of the learning).
+    /// most of the learning). In stochastic worlds, Bellman backups over the observed
+    /// successors with failure worth 0 (values are then success probabilities, the
+    /// network's scale), and the policy read off by value.
     Best,
 }
 
@@ -119,6 +148,11 @@ impl Preset {
                 config.search.time_aware = true;
                 config.search.confident_threshold = deterministic.then_some(0.99);
                 config.train_steps_per_episode = 1.0 / 32.0;
+                if !deterministic {
+                    config.search.backup = Backup::Bellman;
+                    config.search.extraction = Extraction::Value;
+                    config.search.failure_value = 0.0;
+                }
             }
         }
         config

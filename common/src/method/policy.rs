@@ -5,6 +5,7 @@
 //! evaluation (the number we report) and by sampled runs from uniformly random valid
 //! starts (the paper's protocol), which must agree within sampling error.
 
+use super::config::Extraction;
 use super::search::{NodeKey, SearchTree, node_key};
 use crate::encoding::Encoder;
 use crate::network::{NetworkError, PolicyValueNet};
@@ -39,8 +40,12 @@ pub struct PolicyEntry {
 }
 
 impl PolicyTable {
-    pub fn from_tree(tree: &SearchTree) -> PolicyTable {
-        let actions = tree.nodes().filter_map(|(key, stats)| Some((key, stats.most_visited()?))).collect();
+    pub fn from_tree(tree: &SearchTree, extraction: Extraction) -> PolicyTable {
+        let pick = |stats: &super::search::NodeStats| match extraction {
+            Extraction::Visits => stats.most_visited(),
+            Extraction::Value => stats.best_valued(),
+        };
+        let actions = tree.nodes().filter_map(|(key, stats)| Some((key, pick(stats)?))).collect();
         PolicyTable::new(tree.time_slots(), actions)
     }
 

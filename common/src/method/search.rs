@@ -6,9 +6,12 @@
 //! samples each move from the simulator, and stops at acceptance (the success reward), the
 //! rejecting sink or the depth limit (the failure value), or a node never seen (expanded
 //! with the evaluator's prior; its value is a constant until the first satisfying episode,
-//! the network's after). The value is backed up along the path.
+//! the network's after). The value is backed up along the path: as a running mean of
+//! returns (the paper's), or — [`Backup::Bellman`] — as the expectation over the successors
+//! observed so far of their best value, which turns the table into dynamic programming on
+//! the empirical model and converges much faster in stochastic worlds.
 
-use super::config::SearchConfig;
+use super::config::{Backup, SearchConfig};
 use crate::network::{ACTIONS, NetworkError};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::Action;
@@ -36,6 +39,16 @@ impl NodeStats {
         if self.visits[action] == 0 { 0.0 } else { self.value_sum[action] / self.visits[action] as f32 }
     }
 
+    /// The tried action with the highest Q, lowest index on ties; `None` if none was tried.
+    pub fn best_valued(&self) -> Option<Action> {
+        let tried = (0..ACTIONS).filter(|&a| self.visits[a] > 0);
+        let best = tried.fold(None, |best: Option<usize>, a| match best {
+            Some(b) if self.q(b) >= self.q(a) => Some(b),
+            _ => Some(a),
+        })?;
+        Action::from_index(best)
+    }
+
     /// The most visited action (Eq. 4.2), lowest index on ties; `None` if never visited.
     pub fn most_visited(&self) -> Option<Action> {
         let best = (0..ACTIONS).max_by_key(|&a| (self.visits[a], std::cmp::Reverse(a)))?;
@@ -53,6 +66,18 @@ pub struct SearchTree {
     index: Vec<u32>,
     nodes: Vec<NodeStats>,
     keys: Vec<u64>,
+    /// Bellman backups only: per node and action, the successors seen and how often.
+    successors: Vec<[Vec<(Target, u32)>; ACTIONS]>,
+    /// Per node, the value it was given when expanded (its value until an action is tried).
+    leaf_values: Vec<f32>,
+}
+
+/// Where a simulated move led: a node, or the end of the run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Target {
+    Node(u32),
+    Success,
+    Failure,
 }
 
 /// The identity of a node: a dense product-state index and, in time-aware mode, the
@@ -76,6 +101,8 @@ impl SearchTree {
             index: vec![u32::MAX; product.states() * time_slots],
             nodes: Vec::new(),
             keys: Vec::new(),
+            successors: Vec::new(),
+            leaf_values: Vec::new(),
         }
     }
 
@@ -106,12 +133,24 @@ impl SearchTree {
         (i != u32::MAX).then_some(i as usize)
     }
 
-    fn insert(&mut self, key: NodeKey, prior: [f32; ACTIONS]) -> usize {
+    fn insert(&mut self, key: NodeKey, prior: [f32; ACTIONS], leaf_value: f32) -> usize {
         let i = self.nodes.len();
         self.index[key as usize] = i as u32;
         self.nodes.push(NodeStats { prior, ..NodeStats::default() });
         self.keys.push(key);
+        self.successors.push(Default::default());
+        self.leaf_values.push(leaf_value);
         i
+    }
+
+    /// A node's value for Bellman backups: its best tried action's Q, or its leaf value.
+    fn node_value(&self, slot: usize) -> f32 {
+        let stats = &self.nodes[slot];
+        (0..ACTIONS)
+            .filter(|&a| stats.visits[a] > 0)
+            .map(|a| stats.q(a))
+            .fold(None, |best: Option<f32>, q| Some(best.map_or(q, |b| b.max(q))))
+            .unwrap_or(self.leaf_values[slot])
     }
 
     /// Number of expanded nodes.
@@ -172,7 +211,8 @@ impl Search<'_> {
             return Ok((slot, None));
         }
         let (prior, value) = evaluator.evaluate(state, remaining)?;
-        Ok((tree.insert(key, prior), Some(value)))
+        let value = if self.seen_success { value } else { self.config.unknown_leaf_value };
+        Ok((tree.insert(key, prior, value), Some(value)))
     }
 
     /// PUCT selection with random tie-breaks.
@@ -208,43 +248,69 @@ impl Search<'_> {
         evaluator: &mut dyn LeafEvaluator,
         rng: &mut impl Rng,
     ) -> Result<(), NetworkError> {
-        let mut path: Vec<(usize, usize)> = Vec::with_capacity(remaining.min(64));
+        let mut path: Vec<(usize, usize, Target)> = Vec::with_capacity(remaining.min(64));
         let mut state = root;
         let mut left = remaining;
         let root_key = tree.key(self.product, root, left);
         let (mut slot, _) = self.expand(tree, root_key, root, left, evaluator)?;
         let value = loop {
             let action = self.select(&tree.nodes[slot], rng);
-            path.push((slot, action));
             self.steps += 1;
             let next = self.product.world().sample(state.world, Action::ALL[action], rng);
             state = self.product.advance(state, next);
             left -= 1;
-            match self.product.status(state, self.semantics) {
-                Status::Succeeded => break self.config.success_reward,
-                Status::Failed => break self.config.failure_value,
+            let end = match self.product.status(state, self.semantics) {
+                Status::Succeeded => Some(Target::Success),
+                Status::Failed => Some(Target::Failure),
                 Status::Running if left == 0 => {
-                    break if self.product.succeeds_at_horizon(state) {
-                        self.config.success_reward
-                    } else {
-                        self.config.failure_value
-                    };
+                    Some(if self.product.succeeds_at_horizon(state) { Target::Success } else { Target::Failure })
                 }
-                Status::Running => {}
+                Status::Running => None,
+            };
+            if let Some(end) = end {
+                path.push((slot, action, end));
+                break self.terminal_value(end);
             }
             let key = tree.key(self.product, state, left);
             let (next_slot, new_value) = self.expand(tree, key, state, left, evaluator)?;
+            path.push((slot, action, Target::Node(next_slot as u32)));
             if let Some(v) = new_value {
-                break if self.seen_success { v } else { self.config.unknown_leaf_value };
+                break v;
             }
             slot = next_slot;
         };
-        for (slot, action) in path {
-            let node = &mut tree.nodes[slot];
-            node.visits[action] += 1;
-            node.value_sum[action] += value;
+        for (slot, action, target) in path.into_iter().rev() {
+            tree.nodes[slot].visits[action] += 1;
+            match self.config.backup {
+                Backup::Mean => tree.nodes[slot].value_sum[action] += value,
+                Backup::Bellman => {
+                    let seen = &mut tree.successors[slot][action];
+                    match seen.iter_mut().find(|(t, _)| *t == target) {
+                        Some((_, count)) => *count += 1,
+                        None => seen.push((target, 1)),
+                    }
+                    let (mut total, mut count) = (0.0f32, 0u32);
+                    for &(t, n) in &tree.successors[slot][action] {
+                        let v = match t {
+                            Target::Node(s) => tree.node_value(s as usize),
+                            end => self.terminal_value(end),
+                        };
+                        total += v * n as f32;
+                        count += n;
+                    }
+                    let stats = &mut tree.nodes[slot];
+                    stats.value_sum[action] = total / count as f32 * stats.visits[action] as f32;
+                }
+            }
         }
         Ok(())
+    }
+
+    fn terminal_value(&self, end: Target) -> f32 {
+        match end {
+            Target::Success => self.config.success_reward,
+            _ => self.config.failure_value,
+        }
     }
 
     /// Runs the configured number of simulations from `root` and returns the step's policy
@@ -361,7 +427,7 @@ mod tests {
             let mut tree = SearchTree::new(&p, 10, false);
             let root = p.start(1);
             // Make "right" the only choice: the other actions look bad.
-            let slot = tree.insert(tree.key(&p, root, 5), [0.25; 4]);
+            let slot = tree.insert(tree.key(&p, root, 5), [0.25; 4], 0.0);
             tree.nodes[slot].visits = [1, 0, 1, 1];
             tree.nodes[slot].value_sum = [-5.0, 0.0, -5.0, -5.0];
             let mut rng = rand::rngs::StdRng::seed_from_u64(3);

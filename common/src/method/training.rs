@@ -185,15 +185,20 @@ pub fn train(
         seconds_training += clock.elapsed().as_secs_f64();
 
         // Evaluating costs a pass over every start: do it every `evaluate_every` episodes, and
-        // as soon as every smart start has just been solved (the likely moment to stop).
-        let all_solved = solved.iter().all(|&s| s);
-        let evaluate = all_solved || (config.evaluate_every > 0 && episodes % config.evaluate_every == 0);
+        // in deterministic worlds as soon as every smart start has just been solved (the
+        // likely moment to stop).
+        let all_solved = deterministic && solved.iter().all(|&s| s);
+        // Periodic evaluations may take at most a tenth of the time so far.
+        let periodic = config.evaluate_every > 0
+            && episodes % config.evaluate_every == 0
+            && seconds_evaluation <= 0.1 * started.elapsed().as_secs_f64();
+        let evaluate = all_solved || periodic;
         let mut record_exact = None;
         let mut done = None;
         evaluated_last = evaluate;
         if evaluate {
             let clock = Instant::now();
-            let table = PolicyTable::from_tree(generator.tree());
+            let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);
             let mut policy = ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
             let values = evaluate_exact(&mut policy, horizon, semantics, &valid)?;
             success_exact = values.mean_over(&valid);
@@ -220,7 +225,7 @@ pub fn train(
         }
     };
     if !evaluated_last && !valid.is_empty() {
-        let table = PolicyTable::from_tree(generator.tree());
+        let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);
         let mut policy = ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
         success_exact = evaluate_exact(&mut policy, horizon, semantics, &valid)?.mean_over(&valid);
     }
@@ -239,6 +244,6 @@ pub fn train(
     };
     let encoder = generator.encoder().clone();
     let tree = generator.tree().clone();
-    let table = PolicyTable::from_tree(&tree);
+    let table = PolicyTable::from_tree(&tree, config.search.extraction);
     Ok((TrainedModel { tree, table, net: trainer.net, encoder, horizon }, outcome))
 }
