@@ -29,6 +29,9 @@ pub struct SearchConfig {
     pub temperature: f64,
     /// Whether the remaining steps are part of a node's identity (and of the encoding).
     pub time_aware: bool,
+    /// Whether PUCT rescales each node's Q values to [0, 1] before adding the exploration
+    /// term (so that `c_puct` does not depend on how likely success is).
+    pub normalize_q: bool,
     /// How simulated values reach the nodes on the path.
     pub backup: Backup,
     /// How the policy is read off the statistics.
@@ -67,6 +70,7 @@ impl Default for SearchConfig {
             failure_value: -0.5,
             temperature: 0.2,
             time_aware: false,
+            normalize_q: false,
             backup: Backup::Mean,
             extraction: Extraction::Visits,
         }
@@ -129,7 +133,8 @@ pub enum Preset {
     /// 32nd episode (a step costs 30–40 ms on a CPU core, while the search statistics carry
     /// most of the learning). In stochastic worlds, Bellman backups over the observed
     /// successors with failure worth 0 (values are then success probabilities, the
-    /// network's scale), and the policy read off by value.
+    /// network's scale), the policy read off by value, and more exploration: c = 2 on Q
+    /// values rescaled to [0, 1] per node.
     Best,
 }
 
@@ -152,6 +157,8 @@ impl Preset {
                     config.search.backup = Backup::Bellman;
                     config.search.extraction = Extraction::Value;
                     config.search.failure_value = 0.0;
+                    config.search.normalize_q = true;
+                    config.search.c_puct = 2.0;
                 }
             }
         }
@@ -207,5 +214,9 @@ mod tests {
         assert_eq!(Preset::Paper.config(0.8).search.confident_threshold, None);
         assert_eq!((paper.search.c_puct, paper.search.simulations, paper.search.temperature), (0.5, 100, 0.2));
         assert_eq!((paper.search.unknown_leaf_value, paper.search.failure_value), (0.6, -0.5));
+        let best = Preset::Best.config(0.8);
+        assert!(best.search.time_aware && best.search.normalize_q);
+        assert_eq!((best.search.backup, best.search.extraction), (Backup::Bellman, Extraction::Value));
+        assert_eq!(Preset::Best.config(1.0).search.backup, Backup::Mean);
     }
 }

@@ -219,12 +219,24 @@ impl Search<'_> {
     fn select(&self, stats: &NodeStats, rng: &mut impl Rng) -> usize {
         let total = stats.total_visits() as f64;
         let sqrt_total = total.sqrt();
+        // Optionally rescale the tried actions' Q to [0, 1] so that c means the same
+        // whatever the scale of the values (MuZero's min–max normalisation, per node).
+        let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
+        if self.config.normalize_q {
+            for a in (0..ACTIONS).filter(|&a| stats.visits[a] > 0) {
+                low = low.min(stats.q(a) as f64);
+                high = high.max(stats.q(a) as f64);
+            }
+        }
+        let q = |a: usize| -> f64 {
+            if high - low > 1e-6 && stats.visits[a] > 0 { (stats.q(a) as f64 - low) / (high - low) } else if self.config.normalize_q { 0.0 } else { stats.q(a) as f64 }
+        };
         let mut best = f64::NEG_INFINITY;
         let mut chosen = 0;
         let mut ties = 0;
         for a in 0..ACTIONS {
             let u = self.c_puct * stats.prior[a] as f64 * sqrt_total / (1.0 + stats.visits[a] as f64);
-            let score = stats.q(a) as f64 + u;
+            let score = q(a) + u;
             if score > best + 1e-12 {
                 best = score;
                 chosen = a;
