@@ -229,7 +229,13 @@ impl Search<'_> {
             }
         }
         let q = |a: usize| -> f64 {
-            if high - low > 1e-6 && stats.visits[a] > 0 { (stats.q(a) as f64 - low) / (high - low) } else if self.config.normalize_q { 0.0 } else { stats.q(a) as f64 }
+            if high - low > 1e-6 && stats.visits[a] > 0 {
+                (stats.q(a) as f64 - low) / (high - low)
+            } else if self.config.normalize_q {
+                0.0
+            } else {
+                stats.q(a) as f64
+            }
         };
         let mut best = f64::NEG_INFINITY;
         let mut chosen = 0;
