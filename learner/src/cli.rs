@@ -1,6 +1,6 @@
 //! Raw command-line flags, as typed. Validation happens in `commands`.
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 /// LTLZero: policies that satisfy an LTLf task within T steps on a grid world.
@@ -72,41 +72,7 @@ pub enum Command {
     /// metrics.jsonl (one line per episode) and summary.json.
     ///
     /// Example: learner train cases/sequential_delivery_0.toml --slip 1 --horizon 30
-    Train {
-        /// The case file.
-        case: PathBuf,
-        /// Probability that the intended move happens, overriding the file.
-        #[arg(long)]
-        slip: Option<f64>,
-        /// Horizon T (states per trajectory), overriding the file.
-        #[arg(long)]
-        horizon: Option<i64>,
-        /// Seed: the same seed and configuration give the same run.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// `paper`: the published method; `best`: ours (time-aware search).
-        #[arg(long, value_enum, default_value_t = PresetArg::Best)]
-        preset: PresetArg,
-        /// Stop after this many episodes.
-        #[arg(long)]
-        max_episodes: Option<usize>,
-        /// Stop after this many seconds.
-        #[arg(long)]
-        max_seconds: Option<f64>,
-        /// Stochastic worlds: stop at this fraction of the optimum.
-        #[arg(long)]
-        target: Option<f64>,
-        /// Run directory (default: runs/<case>-<preset>-p<slip>-T<horizon>-s<seed>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override one setting of the preset, by its name in config.json, e.g.
-        /// `--set search.simulations=400`; repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        settings: Vec<String>,
-        /// Print summary.json on stdout instead of a report.
-        #[arg(long)]
-        json: bool,
-    },
+    Train(TrainArgs),
     /// Re-evaluate a saved run, exactly and by sampled runs, at other horizons.
     ///
     /// Example: learner eval runs/office_world-best-p0.8-T100-s0 --horizon 60,100,200
@@ -133,6 +99,44 @@ pub enum Command {
     /// Print speed figures (medians over repeated runs).
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+/// `learner train`'s flags, as typed; `commands::train` validates them.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// The case file.
+    pub case: PathBuf,
+    /// Probability that the intended move happens, overriding the file.
+    #[arg(long)]
+    pub slip: Option<f64>,
+    /// Horizon T (states per trajectory), overriding the file.
+    #[arg(long)]
+    pub horizon: Option<i64>,
+    /// Seed: the same seed and configuration give the same run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// `paper`: the published method; `best`: ours (time-aware search).
+    #[arg(long, value_enum, default_value_t = PresetArg::Best)]
+    pub preset: PresetArg,
+    /// Stop after this many episodes.
+    #[arg(long)]
+    pub max_episodes: Option<usize>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub max_seconds: Option<f64>,
+    /// Stochastic worlds: stop at this fraction of the optimum.
+    #[arg(long)]
+    pub target: Option<f64>,
+    /// Run directory (default: runs/<case>-<preset>-p<slip>-T<horizon>-s<seed>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override one setting of the preset, by its name in config.json, e.g.
+    /// `--set search.simulations=400`; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub settings: Vec<String>,
+    /// Print summary.json on stdout instead of a report.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -205,6 +209,15 @@ pub enum BenchCommand {
 pub enum PresetArg {
     Paper,
     Best,
+}
+
+impl From<PresetArg> for ltlzero::method::config::Preset {
+    fn from(arg: PresetArg) -> Self {
+        match arg {
+            PresetArg::Paper => Self::Paper,
+            PresetArg::Best => Self::Best,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]

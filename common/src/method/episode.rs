@@ -138,12 +138,9 @@ impl<'a> EpisodeGenerator<'a> {
     pub fn run(&mut self, start: CellIndex, net: &PolicyValueNet) -> Result<Episode, NetworkError> {
         let mut leaf = NetworkLeaf::new(net, &self.encoder, self.product, self.horizon);
         let mut search = Search {
-            product: self.product,
-            semantics: self.semantics,
-            config: &self.config,
             c_puct: self.c_puct,
             seen_success: self.seen_success,
-            steps: 0,
+            ..Search::new(self.product, self.semantics, &self.config)
         };
         let mut state = self.product.start(start);
         let mut steps = Vec::new();

@@ -196,7 +196,12 @@ pub struct Search<'a> {
     pub steps: u64,
 }
 
-impl Search<'_> {
+impl<'a> Search<'a> {
+    /// A search with the configured c, before any satisfying episode.
+    pub fn new(product: &'a Product, semantics: Semantics, config: &'a SearchConfig) -> Search<'a> {
+        Search { product, semantics, config, c_puct: config.c_puct, seen_success: false, steps: 0 }
+    }
+
     /// Makes sure the node for `state` exists; returns its slot and, if it was new, the
     /// evaluator's value.
     fn expand(
@@ -385,14 +390,7 @@ mod tests {
     fn puct_prefers_prior_when_unvisited_and_value_after() {
         let p = corridor();
         let config = SearchConfig::default();
-        let search = Search {
-            product: &p,
-            semantics: Semantics::FirstAcceptance,
-            config: &config,
-            c_puct: 0.5,
-            seen_success: false,
-            steps: 0,
-        };
+        let search = Search::new(&p, Semantics::FirstAcceptance, &config);
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         let mut stats = NodeStats { prior: [0.1, 0.6, 0.2, 0.1], ..NodeStats::default() };
         // All N = 0: U = 0 for every action (sqrt ΣN = 0), so ties are broken at random.
@@ -408,14 +406,7 @@ mod tests {
     fn backup_adds_the_leaf_value_along_the_path() {
         let p = corridor();
         let config = SearchConfig { unknown_leaf_value: 0.6, ..SearchConfig::default() };
-        let mut search = Search {
-            product: &p,
-            semantics: Semantics::FirstAcceptance,
-            config: &config,
-            c_puct: 0.5,
-            seen_success: false,
-            steps: 0,
-        };
+        let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
         // Time-aware, so that even a blocked move reaches a new node (less time left).
         let mut tree = SearchTree::new(&p, 10, true);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
@@ -434,14 +425,7 @@ mod tests {
         let p = corridor();
         let config = SearchConfig::default();
         for (seen, expected) in [(false, config.unknown_leaf_value), (true, 0.25)] {
-            let mut search = Search {
-                product: &p,
-                semantics: Semantics::FirstAcceptance,
-                config: &config,
-                c_puct: 0.5,
-                seen_success: seen,
-                steps: 0,
-            };
+            let mut search = Search { seen_success: seen, ..Search::new(&p, Semantics::FirstAcceptance, &config) };
             let mut tree = SearchTree::new(&p, 10, false);
             let root = p.start(1);
             // Make "right" the only choice: the other actions look bad.
@@ -460,14 +444,7 @@ mod tests {
     fn success_gets_the_reward_and_the_search_finds_the_goal() {
         let p = corridor();
         let config = SearchConfig::default();
-        let mut search = Search {
-            product: &p,
-            semantics: Semantics::FirstAcceptance,
-            config: &config,
-            c_puct: 0.5,
-            seen_success: false,
-            steps: 0,
-        };
+        let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
         let mut tree = SearchTree::new(&p, 10, false);
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         let root = p.start(2);

@@ -74,14 +74,7 @@ pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<(
         let mut rates: Vec<f64> = Vec::new();
         for run in 0..repeat.max(1) {
             let mut tree = SearchTree::new(&product, horizon, false);
-            let mut search = Search {
-                product: &product,
-                semantics: case.semantics,
-                config: &config,
-                c_puct: config.c_puct,
-                seen_success: false,
-                steps: 0,
-            };
+            let mut search = Search::new(&product, case.semantics, &config);
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run as u64);
             let starts = product.world().starts();
             let started = Instant::now();
@@ -149,10 +142,7 @@ pub fn train(
     max_seconds: f64,
 ) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&slip), "--slip {slip}: not a probability in [0, 1]");
-    let preset = match preset {
-        PresetArg::Paper => Preset::Paper,
-        PresetArg::Best => Preset::Best,
-    };
+    let preset = Preset::from(preset);
     let cases = load_case_dir(dir)?;
     println!(
         "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, RAYON_NUM_THREADS={}",

@@ -19,34 +19,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             let request = solve::SolveRequest::new(&cases, slip, &horizon, paper_horizons, semantics)?;
             solve::run(&request, json)
         }
-        Command::Train {
-            case,
-            slip,
-            horizon,
-            seed,
-            preset,
-            max_episodes,
-            max_seconds,
-            target,
-            out,
-            settings,
-            json,
-        } => {
-            let request = train::TrainRequest::new(
-                &case,
-                slip,
-                horizon,
-                seed,
-                preset,
-                max_episodes,
-                max_seconds,
-                target,
-                out,
-                &settings,
-                json,
-            )?;
-            train::run(&request)
-        }
+        Command::Train(args) => train::run(&train::TrainRequest::new(&args)?),
         Command::Eval { run, horizon, runs, json } => eval::run(&run, &horizon, runs, json),
         Command::Check { cases } => check::run(&cases),
         Command::Bench(BenchCommand::Translate { cases, repeat }) => bench::translate(&cases, repeat),

@@ -1,7 +1,7 @@
 //! `learner train`: train, evaluate and save a run.
 
 use super::load_case;
-use crate::cli::PresetArg;
+use crate::cli::TrainArgs;
 use crate::run_dir::{RunConfig, SavedPolicy, Summary, write_json};
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -29,20 +29,11 @@ pub struct TrainRequest {
 const SAMPLED_RUNS: usize = 1000;
 
 impl TrainRequest {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        case: &std::path::Path,
-        slip: Option<f64>,
-        horizon: Option<i64>,
-        seed: u64,
-        preset: PresetArg,
-        max_episodes: Option<usize>,
-        max_seconds: Option<f64>,
-        target: Option<f64>,
-        out: Option<PathBuf>,
-        settings: &[String],
-        json: bool,
-    ) -> anyhow::Result<TrainRequest> {
+    pub fn new(args: &TrainArgs) -> anyhow::Result<TrainRequest> {
+        let TrainArgs { case, slip, horizon, seed, preset, max_episodes, max_seconds, target, out, settings, json } =
+            args;
+        let (slip, horizon, seed, max_episodes, max_seconds, target) =
+            (*slip, *horizon, *seed, *max_episodes, *max_seconds, *target);
         if let Some(p) = slip {
             ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
         }
@@ -58,10 +49,7 @@ impl TrainRequest {
         let case = load_case(case)?;
         let slip = slip.unwrap_or(case.world.slip());
         let horizon = horizon.map_or(case.horizon, |t| t as usize);
-        let preset = match preset {
-            PresetArg::Paper => Preset::Paper,
-            PresetArg::Best => Preset::Best,
-        };
+        let preset = Preset::from(*preset);
         let mut config = preset.config(slip);
         config.seed = seed;
         if let Some(n) = max_episodes {
@@ -79,10 +67,10 @@ impl TrainRequest {
                 .with_context(|| format!("--set {setting}: expected KEY=VALUE, e.g. search.simulations=400"))?;
             config = config.with(key.trim(), value.trim()).map_err(|e| anyhow::anyhow!("--set {e}"))?;
         }
-        let out = out.unwrap_or_else(|| {
+        let out = out.clone().unwrap_or_else(|| {
             PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{seed}", case.name, preset.name()))
         });
-        Ok(TrainRequest { case, slip, horizon, preset, config, out, json })
+        Ok(TrainRequest { case, slip, horizon, preset, config, out, json: *json })
     }
 }
 
