@@ -96,11 +96,22 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
     let bar = progress_bar(config.max_episodes);
     let mut successes = 0;
     let mut write_error = None;
+    // Without a terminal the bar is hidden: report progress as log lines, every few seconds.
+    let mut last_log = 0.0;
     let (model, outcome) = train(&product, *horizon, case.semantics, config, &mut |record: &EpisodeRecord| {
         successes += usize::from(record.success);
         bar.inc(1);
         let exact = record.success_exact.map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
         bar.set_message(format!("{successes} successful episodes{exact}"));
+        if bar.is_hidden() && record.seconds - last_log >= 5.0 {
+            last_log = record.seconds;
+            tracing::info!(
+                episode = record.episode,
+                successful = successes,
+                seconds = format!("{:.1}", record.seconds),
+                "training{exact}"
+            );
+        }
         if let Err(e) = serde_json::to_writer(&mut metrics, record)
             .map_err(anyhow::Error::from)
             .and_then(|()| Ok(writeln!(metrics)?))
