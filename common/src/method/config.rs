@@ -19,6 +19,9 @@ pub struct SearchConfig {
     /// Once a step's policy and the root's value both exceed this, the paper's code uses a
     /// single simulation for that step (it does so in the deterministic case only).
     pub confident_threshold: Option<f32>,
+    /// A step whose root already has this many visits runs a single simulation: effort
+    /// goes where the statistics are thin.
+    pub visit_cap: Option<u32>,
     /// The value of a new leaf until the first satisfying episode.
     pub unknown_leaf_value: f32,
     /// The value backed up by an accepted trace (≥ 1).
@@ -36,6 +39,9 @@ pub struct SearchConfig {
     pub backup: Backup,
     /// How the policy is read off the statistics.
     pub extraction: Extraction,
+    /// Bellman backups: after every episode, recompute every node's values from the
+    /// successors observed so far, deepest first (see `SearchTree::sweep`).
+    pub sweep: bool,
 }
 
 /// How a simulation's value is backed up.
@@ -65,6 +71,7 @@ impl Default for SearchConfig {
             c_growth: 1.0,
             simulations: 100,
             confident_threshold: None,
+            visit_cap: None,
             unknown_leaf_value: 0.6,
             success_reward: 1.0,
             failure_value: -0.5,
@@ -73,6 +80,7 @@ impl Default for SearchConfig {
             normalize_q: false,
             backup: Backup::Mean,
             extraction: Extraction::Visits,
+            sweep: false,
         }
     }
 }
@@ -133,8 +141,9 @@ pub enum Preset {
     /// 32nd episode (a step costs 30–40 ms on a CPU core, while the search statistics carry
     /// most of the learning). In stochastic worlds, Bellman backups over the observed
     /// successors with failure worth 0 (values are then success probabilities, the
-    /// network's scale), the policy read off by value, and more exploration: c = 2 on Q
-    /// values rescaled to [0, 1] per node.
+    /// network's scale), a sweep of those backups over the whole tree after every
+    /// episode, the policy read off by value, and more exploration: c = 2 on Q values
+    /// rescaled to [0, 1] per node.
     Best,
 }
 
@@ -159,6 +168,7 @@ impl Preset {
                     config.search.failure_value = 0.0;
                     config.search.normalize_q = true;
                     config.search.c_puct = 2.0;
+                    config.search.sweep = true;
                 }
             }
         }
@@ -215,7 +225,7 @@ mod tests {
         assert_eq!((paper.search.c_puct, paper.search.simulations, paper.search.temperature), (0.5, 100, 0.2));
         assert_eq!((paper.search.unknown_leaf_value, paper.search.failure_value), (0.6, -0.5));
         let best = Preset::Best.config(0.8);
-        assert!(best.search.time_aware && best.search.normalize_q);
+        assert!(best.search.time_aware && best.search.normalize_q && best.search.sweep);
         assert_eq!((best.search.backup, best.search.extraction), (Backup::Bellman, Extraction::Value));
         assert_eq!(Preset::Best.config(1.0).search.backup, Backup::Mean);
     }

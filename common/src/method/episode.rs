@@ -5,7 +5,7 @@
 //! automaton), the current network and its own search statistics: what an actor process
 //! holds.
 
-use super::config::SearchConfig;
+use super::config::{Backup, SearchConfig};
 use super::search::{LeafEvaluator, Search, SearchTree, visit_policy};
 use crate::encoding::Encoder;
 use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
@@ -155,11 +155,13 @@ impl<'a> EpisodeGenerator<'a> {
                 Status::Running => {}
             }
             let remaining = self.horizon - 1 - t;
-            let confident = {
-                let key = self.tree.key(self.product, state, remaining);
-                self.tree.get(key).is_some() && self.confident(state, remaining)
+            let key = self.tree.key(self.product, state, remaining);
+            let well_visited = match (self.tree.get(key), self.config.visit_cap) {
+                (Some(stats), Some(cap)) => stats.total_visits() >= cap,
+                _ => false,
             };
-            let simulations = if confident { 1 } else { self.config.simulations };
+            let confident = self.tree.get(key).is_some() && self.confident(state, remaining);
+            let simulations = if confident || well_visited { 1 } else { self.config.simulations };
             let policy = search.policy(&mut self.tree, state, remaining, simulations, &mut leaf, &mut self.rng)?;
             steps.push(EpisodeStep { state, remaining: remaining as u32, policy });
             let action = sample(&policy, &mut self.rng);
@@ -168,6 +170,9 @@ impl<'a> EpisodeGenerator<'a> {
             t += 1;
         };
         self.seen_success |= success;
+        if self.config.backup == Backup::Bellman && self.config.sweep {
+            self.tree.sweep(self.config.success_reward, self.config.failure_value, 3);
+        }
         Ok(Episode { start, steps, success, search_steps: search.steps })
     }
 }

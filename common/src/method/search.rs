@@ -143,6 +143,43 @@ impl SearchTree {
         i
     }
 
+    /// Recomputes every Bellman Q from the successors observed so far, deepest nodes first
+    /// (fewest moves left), so that what one simulation learned deep in the tree reaches
+    /// every ancestor, not only those on its path: dynamic programming on the empirical
+    /// model. Without time-awareness the tree may have cycles; `passes` sweeps are made.
+    pub fn sweep(&mut self, success: f32, failure: f32, passes: usize) {
+        let mut order: Vec<usize> = (0..self.nodes.len()).collect();
+        order.sort_by_key(|&slot| self.keys[slot] as usize % self.time_slots);
+        let passes = if self.time_slots > 1 { 1 } else { passes.max(1) };
+        for _ in 0..passes {
+            for &slot in &order {
+                for action in 0..ACTIONS {
+                    if self.successors[slot][action].is_empty() {
+                        continue;
+                    }
+                    let q = self.expected_value(slot, action, success, failure);
+                    let stats = &mut self.nodes[slot];
+                    stats.value_sum[action] = q * stats.visits[action] as f32;
+                }
+            }
+        }
+    }
+
+    /// Q(slot, action) under the empirical successor distribution.
+    fn expected_value(&self, slot: usize, action: usize, success: f32, failure: f32) -> f32 {
+        let (mut total, mut count) = (0.0f32, 0u32);
+        for &(target, n) in &self.successors[slot][action] {
+            let v = match target {
+                Target::Node(s) => self.node_value(s as usize),
+                Target::Success => success,
+                Target::Failure => failure,
+            };
+            total += v * n as f32;
+            count += n;
+        }
+        total / count.max(1) as f32
+    }
+
     /// A node's value for Bellman backups: its best tried action's Q, or its leaf value.
     fn node_value(&self, slot: usize) -> f32 {
         let stats = &self.nodes[slot];
@@ -312,17 +349,9 @@ impl<'a> Search<'a> {
                         Some((_, count)) => *count += 1,
                         None => seen.push((target, 1)),
                     }
-                    let (mut total, mut count) = (0.0f32, 0u32);
-                    for &(t, n) in &tree.successors[slot][action] {
-                        let v = match t {
-                            Target::Node(s) => tree.node_value(s as usize),
-                            end => self.terminal_value(end),
-                        };
-                        total += v * n as f32;
-                        count += n;
-                    }
+                    let q = tree.expected_value(slot, action, self.config.success_reward, self.config.failure_value);
                     let stats = &mut tree.nodes[slot];
-                    stats.value_sum[action] = total / count as f32 * stats.visits[action] as f32;
+                    stats.value_sum[action] = q * stats.visits[action] as f32;
                 }
             }
         }
