@@ -3,7 +3,7 @@
 //! run directory that `learner eval` reads back.
 
 use ltlzero::method::config::Preset;
-use ltlzero::method::policy::evaluate_sampled;
+use ltlzero::method::policy::{evaluate_online, evaluate_sampled};
 use ltlzero::method::training::{StopReason, train};
 use ltlzero::product::Product;
 use ltlzero::world::Case;
@@ -31,6 +31,20 @@ fn both_presets_solve_deterministic_sequential_delivery_with_six_unsafe_zones() 
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let sampled = evaluate_sampled(&mut policy, 30, case.semantics, &outcome.valid_starts, 200, &mut rng).unwrap();
         assert_eq!(sampled, 1.0);
+        // The online mode of Alg. 1 (search at every step) solves them too.
+        let online = evaluate_online(
+            &product,
+            30,
+            case.semantics,
+            &config.search,
+            &model.tree,
+            &model.net,
+            &outcome.valid_starts,
+            20,
+            5,
+        )
+        .unwrap();
+        assert_eq!(online, 1.0, "{preset:?}");
     }
 }
 

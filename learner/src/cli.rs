@@ -130,6 +130,10 @@ pub struct TrainArgs {
     /// Run directory (default: runs/<case>-<preset>-p<slip>-T<horizon>-s<seed>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also score the online mode of Alg. 1 (search at every step, c = 0.1, τ = 0.05) over
+    /// this many sampled runs; slow on long horizons.
+    #[arg(long, default_value_t = 0)]
+    pub online_runs: usize,
     /// Override one setting of the preset, by its name in config.json, e.g.
     /// `--set search.simulations=400`; repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]

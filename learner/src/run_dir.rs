@@ -48,6 +48,8 @@ pub struct Summary {
     pub success_exact: f64,
     /// Success over 1000 sampled runs from uniformly random valid starts.
     pub success_sampled: f64,
+    /// The online mode of Alg. 1 over `--online-runs` sampled runs, when asked for.
+    pub success_online: Option<f64>,
     /// The exact optimum, mean over valid starts.
     pub optimum: f64,
     /// success_exact / optimum.

@@ -104,6 +104,23 @@ impl<'a> EpisodeGenerator<'a> {
         }
     }
 
+    /// A generator that goes on from existing statistics (after training: the online
+    /// mode of Alg. 1, which searches at every step of a deployed run).
+    pub fn resume(
+        product: &'a Product,
+        horizon: usize,
+        semantics: Semantics,
+        config: SearchConfig,
+        tree: SearchTree,
+        seed: u64,
+    ) -> Self {
+        EpisodeGenerator {
+            tree,
+            seen_success: true,
+            ..EpisodeGenerator::new(product, horizon, semantics, config, seed)
+        }
+    }
+
     pub fn tree(&self) -> &SearchTree {
         &self.tree
     }

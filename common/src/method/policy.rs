@@ -5,14 +5,15 @@
 //! evaluation (the number we report) and by sampled runs from uniformly random valid
 //! starts (the paper's protocol), which must agree within sampling error.
 
-use super::config::Extraction;
+use super::config::{Extraction, SearchConfig};
+use super::episode::EpisodeGenerator;
 use super::search::{NodeKey, SearchTree, node_key};
 use crate::encoding::Encoder;
 use crate::network::{NetworkError, PolicyValueNet};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::solver;
 use crate::world::{Action, CellIndex};
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -183,6 +184,41 @@ impl<'a> ExtractedPolicy<'a> {
         self.fallbacks += 1;
         Ok(action)
     }
+}
+
+/// The search constants of the online mode: the paper's code tests with c = 0.1 and τ = 0.05.
+pub fn online_config(trained: &SearchConfig) -> SearchConfig {
+    SearchConfig { c_puct: 0.1, c_growth: 1.0, temperature: 0.05, ..trained.clone() }
+}
+
+/// The online mode of Alg. 1: sampled runs that search at every step (with a copy of the
+/// trained statistics, which keep growing over the runs) and play the step's policy.
+/// Returns the fraction of `runs` runs, from uniformly random starts among `starts`, that
+/// succeed.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_online(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    config: &SearchConfig,
+    tree: &SearchTree,
+    net: &PolicyValueNet,
+    starts: &[CellIndex],
+    runs: usize,
+    seed: u64,
+) -> Result<f64, NetworkError> {
+    if starts.is_empty() || runs == 0 {
+        return Ok(0.0);
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut generator =
+        EpisodeGenerator::resume(product, horizon, semantics, online_config(config), tree.clone(), seed);
+    let mut successes = 0;
+    for _ in 0..runs {
+        let start = starts[rng.random_range(0..starts.len())];
+        successes += usize::from(generator.run(start, net)?.success);
+    }
+    Ok(successes as f64 / runs as f64)
 }
 
 /// Exact success probability of `policy` at `horizon` from each of `starts`.

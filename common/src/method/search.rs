@@ -485,6 +485,26 @@ mod tests {
     }
 
     #[test]
+    fn sweep_carries_a_deep_value_to_every_ancestor() {
+        let p = corridor();
+        let mut tree = SearchTree::new(&p, 10, true);
+        let root = tree.insert(tree.key(&p, p.start(1), 2), [0.25; 4], 0.6);
+        let child = tree.insert(tree.key(&p, p.start(2), 1), [0.25; 4], 0.6);
+        // The root moved right once into the child, while the child was still a leaf (0.6).
+        tree.successors[root][1].push((Target::Node(child as u32), 1));
+        tree.nodes[root].visits[1] = 1;
+        tree.nodes[root].value_sum[1] = 0.6;
+        // Later, another path tried the child's "right" and failed for good.
+        tree.successors[child][1].push((Target::Failure, 1));
+        tree.nodes[child].visits[1] = 1;
+        tree.nodes[child].value_sum[1] = 0.0;
+        assert_eq!(tree.nodes[root].q(1), 0.6, "a path backup leaves the root stale");
+        tree.sweep(1.0, 0.0, 1);
+        assert_eq!(tree.nodes[root].q(1), 0.0);
+        assert_eq!(tree.node_value(root), 0.0);
+    }
+
+    #[test]
     fn visit_policy_sharpens_with_temperature() {
         let stats = NodeStats { visits: [10, 20, 0, 0], ..NodeStats::default() };
         let warm = visit_policy(&stats, 1.0);

@@ -6,7 +6,7 @@ use crate::run_dir::{RunConfig, SavedPolicy, Summary, write_json};
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use ltlzero::method::config::{Preset, TrainingConfig};
-use ltlzero::method::policy::evaluate_sampled;
+use ltlzero::method::policy::{evaluate_online, evaluate_sampled};
 use ltlzero::method::training::{EpisodeRecord, train};
 use ltlzero::product::Product;
 use ltlzero::world::Case;
@@ -23,6 +23,7 @@ pub struct TrainRequest {
     config: TrainingConfig,
     out: PathBuf,
     json: bool,
+    online_runs: usize,
 }
 
 /// Sampled runs for the paper's protocol.
@@ -30,8 +31,20 @@ const SAMPLED_RUNS: usize = 1000;
 
 impl TrainRequest {
     pub fn new(args: &TrainArgs) -> anyhow::Result<TrainRequest> {
-        let TrainArgs { case, slip, horizon, seed, preset, max_episodes, max_seconds, target, out, settings, json } =
-            args;
+        let TrainArgs {
+            case,
+            slip,
+            horizon,
+            seed,
+            preset,
+            max_episodes,
+            max_seconds,
+            target,
+            out,
+            settings,
+            json,
+            online_runs,
+        } = args;
         let (slip, horizon, seed, max_episodes, max_seconds, target) =
             (*slip, *horizon, *seed, *max_episodes, *max_seconds, *target);
         if let Some(p) = slip {
@@ -70,7 +83,7 @@ impl TrainRequest {
         let out = out.clone().unwrap_or_else(|| {
             PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{seed}", case.name, preset.name()))
         });
-        Ok(TrainRequest { case, slip, horizon, preset, config, out, json: *json })
+        Ok(TrainRequest { case, slip, horizon, preset, config, out, json: *json, online_runs: *online_runs })
     }
 }
 
@@ -87,7 +100,7 @@ fn progress_bar(max_episodes: usize) -> ProgressBar {
 }
 
 pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
-    let TrainRequest { case, slip, horizon, preset, config, out, json } = request;
+    let TrainRequest { case, slip, horizon, preset, config, out, json, online_runs } = request;
     let product = Product::new(case.world.clone().with_slip(*slip), &case.formula)?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     let mut metrics = std::io::BufWriter::new(
@@ -130,6 +143,21 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
     let success_sampled =
         evaluate_sampled(&mut policy, *horizon, case.semantics, &outcome.valid_starts, SAMPLED_RUNS, &mut rng)?;
 
+    let success_online = if *online_runs > 0 {
+        Some(evaluate_online(
+            &product,
+            *horizon,
+            case.semantics,
+            &config.search,
+            &model.tree,
+            &model.net,
+            &outcome.valid_starts,
+            *online_runs,
+            config.seed ^ 0x0411,
+        )?)
+    } else {
+        None
+    };
     std::fs::write(out.join("case.toml"), &case.source)?;
     write_json(
         out,
@@ -162,6 +190,7 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
         seed: config.seed,
         success_exact: outcome.success_exact,
         success_sampled,
+        success_online,
         optimum: outcome.optimum,
         ratio: if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 },
         episodes: outcome.episodes,
@@ -192,6 +221,9 @@ pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
             100.0 * summary.optimum,
             summary.ratio
         );
+        if let Some(online) = success_online {
+            println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);
+        }
         println!("  run saved in {}", out.display());
     }
     Ok(())
