@@ -11,6 +11,9 @@
 //! - [`solver`]: exact finite-horizon backward induction: the optimum, valid starts, and
 //!   exact evaluation of any policy.
 //! - [`encoding`]: the network's tensor view of a product state.
+//! - [`network`]: the candle policy/value network.
+//! - [`method`]: MCTS, episodes, training, policy extraction (the paper's Sec. 4).
+//! - [`transport`]: what travels between actors and learners (protobuf, checked).
 //!
 //! Invariant: only [`solver`] (and evaluation built on it) reads the world's
 //! probabilities through [`world::World::transition`]; learning code samples with
@@ -24,6 +27,7 @@ pub mod method;
 pub mod network;
 pub mod product;
 pub mod solver;
+pub mod transport;
 pub mod world;
 
 pub use letter::Letter;
