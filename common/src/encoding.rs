@@ -68,10 +68,6 @@ impl Encoder {
         self.shape
     }
 
-    pub fn time_aware(&self) -> bool {
-        self.time_aware
-    }
-
     /// Writes the encoding of `state` into `out` (length [`EncodingShape::len`]);
     /// `time` is `(remaining, horizon)` and is read only by time-aware encoders.
     pub fn encode(&self, product: &Product, state: ProductState, time: (usize, usize), out: &mut [f32]) {

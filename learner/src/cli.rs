@@ -62,8 +62,9 @@ pub enum Command {
     },
     /// Train a policy for a case with MCTS and the network, evaluate it and save the run.
     ///
-    /// Episodes start from valid starts not yet solved; after each, the network trains on
-    /// the search's policies and the episode's reward. Training stops when the policy
+    /// Episodes start from valid starts not yet solved; the network trains on the search's
+    /// policies and the episodes' rewards (after every episode with --preset paper, every
+    /// 32nd with best). Training stops when the policy
     /// read off the search statistics succeeds from every valid start (deterministic
     /// worlds) or reaches --target of the exact optimum, or when a budget runs out. The
     /// policy is then scored exactly and by 1000 sampled runs, beside the optimum.

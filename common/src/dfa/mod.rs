@@ -145,11 +145,6 @@ impl Dfa {
         &self.letters
     }
 
-    /// Whether the alphabet is every letter over the atoms.
-    pub fn has_full_alphabet(&self) -> bool {
-        self.letters.len() as u128 == 1u128 << self.atoms.len()
-    }
-
     pub fn states(&self) -> usize {
         self.accepting.len()
     }

@@ -92,7 +92,8 @@ pub struct TrainingConfig {
     pub seed: u64,
     /// Stop after this many episodes.
     pub max_episodes: usize,
-    /// Stop after this many seconds of training.
+    /// Stop after this many seconds of training. A run that stops on this budget depends on
+    /// the machine's speed; one that stops on the target or the episode budget does not.
     pub max_seconds: f64,
     /// Stochastic worlds: stop once the extracted policy reaches this fraction of the
     /// optimum. Deterministic worlds stop when every valid start is solved.
@@ -103,8 +104,8 @@ pub struct TrainingConfig {
     /// Minibatch steps per episode; a fraction trains every few episodes (0.25: one step
     /// every fourth episode).
     pub train_steps_per_episode: f64,
-    /// Evaluate the extracted policy (exactly) every this many episodes while evaluation
-    /// has taken at most a tenth of the time, and in deterministic worlds whenever every
+    /// Evaluate the extracted policy (exactly) at least this many episodes apart, and a
+    /// tenth of the episodes so far apart; in deterministic worlds also whenever every
     /// smart start's last episode succeeded.
     pub evaluate_every: usize,
     pub search: SearchConfig,
@@ -184,6 +185,38 @@ impl Preset {
 }
 
 impl TrainingConfig {
+    /// Refuses settings the training loop cannot run with, naming the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        let s = &self.search;
+        let checks: [(bool, &str); 12] = [
+            (self.max_episodes >= 1, "max_episodes must be at least 1"),
+            (self.max_seconds > 0.0, "max_seconds must be positive"),
+            (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
+            (self.replay_capacity >= 1, "replay_capacity must be at least 1"),
+            (self.batch_size >= 1, "batch_size must be at least 1"),
+            (
+                self.train_steps_per_episode.is_finite() && self.train_steps_per_episode >= 0.0,
+                "train_steps_per_episode must be a finite number ≥ 0",
+            ),
+            (s.c_puct.is_finite() && s.c_puct >= 0.0, "search.c_puct must be a finite number ≥ 0"),
+            (s.c_growth.is_finite() && s.c_growth > 0.0, "search.c_growth must be positive"),
+            (s.simulations >= 1, "search.simulations must be at least 1"),
+            (s.temperature.is_finite() && s.temperature > 0.0, "search.temperature must be positive"),
+            (
+                s.success_reward.is_finite() && s.failure_value.is_finite() && s.unknown_leaf_value.is_finite(),
+                "search values must be finite",
+            ),
+            (
+                self.network.learning_rate > 0.0 && self.network.l2 >= 0.0,
+                "network.learning_rate must be positive and network.l2 ≥ 0",
+            ),
+        ];
+        match checks.iter().find(|(ok, _)| !ok) {
+            Some((_, message)) => Err(message.to_string()),
+            None => Ok(()),
+        }
+    }
+
     /// The configuration with one field replaced, named by its dotted path as in
     /// config.json (`search.simulations`, `network.learning_rate`, `batch_size`); the value
     /// is read as JSON, or as a string if it is not JSON.
@@ -191,10 +224,9 @@ impl TrainingConfig {
         let mut tree = serde_json::to_value(self).map_err(|e| e.to_string())?;
         let mut slot = &mut tree;
         for part in path.split('.') {
-            slot = slot
-                .as_object_mut()
-                .and_then(|o| o.get_mut(part))
-                .ok_or_else(|| format!("`{path}`: no such setting (see config.json of a run for the names)"))?;
+            slot = slot.as_object_mut().and_then(|o| o.get_mut(part)).ok_or_else(|| {
+                format!("`{path}`: no such setting (the names are those under `training` in a run's config.json)")
+            })?;
         }
         *slot = serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
         serde_json::from_value(tree).map_err(|e| format!("`{path} = {value}`: {e}"))
@@ -213,6 +245,9 @@ mod tests {
         assert_eq!(config.with("search.time_aware", "true").unwrap().search.time_aware, true);
         assert!(config.with("search.simulatons", "4").unwrap_err().contains("no such setting"));
         assert!(config.with("batch_size", "many").unwrap_err().contains("batch_size"));
+        assert!(config.validate().is_ok());
+        assert!(config.with("batch_size", "0").unwrap().validate().unwrap_err().contains("batch_size"));
+        assert!(config.with("search.temperature", "0").unwrap().validate().unwrap_err().contains("temperature"));
     }
 
     #[test]

@@ -89,6 +89,18 @@ pub struct EpisodeGenerator<'a> {
 impl<'a> EpisodeGenerator<'a> {
     pub fn new(product: &'a Product, horizon: usize, semantics: Semantics, config: SearchConfig, seed: u64) -> Self {
         let tree = SearchTree::new(product, horizon, config.time_aware);
+        Self::with_tree(product, horizon, semantics, config, tree, false, seed)
+    }
+
+    fn with_tree(
+        product: &'a Product,
+        horizon: usize,
+        semantics: Semantics,
+        config: SearchConfig,
+        tree: SearchTree,
+        seen_success: bool,
+        seed: u64,
+    ) -> Self {
         let encoder = Encoder::new(product, config.time_aware);
         let c_puct = config.c_puct;
         EpisodeGenerator {
@@ -99,7 +111,7 @@ impl<'a> EpisodeGenerator<'a> {
             tree,
             encoder,
             c_puct,
-            seen_success: false,
+            seen_success,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -127,10 +139,6 @@ impl<'a> EpisodeGenerator<'a> {
 
     pub fn encoder(&self) -> &Encoder {
         &self.encoder
-    }
-
-    pub fn seen_success(&self) -> bool {
-        self.seen_success
     }
 
     /// Multiplies c by the configured growth (after a smart-start episode).
@@ -177,7 +185,7 @@ impl<'a> EpisodeGenerator<'a> {
                 (Some(stats), Some(cap)) => stats.total_visits() >= cap,
                 _ => false,
             };
-            let confident = self.tree.get(key).is_some() && self.confident(state, remaining);
+            let confident = self.confident(state, remaining);
             let simulations = if confident || well_visited { 1 } else { self.config.simulations };
             let policy = search.policy(&mut self.tree, state, remaining, simulations, &mut leaf, &mut self.rng)?;
             steps.push(EpisodeStep { state, remaining: remaining as u32, policy });

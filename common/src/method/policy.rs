@@ -1,7 +1,8 @@
 //! Policy extraction (Eq. 4.2) and its evaluation.
 //!
-//! The extracted policy plays `argmax_a N(s*, a)` where the search has statistics and the
-//! network's most probable move elsewhere. It is scored exactly by the solver's policy
+//! The extracted policy plays `argmax_a N(s*, a)` (or, configured so, the tried action with
+//! the highest Q) where the search has statistics, and the network's most probable move
+//! elsewhere. It is scored exactly by the solver's policy
 //! evaluation (the number we report) and by sampled runs from uniformly random valid
 //! starts (the paper's protocol), which must agree within sampling error.
 
@@ -17,7 +18,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
-/// `argmax_a N(s*, a)` for every node the search visited. In time-aware tables a state
+/// The chosen action (argmax N, or argmax Q) for every node the search visited. In time-aware tables a state
 /// seen with another time left answers for the times it was not seen with, nearest first.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolicyTable {
@@ -35,7 +36,9 @@ pub struct PolicyEntry {
     /// Unlock progress (0 when the world has no unlock rules).
     pub progress: u32,
     pub dfa: u32,
-    /// Remaining moves, in time-aware tables (the last slot stands for "this many or more").
+    /// Remaining moves, in time-aware tables (the last slot stands for "this many or more");
+    /// absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub remaining: Option<usize>,
     pub action: Action,
 }
@@ -145,8 +148,6 @@ pub struct ExtractedPolicy<'a> {
     /// The horizon the tree was built for (the network's time scale).
     pub train_horizon: usize,
     fallback: HashMap<u64, Action>,
-    /// How often the network had to decide.
-    pub fallbacks: usize,
 }
 
 impl<'a> ExtractedPolicy<'a> {
@@ -157,7 +158,7 @@ impl<'a> ExtractedPolicy<'a> {
         product: &'a Product,
         train_horizon: usize,
     ) -> Self {
-        ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::new(), fallbacks: 0 }
+        ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::new() }
     }
 
     /// The move in `state` with `remaining` moves left.
@@ -165,23 +166,19 @@ impl<'a> ExtractedPolicy<'a> {
         if let Some(action) = self.table.get(self.product, state, remaining) {
             return Ok(action);
         }
-        // The network decides once per product state, whatever the time left.
+        // The network decides once per product state, as if the whole horizon were left, so
+        // that the answer does not depend on the order of the questions.
         let key = self.product.index(state) as NodeKey;
         if let Some(&action) = self.fallback.get(&key) {
             return Ok(action);
         }
         let mut input = vec![0.0; self.encoder.shape().len()];
-        self.encoder.encode(
-            self.product,
-            state,
-            (remaining.min(self.train_horizon - 1), self.train_horizon),
-            &mut input,
-        );
+        let full = self.train_horizon.saturating_sub(1);
+        self.encoder.encode(self.product, state, (full, self.train_horizon), &mut input);
         let p = self.net.predict(&input, 1)?[0].policy;
         let best = (0..4).max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a))).expect("four actions");
         let action = Action::ALL[best];
         self.fallback.insert(key, action);
-        self.fallbacks += 1;
         Ok(action)
     }
 }

@@ -106,10 +106,6 @@ impl SearchTree {
         }
     }
 
-    pub fn time_aware(&self) -> bool {
-        self.time_slots > 1
-    }
-
     /// The key of `state` with `remaining` moves left (clamped to the tree's horizon).
     #[inline]
     pub fn key(&self, product: &Product, state: ProductState, remaining: usize) -> NodeKey {
@@ -308,6 +304,9 @@ impl<'a> Search<'a> {
         evaluator: &mut dyn LeafEvaluator,
         rng: &mut impl Rng,
     ) -> Result<(), NetworkError> {
+        if remaining == 0 {
+            return Ok(()); // no move left to simulate
+        }
         let mut path: Vec<(usize, usize, Target)> = Vec::with_capacity(remaining.min(64));
         let mut state = root;
         let mut left = remaining;

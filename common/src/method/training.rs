@@ -44,10 +44,6 @@ impl Trainer {
         }
     }
 
-    pub fn buffered(&self) -> usize {
-        self.buffer.len()
-    }
-
     /// One minibatch step on examples drawn uniformly from the buffer; `None` if empty.
     pub fn step(&mut self) -> Result<Option<f32>, NetworkError> {
         if self.buffer.is_empty() {
@@ -149,6 +145,7 @@ pub fn train(
     let mut success_exact = 0.0;
     let (mut seconds_episodes, mut seconds_training, mut seconds_evaluation) = (0.0, 0.0, 0.0);
     let mut evaluated_last = false;
+    let mut last_evaluation = 0;
     let mut training_credit = 0.0;
     let stop_reason = loop {
         if valid.is_empty() {
@@ -188,14 +185,18 @@ pub fn train(
         // in deterministic worlds as soon as every smart start has just been solved (the
         // likely moment to stop).
         let all_solved = deterministic && solved.iter().all(|&s| s);
-        // Periodic evaluations may take at most a tenth of the time so far.
-        let periodic = config.evaluate_every > 0
-            && episodes % config.evaluate_every == 0
-            && seconds_evaluation <= 0.1 * started.elapsed().as_secs_f64();
+        // Periodic evaluations grow sparser as training goes on (at least `evaluate_every`
+        // and a tenth of the episodes so far apart), so that they cost a bounded share of
+        // the time while depending on episode counts only: the same seed, the same run.
+        let periodic =
+            config.evaluate_every > 0 && episodes - last_evaluation >= config.evaluate_every.max(episodes / 10);
         let evaluate = all_solved || periodic;
         let mut record_exact = None;
         let mut done = None;
         evaluated_last = evaluate;
+        if evaluate {
+            last_evaluation = episodes;
+        }
         if evaluate {
             let clock = Instant::now();
             let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);

@@ -30,6 +30,9 @@ use std::ops::Range;
 use std::path::Path;
 use toml::Spanned;
 
+/// The most unlock-progress combinations a world may have (each multiplies the world's states).
+pub const MAX_PROGRESS_STATES: u64 = 4096;
+
 /// A validated case study: a world, a formula, a horizon and how success is judged.
 #[derive(Clone, Debug)]
 pub struct Case {
@@ -69,16 +72,6 @@ pub enum CaseError {
     /// `path:line:column: message`; line and column are 1-based.
     #[error("{path}:{line}:{column}: {message}")]
     Invalid { path: String, line: usize, column: usize, message: String },
-}
-
-impl CaseError {
-    /// The message without the location.
-    pub fn message(&self) -> String {
-        match self {
-            CaseError::Read { source, .. } => source.to_string(),
-            CaseError::Invalid { message, .. } => message.clone(),
-        }
-    }
 }
 
 #[derive(Deserialize)]
@@ -273,6 +266,14 @@ impl Case {
             let after = r.after.iter().map(|n| label_id(n, &mut labels)).collect();
             unlocks.push(Unlock { label, on, after, then });
         }
+        let progress_states = unlocks.iter().try_fold(1u64, |n, u: &Unlock| n.checked_mul((1u64 << u.after.len()) + 1));
+        if progress_states.is_none_or(|n| n > MAX_PROGRESS_STATES) {
+            let offset = raw.unlock.first().map_or(0, |r| r.span().start);
+            return Err(at.at(
+                offset,
+                format!("unlock: the rules allow too many progress combinations (at most {MAX_PROGRESS_STATES})"),
+            ));
+        }
         if labels.len() > MAX_ATOMS {
             return Err(at.at(0, format!("{} labels; at most {MAX_ATOMS} are supported", labels.len())));
         }
@@ -380,6 +381,12 @@ impl Case {
                     ),
                 ));
             }
+        }
+
+        let paper_horizons = raw.paper.horizons.iter().chain(&raw.paper.deterministic_horizon);
+        if let Some(bad) = paper_horizons.into_iter().find(|&&t| t < 1) {
+            let offset = text.find("[paper]").unwrap_or(0);
+            return Err(at.at(offset, format!("paper: horizon {bad} must be at least 1 (T states)")));
         }
 
         let world = World::new(rows_count, cols, cells, labels, unlocks, slip, starts);
@@ -532,6 +539,16 @@ d = { labels = ["d"], trap = true }
         assert!(e.starts_with("w.toml:1:13: unknown variant `sometimes`"), "{e}");
         let e = error(&GOOD.replace("horizon = 10\n", ""));
         assert!(e.contains("missing field `horizon`"), "{e}");
+    }
+
+    #[test]
+    fn paper_horizons_and_unlock_sizes_are_checked() {
+        let e = error(&format!("{GOOD}[paper]\nhorizons = [10, 0]\n"));
+        assert!(e.contains("paper: horizon 0 must be at least 1"), "{e}");
+        let rule = "[[unlock]]\nlabel = \"z\"\non = \"a\"\nafter = [\"a\", \"d\", \"a\", \"d\", \"a\", \"d\", \"a\", \"d\"]\nthen = \"d\"\n";
+        let e = error(&format!("{GOOD}{rule}{rule}"));
+        assert!(e.contains("too many progress combinations"), "{e}");
+        assert!(Case::parse(&format!("{GOOD}{rule}"), "w.toml", "w").is_ok(), "one such rule (257 values) is fine");
     }
 
     #[test]

@@ -71,6 +71,10 @@ pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<(
     for case in &cases {
         let product = Product::of_case(case)?;
         let horizon = case.horizon;
+        if horizon < 2 || product.world().starts().is_empty() {
+            println!("{:<24} skipped: no move to search (T = {horizon}) or no start", case.name);
+            continue;
+        }
         let mut rates: Vec<f64> = Vec::new();
         for run in 0..repeat.max(1) {
             let mut tree = SearchTree::new(&product, horizon, false);
@@ -142,6 +146,10 @@ pub fn train(
     max_seconds: f64,
 ) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&slip), "--slip {slip}: not a probability in [0, 1]");
+    anyhow::ensure!(
+        horizon.is_none_or(|t| t >= 1),
+        "--horizon: a horizon counts the states of a trajectory and is at least 1"
+    );
     let preset = Preset::from(preset);
     let cases = load_case_dir(dir)?;
     println!(

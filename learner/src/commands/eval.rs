@@ -28,6 +28,12 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool) -> anyhow::Res
     }
     let config: RunConfig = read_json(dir, "config.json")?;
     let saved: SavedPolicy = read_json(dir, "policy.json")?;
+    ensure!(config.horizon >= 1, "{}: config.json: horizon must be at least 1", dir.display());
+    ensure!(
+        saved.train_horizon >= 1 && (saved.time_slots == 1 || saved.time_slots == saved.train_horizon),
+        "{}: policy.json: time_slots must be 1 or train_horizon (≥ 1)",
+        dir.display()
+    );
     let case_path = dir.join("case.toml");
     let text = std::fs::read_to_string(&case_path).with_context(|| format!("{}: cannot read", case_path.display()))?;
     let case = Case::parse(&text, &case_path.display().to_string(), &config.case)?;

@@ -117,7 +117,10 @@ pub fn run(request: &SolveRequest, json: bool) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    println!("{:<24} {:>5}  {:<17} {:>5}  {:>8}  {:>13}", "case", "slip", "semantics", "T", "optimum", "valid/starts");
+    println!(
+        "{:<24} {:>5}  {:<17} {:>5}  {:>8}  {:>13}  {:>10}",
+        "case", "slip", "semantics", "T", "optimum", "valid/starts", "all starts"
+    );
     for r in &reports {
         for h in &r.results {
             println!(

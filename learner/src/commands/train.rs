@@ -80,8 +80,9 @@ impl TrainRequest {
                 .with_context(|| format!("--set {setting}: expected KEY=VALUE, e.g. search.simulations=400"))?;
             config = config.with(key.trim(), value.trim()).map_err(|e| anyhow::anyhow!("--set {e}"))?;
         }
+        config.validate().map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
         let out = out.clone().unwrap_or_else(|| {
-            PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{seed}", case.name, preset.name()))
+            PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{}", case.name, preset.name(), config.seed))
         });
         Ok(TrainRequest { case, slip, horizon, preset, config, out, json: *json, online_runs: *online_runs })
     }
