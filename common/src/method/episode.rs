@@ -137,6 +137,23 @@ impl<'a> EpisodeGenerator<'a> {
         &self.tree
     }
 
+    pub fn product(&self) -> &'a Product {
+        self.product
+    }
+
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    pub fn semantics(&self) -> Semantics {
+        self.semantics
+    }
+
+    /// The statistics and the encoder, once no more episodes are wanted.
+    pub fn into_parts(self) -> (SearchTree, Encoder) {
+        (self.tree, self.encoder)
+    }
+
     pub fn encoder(&self) -> &Encoder {
         &self.encoder
     }

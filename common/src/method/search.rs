@@ -72,6 +72,11 @@ pub struct SearchTree {
     leaf_values: Vec<f32>,
 }
 
+/// The value of a run's end: `success` for acceptance, `failure` otherwise.
+fn end_value(end: Target, success: f32, failure: f32) -> f32 {
+    if end == Target::Success { success } else { failure }
+}
+
 /// Where a simulated move led: a node, or the end of the run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Target {
@@ -167,8 +172,7 @@ impl SearchTree {
         for &(target, n) in &self.successors[slot][action] {
             let v = match target {
                 Target::Node(s) => self.node_value(s as usize),
-                Target::Success => success,
-                Target::Failure => failure,
+                end => end_value(end, success, failure),
             };
             total += v * n as f32;
             count += n;
@@ -358,10 +362,7 @@ impl<'a> Search<'a> {
     }
 
     fn terminal_value(&self, end: Target) -> f32 {
-        match end {
-            Target::Success => self.config.success_reward,
-            _ => self.config.failure_value,
-        }
+        end_value(end, self.config.success_reward, self.config.failure_value)
     }
 
     /// Runs the configured number of simulations from `root` and returns the step's policy

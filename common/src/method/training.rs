@@ -196,12 +196,8 @@ pub fn train(
         evaluated_last = evaluate;
         if evaluate {
             last_evaluation = episodes;
-        }
-        if evaluate {
             let clock = Instant::now();
-            let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);
-            let mut policy = ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
-            let values = evaluate_exact(&mut policy, horizon, semantics, &valid)?;
+            let values = exact_values(&generator, &trainer.net, config, &valid)?;
             success_exact = values.mean_over(&valid);
             record_exact = Some(success_exact);
             if deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
@@ -226,9 +222,7 @@ pub fn train(
         }
     };
     if !evaluated_last && !valid.is_empty() {
-        let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);
-        let mut policy = ExtractedPolicy::new(&table, &trainer.net, generator.encoder(), product, horizon);
-        success_exact = evaluate_exact(&mut policy, horizon, semantics, &valid)?.mean_over(&valid);
+        success_exact = exact_values(&generator, &trainer.net, config, &valid)?.mean_over(&valid);
     }
     let outcome = TrainingOutcome {
         episodes,
@@ -243,8 +237,20 @@ pub fn train(
         optimum: optimum_mean,
         valid_starts: valid,
     };
-    let encoder = generator.encoder().clone();
-    let tree = generator.tree().clone();
+    let (tree, encoder) = generator.into_parts();
     let table = PolicyTable::from_tree(&tree, config.search.extraction);
     Ok((TrainedModel { tree, table, net: trainer.net, encoder, horizon }, outcome))
+}
+
+/// The exact success of the policy extracted from the generator's statistics now, from
+/// each valid start.
+fn exact_values(
+    generator: &EpisodeGenerator,
+    net: &PolicyValueNet,
+    config: &TrainingConfig,
+    valid: &[CellIndex],
+) -> Result<solver::StartValues, NetworkError> {
+    let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);
+    let mut policy = ExtractedPolicy::new(&table, net, generator.encoder(), generator.product(), generator.horizon());
+    evaluate_exact(&mut policy, generator.horizon(), generator.semantics(), valid)
 }
