@@ -10,7 +10,7 @@
 
 use crate::encoding::EncodingShape;
 use candle_core::{DType, Device, Module, Tensor, Var};
-use candle_nn::{Conv2d, Conv2dConfig, Linear, Optimizer, VarBuilder, VarMap};
+use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder, VarMap};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -72,7 +72,7 @@ pub struct PolicyValueNet {
     dense: [Linear; 2],
     policy: Linear,
     value: Linear,
-    optimizer: candle_nn::AdamW,
+    optimizer: Adam,
     l2: f64,
     device: Device,
 }
@@ -95,9 +95,26 @@ impl PolicyValueNet {
         let policy = candle_nn::linear(d2, ACTIONS, vb.pp("policy"))?;
         let value = candle_nn::linear(d2, 1, vb.pp("value"))?;
         reinitialise(&varmap, seed)?;
-        let params = candle_nn::ParamsAdamW { lr: config.learning_rate, weight_decay: 0.0, ..Default::default() };
-        let optimizer = candle_nn::AdamW::new(varmap.all_vars(), params)?;
-        Ok(PolicyValueNet { shape, varmap, conv, dense, policy, value, optimizer, l2: config.l2, device })
+        let mut net = PolicyValueNet {
+            shape,
+            varmap,
+            conv,
+            dense,
+            policy,
+            value,
+            optimizer: Adam { learning_rate: config.learning_rate, step: 0, moments: Vec::new() },
+            l2: config.l2,
+            device,
+        };
+        net.optimizer.moments = net
+            .named_vars()
+            .into_iter()
+            .map(|(name, var)| {
+                let zeros = var.as_tensor().zeros_like()?;
+                Ok((name, var, zeros.clone(), zeros))
+            })
+            .collect::<Result<_, NetworkError>>()?;
+        Ok(net)
     }
 
     pub fn shape(&self) -> EncodingShape {
@@ -167,6 +184,45 @@ impl PolicyValueNet {
         Ok(loss.to_scalar::<f32>()?)
     }
 
+    /// Adam's state (step count and moments) as safetensors bytes, for checkpoints.
+    pub fn optimizer_bytes(&self) -> Result<Vec<u8>, NetworkError> {
+        let mut tensors = Vec::new();
+        for (name, _, m, v) in &self.optimizer.moments {
+            tensors.push((format!("m.{name}"), m.clone()));
+            tensors.push((format!("v.{name}"), v.clone()));
+        }
+        let metadata = std::collections::HashMap::from([("step".to_string(), self.optimizer.step.to_string())]);
+        safetensors::tensor::serialize(tensors, Some(metadata)).map_err(|e| NetworkError::Incompatible(e.to_string()))
+    }
+
+    /// Restores Adam's state written by [`Self::optimizer_bytes`] of a network of this shape.
+    pub fn load_optimizer_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
+        let incompatible = |m: String| NetworkError::Incompatible(m);
+        let (_, metadata) =
+            safetensors::SafeTensors::read_metadata(bytes).map_err(|e| incompatible(e.to_string()))?;
+        let step = metadata
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get("step"))
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| incompatible("optimizer state without a step count".into()))?;
+        let loaded = candle_core::safetensors::load_buffer(bytes, &self.device)?;
+        let mut moments = Vec::new();
+        for (name, var, m, _) in &self.optimizer.moments {
+            let get = |prefix: &str| -> Result<Tensor, NetworkError> {
+                let t = loaded.get(&format!("{prefix}.{name}")).ok_or_else(|| incompatible(format!("no `{prefix}.{name}`")))?;
+                if t.dims() != m.dims() {
+                    return Err(incompatible(format!("`{prefix}.{name}` is {:?}, expected {:?}", t.dims(), m.dims())));
+                }
+                Ok(t.clone())
+            };
+            moments.push((name.clone(), var.clone(), get("m")?, get("v")?));
+        }
+        self.optimizer.moments = moments;
+        self.optimizer.step = step;
+        Ok(())
+    }
+
     /// The weights as safetensors bytes (bit-exact round trip through [`Self::load_bytes`]).
     pub fn to_bytes(&self) -> Result<Vec<u8>, NetworkError> {
         let tensors: Vec<(String, Tensor)> =
@@ -234,6 +290,36 @@ fn reinitialise(varmap: &VarMap, seed: u64) -> Result<(), NetworkError> {
     Ok(())
 }
 
+/// Adam (Kingma & Ba) with the usual constants. candle-nn's AdamW keeps its moments
+/// private; checkpoints need them, so the few lines of the update are here.
+struct Adam {
+    learning_rate: f64,
+    step: u64,
+    /// Per variable, in name order: the name, the variable, and the first and second moments.
+    moments: Vec<(String, Var, Tensor, Tensor)>,
+}
+
+impl Adam {
+    const BETA1: f64 = 0.9;
+    const BETA2: f64 = 0.999;
+    const EPSILON: f64 = 1e-8;
+
+    fn backward_step(&mut self, loss: &Tensor) -> Result<(), NetworkError> {
+        let grads = loss.backward()?;
+        self.step += 1;
+        let t = self.step as i32;
+        let (scale1, scale2) = (1.0 / (1.0 - Self::BETA1.powi(t)), 1.0 / (1.0 - Self::BETA2.powi(t)));
+        for (_, var, m, v) in &mut self.moments {
+            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            *m = ((&*m * Self::BETA1)? + (g * (1.0 - Self::BETA1))?)?;
+            *v = ((&*v * Self::BETA2)? + (g.sqr()? * (1.0 - Self::BETA2))?)?;
+            let update = ((&*m * (self.learning_rate * scale1))? / ((&*v * scale2)?.sqrt()? + Self::EPSILON)?)?;
+            var.set(&var.as_tensor().sub(&update)?)?;
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -288,6 +374,28 @@ mod tests {
         assert!(p[1].policy[0] > 0.8 && p[1].value < 0.2, "{p:?}");
     }
 
+    /// A network restored from its weights and optimizer state trains on exactly as the
+    /// original does (what a resumed learner relies on).
+    #[test]
+    fn restored_optimizer_state_continues_the_same_training() {
+        let examples = [Example { input: vec![0.3; shape().len()], policy: [0.0, 1.0, 0.0, 0.0], reward: 1.0 }];
+        let batch: Vec<&Example> = examples.iter().collect();
+        let mut a = PolicyValueNet::new(shape(), &NetworkConfig::default(), 4).unwrap();
+        for _ in 0..3 {
+            a.train_step(&batch).unwrap();
+        }
+        let mut b = PolicyValueNet::new(shape(), &NetworkConfig::default(), 5).unwrap();
+        b.load_bytes(&a.to_bytes().unwrap()).unwrap();
+        b.load_optimizer_bytes(&a.optimizer_bytes().unwrap()).unwrap();
+        let mut fresh = PolicyValueNet::new(shape(), &NetworkConfig::default(), 5).unwrap();
+        fresh.load_bytes(&a.to_bytes().unwrap()).unwrap();
+        a.train_step(&batch).unwrap();
+        b.train_step(&batch).unwrap();
+        fresh.train_step(&batch).unwrap();
+        assert_eq!(a.to_bytes().unwrap(), b.to_bytes().unwrap());
+        assert_ne!(a.to_bytes().unwrap(), fresh.to_bytes().unwrap(), "without the moments the step differs");
+    }
+
     #[test]
     fn incompatible_weights_are_refused() {
         let a = PolicyValueNet::new(shape(), &NetworkConfig::default(), 1).unwrap();
@@ -296,3 +404,4 @@ mod tests {
         assert!(matches!(b.load_bytes(&a.to_bytes().unwrap()), Err(NetworkError::Incompatible(_))));
     }
 }
+

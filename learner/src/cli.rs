@@ -100,6 +100,94 @@ pub enum Command {
     /// Print speed figures (medians over repeated runs).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run a long-lived learner that hosts experiments for remote actors (gRPC).
+    ///
+    /// Experiments are started with `learner ctl start`; actors join with
+    /// `actor run --learner URL`. Everything lives under --data-dir: a restarted learner
+    /// resumes its running experiments from their checkpoints and episode logs. Serves
+    /// the `ltlzero.v1.Learner` service (proto/ltlzero.proto), gRPC server reflection and
+    /// the standard health service.
+    ///
+    /// Example: learner serve --listen 127.0.0.1:50051 --data-dir /var/lib/ltlzero --token-file token
+    Serve(ServeArgs),
+    /// Control a learner over gRPC: start, stop, watch and list experiments.
+    ///
+    /// Example: learner ctl start cases/office_world.toml --set slip=0.8 --set horizon=100
+    Ctl(CtlArgs),
+}
+
+/// `learner serve`'s flags.
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on; loopback by default, 0.0.0.0:50051 to accept other machines.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: String,
+    /// Where experiments, episode logs and checkpoints live.
+    #[arg(long, default_value = "learner-data")]
+    pub data_dir: PathBuf,
+    /// Require `authorization: Bearer <token>` on every call (also from LTLZERO_TOKEN).
+    #[arg(long, env = "LTLZERO_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Serve TLS with this certificate (PEM); needs --tls-key.
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Seconds between checkpoints of each running experiment.
+    #[arg(long, default_value_t = 30.0)]
+    pub checkpoint_seconds: f64,
+}
+
+/// How `learner ctl` reaches the learner.
+#[derive(Args, Debug)]
+pub struct CtlArgs {
+    /// The learner's URL (https:// with TLS).
+    #[arg(long, global = true, default_value = "http://127.0.0.1:50051")]
+    pub learner: String,
+    /// Bearer token (also from LTLZERO_TOKEN).
+    #[arg(long, global = true, env = "LTLZERO_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// CA certificate (PEM) that signed the learner's certificate.
+    #[arg(long, global = true)]
+    pub tls_ca: Option<PathBuf>,
+    /// The name the learner's certificate is for, if not the URL's host.
+    #[arg(long, global = true)]
+    pub tls_domain: Option<String>,
+    #[command(subcommand)]
+    pub command: CtlCommand,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum CtlCommand {
+    /// Start an experiment from a case file (its text is sent: the learner needs no access
+    /// to your files). Prints the new experiment's id as the last line.
+    ///
+    /// Example: learner ctl start cases/sequential_delivery_0.toml --set slip=1 --set horizon=30
+    Start {
+        case: PathBuf,
+        /// Override a setting: slip, horizon, semantics, preset, seed, or any name under
+        /// `training` in a run's config.json (e.g. search.simulations=400); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        settings: Vec<String>,
+    },
+    /// Stop an experiment (it checkpoints and writes its run files).
+    Stop { id: String },
+    /// Show one experiment, or all: state, episodes, success, weights version, actors, lag.
+    Status {
+        id: Option<String>,
+        /// Refresh every second until the experiment ends (or Ctrl-C).
+        #[arg(long)]
+        watch: bool,
+        /// Print JSON (one object per experiment, one per line).
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the learner's experiments.
+    List {
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// `learner train`'s flags, as typed; `commands::train` validates them.
@@ -142,6 +230,11 @@ pub struct TrainArgs {
     /// Print summary.json on stdout instead of a report.
     #[arg(long)]
     pub json: bool,
+    /// Actor processes playing episodes over shared memory, with the learner loop in this
+    /// process; 0 trains in this process alone (the same seed then gives the same run).
+    /// Default: the number of cores.
+    #[arg(long)]
+    pub actors: Option<usize>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -214,6 +307,11 @@ pub enum BenchCommand {
 pub enum PresetArg {
     Paper,
     Best,
+}
+
+/// The preset's name as settings spell it.
+pub fn preset_name(preset: PresetArg) -> &'static str {
+    ltlzero::method::config::Preset::from(preset).name()
 }
 
 impl From<PresetArg> for ltlzero::method::config::Preset {

@@ -6,6 +6,8 @@
 
 mod cli;
 mod commands;
+mod experiment;
+mod hub;
 mod run_dir;
 
 use clap::Parser;

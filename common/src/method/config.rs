@@ -104,6 +104,12 @@ pub struct TrainingConfig {
     /// Minibatch steps per episode; a fraction trains every few episodes (0.25: one step
     /// every fourth episode).
     pub train_steps_per_episode: f64,
+    /// When set, replaces `train_steps_per_episode`: training samples drawn per sample
+    /// inserted into the buffer (minibatch steps = ratio × steps inserted / batch size).
+    pub samples_per_insert: Option<f64>,
+    /// Episodes played with weights more than this many versions old are counted and
+    /// dropped from training (their search statistics still count). Learner service only.
+    pub max_policy_lag: u64,
     /// Evaluate the extracted policy (exactly) at least this many episodes apart, and a
     /// tenth of the episodes so far apart; in deterministic worlds also whenever every
     /// smart start's last episode succeeded.
@@ -122,10 +128,72 @@ impl Default for TrainingConfig {
             replay_capacity: 20_000,
             batch_size: 32,
             train_steps_per_episode: 1.0,
+            samples_per_insert: None,
+            max_policy_lag: 50,
             evaluate_every: 10,
             search: SearchConfig::default(),
             network: NetworkConfig::default(),
         }
+    }
+}
+
+/// Everything that defines an experiment besides the case file: what config.json holds,
+/// and what a learner sends its actors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// The case's name.
+    pub case: String,
+    pub slip: f64,
+    pub horizon: usize,
+    pub semantics: crate::product::Semantics,
+    pub preset: Preset,
+    pub training: TrainingConfig,
+}
+
+impl RunConfig {
+    /// The configuration of an experiment on `case`: the file's slip, horizon and
+    /// semantics and the `best` preset, with `settings` applied in order. Besides every
+    /// name of [`TrainingConfig`] (`search.simulations`, `max_seconds`, ...) the settings
+    /// take `slip`, `horizon`, `semantics` (first-acceptance, end-of-horizon) and `preset`
+    /// (paper, best; applied first, whatever its position, since it sets the defaults).
+    pub fn build(case: &crate::world::Case, settings: &[(String, String)]) -> Result<RunConfig, String> {
+        let mut preset = Preset::Best;
+        let (mut slip, mut horizon, mut semantics) = (case.world.slip(), case.horizon, case.semantics);
+        for (key, value) in settings {
+            let number = || value.parse::<f64>().map_err(|_| format!("`{key} = {value}`: not a number"));
+            match key.as_str() {
+                "preset" => {
+                    preset = serde_json::from_value(serde_json::Value::String(value.clone()))
+                        .map_err(|_| format!("`preset = {value}`: expected paper or best"))?
+                }
+                "slip" => {
+                    slip = number()?;
+                    if !(0.0..=1.0).contains(&slip) {
+                        return Err(format!("`slip = {value}`: not a probability in [0, 1]"));
+                    }
+                }
+                "horizon" => {
+                    horizon = value
+                        .parse()
+                        .ok()
+                        .filter(|&t: &usize| t >= 1)
+                        .ok_or_else(|| format!("`horizon = {value}`: a horizon counts states and is at least 1"))?
+                }
+                "semantics" => {
+                    semantics = serde_json::from_value(serde_json::Value::String(value.clone()))
+                        .map_err(|_| format!("`semantics = {value}`: expected first-acceptance or end-of-horizon"))?
+                }
+                _ => {}
+            }
+        }
+        let mut training = preset.config(slip);
+        for (key, value) in settings {
+            if !matches!(key.as_str(), "preset" | "slip" | "horizon" | "semantics") {
+                training = training.with(key, value)?;
+            }
+        }
+        training.validate()?;
+        Ok(RunConfig { case: case.name.clone(), slip, horizon, semantics, preset, training })
     }
 }
 
@@ -188,7 +256,7 @@ impl TrainingConfig {
     /// Refuses settings the training loop cannot run with, naming the setting.
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
-        let checks: [(bool, &str); 12] = [
+        let checks: [(bool, &str); 13] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
@@ -197,6 +265,10 @@ impl TrainingConfig {
             (
                 self.train_steps_per_episode.is_finite() && self.train_steps_per_episode >= 0.0,
                 "train_steps_per_episode must be a finite number ≥ 0",
+            ),
+            (
+                self.samples_per_insert.is_none_or(|r| r.is_finite() && r >= 0.0),
+                "samples_per_insert must be a finite number ≥ 0",
             ),
             (s.c_puct.is_finite() && s.c_puct >= 0.0, "search.c_puct must be a finite number ≥ 0"),
             (s.c_growth.is_finite() && s.c_growth > 0.0, "search.c_growth must be positive"),

@@ -36,17 +36,26 @@ pub struct Episode {
 }
 
 impl Episode {
-    /// Training examples: every step's encoded state with the episode's reward.
-    pub fn examples(&self, product: &Product, encoder: &Encoder, horizon: usize) -> Vec<Example> {
+    /// Training samples: every step with the episode's reward.
+    pub fn samples(&self) -> impl Iterator<Item = Sample> + '_ {
         let reward = f32::from(u8::from(self.success));
-        self.steps
-            .iter()
-            .map(|step| {
-                let mut input = vec![0.0; encoder.shape().len()];
-                encoder.encode(product, step.state, (step.remaining as usize, horizon), &mut input);
-                Example { input, policy: step.policy, reward }
-            })
-            .collect()
+        self.steps.iter().map(move |step| Sample { step: step.clone(), reward })
+    }
+}
+
+/// A training example before encoding: a step and its episode's reward. The replay buffer
+/// keeps these (a few bytes each) and encodes a minibatch only when it trains.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    pub step: EpisodeStep,
+    pub reward: f32,
+}
+
+impl Sample {
+    pub fn example(&self, product: &Product, encoder: &Encoder, horizon: usize) -> Example {
+        let mut input = vec![0.0; encoder.shape().len()];
+        encoder.encode(product, self.step.state, (self.step.remaining as usize, horizon), &mut input);
+        Example { input, policy: self.step.policy, reward: self.reward }
     }
 }
 
@@ -135,6 +144,11 @@ impl<'a> EpisodeGenerator<'a> {
 
     pub fn tree(&self) -> &SearchTree {
         &self.tree
+    }
+
+    /// The statistics, for reporting what they learned (see `SearchTree::take_deltas`).
+    pub fn tree_mut(&mut self) -> &mut SearchTree {
+        &mut self.tree
     }
 
     pub fn product(&self) -> &'a Product {

@@ -70,6 +70,52 @@ pub struct SearchTree {
     successors: Vec<[Vec<(Target, u32)>; ACTIONS]>,
     /// Per node, the value it was given when expanded (its value until an action is tried).
     leaf_values: Vec<f32>,
+    /// What was learned since the last [`SearchTree::take_deltas`], when tracked (actors
+    /// report it to the learner, which merges every actor's statistics).
+    pending: Option<Pending>,
+}
+
+/// Statistics gained since the last report: per touched node, its increments.
+#[derive(Clone, Debug, Default)]
+struct Pending {
+    /// Node slot → index into `deltas`, `u32::MAX` for untouched.
+    position: Vec<u32>,
+    deltas: Vec<(usize, [u32; ACTIONS], [f32; ACTIONS], Vec<(usize, Target, u32)>)>,
+}
+
+/// Where a simulated move led, in a form that is the same in every tree: a node key or
+/// one of the run's two ends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Successor {
+    Node(NodeKey),
+    Success,
+    Failure,
+}
+
+/// What one node learned since the previous report (or, in a snapshot, everything it
+/// holds): what an actor sends and the learner adds to the merged statistics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NodeDelta {
+    pub key: NodeKey,
+    /// The prior and leaf value the node was expanded with; the first report wins.
+    pub prior: [f32; ACTIONS],
+    pub leaf_value: f32,
+    /// Increments of N(s, a) and (mean backups) of W(s, a).
+    pub visits: [u32; ACTIONS],
+    pub value_sum: [f32; ACTIONS],
+    /// Bellman backups: (action, successor, count) increments.
+    pub successors: Vec<(usize, Successor, u32)>,
+}
+
+/// Why statistics could not be merged.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MergeError {
+    #[error("node key {key} is outside this product's {nodes} nodes")]
+    KeyOutOfRange { key: NodeKey, nodes: usize },
+    #[error("node key {key}: action {action} does not exist")]
+    BadAction { key: NodeKey, action: usize },
+    #[error("node key {key}: a prior or value is not finite")]
+    NotFinite { key: NodeKey },
 }
 
 /// The value of a run's end: `success` for acceptance, `failure` otherwise.
@@ -108,7 +154,137 @@ impl SearchTree {
             keys: Vec::new(),
             successors: Vec::new(),
             leaf_values: Vec::new(),
+            pending: None,
         }
+    }
+
+    /// Starts recording what is learned, for [`SearchTree::take_deltas`].
+    pub fn track_deltas(&mut self) {
+        self.pending.get_or_insert_with(Pending::default);
+    }
+
+    /// Records one backup into the pending report, when tracked.
+    fn note(&mut self, slot: usize, action: usize, value: f32, target: Option<Target>) {
+        let Some(pending) = &mut self.pending else { return };
+        if pending.position.len() <= slot {
+            pending.position.resize(slot + 1, u32::MAX);
+        }
+        if pending.position[slot] == u32::MAX {
+            pending.position[slot] = pending.deltas.len() as u32;
+            pending.deltas.push((slot, [0; ACTIONS], [0.0; ACTIONS], Vec::new()));
+        }
+        let delta = &mut pending.deltas[pending.position[slot] as usize];
+        delta.1[action] += 1;
+        delta.2[action] += value;
+        if let Some(target) = target {
+            match delta.3.iter_mut().find(|(a, t, _)| *a == action && *t == target) {
+                Some((_, _, count)) => *count += 1,
+                None => delta.3.push((action, target, 1)),
+            }
+        }
+    }
+
+    fn successor(&self, target: Target) -> Successor {
+        match target {
+            Target::Node(slot) => Successor::Node(self.keys[slot as usize]),
+            Target::Success => Successor::Success,
+            Target::Failure => Successor::Failure,
+        }
+    }
+
+    /// What was learned since the previous call (empty when not tracked).
+    pub fn take_deltas(&mut self) -> Vec<NodeDelta> {
+        let Some(pending) = self.pending.take() else { return Vec::new() };
+        let deltas = pending
+            .deltas
+            .iter()
+            .map(|(slot, visits, value_sum, successors)| NodeDelta {
+                key: self.keys[*slot],
+                prior: self.nodes[*slot].prior,
+                leaf_value: self.leaf_values[*slot],
+                visits: *visits,
+                value_sum: *value_sum,
+                successors: successors.iter().map(|&(a, t, n)| (a, self.successor(t), n)).collect(),
+            })
+            .collect();
+        let mut position = pending.position;
+        position.fill(u32::MAX);
+        self.pending = Some(Pending { position, deltas: Vec::new() });
+        deltas
+    }
+
+    /// Everything the tree holds, as deltas that rebuild it when merged into an empty tree.
+    pub fn snapshot(&self) -> Vec<NodeDelta> {
+        (0..self.nodes.len())
+            .map(|slot| NodeDelta {
+                key: self.keys[slot],
+                prior: self.nodes[slot].prior,
+                leaf_value: self.leaf_values[slot],
+                visits: self.nodes[slot].visits,
+                value_sum: self.nodes[slot].value_sum,
+                successors: (0..ACTIONS)
+                    .flat_map(|a| self.successors[slot][a].iter().map(move |&(t, n)| (a, t, n)))
+                    .map(|(a, t, n)| (a, self.successor(t), n))
+                    .collect(),
+            })
+            .collect()
+    }
+
+    /// Adds another tree's deltas to this one: visits, mean-backup values and observed
+    /// successors add up; a node new here takes the reported prior and leaf value. The
+    /// deltas are checked first, so that a refused batch changes nothing. Bellman values
+    /// are stale until the next [`SearchTree::sweep`]. Returns the successors skipped
+    /// because their node was never reported.
+    pub fn merge(&mut self, deltas: &[NodeDelta]) -> Result<usize, MergeError> {
+        for d in deltas {
+            let nodes = self.index.len();
+            let check = |key: NodeKey| if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) };
+            check(d.key)?;
+            let finite = d.prior.iter().chain(&d.value_sum).chain([&d.leaf_value]).all(|v| v.is_finite());
+            if !finite {
+                return Err(MergeError::NotFinite { key: d.key });
+            }
+            for &(action, successor, _) in &d.successors {
+                if action >= ACTIONS {
+                    return Err(MergeError::BadAction { key: d.key, action });
+                }
+                if let Successor::Node(key) = successor {
+                    check(key)?;
+                }
+            }
+        }
+        for d in deltas {
+            if self.slot(d.key).is_none() {
+                self.insert(d.key, d.prior, d.leaf_value);
+            }
+        }
+        let mut skipped = 0;
+        for d in deltas {
+            let slot = self.slot(d.key).expect("inserted above");
+            for a in 0..ACTIONS {
+                self.nodes[slot].visits[a] += d.visits[a];
+                self.nodes[slot].value_sum[a] += d.value_sum[a];
+            }
+            for &(action, successor, count) in &d.successors {
+                let target = match successor {
+                    Successor::Node(key) => match self.slot(key) {
+                        Some(s) => Target::Node(s as u32),
+                        None => {
+                            skipped += 1;
+                            continue;
+                        }
+                    },
+                    Successor::Success => Target::Success,
+                    Successor::Failure => Target::Failure,
+                };
+                let seen = &mut self.successors[slot][action];
+                match seen.iter_mut().find(|(t, _)| *t == target) {
+                    Some((_, n)) => *n += count,
+                    None => seen.push((target, count)),
+                }
+            }
+        }
+        Ok(skipped)
     }
 
     /// The key of `state` with `remaining` moves left (clamped to the tree's horizon).
@@ -345,7 +521,10 @@ impl<'a> Search<'a> {
         for (slot, action, target) in path.into_iter().rev() {
             tree.nodes[slot].visits[action] += 1;
             match self.config.backup {
-                Backup::Mean => tree.nodes[slot].value_sum[action] += value,
+                Backup::Mean => {
+                    tree.nodes[slot].value_sum[action] += value;
+                    tree.note(slot, action, value, None);
+                }
                 Backup::Bellman => {
                     let seen = &mut tree.successors[slot][action];
                     match seen.iter_mut().find(|(t, _)| *t == target) {
@@ -355,6 +534,7 @@ impl<'a> Search<'a> {
                     let q = tree.expected_value(slot, action, self.config.success_reward, self.config.failure_value);
                     let stats = &mut tree.nodes[slot];
                     stats.value_sum[action] = q * stats.visits[action] as f32;
+                    tree.note(slot, action, 0.0, Some(target));
                 }
             }
         }
@@ -502,6 +682,51 @@ mod tests {
         tree.sweep(1.0, 0.0, 1);
         assert_eq!(tree.nodes[root].q(1), 0.0);
         assert_eq!(tree.node_value(root), 0.0);
+    }
+
+    /// Two trees searched apart, merged through their deltas, hold what one tree would
+    /// have held had it seen both searches: visits, values and successors add up.
+    #[test]
+    fn merged_deltas_add_up_to_both_searches() {
+        let p = corridor();
+        for backup in [Backup::Mean, Backup::Bellman] {
+            let config = SearchConfig { backup, ..SearchConfig::default() };
+            let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
+            let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+            let mut parts = Vec::new();
+            for start in [1, 2] {
+                let mut tree = SearchTree::new(&p, 10, true);
+                tree.track_deltas();
+                search.policy(&mut tree, p.start(start), 6, 40, &mut UniformLeaf(0.0), &mut rng).unwrap();
+                let deltas = tree.take_deltas();
+                assert_eq!(deltas.len(), tree.len(), "every node was touched");
+                assert!(tree.take_deltas().is_empty(), "a second report has nothing new");
+                parts.push((tree, deltas));
+            }
+            let mut merged = SearchTree::new(&p, 10, true);
+            for (_, deltas) in &parts {
+                assert_eq!(merged.merge(deltas), Ok(0));
+            }
+            for (key, stats) in merged.nodes() {
+                let expected: u32 = parts.iter().filter_map(|(t, _)| t.get(key)).map(|s| s.total_visits()).sum();
+                assert_eq!(stats.total_visits(), expected, "{backup:?} key {key}");
+            }
+            // A snapshot rebuilds the merged tree.
+            let mut copy = SearchTree::new(&p, 10, true);
+            copy.merge(&merged.snapshot()).unwrap();
+            assert_eq!(copy.snapshot(), merged.snapshot());
+        }
+        let mut tree = SearchTree::new(&p, 10, true);
+        let bad = NodeDelta {
+            key: 1 << 40,
+            prior: [0.25; 4],
+            leaf_value: 0.0,
+            visits: [1, 0, 0, 0],
+            value_sum: [0.0; 4],
+            successors: vec![],
+        };
+        assert!(matches!(tree.merge(&[bad]), Err(MergeError::KeyOutOfRange { .. })));
+        assert!(tree.is_empty(), "a refused batch changes nothing");
     }
 
     #[test]

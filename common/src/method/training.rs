@@ -1,12 +1,16 @@
-//! The single-process training loop: episodes from smart starts, minibatch training after
-//! each, exact evaluation of the extracted policy, and the stopping rule.
+//! Training: smart starts, the replay buffer and the network's training, exact evaluation
+//! of the extracted policy, and the stopping rule.
+//!
+//! [`Learning`] is the learner's side of it, whoever plays the episodes: the
+//! single-process [`train`] loop below plays them itself, the learner service receives
+//! them from actor processes (with their search statistics, merged into one tree).
 //!
 //! The learner never reads the world's probabilities. The valid starts (where success is
 //! possible at all) are part of the task, as in the paper; the solver supplies them and
 //! the optimum, and scores the extracted policy for the stopping rule and the report.
 
 use super::config::TrainingConfig;
-use super::episode::{Episode, EpisodeGenerator};
+use super::episode::{Episode, EpisodeGenerator, Sample};
 use super::policy::{ExtractedPolicy, PolicyTable, evaluate_exact};
 use super::search::SearchTree;
 use crate::encoding::Encoder;
@@ -14,7 +18,6 @@ use crate::network::{Example, NetworkError, PolicyValueNet};
 use crate::product::{Product, Semantics};
 use crate::solver;
 use crate::world::CellIndex;
-use rand::seq::IndexedRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -24,34 +27,45 @@ use std::time::Instant;
 /// The replay buffer and the network's training.
 pub struct Trainer {
     pub net: PolicyValueNet,
-    buffer: VecDeque<Example>,
+    buffer: VecDeque<Sample>,
     capacity: usize,
     batch_size: usize,
-    rng: ChaCha8Rng,
 }
 
 impl Trainer {
-    pub fn new(net: PolicyValueNet, capacity: usize, batch_size: usize, seed: u64) -> Self {
-        Trainer { net, buffer: VecDeque::new(), capacity, batch_size, rng: ChaCha8Rng::seed_from_u64(seed) }
+    pub fn new(net: PolicyValueNet, capacity: usize, batch_size: usize) -> Self {
+        Trainer { net, buffer: VecDeque::new(), capacity, batch_size }
     }
 
-    pub fn add(&mut self, examples: impl IntoIterator<Item = Example>) {
-        for example in examples {
+    pub fn add(&mut self, samples: impl IntoIterator<Item = Sample>) {
+        for sample in samples {
             if self.buffer.len() == self.capacity {
                 self.buffer.pop_front();
             }
-            self.buffer.push_back(example);
+            self.buffer.push_back(sample);
         }
     }
 
-    /// One minibatch step on examples drawn uniformly from the buffer; `None` if empty.
-    pub fn step(&mut self) -> Result<Option<f32>, NetworkError> {
+    /// Samples held, and the most it holds.
+    pub fn fill(&self) -> (usize, usize) {
+        (self.buffer.len(), self.capacity)
+    }
+
+    /// One minibatch step on samples drawn uniformly from the buffer; `None` if empty.
+    pub fn step(
+        &mut self,
+        rng: &mut impl Rng,
+        product: &Product,
+        encoder: &Encoder,
+        horizon: usize,
+    ) -> Result<Option<f32>, NetworkError> {
         if self.buffer.is_empty() {
             return Ok(None);
         }
-        let batch: Vec<&Example> =
-            (0..self.batch_size).map(|_| &self.buffer[self.rng.random_range(0..self.buffer.len())]).collect();
-        self.net.train_step(&batch).map(Some)
+        let batch: Vec<Example> = (0..self.batch_size)
+            .map(|_| self.buffer[rng.random_range(0..self.buffer.len())].example(product, encoder, horizon))
+            .collect();
+        self.net.train_step(&batch.iter().collect::<Vec<_>>()).map(Some)
     }
 }
 
@@ -67,6 +81,29 @@ pub enum StopReason {
     TimeBudget,
     /// No start can succeed at this horizon: there is nothing to learn.
     Impossible,
+}
+
+impl StopReason {
+    pub fn name(self) -> &'static str {
+        match self {
+            StopReason::Solved => "solved",
+            StopReason::TargetReached => "target-reached",
+            StopReason::EpisodeBudget => "episode-budget",
+            StopReason::TimeBudget => "time-budget",
+            StopReason::Impossible => "impossible",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<StopReason> {
+        [Self::Solved, Self::TargetReached, Self::EpisodeBudget, Self::TimeBudget, Self::Impossible]
+            .into_iter()
+            .find(|r| r.name() == name)
+    }
+
+    /// Whether the goal was met (rather than a budget spent).
+    pub fn met(self) -> bool {
+        matches!(self, StopReason::Solved | StopReason::TargetReached)
+    }
 }
 
 /// One line of the metrics log.
@@ -117,6 +154,222 @@ pub struct TrainingOutcome {
     pub valid_starts: Vec<CellIndex>,
 }
 
+/// The counters and generators of a [`Learning`] that a checkpoint keeps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LearningState {
+    pub episodes: usize,
+    pub successful_episodes: usize,
+    pub search_steps: u64,
+    pub training_steps: u64,
+    pub success_exact: f64,
+    /// Per valid start, whether its last episode succeeded.
+    pub solved: Vec<bool>,
+    /// Episodes at the last evaluation.
+    pub last_evaluation: usize,
+    training_credit: f64,
+    starts_rng: ChaCha8Rng,
+    buffer_rng: ChaCha8Rng,
+}
+
+/// The learner's side of training: which start to play next, what to train on, when to
+/// evaluate and when to stop.
+pub struct Learning {
+    horizon: usize,
+    semantics: Semantics,
+    config: TrainingConfig,
+    encoder: Encoder,
+    valid: Vec<CellIndex>,
+    optimum: f64,
+    deterministic: bool,
+    /// Per valid start, episodes handed out and not yet back (several actors at once).
+    in_flight: Vec<u32>,
+    pub trainer: Trainer,
+    pub state: LearningState,
+}
+
+impl Learning {
+    /// Solves the task for its valid starts and optimum, and builds a fresh network.
+    pub fn new(
+        product: &Product,
+        horizon: usize,
+        semantics: Semantics,
+        config: &TrainingConfig,
+        seeds: &mut ChaCha8Rng,
+    ) -> Result<Learning, NetworkError> {
+        let optimum = solver::solve(product, horizon, semantics).start_values(product);
+        let valid = optimum.valid();
+        let encoder = Encoder::new(product, config.search.time_aware);
+        let net = PolicyValueNet::new(encoder.shape(), &config.network, seeds.random())?;
+        let trainer = Trainer::new(net, config.replay_capacity, config.batch_size);
+        let state = LearningState {
+            episodes: 0,
+            successful_episodes: 0,
+            search_steps: 0,
+            training_steps: 0,
+            success_exact: 0.0,
+            solved: vec![false; valid.len()],
+            last_evaluation: 0,
+            training_credit: 0.0,
+            starts_rng: ChaCha8Rng::seed_from_u64(seeds.random()),
+            buffer_rng: ChaCha8Rng::seed_from_u64(seeds.random()),
+        };
+        Ok(Learning {
+            horizon,
+            semantics,
+            config: config.clone(),
+            encoder,
+            in_flight: vec![0; valid.len()],
+            optimum: optimum.mean_over_valid(),
+            deterministic: product.world().slip() >= 1.0,
+            valid,
+            trainer,
+            state,
+        })
+    }
+
+    pub fn valid_starts(&self) -> &[CellIndex] {
+        &self.valid
+    }
+
+    /// The exact optimum, mean over valid starts.
+    pub fn optimum(&self) -> f64 {
+        self.optimum
+    }
+
+    pub fn encoder(&self) -> &Encoder {
+        &self.encoder
+    }
+
+    pub fn config(&self) -> &TrainingConfig {
+        &self.config
+    }
+
+    /// The start of the next episode (smart starts): a valid start whose last episode
+    /// failed, preferring those with the fewest episodes under way; any valid start once
+    /// all are solved. `None` when no start can succeed.
+    pub fn next_start(&mut self) -> Option<CellIndex> {
+        if self.valid.is_empty() {
+            return None;
+        }
+        let unsolved: Vec<usize> = (0..self.valid.len()).filter(|&i| !self.state.solved[i]).collect();
+        let pick = if unsolved.is_empty() {
+            self.state.starts_rng.random_range(0..self.valid.len())
+        } else {
+            let least = unsolved.iter().map(|&i| self.in_flight[i]).min().expect("not empty");
+            let candidates: Vec<usize> = unsolved.into_iter().filter(|&i| self.in_flight[i] == least).collect();
+            candidates[self.state.starts_rng.random_range(0..candidates.len())]
+        };
+        self.in_flight[pick] += 1;
+        Some(self.valid[pick])
+    }
+
+    /// Takes back a start handed out whose episode will never arrive (its actor left).
+    pub fn release(&mut self, start: CellIndex) {
+        if let Some(i) = self.valid.iter().position(|&s| s == start) {
+            self.in_flight[i] = self.in_flight[i].saturating_sub(1);
+        }
+    }
+
+    /// Counts a finished episode; its samples join the buffer when `train_on` (an episode
+    /// played with weights too old is counted but not trained on).
+    pub fn record(&mut self, episode: &Episode, train_on: bool) {
+        self.release(episode.start);
+        if let Some(i) = self.valid.iter().position(|&s| s == episode.start) {
+            self.state.solved[i] = episode.success;
+        }
+        self.state.episodes += 1;
+        self.state.successful_episodes += usize::from(episode.success);
+        self.state.search_steps += episode.search_steps;
+        if train_on {
+            let steps = episode.steps.len() as f64;
+            self.state.training_credit += match self.config.samples_per_insert {
+                Some(ratio) => ratio * steps / self.config.batch_size as f64,
+                None => self.config.train_steps_per_episode,
+            };
+            self.trainer.add(episode.samples());
+        }
+    }
+
+    /// Runs the training steps due (see [`TrainingConfig::train_steps_per_episode`] and
+    /// `samples_per_insert`), at most `limit`; returns the last loss.
+    pub fn train_due(&mut self, product: &Product, limit: usize) -> Result<Option<f32>, NetworkError> {
+        let mut loss = None;
+        let mut done = 0;
+        while self.state.training_credit >= 1.0 && done < limit {
+            self.state.training_credit -= 1.0;
+            done += 1;
+            if let Some(l) = self.trainer.step(&mut self.state.buffer_rng, product, &self.encoder, self.horizon)? {
+                loss = Some(l);
+                self.state.training_steps += 1;
+            }
+        }
+        Ok(loss)
+    }
+
+    /// Whether training steps are due.
+    pub fn training_due(&self) -> bool {
+        self.state.training_credit >= 1.0
+    }
+
+    /// Whether to evaluate now. Evaluating costs a pass over every start: periodic
+    /// evaluations are at least `evaluate_every`, and a tenth of the episodes so far,
+    /// apart (a bounded share of the time, decided by episode counts only: the same seed,
+    /// the same run); in deterministic worlds also as soon as every smart start has just
+    /// been solved (the likely moment to stop).
+    pub fn evaluation_due(&self) -> bool {
+        let s = &self.state;
+        let all_solved = self.deterministic && s.solved.iter().all(|&x| x);
+        let since = s.episodes - s.last_evaluation;
+        let periodic = self.config.evaluate_every > 0 && since >= self.config.evaluate_every.max(s.episodes / 10);
+        since > 0 && (all_solved || periodic)
+    }
+
+    /// Evaluates the policy extracted from `tree` exactly; returns why to stop, if the
+    /// goal is met.
+    pub fn evaluate(&mut self, product: &Product, tree: &SearchTree) -> Result<Option<StopReason>, NetworkError> {
+        self.state.last_evaluation = self.state.episodes;
+        let table = PolicyTable::from_tree(tree, self.config.search.extraction);
+        let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
+        let values = evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid)?;
+        self.state.success_exact = values.mean_over(&self.valid);
+        Ok(if self.deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
+            Some(StopReason::Solved)
+        } else if !self.deterministic && self.state.success_exact >= self.config.target_fraction * self.optimum {
+            Some(StopReason::TargetReached)
+        } else {
+            None
+        })
+    }
+
+    /// Why to stop before the next episode, if a budget is spent (or nothing can be learned).
+    pub fn exhausted(&self, seconds: f64) -> Option<StopReason> {
+        if self.valid.is_empty() {
+            Some(StopReason::Impossible)
+        } else if self.state.episodes >= self.config.max_episodes {
+            Some(StopReason::EpisodeBudget)
+        } else if seconds >= self.config.max_seconds {
+            Some(StopReason::TimeBudget)
+        } else {
+            None
+        }
+    }
+
+    /// Restores counters, generators and the buffer's samples from a checkpoint.
+    pub fn restore(&mut self, state: LearningState, buffer: Vec<Sample>) -> Result<(), String> {
+        if state.solved.len() != self.valid.len() {
+            return Err(format!("{} starts in the checkpoint, {} valid starts here", state.solved.len(), self.valid.len()));
+        }
+        self.trainer.buffer = buffer.into();
+        self.state = state;
+        Ok(())
+    }
+
+    /// The buffer's samples, oldest first, for a checkpoint.
+    pub fn buffer(&self) -> impl Iterator<Item = &Sample> {
+        self.trainer.buffer.iter()
+    }
+}
+
 /// Trains on `product` for trajectories of `horizon` states. `observe` sees every episode.
 pub fn train(
     product: &Product,
@@ -126,89 +379,36 @@ pub fn train(
     observe: &mut dyn FnMut(&EpisodeRecord),
 ) -> Result<(TrainedModel, TrainingOutcome), NetworkError> {
     let started = Instant::now();
-    let optimum = solver::solve(product, horizon, semantics).start_values(product);
-    let valid = optimum.valid();
-    let optimum_mean = optimum.mean_over_valid();
-    let deterministic = product.world().slip() >= 1.0;
-
     let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
     let mut generator = EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), seeds.random());
-    let net = PolicyValueNet::new(generator.encoder().shape(), &config.network, seeds.random())?;
-    let mut trainer = Trainer::new(net, config.replay_capacity, config.batch_size, seeds.random());
-    let mut starts_rng = ChaCha8Rng::seed_from_u64(seeds.random());
-
-    // Smart starts: a start counts as solved while its last episode succeeded.
-    let mut solved = vec![false; valid.len()];
-    let mut episodes = 0;
-    let mut successful = 0;
-    let mut search_steps = 0;
-    let mut success_exact = 0.0;
+    let mut learning = Learning::new(product, horizon, semantics, config, &mut seeds)?;
     let (mut seconds_episodes, mut seconds_training, mut seconds_evaluation) = (0.0, 0.0, 0.0);
     let mut evaluated_last = false;
-    let mut last_evaluation = 0;
-    let mut training_credit = 0.0;
     let stop_reason = loop {
-        if valid.is_empty() {
-            break StopReason::Impossible;
+        if let Some(reason) = learning.exhausted(started.elapsed().as_secs_f64()) {
+            break reason;
         }
-        if episodes >= config.max_episodes {
-            break StopReason::EpisodeBudget;
-        }
-        if started.elapsed().as_secs_f64() >= config.max_seconds {
-            break StopReason::TimeBudget;
-        }
-        let unsolved: Vec<usize> = (0..valid.len()).filter(|&i| !solved[i]).collect();
-        let pick = if unsolved.is_empty() {
-            starts_rng.random_range(0..valid.len())
-        } else {
-            *unsolved.choose(&mut starts_rng).expect("not empty")
-        };
+        let start = learning.next_start().expect("valid starts exist");
         let clock = Instant::now();
-        let episode: Episode = generator.run(valid[pick], &trainer.net)?;
+        let episode: Episode = generator.run(start, &learning.trainer.net)?;
         seconds_episodes += clock.elapsed().as_secs_f64();
         generator.grow_exploration();
-        solved[pick] = episode.success;
-        episodes += 1;
-        successful += usize::from(episode.success);
-        search_steps += episode.search_steps;
-        trainer.add(episode.examples(product, generator.encoder(), horizon));
+        learning.record(&episode, true);
         let clock = Instant::now();
-        let mut loss = None;
-        training_credit += config.train_steps_per_episode;
-        while training_credit >= 1.0 {
-            training_credit -= 1.0;
-            loss = trainer.step()?;
-        }
+        let loss = learning.train_due(product, usize::MAX)?;
         seconds_training += clock.elapsed().as_secs_f64();
 
-        // Evaluating costs a pass over every start: do it every `evaluate_every` episodes, and
-        // in deterministic worlds as soon as every smart start has just been solved (the
-        // likely moment to stop).
-        let all_solved = deterministic && solved.iter().all(|&s| s);
-        // Periodic evaluations grow sparser as training goes on (at least `evaluate_every`
-        // and a tenth of the episodes so far apart), so that they cost a bounded share of
-        // the time while depending on episode counts only: the same seed, the same run.
-        let periodic =
-            config.evaluate_every > 0 && episodes - last_evaluation >= config.evaluate_every.max(episodes / 10);
-        let evaluate = all_solved || periodic;
         let mut record_exact = None;
         let mut done = None;
-        evaluated_last = evaluate;
-        if evaluate {
-            last_evaluation = episodes;
+        evaluated_last = learning.evaluation_due();
+        if evaluated_last {
             let clock = Instant::now();
-            let values = exact_values(&generator, &trainer.net, config, &valid)?;
-            success_exact = values.mean_over(&valid);
-            record_exact = Some(success_exact);
-            if deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
-                done = Some(StopReason::Solved);
-            } else if !deterministic && success_exact >= config.target_fraction * optimum_mean {
-                done = Some(StopReason::TargetReached);
-            }
+            done = learning.evaluate(product, generator.tree())?;
+            record_exact = Some(learning.state.success_exact);
             seconds_evaluation += clock.elapsed().as_secs_f64();
         }
         observe(&EpisodeRecord {
-            episode: episodes,
+            episode: learning.state.episodes,
             start: episode.start,
             success: episode.success,
             steps: episode.steps.len(),
@@ -221,36 +421,24 @@ pub fn train(
             break reason;
         }
     };
-    if !evaluated_last && !valid.is_empty() {
-        success_exact = exact_values(&generator, &trainer.net, config, &valid)?.mean_over(&valid);
+    if !evaluated_last && !learning.valid_starts().is_empty() {
+        learning.evaluate(product, generator.tree())?;
     }
+    let s = &learning.state;
     let outcome = TrainingOutcome {
-        episodes,
-        successful_episodes: successful,
+        episodes: s.episodes,
+        successful_episodes: s.successful_episodes,
         train_seconds: started.elapsed().as_secs_f64(),
-        search_steps,
+        search_steps: s.search_steps,
         seconds_episodes,
         seconds_training,
         seconds_evaluation,
         stop_reason,
-        success_exact,
-        optimum: optimum_mean,
-        valid_starts: valid,
+        success_exact: s.success_exact,
+        optimum: learning.optimum(),
+        valid_starts: learning.valid_starts().to_vec(),
     };
     let (tree, encoder) = generator.into_parts();
     let table = PolicyTable::from_tree(&tree, config.search.extraction);
-    Ok((TrainedModel { tree, table, net: trainer.net, encoder, horizon }, outcome))
-}
-
-/// The exact success of the policy extracted from the generator's statistics now, from
-/// each valid start.
-fn exact_values(
-    generator: &EpisodeGenerator,
-    net: &PolicyValueNet,
-    config: &TrainingConfig,
-    valid: &[CellIndex],
-) -> Result<solver::StartValues, NetworkError> {
-    let table = PolicyTable::from_tree(generator.tree(), config.search.extraction);
-    let mut policy = ExtractedPolicy::new(&table, net, generator.encoder(), generator.product(), generator.horizon());
-    evaluate_exact(&mut policy, generator.horizon(), generator.semantics(), valid)
+    Ok((TrainedModel { tree, table, net: learning.trainer.net, encoder, horizon }, outcome))
 }

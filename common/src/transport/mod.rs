@@ -1,8 +1,38 @@
-//! Transports between actors and learners. Only this module knows about the wire format.
+//! Transports between actors and learners. Only this module knows about the wire format
+//! (prost types), tonic and iceoryx2.
 //!
-//! - [`wire`]: episodes and weights to and from the protobuf messages of
-//!   proto/ltlzero.proto, with every check a receiver must make before trusting them.
-//!
-//! The gRPC and shared-memory transports that carry these bytes are the next step.
+//! - [`protocol`]: the messages, as plain Rust types.
+//! - [`wire`]: the messages to and from protobuf, with every check a receiver must make.
+//! - [`grpc`]: the `Learner` gRPC service (data and control plane) across machines: a
+//!   server over any [`grpc::Hub`], and clients for actors and `learner ctl`.
+//! - [`shm`]: the same data plane over iceoryx2 shared memory on one machine.
 
+pub mod grpc;
+pub mod protocol;
+pub mod shm;
 pub mod wire;
+
+use protocol::{EpisodeReport, JoinRequest, ToActor, Welcome};
+use std::time::Duration;
+
+/// Why an actor's link failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// Worth retrying after a pause (the learner is down or restarting).
+    #[error("{0}")]
+    Transient(String),
+    /// No such experiment, or none running: worth waiting for one.
+    #[error("{0}")]
+    NoExperiment(String),
+    /// The learner said no (bad token, malformed episode): retrying will not help.
+    #[error("the learner refused: {0}")]
+    Refused(String),
+}
+
+/// An actor's end of either transport, as its (synchronous) episode loop uses it.
+pub trait ActorLink {
+    fn join(&mut self, request: &JoinRequest) -> Result<Welcome, LinkError>;
+    fn send(&mut self, report: EpisodeReport) -> Result<(), LinkError>;
+    /// The next acknowledgement or weights, waiting up to `timeout`.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<ToActor>, LinkError>;
+}

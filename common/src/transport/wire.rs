@@ -1,24 +1,24 @@
-//! Episodes and weights as protobuf bytes (proto/ltlzero.proto), checked on the way in:
-//! a receiver gets a typed error, never a panic, for anything malformed.
+//! The protocol's messages ([`super::protocol`]) to and from the protobuf types of
+//! proto/ltlzero.proto, checked on the way in: a receiver gets a typed error, never a
+//! panic, for anything malformed. The gRPC transport uses the conversions; shared memory
+//! carries the encoded bytes of the envelopes.
 
+use super::protocol::*;
+use crate::method::config::RunConfig;
 use crate::method::episode::{Episode, EpisodeStep};
+use crate::method::search::{NodeDelta, Successor};
 use crate::network::ACTIONS;
 use crate::product::ProductState;
 use prost::Message;
 use sha2::{Digest, Sha256};
+use std::sync::Arc;
 
-/// The generated protobuf types; nothing outside this module names them.
-mod pb {
+/// The generated protobuf types and services; nothing outside `transport` names them.
+#[allow(clippy::all)]
+pub(super) mod pb {
     include!(concat!(env!("OUT_DIR"), "/ltlzero.v1.rs"));
-}
-
-/// Who sent an episode, and with which weights.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct EpisodeOrigin {
-    pub experiment_id: String,
-    pub actor_run_id: String,
-    pub sequence: u64,
-    pub weights_version: u64,
+    /// The file descriptor set, for gRPC server reflection.
+    pub const DESCRIPTOR: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/ltlzero_descriptor.bin"));
 }
 
 /// Why received bytes were refused.
@@ -28,12 +28,29 @@ pub enum WireError {
     Decode { message: &'static str, reason: String },
     #[error("step {step}: {reason}")]
     BadStep { step: usize, reason: String },
+    #[error("statistics of node {key}: {reason}")]
+    BadStatistics { key: u64, reason: String },
     #[error("weights version {version}: the checksum does not match the bytes")]
     Checksum { version: u64 },
+    #[error("{message}: missing `{field}`")]
+    Missing { message: &'static str, field: &'static str },
+    #[error("experiment configuration: {0}")]
+    Config(String),
 }
 
-/// The protobuf bytes of an episode.
-pub fn encode_episode(origin: &EpisodeOrigin, episode: &Episode) -> Vec<u8> {
+fn decode_error(message: &'static str) -> impl Fn(prost::DecodeError) -> WireError {
+    move |e| WireError::Decode { message, reason: e.to_string() }
+}
+
+fn four<T: Copy>(values: &[T], what: &str) -> Result<[T; ACTIONS], String> {
+    values.try_into().map_err(|_| format!("{} {what} entries, expected {ACTIONS}", values.len()))
+}
+
+const SUCCESS_TARGET: u64 = u64::MAX;
+const FAILURE_TARGET: u64 = u64::MAX - 1;
+
+pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
+    let EpisodeReport { origin, episode, statistics } = report;
     pb::Episode {
         experiment_id: origin.experiment_id.clone(),
         actor_run_id: origin.actor_run_id.clone(),
@@ -51,16 +68,37 @@ pub fn encode_episode(origin: &EpisodeOrigin, episode: &Episode) -> Vec<u8> {
             .collect(),
         success: episode.success,
         search_steps: episode.search_steps,
+        statistics: statistics
+            .iter()
+            .map(|d| pb::NodeDelta {
+                key: d.key,
+                prior: d.prior.to_vec(),
+                leaf_value: d.leaf_value,
+                visits: d.visits.to_vec(),
+                value_sum: d.value_sum.to_vec(),
+                successors: d
+                    .successors
+                    .iter()
+                    .map(|&(action, target, count)| pb::SuccessorCount {
+                        action: action as u32,
+                        target: match target {
+                            Successor::Node(key) => key,
+                            Successor::Success => SUCCESS_TARGET,
+                            Successor::Failure => FAILURE_TARGET,
+                        },
+                        count,
+                    })
+                    .collect(),
+            })
+            .collect(),
     }
-    .encode_to_vec()
 }
 
-/// An episode from protobuf bytes. Each step must have a state and a policy of four
-/// finite, non-negative probabilities summing to 1 (within 1e-3). Whether the states
-/// exist in the receiver's product is the receiver's check.
-pub fn decode_episode(bytes: &[u8]) -> Result<(EpisodeOrigin, Episode), WireError> {
-    let message =
-        pb::Episode::decode(bytes).map_err(|e| WireError::Decode { message: "Episode", reason: e.to_string() })?;
+/// Each step must have a state and a policy of four finite, non-negative probabilities
+/// summing to 1 (within 1e-3); statistics must have four entries per action field, finite
+/// values and actions below four. Whether states and keys exist in the receiver's product
+/// is the receiver's check.
+pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, WireError> {
     let steps = message
         .steps
         .into_iter()
@@ -68,83 +106,337 @@ pub fn decode_episode(bytes: &[u8]) -> Result<(EpisodeOrigin, Episode), WireErro
         .map(|(i, s)| {
             let bad = |reason: String| WireError::BadStep { step: i, reason };
             let state = s.state.ok_or_else(|| bad("no state".into()))?;
-            let policy: [f32; ACTIONS] = s
-                .policy
-                .as_slice()
-                .try_into()
-                .map_err(|_| bad(format!("{} policy entries, expected {ACTIONS}", s.policy.len())))?;
+            let policy = four(&s.policy, "policy").map_err(bad)?;
             if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
                 return Err(bad(format!("policy {policy:?} is not a distribution")));
             }
             if (policy.iter().sum::<f32>() - 1.0).abs() > 1e-3 {
                 return Err(bad(format!("policy {policy:?} does not sum to 1")));
             }
-            Ok(EpisodeStep {
-                state: ProductState { world: state.world, dfa: state.dfa },
-                remaining: s.remaining,
-                policy,
-            })
+            Ok(EpisodeStep { state: ProductState { world: state.world, dfa: state.dfa }, remaining: s.remaining, policy })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let origin = EpisodeOrigin {
-        experiment_id: message.experiment_id,
-        actor_run_id: message.actor_run_id,
-        sequence: message.sequence,
-        weights_version: message.weights_version,
+    let statistics = message
+        .statistics
+        .into_iter()
+        .map(|d| {
+            let bad = |reason: String| WireError::BadStatistics { key: d.key, reason };
+            let prior = four(&d.prior, "prior").map_err(bad)?;
+            let visits = four(&d.visits, "visits").map_err(bad)?;
+            let value_sum = four(&d.value_sum, "value_sum").map_err(bad)?;
+            if !prior.iter().chain(&value_sum).chain([&d.leaf_value]).all(|v| v.is_finite()) {
+                return Err(bad("a value is not finite".into()));
+            }
+            let successors = d
+                .successors
+                .iter()
+                .map(|c| {
+                    if c.action as usize >= ACTIONS {
+                        return Err(bad(format!("action {} does not exist", c.action)));
+                    }
+                    let target = match c.target {
+                        SUCCESS_TARGET => Successor::Success,
+                        FAILURE_TARGET => Successor::Failure,
+                        key => Successor::Node(key),
+                    };
+                    Ok((c.action as usize, target, c.count))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(NodeDelta { key: d.key, prior, leaf_value: d.leaf_value, visits, value_sum, successors })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(EpisodeReport {
+        origin: EpisodeOrigin {
+            experiment_id: message.experiment_id,
+            actor_run_id: message.actor_run_id,
+            sequence: message.sequence,
+            weights_version: message.weights_version,
+        },
+        episode: Episode {
+            start: message.start as usize,
+            steps,
+            success: message.success,
+            search_steps: message.search_steps,
+        },
+        statistics,
+    })
+}
+
+/// The protobuf bytes of an episode report (the append-only log's records).
+pub fn encode_episode(report: &EpisodeReport) -> Vec<u8> {
+    episode_to_pb(report).encode_to_vec()
+}
+
+pub fn decode_episode(bytes: &[u8]) -> Result<EpisodeReport, WireError> {
+    episode_from_pb(pb::Episode::decode(bytes).map_err(decode_error("Episode"))?)
+}
+
+/// Search statistics as bytes (a checkpoint of the merged tree).
+pub fn encode_statistics(nodes: &[NodeDelta]) -> Vec<u8> {
+    let carrier = EpisodeReport {
+        origin: EpisodeOrigin {
+            experiment_id: String::new(),
+            actor_run_id: String::new(),
+            sequence: 0,
+            weights_version: 0,
+        },
+        episode: Episode { start: 0, steps: Vec::new(), success: false, search_steps: 0 },
+        statistics: nodes.to_vec(),
     };
-    let episode =
-        Episode { start: message.start as usize, steps, success: message.success, search_steps: message.search_steps };
-    Ok((origin, episode))
+    pb::Statistics { nodes: episode_to_pb(&carrier).statistics }.encode_to_vec()
 }
 
-/// The protobuf bytes of a weights update, with the SHA-256 of the weights.
-pub fn encode_weights(version: u64, safetensors: &[u8]) -> Vec<u8> {
-    pb::Weights { version, safetensors: safetensors.to_vec(), sha256: Sha256::digest(safetensors).to_vec() }
-        .encode_to_vec()
+pub fn decode_statistics(bytes: &[u8]) -> Result<Vec<NodeDelta>, WireError> {
+    let nodes = pb::Statistics::decode(bytes).map_err(decode_error("Statistics"))?.nodes;
+    Ok(episode_from_pb(pb::Episode { statistics: nodes, ..Default::default() })?.statistics)
 }
 
-/// A weights update from protobuf bytes: (version, safetensors bytes), checksum verified.
-pub fn decode_weights(bytes: &[u8]) -> Result<(u64, Vec<u8>), WireError> {
-    let message =
-        pb::Weights::decode(bytes).map_err(|e| WireError::Decode { message: "Weights", reason: e.to_string() })?;
+pub(super) fn weights_to_pb(weights: &WeightsUpdate) -> pb::Weights {
+    pb::Weights {
+        version: weights.version,
+        safetensors: weights.safetensors.to_vec(),
+        sha256: Sha256::digest(weights.safetensors.as_slice()).to_vec(),
+    }
+}
+
+pub(super) fn weights_from_pb(message: pb::Weights) -> Result<WeightsUpdate, WireError> {
     if Sha256::digest(&message.safetensors).as_slice() != message.sha256.as_slice() {
         return Err(WireError::Checksum { version: message.version });
     }
-    Ok((message.version, message.safetensors))
+    Ok(WeightsUpdate { version: message.version, safetensors: Arc::new(message.safetensors) })
+}
+
+pub(super) fn spec_to_pb(spec: &ExperimentSpec) -> pb::ExperimentSpec {
+    pb::ExperimentSpec {
+        experiment_id: spec.experiment_id.clone(),
+        case_toml: spec.case_toml.clone(),
+        case_name: spec.case_name.clone(),
+        config_json: serde_json::to_string(&spec.config).expect("a configuration serialises"),
+    }
+}
+
+pub(super) fn spec_from_pb(message: pb::ExperimentSpec) -> Result<ExperimentSpec, WireError> {
+    let config: RunConfig =
+        serde_json::from_str(&message.config_json).map_err(|e| WireError::Config(e.to_string()))?;
+    Ok(ExperimentSpec {
+        experiment_id: message.experiment_id,
+        case_toml: message.case_toml,
+        case_name: message.case_name,
+        config,
+    })
+}
+
+pub(super) fn welcome_to_pb(welcome: &Welcome) -> pb::JoinReply {
+    pb::JoinReply {
+        spec: Some(spec_to_pb(&welcome.spec)),
+        weights: Some(weights_to_pb(&welcome.weights)),
+        starts: welcome.starts.iter().map(|&s| s as u32).collect(),
+    }
+}
+
+pub(super) fn welcome_from_pb(message: pb::JoinReply) -> Result<Welcome, WireError> {
+    let missing = |field| WireError::Missing { message: "JoinReply", field };
+    Ok(Welcome {
+        spec: spec_from_pb(message.spec.ok_or_else(|| missing("spec"))?)?,
+        weights: weights_from_pb(message.weights.ok_or_else(|| missing("weights"))?)?,
+        starts: message.starts.into_iter().map(|s| s as usize).collect(),
+    })
+}
+
+pub(super) fn ack_to_pb(ack: &Ack) -> pb::Ack {
+    pb::Ack {
+        sequence: ack.sequence,
+        next_start: ack.next_start.map(|s| s as u32),
+        stop: ack.stop,
+        weights_version: ack.weights_version,
+        accepted: ack.accepted,
+    }
+}
+
+pub(super) fn ack_from_pb(message: pb::Ack) -> Ack {
+    Ack {
+        sequence: message.sequence,
+        next_start: message.next_start.map(|s| s as usize),
+        stop: message.stop,
+        weights_version: message.weights_version,
+        accepted: message.accepted,
+    }
+}
+
+pub(super) fn join_to_pb(join: &JoinRequest) -> pb::JoinRequest {
+    pb::JoinRequest {
+        experiment_id: join.experiment_id.clone().unwrap_or_default(),
+        actor_run_id: join.actor_run_id.clone(),
+    }
+}
+
+pub(super) fn join_from_pb(message: pb::JoinRequest) -> JoinRequest {
+    JoinRequest {
+        experiment_id: Some(message.experiment_id).filter(|id| !id.is_empty()),
+        actor_run_id: message.actor_run_id,
+    }
+}
+
+/// The bytes an actor publishes over shared memory.
+pub fn encode_to_learner(message: &ToLearner) -> Vec<u8> {
+    use pb::actor_envelope::Kind;
+    let kind = match message {
+        ToLearner::Join(join) => Kind::Join(join_to_pb(join)),
+        ToLearner::Episode(report) => Kind::Episode(episode_to_pb(report)),
+    };
+    pb::ActorEnvelope { kind: Some(kind) }.encode_to_vec()
+}
+
+pub fn decode_to_learner(bytes: &[u8]) -> Result<ToLearner, WireError> {
+    use pb::actor_envelope::Kind;
+    let message = pb::ActorEnvelope::decode(bytes).map_err(decode_error("ActorEnvelope"))?;
+    match message.kind.ok_or(WireError::Missing { message: "ActorEnvelope", field: "kind" })? {
+        Kind::Join(join) => Ok(ToLearner::Join(join_from_pb(join))),
+        Kind::Episode(episode) => Ok(ToLearner::Episode(Box::new(episode_from_pb(episode)?))),
+    }
+}
+
+/// The bytes a learner publishes to one actor (`actor_run_id`) or, empty, to all.
+pub fn encode_to_actor(actor_run_id: &str, message: &ToActor) -> Vec<u8> {
+    use pb::learner_envelope::Kind;
+    let kind = match message {
+        ToActor::Welcome(welcome) => Kind::Welcome(welcome_to_pb(welcome)),
+        ToActor::Ack(ack) => Kind::Ack(ack_to_pb(ack)),
+        ToActor::Weights(weights) => Kind::Weights(weights_to_pb(weights)),
+        ToActor::Refused(reason) => Kind::Refused(reason.clone()),
+    };
+    pb::LearnerEnvelope { actor_run_id: actor_run_id.to_string(), kind: Some(kind) }.encode_to_vec()
+}
+
+/// The addressee and the message.
+pub fn decode_to_actor(bytes: &[u8]) -> Result<(String, ToActor), WireError> {
+    use pb::learner_envelope::Kind;
+    let message = pb::LearnerEnvelope::decode(bytes).map_err(decode_error("LearnerEnvelope"))?;
+    let kind = message.kind.ok_or(WireError::Missing { message: "LearnerEnvelope", field: "kind" })?;
+    let decoded = match kind {
+        Kind::Welcome(welcome) => ToActor::Welcome(Box::new(welcome_from_pb(welcome)?)),
+        Kind::Ack(ack) => ToActor::Ack(ack_from_pb(ack)),
+        Kind::Weights(weights) => ToActor::Weights(weights_from_pb(weights)?),
+        Kind::Refused(reason) => ToActor::Refused(reason),
+    };
+    Ok((message.actor_run_id, decoded))
+}
+
+pub(super) fn status_to_pb(s: &ExperimentStatus) -> pb::ExperimentStatus {
+    pb::ExperimentStatus {
+        experiment_id: s.experiment_id.clone(),
+        case_name: s.case_name.clone(),
+        state: s.state.name().to_string(),
+        reason: s.reason.clone(),
+        episodes: s.episodes,
+        successful_episodes: s.successful_episodes,
+        success_exact: s.success_exact,
+        optimum: s.optimum,
+        weights_version: s.weights_version,
+        actors: s.actors,
+        episodes_per_second: s.episodes_per_second,
+        search_steps_per_second: s.search_steps_per_second,
+        dropped_episodes: s.dropped_episodes,
+        buffer_fill: s.buffer_fill,
+        buffer_capacity: s.buffer_capacity,
+        seconds: s.seconds,
+        training_steps: s.training_steps,
+        actor_details: s
+            .actor_details
+            .iter()
+            .map(|a| pb::ActorStatus {
+                actor_run_id: a.actor_run_id.clone(),
+                episodes: a.episodes,
+                lag_min: a.lag_min,
+                lag_avg: a.lag_avg,
+                lag_max: a.lag_max,
+                idle_seconds: a.idle_seconds,
+            })
+            .collect(),
+    }
+}
+
+pub(super) fn status_from_pb(s: pb::ExperimentStatus) -> Result<ExperimentStatus, WireError> {
+    let state = ExperimentState::parse(&s.state)
+        .ok_or_else(|| WireError::Config(format!("unknown experiment state `{}`", s.state)))?;
+    Ok(ExperimentStatus {
+        experiment_id: s.experiment_id,
+        case_name: s.case_name,
+        state,
+        reason: s.reason,
+        episodes: s.episodes,
+        successful_episodes: s.successful_episodes,
+        success_exact: s.success_exact,
+        optimum: s.optimum,
+        weights_version: s.weights_version,
+        actors: s.actors,
+        episodes_per_second: s.episodes_per_second,
+        search_steps_per_second: s.search_steps_per_second,
+        dropped_episodes: s.dropped_episodes,
+        buffer_fill: s.buffer_fill,
+        buffer_capacity: s.buffer_capacity,
+        training_steps: s.training_steps,
+        seconds: s.seconds,
+        actor_details: s
+            .actor_details
+            .into_iter()
+            .map(|a| ActorStatus {
+                actor_run_id: a.actor_run_id,
+                episodes: a.episodes,
+                lag_min: a.lag_min,
+                lag_avg: a.lag_avg,
+                lag_max: a.lag_max,
+                idle_seconds: a.idle_seconds,
+            })
+            .collect(),
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn episode() -> Episode {
+    fn report() -> EpisodeReport {
         let step = |w, r, policy| EpisodeStep { state: ProductState { world: w, dfa: 1 }, remaining: r, policy };
-        Episode {
-            start: 7,
-            steps: vec![step(7, 4, [0.25; 4]), step(8, 3, [0.0, 1.0, 0.0, 0.0])],
-            success: true,
-            search_steps: 812,
+        EpisodeReport {
+            origin: EpisodeOrigin {
+                experiment_id: "e1".into(),
+                actor_run_id: "a-42".into(),
+                sequence: 3,
+                weights_version: 9,
+            },
+            episode: Episode {
+                start: 7,
+                steps: vec![step(7, 4, [0.25; 4]), step(8, 3, [0.0, 1.0, 0.0, 0.0])],
+                success: true,
+                search_steps: 812,
+            },
+            statistics: vec![NodeDelta {
+                key: 12,
+                prior: [0.25; 4],
+                leaf_value: 0.6,
+                visits: [1, 2, 0, 0],
+                value_sum: [0.5, 1.0, 0.0, 0.0],
+                successors: vec![(1, Successor::Node(40), 2), (0, Successor::Success, 1), (0, Successor::Failure, 3)],
+            }],
         }
-    }
-
-    fn origin() -> EpisodeOrigin {
-        EpisodeOrigin { experiment_id: "e1".into(), actor_run_id: "a-42".into(), sequence: 3, weights_version: 9 }
     }
 
     #[test]
     fn episodes_round_trip() {
-        let bytes = encode_episode(&origin(), &episode());
-        assert_eq!(decode_episode(&bytes).unwrap(), (origin(), episode()));
+        assert_eq!(decode_episode(&encode_episode(&report())).unwrap(), report());
+        let envelope = encode_to_learner(&ToLearner::Episode(Box::new(report())));
+        assert_eq!(decode_to_learner(&envelope).unwrap(), ToLearner::Episode(Box::new(report())));
     }
 
     #[test]
     fn malformed_episodes_are_refused_with_the_step() {
-        let mut bad = episode();
-        bad.steps[1].policy = [f32::NAN, 1.0, 0.0, 0.0];
-        let e = decode_episode(&encode_episode(&origin(), &bad)).unwrap_err();
+        let mut bad = report();
+        bad.episode.steps[1].policy = [f32::NAN, 1.0, 0.0, 0.0];
+        let e = decode_episode(&encode_episode(&bad)).unwrap_err();
         assert!(matches!(e, WireError::BadStep { step: 1, .. }), "{e}");
-        bad.steps[1].policy = [0.5, 0.6, 0.0, 0.0];
-        assert!(decode_episode(&encode_episode(&origin(), &bad)).unwrap_err().to_string().contains("sum to 1"));
+        bad.episode.steps[1].policy = [0.5, 0.6, 0.0, 0.0];
+        assert!(decode_episode(&encode_episode(&bad)).unwrap_err().to_string().contains("sum to 1"));
         let e = decode_episode(&[0xff, 0xff, 0xff]).unwrap_err();
         assert!(matches!(e, WireError::Decode { message: "Episode", .. }), "{e}");
         // A policy of the wrong length, written with the raw message type.
@@ -158,15 +450,19 @@ mod tests {
         }
         .encode_to_vec();
         assert!(decode_episode(&short).unwrap_err().to_string().contains("1 policy entries, expected 4"));
+        let mut stats = report();
+        stats.statistics[0].value_sum[2] = f32::INFINITY;
+        let e = decode_episode(&encode_episode(&stats)).unwrap_err();
+        assert!(matches!(e, WireError::BadStatistics { key: 12, .. }), "{e}");
     }
 
     #[test]
     fn weights_round_trip_and_corruption_is_caught() {
-        let weights = b"safetensors bytes".to_vec();
-        let bytes = encode_weights(5, &weights);
-        assert_eq!(decode_weights(&bytes).unwrap(), (5, weights.clone()));
-        let mut tampered = pb::Weights::decode(bytes.as_slice()).unwrap();
+        let weights = WeightsUpdate { version: 5, safetensors: Arc::new(b"safetensors bytes".to_vec()) };
+        let bytes = encode_to_actor("", &ToActor::Weights(weights.clone()));
+        assert_eq!(decode_to_actor(&bytes).unwrap(), (String::new(), ToActor::Weights(weights.clone())));
+        let mut tampered = weights_to_pb(&weights);
         tampered.safetensors[0] ^= 1;
-        assert_eq!(decode_weights(&tampered.encode_to_vec()).unwrap_err(), WireError::Checksum { version: 5 });
+        assert_eq!(weights_from_pb(tampered).unwrap_err(), WireError::Checksum { version: 5 });
     }
 }

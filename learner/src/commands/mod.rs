@@ -2,8 +2,10 @@
 
 mod bench;
 mod check;
+mod ctl;
 mod dfa;
 mod eval;
+mod serve;
 mod solve;
 mod train;
 
@@ -27,6 +29,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             bench::search(&cases, simulations, repeat)
         }
         Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
+        Command::Serve(args) => serve::run(&args),
+        Command::Ctl(args) => ctl::run(&args),
         Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds }) => {
             bench::train(&cases, slip, horizon, preset, seeds, max_seconds)
         }

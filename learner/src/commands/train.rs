@@ -1,33 +1,32 @@
-//! `learner train`: train, evaluate and save a run.
+//! `learner train`: train, evaluate and save a run — in this process (`--actors 0`), or
+//! with a learner loop here and actor processes over shared memory.
 
 use super::load_case;
 use crate::cli::TrainArgs;
-use crate::run_dir::{RunConfig, SavedPolicy, Summary, write_json};
+use crate::experiment::{self, LoopOptions, SpecFile};
+use crate::run_dir::{RunConfig, RunParts, SAMPLED_RUNS, Summary, read_json, write_json, write_run};
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
-use ltlzero::method::config::{Preset, TrainingConfig};
-use ltlzero::method::policy::{evaluate_online, evaluate_sampled};
 use ltlzero::method::training::{EpisodeRecord, train};
 use ltlzero::product::Product;
+use ltlzero::transport::protocol::ExperimentState;
 use ltlzero::world::Case;
-use rand::SeedableRng;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 /// Validated `train` flags.
 pub struct TrainRequest {
     case: Case,
-    slip: f64,
-    horizon: usize,
-    preset: Preset,
-    config: TrainingConfig,
+    config: RunConfig,
     out: PathBuf,
     json: bool,
     online_runs: usize,
+    actors: usize,
 }
-
-/// Sampled runs for the paper's protocol.
-const SAMPLED_RUNS: usize = 1000;
 
 impl TrainRequest {
     pub fn new(args: &TrainArgs) -> anyhow::Result<TrainRequest> {
@@ -44,47 +43,57 @@ impl TrainRequest {
             settings,
             json,
             online_runs,
+            actors,
         } = args;
-        let (slip, horizon, seed, max_episodes, max_seconds, target) =
-            (*slip, *horizon, *seed, *max_episodes, *max_seconds, *target);
         if let Some(p) = slip {
-            ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
+            ensure!((0.0..=1.0).contains(p), "--slip {p}: not a probability in [0, 1]");
         }
         if let Some(t) = horizon {
-            ensure!(t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
+            ensure!(*t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
         }
         if let Some(s) = max_seconds {
-            ensure!(s > 0.0, "--max-seconds {s}: must be positive");
+            ensure!(*s > 0.0, "--max-seconds {s}: must be positive");
         }
         if let Some(f) = target {
-            ensure!(f > 0.0 && f <= 1.0, "--target {f}: a fraction of the optimum in (0, 1]");
+            ensure!(*f > 0.0 && *f <= 1.0, "--target {f}: a fraction of the optimum in (0, 1]");
         }
+        let actors = actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        ensure!(
+            actors <= ltlzero::transport::shm::MAX_LOCAL_ACTORS,
+            "--actors {actors}: at most {} local actors",
+            ltlzero::transport::shm::MAX_LOCAL_ACTORS
+        );
+        ensure!(actors == 0 || *online_runs == 0, "--online-runs needs the single-process trainer (--actors 0)");
         let case = load_case(case)?;
-        let slip = slip.unwrap_or(case.world.slip());
-        let horizon = horizon.map_or(case.horizon, |t| t as usize);
-        let preset = Preset::from(*preset);
-        let mut config = preset.config(slip);
-        config.seed = seed;
-        if let Some(n) = max_episodes {
-            config.max_episodes = n;
-        }
-        if let Some(s) = max_seconds {
-            config.max_seconds = s;
-        }
-        if let Some(f) = target {
-            config.target_fraction = f;
-        }
+        // The flags are settings too, applied before --set.
+        let mut all = vec![("preset".to_string(), crate::cli::preset_name(*preset).to_string())];
+        let flags = [
+            ("slip", slip.map(|v| v.to_string())),
+            ("horizon", horizon.map(|v| v.to_string())),
+            ("seed", Some(seed.to_string())),
+            ("max_episodes", max_episodes.map(|v| v.to_string())),
+            ("max_seconds", max_seconds.map(|v| v.to_string())),
+            ("target_fraction", target.map(|v| v.to_string())),
+        ];
+        all.extend(flags.into_iter().filter_map(|(k, v)| Some((k.to_string(), v?))));
         for setting in settings {
             let (key, value) = setting
                 .split_once('=')
                 .with_context(|| format!("--set {setting}: expected KEY=VALUE, e.g. search.simulations=400"))?;
-            config = config.with(key.trim(), value.trim()).map_err(|e| anyhow::anyhow!("--set {e}"))?;
+            all.push((key.trim().to_string(), value.trim().to_string()));
         }
-        config.validate().map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
+        let config = RunConfig::build(&case, &all).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
         let out = out.clone().unwrap_or_else(|| {
-            PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{}", case.name, preset.name(), config.seed))
+            PathBuf::from("runs").join(format!(
+                "{}-{}-p{}-T{}-s{}",
+                case.name,
+                config.preset.name(),
+                config.slip,
+                config.horizon,
+                config.training.seed
+            ))
         });
-        Ok(TrainRequest { case, slip, horizon, preset, config, out, json: *json, online_runs: *online_runs })
+        Ok(TrainRequest { case, config, out, json: *json, online_runs: *online_runs, actors })
     }
 }
 
@@ -100,132 +109,211 @@ fn progress_bar(max_episodes: usize) -> ProgressBar {
     bar
 }
 
+/// Reports progress on the bar, or (without a terminal) as a log line every 5 s.
+struct Progress {
+    bar: ProgressBar,
+    last_log: f64,
+}
+
+impl Progress {
+    fn new(max_episodes: usize) -> Progress {
+        Progress { bar: progress_bar(max_episodes), last_log: 0.0 }
+    }
+
+    fn show(&mut self, episodes: u64, successful: u64, exact: Option<f64>, seconds: f64) {
+        self.bar.set_position(episodes);
+        let exact = exact.map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
+        self.bar.set_message(format!("{successful} successful episodes{exact}"));
+        if self.bar.is_hidden() && seconds - self.last_log >= 5.0 {
+            self.last_log = seconds;
+            tracing::info!(episode = episodes, successful, seconds = format!("{seconds:.1}"), "training{exact}");
+        }
+    }
+}
+
 pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
-    let TrainRequest { case, slip, horizon, preset, config, out, json, online_runs } = request;
-    let product = Product::new(case.world.clone().with_slip(*slip), &case.formula)?;
+    let summary = if request.actors == 0 { run_here(request)? } else { run_with_actors(request)? };
+    report(request, &summary)
+}
+
+fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
+    let TrainRequest { case, config, out, online_runs, .. } = request;
+    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     let mut metrics = std::io::BufWriter::new(
         std::fs::File::create(out.join("metrics.jsonl")).with_context(|| format!("{}: cannot write", out.display()))?,
     );
-    let bar = progress_bar(config.max_episodes);
+    let mut progress = Progress::new(config.training.max_episodes);
     let mut successes = 0;
     let mut write_error = None;
-    // Without a terminal the bar is hidden: report progress as log lines, every few seconds.
-    let mut last_log = 0.0;
-    let (model, outcome) = train(&product, *horizon, case.semantics, config, &mut |record: &EpisodeRecord| {
-        successes += usize::from(record.success);
-        bar.inc(1);
-        let exact = record.success_exact.map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
-        bar.set_message(format!("{successes} successful episodes{exact}"));
-        if bar.is_hidden() && record.seconds - last_log >= 5.0 {
-            last_log = record.seconds;
-            tracing::info!(
-                episode = record.episode,
-                successful = successes,
-                seconds = format!("{:.1}", record.seconds),
-                "training{exact}"
-            );
-        }
-        if let Err(e) = serde_json::to_writer(&mut metrics, record)
-            .map_err(anyhow::Error::from)
-            .and_then(|()| Ok(writeln!(metrics)?))
-        {
-            write_error.get_or_insert(e);
-        }
-    })?;
-    bar.finish_and_clear();
+    let (model, outcome) =
+        train(&product, config.horizon, config.semantics, &config.training, &mut |record: &EpisodeRecord| {
+            successes += u64::from(record.success);
+            progress.show(record.episode as u64, successes, record.success_exact, record.seconds);
+            if let Err(e) = serde_json::to_writer(&mut metrics, record)
+                .map_err(anyhow::Error::from)
+                .and_then(|()| Ok(writeln!(metrics)?))
+            {
+                write_error.get_or_insert(e);
+            }
+        })?;
+    progress.bar.finish_and_clear();
     if let Some(e) = write_error {
         return Err(e.context(format!("{}: cannot write metrics.jsonl", out.display())));
     }
     metrics.flush()?;
-
-    let mut policy = model.policy(&product);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed);
-    let success_sampled =
-        evaluate_sampled(&mut policy, *horizon, case.semantics, &outcome.valid_starts, SAMPLED_RUNS, &mut rng)?;
-
-    let success_online = if *online_runs > 0 {
-        Some(evaluate_online(
-            &product,
-            *horizon,
-            case.semantics,
-            &config.search,
-            &model.tree,
-            &model.net,
-            &outcome.valid_starts,
-            *online_runs,
-            config.seed ^ 0x0411,
-        )?)
-    } else {
-        None
+    let parts = RunParts {
+        case,
+        config,
+        product: &product,
+        tree: &model.tree,
+        table: &model.table,
+        net: &model.net,
+        encoder: &model.encoder,
+        outcome: &outcome,
+        actors: 0,
     };
-    std::fs::write(out.join("case.toml"), &case.source)?;
-    write_json(
-        out,
-        "config.json",
-        &RunConfig {
-            case: case.name.clone(),
-            slip: *slip,
-            horizon: *horizon,
-            semantics: case.semantics,
-            preset: *preset,
-            training: config.clone(),
-        },
-    )?;
-    model.net.save(&out.join("network.safetensors"))?;
-    write_json(
-        out,
-        "policy.json",
-        &SavedPolicy {
-            train_horizon: *horizon,
-            time_slots: model.table.time_slots(),
-            entries: model.table.entries(&product),
-        },
-    )?;
-    let summary = Summary {
-        case: case.name.clone(),
-        preset: *preset,
-        slip: *slip,
-        horizon: *horizon,
-        semantics: case.semantics,
-        seed: config.seed,
-        success_exact: outcome.success_exact,
-        success_sampled,
-        success_online,
-        optimum: outcome.optimum,
-        ratio: if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 },
-        episodes: outcome.episodes,
-        successful_episodes: outcome.successful_episodes,
-        train_seconds: outcome.train_seconds,
-        search_steps: outcome.search_steps,
-        search_steps_per_second: outcome.search_steps as f64 / outcome.seconds_episodes.max(1e-9),
-        seconds_episodes: outcome.seconds_episodes,
-        seconds_training: outcome.seconds_training,
-        seconds_evaluation: outcome.seconds_evaluation,
-        stop_reason: outcome.stop_reason,
-        valid_starts: outcome.valid_starts.len(),
-        policy_entries: model.table.len(),
-    };
-    write_json(out, "summary.json", &summary)?;
-    if *json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        println!("{} ({} preset, p = {slip}, T = {horizon}, seed {})", case.name, preset.name(), config.seed);
-        println!(
-            "  trained {} episodes ({} successful) in {:.2} s, stopped: {:?}",
-            summary.episodes, summary.successful_episodes, summary.train_seconds, summary.stop_reason
-        );
-        println!(
-            "  success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {:.3}",
-            100.0 * summary.success_exact,
-            100.0 * summary.success_sampled,
-            100.0 * summary.optimum,
-            summary.ratio
-        );
-        if let Some(online) = success_online {
-            println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);
+    write_run(out, &parts, *online_runs)
+}
+
+/// Child processes that are killed when dropped (also when training fails).
+struct Children(Vec<Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
         }
-        println!("  run saved in {}", out.display());
     }
+}
+
+/// The `actor` binary: beside this executable, else on PATH (LTLZERO_ACTOR overrides).
+fn actor_binary() -> PathBuf {
+    if let Some(path) = std::env::var_os("LTLZERO_ACTOR") {
+        return PathBuf::from(path);
+    }
+    let beside = std::env::current_exe().ok().and_then(|p| Some(p.parent()?.join("actor")));
+    beside.filter(|p| p.exists()).unwrap_or_else(|| PathBuf::from("actor"))
+}
+
+/// Starts `count` local actors of `experiment_id` over shared memory, one core each.
+fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
+    let binary = actor_binary();
+    let mut children = Children(Vec::new());
+    for _ in 0..count {
+        let child = Command::new(&binary)
+            .args(["run", "--local", "--experiment", experiment_id, "--exit-when-done"])
+            .env("RAYON_NUM_THREADS", "1")
+            .env("RUST_LOG", std::env::var("LTLZERO_ACTOR_LOG").unwrap_or_else(|_| "warn".into()))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .with_context(|| format!("cannot start the actor `{}` (set LTLZERO_ACTOR to its path)", binary.display()))?;
+        children.0.push(child);
+    }
+    Ok(children)
+}
+
+/// Sets the flag on Ctrl-C.
+fn on_interrupt(flag: Arc<AtomicBool>) {
+    std::thread::spawn(move || {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_io().build().expect("a runtime");
+        if runtime.block_on(tokio::signal::ctrl_c()).is_ok() {
+            flag.store(true, Ordering::SeqCst);
+        }
+    });
+}
+
+fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
+    let TrainRequest { case, config, out, actors, .. } = request;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
+    // A fresh run: no log or checkpoint of an earlier run in this directory.
+    for stale in ["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json"] {
+        let path = out.join(stale);
+        let _ = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+    }
+    let experiment_id = format!("{}-{:08x}", case.name.replace('_', "-"), rand::random::<u32>());
+    let spec = SpecFile {
+        experiment_id: experiment_id.clone(),
+        case_name: case.name.clone(),
+        case_toml: case.source.clone(),
+        config: config.clone(),
+    };
+    write_json(out, "spec.json", &spec)?;
+    let handle = experiment::launch(out, spec, LoopOptions::default())?;
+    let shm_stop = Arc::new(AtomicBool::new(false));
+    let shm = {
+        let (link, stop) = (handle.link.clone(), shm_stop.clone());
+        std::thread::Builder::new().name("shm".into()).spawn(move || ltlzero::transport::shm::serve(link, stop))?
+    };
+    let interrupted = Arc::new(AtomicBool::new(false));
+    on_interrupt(interrupted.clone());
+    let mut children = spawn_local_actors(&experiment_id, *actors)?;
+    tracing::info!(experiment = %experiment_id, actors, "training with local actors over shared memory");
+    let mut progress = Progress::new(config.training.max_episodes);
+    let started = Instant::now();
+    let result = loop {
+        std::thread::sleep(Duration::from_millis(100));
+        let status = handle.status();
+        progress.show(status.episodes, status.successful_episodes, Some(status.success_exact), status.seconds);
+        if status.state != ExperimentState::Running {
+            break Ok(status);
+        }
+        if interrupted.load(Ordering::SeqCst) {
+            tracing::warn!("interrupted: stopping the experiment");
+            handle.request_stop();
+        }
+        let exited = children.0.iter_mut().filter_map(|c| c.try_wait().ok().flatten()).count();
+        if exited == children.0.len() && started.elapsed() > Duration::from_secs(1) {
+            handle.request_stop();
+            break Err(anyhow::anyhow!("every actor exited before training ended (run with LTLZERO_ACTOR_LOG=info)"));
+        }
+    };
+    progress.bar.finish_and_clear();
+    // Actors see `stop` in their next acknowledgement and exit; the rest are killed.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline && children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    drop(children);
+    shm_stop.store(true, Ordering::SeqCst);
+    handle.shutdown();
+    shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
+    let status = result?;
+    anyhow::ensure!(status.state != ExperimentState::Failed, "training failed: {}", status.reason);
+    read_json(out, "summary.json")
+}
+
+fn report(request: &TrainRequest, summary: &Summary) -> anyhow::Result<()> {
+    let TrainRequest { config, out, json, online_runs, .. } = request;
+    if *json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+        return Ok(());
+    }
+    let actors = if summary.actors > 0 { format!(", {} actors", summary.actors) } else { String::new() };
+    println!(
+        "{} ({} preset, p = {}, T = {}, seed {}{actors})",
+        summary.case,
+        config.preset.name(),
+        config.slip,
+        config.horizon,
+        config.training.seed
+    );
+    println!(
+        "  trained {} episodes ({} successful) in {:.2} s, stopped: {:?}",
+        summary.episodes, summary.successful_episodes, summary.train_seconds, summary.stop_reason
+    );
+    println!(
+        "  success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {:.3}",
+        100.0 * summary.success_exact,
+        100.0 * summary.success_sampled,
+        100.0 * summary.optimum,
+        summary.ratio
+    );
+    if let Some(online) = summary.success_online {
+        println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);
+    }
+    println!("  run saved in {}", out.display());
     Ok(())
 }

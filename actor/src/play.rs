@@ -1,0 +1,133 @@
+//! One session of an actor: join, play the experiment's episodes with the weights the
+//! learner broadcasts, send each with the statistics it gained, until the learner says
+//! stop or the link fails.
+
+use anyhow::Context;
+use ltlzero::method::episode::EpisodeGenerator;
+use ltlzero::network::PolicyValueNet;
+use ltlzero::product::Product;
+use ltlzero::transport::grpc::{ClientOptions, GrpcActorLink};
+use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor, WeightsUpdate};
+use ltlzero::transport::shm::ShmActorLink;
+use ltlzero::transport::{ActorLink, LinkError};
+use ltlzero::world::Case;
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// Where the learner is.
+pub enum Target {
+    Grpc(ClientOptions, Option<String>),
+    Local(String),
+}
+
+impl Target {
+    pub fn from_args(args: &super::RunArgs) -> anyhow::Result<Target> {
+        if args.local {
+            let id = args.experiment.clone().context("--local needs --experiment")?;
+            return Ok(Target::Local(id));
+        }
+        let url = args.learner.clone().context("give --learner URL or --local")?;
+        let mut options = ClientOptions::new(url);
+        options.token = args.token.clone();
+        options.tls_domain = args.tls_domain.clone();
+        if let Some(ca) = &args.tls_ca {
+            options.tls_ca_pem = Some(std::fs::read(ca).with_context(|| format!("{}: cannot read", ca.display()))?);
+        }
+        Ok(Target::Grpc(options, args.experiment.clone()))
+    }
+}
+
+/// How long an actor with no credit waits for the learner before giving up the link.
+const SILENCE: Duration = Duration::from_secs(30);
+
+fn fatal(e: impl std::fmt::Display) -> LinkError {
+    LinkError::Refused(e.to_string())
+}
+
+/// Plays until the experiment ends (`Ok`) or the link fails.
+pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
+    let (mut link, experiment): (Box<dyn ActorLink>, Option<String>) = match target {
+        Target::Grpc(options, experiment) => (Box::new(GrpcActorLink::connect(options)?), experiment.clone()),
+        Target::Local(id) => (Box::new(ShmActorLink::open(id, run_id)?), Some(id.clone())),
+    };
+    let welcome = link.join(&JoinRequest { experiment_id: experiment, actor_run_id: run_id.to_string() })?;
+    let spec = welcome.spec;
+    let config = &spec.config;
+    tracing::info!(experiment = %spec.experiment_id, case = %spec.case_name, actor = run_id, "joined");
+    let case = Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name).map_err(fatal)?;
+    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula).map_err(fatal)?;
+    let seed = rand::random::<u64>();
+    let mut generator =
+        EpisodeGenerator::new(&product, config.horizon, config.semantics, config.training.search.clone(), seed);
+    generator.tree_mut().track_deltas();
+    let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed).map_err(fatal)?;
+    let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false };
+    state.load(&welcome.weights)?;
+    let mut sequence = 0;
+    loop {
+        while let Some(message) = link.recv(Duration::ZERO)? {
+            state.apply(message)?;
+        }
+        if state.stop {
+            tracing::info!(experiment = %spec.experiment_id, episodes = sequence, "the learner says stop");
+            return Ok(());
+        }
+        let Some(start) = state.starts.pop_front() else {
+            // Every credit is out: wait for an acknowledgement (backpressure).
+            let waiting = Instant::now();
+            loop {
+                if let Some(message) = link.recv(Duration::from_secs(1))? {
+                    state.apply(message)?;
+                    break;
+                }
+                if waiting.elapsed() > SILENCE {
+                    return Err(LinkError::Transient(format!("no acknowledgement from the learner in {SILENCE:?}")));
+                }
+            }
+            continue;
+        };
+        let episode = generator.run(start, &state.net).map_err(fatal)?;
+        generator.grow_exploration();
+        let statistics = generator.tree_mut().take_deltas();
+        let origin = EpisodeOrigin {
+            experiment_id: spec.experiment_id.clone(),
+            actor_run_id: run_id.to_string(),
+            sequence,
+            weights_version: state.version,
+        };
+        link.send(EpisodeReport { origin, episode, statistics })?;
+        sequence += 1;
+    }
+}
+
+/// What the learner's messages change: the weights, the credits, the stop flag.
+struct State {
+    net: PolicyValueNet,
+    version: u64,
+    /// Starts handed out by the learner, one per episode it lets this actor play.
+    starts: VecDeque<usize>,
+    stop: bool,
+}
+
+impl State {
+    fn load(&mut self, update: &WeightsUpdate) -> Result<(), LinkError> {
+        if update.version >= self.version {
+            self.net.load_bytes(&update.safetensors).map_err(fatal)?;
+            self.version = update.version;
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, message: ToActor) -> Result<(), LinkError> {
+        match message {
+            ToActor::Ack(ack) => {
+                self.starts.extend(ack.next_start);
+                self.stop |= ack.stop;
+                Ok(())
+            }
+            ToActor::Weights(update) => self.load(&update),
+            ToActor::Refused(reason) => Err(LinkError::Refused(reason)),
+            ToActor::Welcome(_) => Ok(()),
+        }
+    }
+}

@@ -1,0 +1,487 @@
+//! The `Learner` gRPC service over tonic: actors join and stream episodes (acknowledged,
+//! with new weights streamed back), people start, stop and watch experiments. Server
+//! reflection and the standard health service come with it. With a token, every call of
+//! the `Learner` service needs `authorization: Bearer <token>` (health and reflection stay
+//! open, for probes). TLS is rustls.
+
+use super::protocol::*;
+use super::wire::{self, pb};
+use pb::learner_server::{Learner, LearnerServer};
+use std::future::Future;
+use std::pin::Pin;
+use std::time::Duration;
+use tokio::sync::{mpsc, oneshot};
+use tokio_stream::{Stream, StreamExt};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity, Server, ServerTlsConfig};
+use tonic::{Request, Response, Status, Streaming};
+
+/// Largest message either side accepts (weights are megabytes; tonic's default is 4 MiB).
+pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
+/// HTTP/2 flow-control windows: the defaults (64 KiB) throttle streaming to ~100 MB/s.
+const STREAM_WINDOW: u32 = 16 << 20;
+const CONNECTION_WINDOW: u32 = 64 << 20;
+/// Unacknowledged episodes one Play stream may have inside the learner.
+const STREAM_PIPELINE: usize = 64;
+
+/// Why a hub refused a request; each maps to one gRPC status code.
+#[derive(Debug, thiserror::Error)]
+pub enum HubError {
+    #[error("{0}")]
+    NotFound(String),
+    #[error("{0}")]
+    InvalidArgument(String),
+    #[error("{0}")]
+    FailedPrecondition(String),
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl From<HubError> for Status {
+    fn from(e: HubError) -> Status {
+        match e {
+            HubError::NotFound(m) => Status::not_found(m),
+            HubError::InvalidArgument(m) => Status::invalid_argument(m),
+            HubError::FailedPrecondition(m) => Status::failed_precondition(m),
+            HubError::Internal(m) => Status::internal(m),
+        }
+    }
+}
+
+/// What the server serves: the learner's experiments.
+pub trait Hub: Send + Sync + 'static {
+    /// The running experiment `experiment_id`, or any running one for `None`.
+    fn route(&self, experiment_id: Option<&str>) -> Result<ExperimentLink, HubError>;
+    fn start(&self, request: StartRequest) -> Result<String, HubError>;
+    fn stop(&self, experiment_id: &str) -> impl Future<Output = Result<ExperimentStatus, HubError>> + Send;
+    /// One experiment, or all for `None`.
+    fn status(&self, experiment_id: Option<&str>) -> Result<Vec<ExperimentStatus>, HubError>;
+}
+
+/// TLS material as PEM files' contents.
+#[derive(Clone, Debug)]
+pub struct ServerTls {
+    pub cert_pem: Vec<u8>,
+    pub key_pem: Vec<u8>,
+}
+
+/// How the server listens and whom it lets in.
+#[derive(Clone, Debug, Default)]
+pub struct ServerOptions {
+    pub token: Option<String>,
+    pub tls: Option<ServerTls>,
+}
+
+struct Service<H> {
+    hub: std::sync::Arc<H>,
+}
+
+fn checked<T>(result: Result<T, wire::WireError>, what: &str) -> Result<T, Status> {
+    result.map_err(|e| {
+        tracing::warn!(error = %e, "refused a malformed {what}");
+        Status::invalid_argument(format!("{what}: {e}"))
+    })
+}
+
+fn hub_error(e: HubError) -> Status {
+    tracing::warn!(error = %e, "request refused");
+    e.into()
+}
+
+type Outgoing = Pin<Box<dyn Stream<Item = Result<pb::LearnerMessage, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl<H: Hub> Learner for Service<H> {
+    async fn join(&self, request: Request<pb::JoinRequest>) -> Result<Response<pb::JoinReply>, Status> {
+        let join = wire::join_from_pb(request.into_inner());
+        let link = self.hub.route(join.experiment_id.as_deref()).map_err(hub_error)?;
+        let (reply, answer) = oneshot::channel();
+        let gone = || Status::unavailable("the experiment has ended");
+        link.inbound.send(Inbound::Join { request: join, reply }).await.map_err(|_| gone())?;
+        let welcome = answer.await.map_err(|_| gone())?.map_err(Status::failed_precondition)?;
+        Ok(Response::new(wire::welcome_to_pb(&welcome)))
+    }
+
+    type PlayStream = Outgoing;
+
+    async fn play(&self, request: Request<Streaming<pb::Episode>>) -> Result<Response<Outgoing>, Status> {
+        let mut incoming = request.into_inner();
+        let first = match incoming.message().await? {
+            Some(first) => first,
+            None => return Err(Status::invalid_argument("an empty episode stream")),
+        };
+        let first = checked(wire::episode_from_pb(first), "episode")?;
+        let link = self.hub.route(Some(&first.origin.experiment_id)).map_err(hub_error)?;
+        let actor = first.origin.actor_run_id.clone();
+        let (out, out_rx) = mpsc::channel::<Result<pb::LearnerMessage, Status>>(STREAM_PIPELINE + 4);
+        // Replies come back in order: a bounded queue of pending acknowledgements.
+        let (pending, mut pending_rx) = mpsc::channel::<oneshot::Receiver<Result<Ack, String>>>(STREAM_PIPELINE);
+        let inbound = link.inbound.clone();
+        let out_reader = out.clone();
+        tokio::spawn(async move {
+            let mut next = Some(first);
+            loop {
+                let report = match next.take() {
+                    Some(report) => report,
+                    None => match incoming.message().await {
+                        Ok(Some(message)) => match checked(wire::episode_from_pb(message), "episode") {
+                            Ok(report) => report,
+                            Err(status) => {
+                                let _ = out_reader.send(Err(status)).await;
+                                break;
+                            }
+                        },
+                        Ok(None) | Err(_) => break,
+                    },
+                };
+                let (reply, answer) = oneshot::channel();
+                if inbound.send(Inbound::Episode { report: Box::new(report), reply }).await.is_err()
+                    || pending.send(answer).await.is_err()
+                {
+                    break;
+                }
+            }
+            let _ = inbound.send(Inbound::Left { actor_run_id: actor }).await;
+        });
+        let out_acks = out.clone();
+        tokio::spawn(async move {
+            while let Some(answer) = pending_rx.recv().await {
+                let message = match answer.await {
+                    Ok(Ok(ack)) => Ok(pb::LearnerMessage { kind: Some(pb::learner_message::Kind::Ack(wire::ack_to_pb(&ack))) }),
+                    Ok(Err(reason)) => Err(Status::invalid_argument(reason)),
+                    Err(_) => Err(Status::unavailable("the experiment has ended")),
+                };
+                let failed = message.is_err();
+                if out_acks.send(message).await.is_err() || failed {
+                    break;
+                }
+            }
+        });
+        let mut weights = link.weights.clone();
+        tokio::spawn(async move {
+            weights.mark_changed();
+            while weights.changed().await.is_ok() {
+                let update = weights.borrow_and_update().clone();
+                let message = pb::LearnerMessage { kind: Some(pb::learner_message::Kind::Weights(wire::weights_to_pb(&update))) };
+                if out.send(Ok(message)).await.is_err() {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(out_rx))))
+    }
+
+    async fn start(&self, request: Request<pb::StartRequest>) -> Result<Response<pb::StartReply>, Status> {
+        let r = request.into_inner();
+        let request = StartRequest {
+            case_toml: r.case_toml,
+            case_name: r.case_name,
+            settings: r.settings.into_iter().map(|s| (s.key, s.value)).collect(),
+        };
+        let hub = self.hub.clone();
+        // Starting solves the task exactly: off the async threads.
+        let id = tokio::task::spawn_blocking(move || hub.start(request))
+            .await
+            .map_err(|e| Status::internal(e.to_string()))?
+            .map_err(hub_error)?;
+        Ok(Response::new(pb::StartReply { experiment_id: id }))
+    }
+
+    async fn stop(&self, request: Request<pb::StopRequest>) -> Result<Response<pb::StopReply>, Status> {
+        let status = self.hub.stop(&request.into_inner().experiment_id).await.map_err(hub_error)?;
+        Ok(Response::new(pb::StopReply { status: Some(wire::status_to_pb(&status)) }))
+    }
+
+    async fn status(&self, request: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
+        let id = request.into_inner().experiment_id;
+        let all = self.hub.status(Some(id.as_str()).filter(|id| !id.is_empty())).map_err(hub_error)?;
+        Ok(Response::new(pb::StatusReply { experiments: all.iter().map(wire::status_to_pb).collect() }))
+    }
+
+    async fn list(&self, _: Request<pb::ListRequest>) -> Result<Response<pb::StatusReply>, Status> {
+        let all = self.hub.status(None).map_err(hub_error)?;
+        Ok(Response::new(pb::StatusReply { experiments: all.iter().map(wire::status_to_pb).collect() }))
+    }
+}
+
+/// Serves `hub` on `listener` until `shutdown` resolves.
+pub async fn serve<H: Hub>(
+    hub: std::sync::Arc<H>,
+    listener: tokio::net::TcpListener,
+    options: ServerOptions,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    let token = options.token.map(|t| format!("Bearer {t}"));
+    let authorise = move |request: Request<()>| -> Result<Request<()>, Status> {
+        let Some(expected) = &token else { return Ok(request) };
+        match request.metadata().get("authorization").map(|v| v.as_bytes()) {
+            Some(given) if given == expected.as_bytes() => Ok(request),
+            Some(_) => {
+                tracing::warn!("refused a call with a wrong token");
+                Err(Status::unauthenticated("wrong bearer token"))
+            }
+            None => {
+                tracing::warn!("refused a call without a token");
+                Err(Status::unauthenticated("this learner needs `authorization: Bearer <token>`"))
+            }
+        }
+    };
+    let learner = LearnerServer::new(Service { hub })
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let learner = tonic::service::interceptor::InterceptedService::new(learner, authorise);
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<LearnerServer<Service<H>>>().await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
+        .build_v1()
+        .expect("the embedded descriptor set is valid");
+    let mut server = Server::builder()
+        .initial_stream_window_size(STREAM_WINDOW)
+        .initial_connection_window_size(CONNECTION_WINDOW)
+        .tcp_nodelay(true);
+    if let Some(tls) = options.tls {
+        server = server.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(tls.cert_pem, tls.key_pem)))?;
+    }
+    server
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(learner)
+        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
+        .await
+}
+
+/// How a client reaches a learner.
+#[derive(Clone, Debug)]
+pub struct ClientOptions {
+    /// `http://host:port` or `https://host:port`.
+    pub url: String,
+    pub token: Option<String>,
+    /// PEM of the CA that signed the learner's certificate (for https).
+    pub tls_ca_pem: Option<Vec<u8>>,
+    /// The name the certificate is for, when it is not the URL's host.
+    pub tls_domain: Option<String>,
+    pub connect_timeout: Duration,
+}
+
+impl ClientOptions {
+    pub fn new(url: impl Into<String>) -> ClientOptions {
+        ClientOptions { url: url.into(), token: None, tls_ca_pem: None, tls_domain: None, connect_timeout: Duration::from_secs(5) }
+    }
+}
+
+/// Why a call failed: the connection or the learner's refusal.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    #[error("cannot reach the learner at {url}: {reason}")]
+    Connect { url: String, reason: String },
+    #[error("the learner refused: {}: {}", .0.code(), .0.message())]
+    Refused(Status),
+    #[error("the learner sent a malformed reply: {0}")]
+    Wire(#[from] wire::WireError),
+}
+
+impl ClientError {
+    /// Whether retrying later may help (the learner is down or restarting).
+    pub fn is_transient(&self) -> bool {
+        match self {
+            ClientError::Connect { .. } => true,
+            ClientError::Refused(s) => matches!(s.code(), tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled),
+            ClientError::Wire(_) => false,
+        }
+    }
+}
+
+type Intercepted = tonic::service::interceptor::InterceptedService<Channel, Authorisation>;
+
+/// Adds the bearer token to every call.
+#[derive(Clone)]
+pub struct Authorisation(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+
+impl tonic::service::Interceptor for Authorisation {
+    fn call(&mut self, mut request: Request<()>) -> Result<Request<()>, Status> {
+        if let Some(value) = &self.0 {
+            request.metadata_mut().insert("authorization", value.clone());
+        }
+        Ok(request)
+    }
+}
+
+/// A connection to a learner.
+#[derive(Clone)]
+pub struct LearnerClient {
+    inner: pb::learner_client::LearnerClient<Intercepted>,
+}
+
+impl LearnerClient {
+    pub async fn connect(options: &ClientOptions) -> Result<LearnerClient, ClientError> {
+        let connect_error = |reason: String| ClientError::Connect { url: options.url.clone(), reason };
+        let mut endpoint = Endpoint::from_shared(options.url.clone())
+            .map_err(|e| connect_error(e.to_string()))?
+            .connect_timeout(options.connect_timeout)
+            .initial_stream_window_size(STREAM_WINDOW)
+            .initial_connection_window_size(CONNECTION_WINDOW)
+            .tcp_nodelay(true);
+        if let Some(ca) = &options.tls_ca_pem {
+            let mut tls = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca));
+            if let Some(domain) = &options.tls_domain {
+                tls = tls.domain_name(domain.clone());
+            }
+            endpoint = endpoint.tls_config(tls).map_err(|e| connect_error(e.to_string()))?;
+        }
+        let channel = endpoint.connect().await.map_err(|e| connect_error(format!("{e}: {}", source_chain(&e))))?;
+        let token = match &options.token {
+            Some(t) => Some(format!("Bearer {t}").parse().map_err(|_| connect_error("the token is not ASCII".into()))?),
+            None => None,
+        };
+        let inner = pb::learner_client::LearnerClient::with_interceptor(channel, Authorisation(token))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES);
+        Ok(LearnerClient { inner })
+    }
+
+    pub async fn join(&mut self, join: &JoinRequest) -> Result<Welcome, ClientError> {
+        let reply = self.inner.join(wire::join_to_pb(join)).await.map_err(ClientError::Refused)?;
+        Ok(wire::welcome_from_pb(reply.into_inner())?)
+    }
+
+    /// Opens the episode stream: send reports into the returned sender; acknowledgements
+    /// and weights arrive on the receiver (an error ends it).
+    pub async fn play(
+        &mut self,
+        first: EpisodeReport,
+    ) -> Result<(mpsc::Sender<EpisodeReport>, mpsc::Receiver<Result<ToActor, ClientError>>), ClientError> {
+        let (tx, rx) = mpsc::channel::<EpisodeReport>(STREAM_PIPELINE);
+        let first = wire::episode_to_pb(&first);
+        let outgoing = tokio_stream::once(first)
+            .chain(tokio_stream::wrappers::ReceiverStream::new(rx).map(|r| wire::episode_to_pb(&r)));
+        let mut incoming = self.inner.play(outgoing).await.map_err(ClientError::Refused)?.into_inner();
+        let (in_tx, in_rx) = mpsc::channel(STREAM_PIPELINE + 4);
+        tokio::spawn(async move {
+            loop {
+                let item = match incoming.message().await {
+                    Ok(Some(message)) => match message.kind {
+                        Some(pb::learner_message::Kind::Ack(ack)) => Ok(ToActor::Ack(wire::ack_from_pb(ack))),
+                        Some(pb::learner_message::Kind::Weights(w)) => {
+                            wire::weights_from_pb(w).map(ToActor::Weights).map_err(ClientError::from)
+                        }
+                        None => continue,
+                    },
+                    Ok(None) => Err(ClientError::Refused(Status::unavailable("the learner closed the stream"))),
+                    Err(status) => Err(ClientError::Refused(status)),
+                };
+                let end = item.is_err();
+                if in_tx.send(item).await.is_err() || end {
+                    break;
+                }
+            }
+        });
+        Ok((tx, in_rx))
+    }
+
+    pub async fn start(&mut self, request: &StartRequest) -> Result<String, ClientError> {
+        let message = pb::StartRequest {
+            case_toml: request.case_toml.clone(),
+            case_name: request.case_name.clone(),
+            settings: request.settings.iter().map(|(k, v)| pb::Setting { key: k.clone(), value: v.clone() }).collect(),
+        };
+        Ok(self.inner.start(message).await.map_err(ClientError::Refused)?.into_inner().experiment_id)
+    }
+
+    pub async fn stop(&mut self, experiment_id: &str) -> Result<ExperimentStatus, ClientError> {
+        let reply = self
+            .inner
+            .stop(pb::StopRequest { experiment_id: experiment_id.to_string() })
+            .await
+            .map_err(ClientError::Refused)?;
+        let status = reply.into_inner().status.ok_or(wire::WireError::Missing { message: "StopReply", field: "status" })?;
+        Ok(wire::status_from_pb(status)?)
+    }
+
+    pub async fn status(&mut self, experiment_id: Option<&str>) -> Result<Vec<ExperimentStatus>, ClientError> {
+        let request = pb::StatusRequest { experiment_id: experiment_id.unwrap_or_default().to_string() };
+        let reply = self.inner.status(request).await.map_err(ClientError::Refused)?;
+        Ok(reply.into_inner().experiments.into_iter().map(wire::status_from_pb).collect::<Result<_, _>>()?)
+    }
+
+    pub async fn list(&mut self) -> Result<Vec<ExperimentStatus>, ClientError> {
+        let reply = self.inner.list(pb::ListRequest {}).await.map_err(ClientError::Refused)?;
+        Ok(reply.into_inner().experiments.into_iter().map(wire::status_from_pb).collect::<Result<_, _>>()?)
+    }
+}
+
+/// The causes behind a transport error (tonic's own message is often only "transport error").
+fn source_chain(e: &dyn std::error::Error) -> String {
+    let mut parts = Vec::new();
+    let mut source = e.source();
+    while let Some(s) = source {
+        parts.push(s.to_string());
+        source = s.source();
+    }
+    parts.join(": ")
+}
+
+
+impl From<ClientError> for super::LinkError {
+    fn from(e: ClientError) -> super::LinkError {
+        use super::LinkError;
+        match &e {
+            ClientError::Refused(s) if s.code() == tonic::Code::NotFound => LinkError::NoExperiment(s.message().to_string()),
+            ClientError::Refused(s) if s.code() == tonic::Code::FailedPrecondition => {
+                LinkError::NoExperiment(s.message().to_string())
+            }
+            _ if e.is_transient() => LinkError::Transient(e.to_string()),
+            _ => LinkError::Refused(e.to_string()),
+        }
+    }
+}
+
+/// An actor's end of the gRPC data plane: a blocking façade over the async client, with
+/// its own one-thread runtime (the actor's main thread plays episodes).
+pub struct GrpcActorLink {
+    runtime: tokio::runtime::Runtime,
+    client: LearnerClient,
+    stream: Option<(mpsc::Sender<EpisodeReport>, mpsc::Receiver<Result<ToActor, ClientError>>)>,
+}
+
+impl GrpcActorLink {
+    pub fn connect(options: &ClientOptions) -> Result<GrpcActorLink, super::LinkError> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .map_err(|e| super::LinkError::Transient(e.to_string()))?;
+        let client = runtime.block_on(LearnerClient::connect(options))?;
+        Ok(GrpcActorLink { runtime, client, stream: None })
+    }
+}
+
+impl super::ActorLink for GrpcActorLink {
+    fn join(&mut self, request: &JoinRequest) -> Result<Welcome, super::LinkError> {
+        Ok(self.runtime.block_on(self.client.join(request))?)
+    }
+
+    fn send(&mut self, report: EpisodeReport) -> Result<(), super::LinkError> {
+        match &self.stream {
+            Some((tx, _)) => tx
+                .blocking_send(report)
+                .map_err(|_| super::LinkError::Transient("the episode stream to the learner closed".into())),
+            None => {
+                self.stream = Some(self.runtime.block_on(self.client.play(report))?);
+                Ok(())
+            }
+        }
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<ToActor>, super::LinkError> {
+        let Some((_, rx)) = &mut self.stream else {
+            std::thread::sleep(timeout);
+            return Ok(None);
+        };
+        match self.runtime.block_on(async { tokio::time::timeout(timeout, rx.recv()).await }) {
+            Err(_) => Ok(None),
+            Ok(Some(Ok(message))) => Ok(Some(message)),
+            Ok(Some(Err(e))) => Err(e.into()),
+            Ok(None) => Err(super::LinkError::Transient("the learner closed the episode stream".into())),
+        }
+    }
+}

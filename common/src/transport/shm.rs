@@ -1,0 +1,323 @@
+//! The data plane over iceoryx2 shared memory, for actors on the learner's machine.
+//!
+//! Services, all named under `ltlzero/<experiment>/` (so experiments never mix):
+//! - `to-learner`: every actor publishes [`ToLearner`] envelopes; the learner subscribes.
+//! - `to-learner-event`: actors notify after publishing; the learner's thread sleeps on it.
+//! - `actor/<run id>` and `actor/<run id>/event`: the learner publishes one actor's
+//!   welcome, acknowledgements and weights, and wakes it.
+//!
+//! iceoryx2 drops samples silently until a subscriber has attached to a new publisher;
+//! the join is a handshake (the actor repeats it until it is welcomed), and after it the
+//! credit scheme keeps every buffer below its size, so nothing is lost. Waiting is on
+//! events (a socket), never spinning. Ports are not `Send`: each side keeps them on one
+//! thread. Nodes are created with signal handling off, so Ctrl-C stays the process's.
+
+use super::protocol::*;
+use super::wire;
+use super::{ActorLink, LinkError};
+use iceoryx2::node::NodeView;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use tokio::sync::oneshot;
+
+type S = ipc::Service;
+type BytesPublisher = iceoryx2::port::publisher::Publisher<S, [u8], ()>;
+type BytesSubscriber = iceoryx2::port::subscriber::Subscriber<S, [u8], ()>;
+type Notifier = iceoryx2::port::notifier::Notifier<S>;
+type Listener = iceoryx2::port::listener::Listener<S>;
+
+/// Most actors of one experiment on one machine.
+pub const MAX_LOCAL_ACTORS: usize = 64;
+/// Messages a subscriber buffers; above every actor's credits together.
+const BUFFER: usize = 1024;
+const INITIAL_SLICE: usize = 64 * 1024;
+
+/// Why shared memory failed.
+#[derive(Debug, thiserror::Error)]
+#[error("shared memory ({what}): {reason}")]
+pub struct ShmError {
+    what: String,
+    reason: String,
+}
+
+fn fail<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> ShmError {
+    let what = what.into();
+    move |e| ShmError { what, reason: format!("{e:?}") }
+}
+
+fn service_name(experiment_id: &str, tail: &str) -> Result<ServiceName, ShmError> {
+    let name = format!("ltlzero/{experiment_id}/{tail}");
+    ServiceName::new(&name).map_err(fail(name))
+}
+
+fn node(name: &str) -> Result<Node<S>, ShmError> {
+    // iceoryx2 logs to stdout by itself (e.g. that no config file exists): errors only.
+    set_log_level_from_env_or(LogLevel::Error);
+    let name = NodeName::new(name).map_err(fail(format!("node name {name}")))?;
+    NodeBuilder::new()
+        .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(fail("creating a node (is /dev/shm writable?)"))
+}
+
+/// A byte channel: publisher and notifier, or subscriber and listener.
+fn channel_service(
+    node: &Node<S>,
+    experiment_id: &str,
+    tail: &str,
+    publishers: usize,
+) -> Result<
+    (
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
+        iceoryx2::service::port_factory::event::PortFactory<S>,
+    ),
+    ShmError,
+> {
+    let data = node
+        .service_builder(&service_name(experiment_id, tail)?)
+        .publish_subscribe::<[u8]>()
+        .max_publishers(publishers)
+        .max_subscribers(2)
+        .subscriber_max_buffer_size(BUFFER)
+        .enable_safe_overflow(false)
+        .max_nodes(publishers + 2)
+        .open_or_create()
+        .map_err(fail(format!("service {tail}")))?;
+    let event = node
+        .service_builder(&service_name(experiment_id, &format!("{tail}/event"))?)
+        .event()
+        .max_notifiers(publishers + 1)
+        .max_listeners(2)
+        .max_nodes(publishers + 2)
+        .open_or_create()
+        .map_err(fail(format!("event {tail}")))?;
+    Ok((data, event))
+}
+
+struct Sender {
+    publisher: BytesPublisher,
+    notifier: Notifier,
+}
+
+impl Sender {
+    fn new(node: &Node<S>, experiment_id: &str, tail: &str, publishers: usize) -> Result<Sender, ShmError> {
+        let (data, event) = channel_service(node, experiment_id, tail, publishers)?;
+        let publisher = data
+            .publisher_builder()
+            .initial_max_slice_len(INITIAL_SLICE)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .create()
+            .map_err(fail(format!("publisher {tail}")))?;
+        let notifier = event.notifier_builder().create().map_err(fail(format!("notifier {tail}")))?;
+        Ok(Sender { publisher, notifier })
+    }
+
+    fn send(&self, bytes: &[u8]) -> Result<(), ShmError> {
+        let sample = self.publisher.loan_slice_uninit(bytes.len()).map_err(fail("loan"))?;
+        sample.write_from_slice(bytes).send().map_err(fail("send"))?;
+        self.notifier.notify().map_err(fail("notify"))?;
+        Ok(())
+    }
+}
+
+struct Receiver {
+    subscriber: BytesSubscriber,
+    listener: Listener,
+}
+
+impl Receiver {
+    fn new(node: &Node<S>, experiment_id: &str, tail: &str, publishers: usize) -> Result<Receiver, ShmError> {
+        let (data, event) = channel_service(node, experiment_id, tail, publishers)?;
+        let subscriber = data.subscriber_builder().create().map_err(fail(format!("subscriber {tail}")))?;
+        let listener = event.listener_builder().create().map_err(fail(format!("listener {tail}")))?;
+        Ok(Receiver { subscriber, listener })
+    }
+
+    /// The next message's bytes, waiting on the event up to `timeout`.
+    fn receive(&self, timeout: Duration) -> Result<Option<Vec<u8>>, ShmError> {
+        if let Some(sample) = self.subscriber.receive().map_err(fail("receive"))? {
+            return Ok(Some(sample.payload().to_vec()));
+        }
+        // A zero timeout must not reach timed_wait: a socket timeout of 0 blocks forever.
+        if !timeout.is_zero() {
+            self.listener.timed_wait(|_| {}, timeout).map_err(fail("wait"))?;
+        }
+        let _ = self.listener.try_wait(|_| {});
+        Ok(self.subscriber.receive().map_err(fail("receive"))?.map(|s| s.payload().to_vec()))
+    }
+}
+
+/// Serves one experiment's local actors until `stop` is set: forwards their joins and
+/// episodes to the learner loop behind `link` and publishes its answers and weights.
+pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError> {
+    let id = link.experiment_id.clone();
+    let node = node(&format!("ltlzero-learner-{id}"))?;
+    let inbox = Receiver::new(&node, &id, "to-learner", MAX_LOCAL_ACTORS)?;
+    let mut actors: HashMap<String, (Sender, u64)> = HashMap::new();
+    let mut weights = link.weights.clone();
+    let mut last_liveness = Instant::now();
+    let mut malformed = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        let mut answers: Vec<(String, oneshot::Receiver<Result<Ack, String>>)> = Vec::new();
+        let mut timeout = Duration::from_millis(50);
+        while let Some(bytes) = inbox.receive(timeout)? {
+            timeout = Duration::ZERO;
+            match wire::decode_to_learner(&bytes) {
+                Ok(ToLearner::Join(request)) => {
+                    let run = request.actor_run_id.clone();
+                    if !actors.contains_key(&run) {
+                        if actors.len() >= MAX_LOCAL_ACTORS {
+                            tracing::warn!(actor = %run, "refused: {MAX_LOCAL_ACTORS} local actors already");
+                            continue;
+                        }
+                        actors.insert(run.clone(), (Sender::new(&node, &id, &format!("actor/{run}"), 1)?, 0));
+                    }
+                    let (reply, answer) = oneshot::channel();
+                    if link.inbound.blocking_send(Inbound::Join { request, reply }).is_err() {
+                        return Ok(());
+                    }
+                    let message = match answer.blocking_recv() {
+                        Ok(Ok(welcome)) => {
+                            actors.get_mut(&run).expect("inserted").1 = welcome.weights.version;
+                            ToActor::Welcome(Box::new(welcome))
+                        }
+                        Ok(Err(reason)) => ToActor::Refused(reason),
+                        Err(_) => return Ok(()),
+                    };
+                    actors[&run].0.send(&wire::encode_to_actor(&run, &message))?;
+                }
+                Ok(ToLearner::Episode(report)) => {
+                    let run = report.origin.actor_run_id.clone();
+                    let (reply, answer) = oneshot::channel();
+                    if link.inbound.blocking_send(Inbound::Episode { report, reply }).is_err() {
+                        return Ok(());
+                    }
+                    answers.push((run, answer));
+                }
+                Err(e) => {
+                    malformed += 1;
+                    tracing::warn!(error = %e, malformed, "refused a malformed shared-memory message");
+                }
+            }
+        }
+        for (run, answer) in answers {
+            let message = match answer.blocking_recv() {
+                Ok(Ok(ack)) => ToActor::Ack(ack),
+                Ok(Err(reason)) => ToActor::Refused(reason),
+                Err(_) => return Ok(()),
+            };
+            if let Some((sender, _)) = actors.get(&run) {
+                sender.send(&wire::encode_to_actor(&run, &message))?;
+            }
+        }
+        if weights.has_changed().unwrap_or(false) {
+            let update = weights.borrow_and_update().clone();
+            let bytes = wire::encode_to_actor("", &ToActor::Weights(update.clone()));
+            for (sender, seen) in actors.values_mut().filter(|(_, seen)| *seen < update.version) {
+                sender.send(&bytes)?;
+                *seen = update.version;
+            }
+        }
+        if last_liveness.elapsed() >= Duration::from_secs(1) {
+            last_liveness = Instant::now();
+            for run in dead_actors(&actors) {
+                tracing::info!(actor = %run, "a local actor died");
+                actors.remove(&run);
+                let _ = link.inbound.blocking_send(Inbound::Left { actor_run_id: run });
+            }
+            let _ = inbox.subscriber.update_connections();
+        }
+    }
+    Ok(())
+}
+
+/// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).
+fn dead_actors(actors: &HashMap<String, (Sender, u64)>) -> Vec<String> {
+    let mut dead = Vec::new();
+    let _ = Node::<S>::list(iceoryx2::config::Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if let Some(name) = view.details().as_ref().map(|d| d.name().to_string()) {
+                if let Some(run) = name.strip_prefix("ltlzero-actor-") {
+                    if actors.contains_key(run) {
+                        dead.push(run.to_string());
+                    }
+                }
+            }
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+    dead
+}
+
+/// An actor's end of the shared-memory data plane.
+pub struct ShmActorLink {
+    _node: Node<S>,
+    outbox: Sender,
+    inbox: Receiver,
+    actor_run_id: String,
+}
+
+impl ShmActorLink {
+    pub fn open(experiment_id: &str, actor_run_id: &str) -> Result<ShmActorLink, ShmError> {
+        let node = node(&format!("ltlzero-actor-{actor_run_id}"))?;
+        let inbox = Receiver::new(&node, experiment_id, &format!("actor/{actor_run_id}"), 1)?;
+        let outbox = Sender::new(&node, experiment_id, "to-learner", MAX_LOCAL_ACTORS)?;
+        Ok(ShmActorLink { _node: node, outbox, inbox, actor_run_id: actor_run_id.to_string() })
+    }
+
+    fn next(&mut self, timeout: Duration) -> Result<Option<ToActor>, ShmError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let Some(bytes) = self.inbox.receive(left)? else {
+                if left.is_zero() {
+                    return Ok(None);
+                }
+                continue;
+            };
+            match wire::decode_to_actor(&bytes) {
+                Ok((to, message)) if to.is_empty() || to == self.actor_run_id => return Ok(Some(message)),
+                Ok(_) => {}
+                Err(e) => tracing::warn!(error = %e, "refused a malformed message from the learner"),
+            }
+        }
+    }
+}
+
+impl From<ShmError> for LinkError {
+    fn from(e: ShmError) -> LinkError {
+        LinkError::Transient(e.to_string())
+    }
+}
+
+impl ActorLink for ShmActorLink {
+    fn join(&mut self, request: &JoinRequest) -> Result<Welcome, LinkError> {
+        // The handshake: repeat until welcomed (the first messages may meet no subscriber).
+        let bytes = wire::encode_to_learner(&ToLearner::Join(request.clone()));
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            self.outbox.send(&bytes)?;
+            match self.next(Duration::from_millis(100))? {
+                Some(ToActor::Welcome(welcome)) => return Ok(*welcome),
+                Some(ToActor::Refused(reason)) => return Err(LinkError::Refused(reason)),
+                _ => {}
+            }
+        }
+        Err(LinkError::Transient("no learner answered on shared memory within 10 s".into()))
+    }
+
+    fn send(&mut self, report: EpisodeReport) -> Result<(), LinkError> {
+        Ok(self.outbox.send(&wire::encode_to_learner(&ToLearner::Episode(Box::new(report))))?)
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<ToActor>, LinkError> {
+        Ok(self.next(timeout)?)
+    }
+}

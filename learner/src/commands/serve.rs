@@ -1,0 +1,53 @@
+//! `learner serve`: the long-running learner behind gRPC.
+
+use crate::cli::ServeArgs;
+use crate::experiment::LoopOptions;
+use crate::hub::LearnerHub;
+use anyhow::Context;
+use ltlzero::transport::grpc::{self, ServerOptions, ServerTls};
+use std::io::Write;
+use std::sync::Arc;
+use std::time::Duration;
+
+pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.checkpoint_seconds.is_finite() && args.checkpoint_seconds > 0.0,
+        "--checkpoint-seconds {}: must be positive",
+        args.checkpoint_seconds
+    );
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(cert), Some(key)) => Some(ServerTls {
+            cert_pem: std::fs::read(cert).with_context(|| format!("{}: cannot read the certificate", cert.display()))?,
+            key_pem: std::fs::read(key).with_context(|| format!("{}: cannot read the key", key.display()))?,
+        }),
+        _ => None,
+    };
+    if let Some(token) = &args.token {
+        anyhow::ensure!(!token.is_empty() && token.is_ascii(), "--token: must be non-empty ASCII");
+    }
+    let options = LoopOptions { checkpoint_every: Duration::from_secs_f64(args.checkpoint_seconds), ..LoopOptions::default() };
+    let hub = Arc::new(LearnerHub::open(args.data_dir.clone(), options)?);
+    let runtime = tokio::runtime::Runtime::new()?;
+    let served = runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(&args.listen)
+            .await
+            .with_context(|| format!("--listen {}: cannot bind", args.listen))?;
+        let address = listener.local_addr()?;
+        // The first line on stdout: scripts and tests read the port from it.
+        println!("listening on {address}");
+        std::io::stdout().flush()?;
+        tracing::info!(%address, tls = tls.is_some(), token = args.token.is_some(), data_dir = %args.data_dir.display(), "learner serving");
+        let shutdown = async {
+            let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = async { match terminate.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
+            }
+            tracing::info!("shutting down: checkpointing every experiment");
+        };
+        let options = ServerOptions { token: args.token.clone(), tls };
+        grpc::serve(hub.clone(), listener, options, shutdown).await.context("the gRPC server failed")
+    });
+    hub.shutdown();
+    served
+}

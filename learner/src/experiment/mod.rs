@@ -1,0 +1,565 @@
+//! One experiment's learner loop: it takes joins and episodes from the transports in
+//! batches (one durable log write, then the acknowledgements), merges every actor's
+//! search statistics into one tree, trains the network, broadcasts versioned weights,
+//! evaluates the policy extracted from the merged statistics, and applies the stopping
+//! rule. It runs on its own thread; transports reach it through an [`ExperimentLink`].
+//!
+//! The experiment's directory holds `spec.json`, the episode log `episodes.log`, the
+//! latest `checkpoint/`, and — once it has ended — the same run files `learner train`
+//! writes (summary.json, policy.json, network.safetensors, config.json, case.toml).
+
+mod checkpoint;
+mod log;
+
+use crate::run_dir::{self, RunConfig};
+use anyhow::Context;
+use checkpoint::{Checkpoint, CheckpointState};
+use log::EpisodeLog;
+use ltlzero::method::config::Backup;
+use ltlzero::method::policy::PolicyTable;
+use ltlzero::method::search::SearchTree;
+use ltlzero::method::training::{Learning, StopReason};
+use ltlzero::product::Product;
+use ltlzero::transport::protocol::*;
+use ltlzero::world::{Case, CellIndex};
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, watch};
+
+/// Episodes an actor may have under way at once (the starts it holds).
+pub const CREDITS: usize = 4;
+/// Messages waiting for the learner loop, across all actors; senders wait beyond it.
+const INBOUND_CAPACITY: usize = 1024;
+
+/// How often the loop checkpoints and publishes weights.
+#[derive(Clone, Debug)]
+pub struct LoopOptions {
+    pub checkpoint_every: Duration,
+    pub publish_every: Duration,
+}
+
+impl Default for LoopOptions {
+    fn default() -> Self {
+        LoopOptions { checkpoint_every: Duration::from_secs(30), publish_every: Duration::from_millis(200) }
+    }
+}
+
+/// `spec.json`: what the experiment is.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SpecFile {
+    pub experiment_id: String,
+    pub case_name: String,
+    pub case_toml: String,
+    pub config: RunConfig,
+}
+
+impl SpecFile {
+    pub fn spec(&self) -> ExperimentSpec {
+        ExperimentSpec {
+            experiment_id: self.experiment_id.clone(),
+            case_toml: self.case_toml.clone(),
+            case_name: self.case_name.clone(),
+            config: self.config.clone(),
+        }
+    }
+}
+
+/// A running (or ended) experiment, as the hub holds it.
+pub struct ExperimentHandle {
+    pub link: ExperimentLink,
+    status: Arc<Mutex<ExperimentStatus>>,
+    stop: Arc<AtomicBool>,
+    shutdown: Arc<AtomicBool>,
+    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+impl ExperimentHandle {
+    pub fn status(&self) -> ExperimentStatus {
+        let mut status = self.status.lock().expect("status lock").clone();
+        let ended = self.thread.lock().expect("thread lock").as_ref().is_none_or(|t| t.is_finished());
+        if ended && status.state == ExperimentState::Running && !self.shutdown.load(Ordering::SeqCst) {
+            status.state = ExperimentState::Failed;
+            status.reason = "the experiment loop ended unexpectedly (see the learner's log)".into();
+        }
+        status
+    }
+
+    /// Asks the loop to end the experiment (state `stopped`).
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    /// Checkpoints and ends the loop without ending the experiment (it resumes when the
+    /// learner restarts).
+    pub fn shutdown(&self) {
+        self.shutdown.store(true, Ordering::SeqCst);
+        if let Some(thread) = self.thread.lock().expect("thread lock").take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Starts (or resumes, when `dir` holds a log or checkpoint) the experiment in `dir`.
+pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Result<ExperimentHandle> {
+    let (inbound_tx, inbound) = mpsc::channel(INBOUND_CAPACITY);
+    let mut engine = Engine::open(dir, spec, options)?;
+    let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
+    engine.weights_tx = Some(weights_tx);
+    let status = Arc::new(Mutex::new(engine.status()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let shutdown = Arc::new(AtomicBool::new(false));
+    let link = ExperimentLink { experiment_id: engine.id.clone(), inbound: inbound_tx, weights: weights_rx };
+    let thread = {
+        let (status, stop, shutdown) = (status.clone(), stop.clone(), shutdown.clone());
+        std::thread::Builder::new()
+            .name(format!("experiment-{}", engine.id))
+            .spawn(move || engine.run(inbound, &status, &stop, &shutdown))?
+    };
+    Ok(ExperimentHandle { link, status, stop, shutdown, thread: Mutex::new(Some(thread)) })
+}
+
+/// What the learner knows of one actor run.
+struct ActorRecord {
+    episodes: u64,
+    lag_sum: u64,
+    lag_min: u64,
+    lag_max: u64,
+    last_seen: Instant,
+    /// Starts handed out and not yet played back.
+    starts: Vec<CellIndex>,
+}
+
+struct Engine {
+    id: String,
+    dir: PathBuf,
+    spec: SpecFile,
+    case: Case,
+    product: Product,
+    learning: Learning,
+    /// Every actor's statistics, merged.
+    tree: SearchTree,
+    log: EpisodeLog,
+    options: LoopOptions,
+    weights_version: u64,
+    weights_tx: Option<watch::Sender<WeightsUpdate>>,
+    actors: HashMap<String, ActorRecord>,
+    /// Actor runs that joined in this process.
+    joined: usize,
+    dropped: u64,
+    state: ExperimentState,
+    reason: String,
+    /// Training seconds before this process (from the checkpoint).
+    seconds_before: f64,
+    started: Instant,
+    last_checkpoint: Instant,
+    last_publish: Instant,
+    trained_since_publish: bool,
+    /// Episode and search-step counts a few seconds ago, for rates.
+    rate_mark: (Instant, u64, u64),
+    rates: (f64, f64),
+}
+
+fn parse_case(spec: &SpecFile) -> anyhow::Result<Case> {
+    Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name).map_err(anyhow::Error::new)
+}
+
+impl Engine {
+    fn open(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Result<Engine> {
+        let case = parse_case(&spec)?;
+        let config = &spec.config;
+        let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+        let mut seeds = rand_chacha::ChaCha8Rng::seed_from_u64(config.training.seed);
+        let mut learning =
+            Learning::new(&product, config.horizon, config.semantics, &config.training, &mut seeds)?;
+        let mut tree = SearchTree::new(&product, config.horizon, config.training.search.time_aware);
+        let checkpoint = Checkpoint::read(dir)?;
+        let mut engine_state = (0u64, 0.0, 0u64, ExperimentState::Running, String::new(), 0u64);
+        if let Some(c) = checkpoint {
+            learning.trainer.net.load_bytes(&c.network)?;
+            learning.trainer.net.load_optimizer_bytes(&c.optimizer)?;
+            tree.merge(&c.statistics).map_err(|e| anyhow::anyhow!("checkpoint statistics: {e}"))?;
+            let s = c.state;
+            learning.restore(s.learning, c.buffer).map_err(|e| anyhow::anyhow!("checkpoint: {e}"))?;
+            engine_state = (s.weights_version, s.seconds, s.dropped_episodes, s.state, s.reason, s.log_offset);
+        }
+        let (weights_version, seconds_before, dropped, state, reason, log_offset) = engine_state;
+        let (log, replay) = EpisodeLog::open(&dir.join("episodes.log"), log_offset)?;
+        if !replay.is_empty() {
+            tracing::info!(experiment = %spec.experiment_id, episodes = replay.len(), "replaying the log after the checkpoint");
+        }
+        for report in &replay {
+            learning.record(&report.episode, true);
+            tree.merge(&report.statistics).map_err(|e| anyhow::anyhow!("episode log: {e}"))?;
+        }
+        let now = Instant::now();
+        Ok(Engine {
+            id: spec.experiment_id.clone(),
+            dir: dir.to_path_buf(),
+            spec,
+            case,
+            product,
+            learning,
+            tree,
+            log,
+            options,
+            weights_version,
+            weights_tx: None,
+            actors: HashMap::new(),
+            joined: 0,
+            dropped,
+            state,
+            reason,
+            seconds_before,
+            started: now,
+            last_checkpoint: now,
+            last_publish: now,
+            trained_since_publish: false,
+            rate_mark: (now, 0, 0),
+            rates: (0.0, 0.0),
+        })
+    }
+
+    fn seconds(&self) -> f64 {
+        self.seconds_before + self.started.elapsed().as_secs_f64()
+    }
+
+    fn weights(&self) -> anyhow::Result<WeightsUpdate> {
+        Ok(WeightsUpdate { version: self.weights_version, safetensors: Arc::new(self.learning.trainer.net.to_bytes()?) })
+    }
+
+    fn run(
+        mut self,
+        mut inbound: mpsc::Receiver<Inbound>,
+        status: &Mutex<ExperimentStatus>,
+        stop: &AtomicBool,
+        shutdown: &AtomicBool,
+    ) {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_time().build().expect("a runtime");
+        tracing::info!(experiment = %self.id, case = %self.spec.case_name, "experiment loop started");
+        while !shutdown.load(Ordering::SeqCst) {
+            let busy = self.state == ExperimentState::Running && self.learning.training_due();
+            let mut batch = Vec::new();
+            if busy {
+                if let Ok(message) = inbound.try_recv() {
+                    batch.push(message);
+                }
+            } else {
+                match runtime.block_on(async { tokio::time::timeout(Duration::from_millis(100), inbound.recv()).await }) {
+                    Ok(Some(message)) => batch.push(message),
+                    Ok(None) => break,
+                    Err(_) => {}
+                }
+            }
+            while batch.len() < 256 {
+                match inbound.try_recv() {
+                    Ok(message) => batch.push(message),
+                    Err(_) => break,
+                }
+            }
+            if let Err(e) = self.step(batch, stop.load(Ordering::SeqCst)) {
+                tracing::error!(experiment = %self.id, error = format!("{e:#}"), "the experiment failed");
+                self.state = ExperimentState::Failed;
+                self.reason = format!("{e:#}");
+            }
+            *status.lock().expect("status lock") = self.status();
+        }
+        if let Err(e) = self.checkpoint() {
+            tracing::error!(experiment = %self.id, error = format!("{e:#}"), "cannot write the final checkpoint");
+        }
+        tracing::info!(experiment = %self.id, "experiment loop ended");
+    }
+
+    /// Handles a batch, then does one unit of work: a training step, an evaluation, a
+    /// weights broadcast, a checkpoint, as they are due.
+    fn step(&mut self, batch: Vec<Inbound>, stop_requested: bool) -> anyhow::Result<()> {
+        self.handle(batch)?;
+        if self.state != ExperimentState::Running {
+            return Ok(());
+        }
+        if stop_requested {
+            return self.finish(None);
+        }
+        if let Some(reason) = self.learning.exhausted(self.seconds()) {
+            return self.finish(Some(reason));
+        }
+        if self.learning.train_due(&self.product, 1)?.is_some() {
+            self.trained_since_publish = true;
+        }
+        if self.trained_since_publish && self.last_publish.elapsed() >= self.options.publish_every {
+            self.publish()?;
+        }
+        if self.learning.evaluation_due() {
+            if let Some(reason) = self.evaluate()? {
+                return self.finish(Some(reason));
+            }
+        }
+        if self.last_checkpoint.elapsed() >= self.options.checkpoint_every {
+            self.checkpoint()?;
+        }
+        Ok(())
+    }
+
+    fn publish(&mut self) -> anyhow::Result<()> {
+        self.weights_version += 1;
+        self.last_publish = Instant::now();
+        self.trained_since_publish = false;
+        let update = self.weights()?;
+        if let Some(tx) = &self.weights_tx {
+            let _ = tx.send(update);
+        }
+        Ok(())
+    }
+
+    fn evaluate(&mut self) -> anyhow::Result<Option<StopReason>> {
+        let search = &self.spec.config.training.search;
+        if search.backup == Backup::Bellman {
+            self.tree.sweep(search.success_reward, search.failure_value, 3);
+        }
+        Ok(self.learning.evaluate(&self.product, &self.tree)?)
+    }
+
+    fn handle(&mut self, batch: Vec<Inbound>) -> anyhow::Result<()> {
+        let mut episodes = Vec::new();
+        for message in batch {
+            match message {
+                Inbound::Join { request, reply } => {
+                    let _ = reply.send(self.join(&request));
+                }
+                Inbound::Episode { report, reply } => match self.check(&report) {
+                    Ok(()) => episodes.push((report, reply)),
+                    Err(reason) => {
+                        tracing::warn!(experiment = %self.id, actor = %report.origin.actor_run_id, %reason, "refused an episode");
+                        let _ = reply.send(Err(reason));
+                    }
+                },
+                Inbound::Left { actor_run_id } => {
+                    if let Some(actor) = self.actors.remove(&actor_run_id) {
+                        tracing::info!(experiment = %self.id, actor = %actor_run_id, "actor left");
+                        for start in actor.starts {
+                            self.learning.release(start);
+                        }
+                    }
+                }
+            }
+        }
+        if episodes.is_empty() {
+            return Ok(());
+        }
+        // Durable first, then acknowledged.
+        self.log.append(&episodes.iter().map(|(r, _)| r.as_ref()).collect::<Vec<_>>())?;
+        for (report, reply) in episodes {
+            let ack = self.ingest(&report)?;
+            let _ = reply.send(Ok(ack));
+        }
+        Ok(())
+    }
+
+    fn join(&mut self, request: &JoinRequest) -> Result<Welcome, String> {
+        if self.state != ExperimentState::Running {
+            return Err(format!("experiment {} has ended ({})", self.id, self.state.name()));
+        }
+        if let Some(old) = self.actors.remove(&request.actor_run_id) {
+            for start in old.starts {
+                self.learning.release(start);
+            }
+        }
+        let starts: Vec<CellIndex> = (0..CREDITS).filter_map(|_| self.learning.next_start()).collect();
+        tracing::info!(experiment = %self.id, actor = %request.actor_run_id, "actor joined");
+        self.joined += 1;
+        self.actors.insert(
+            request.actor_run_id.clone(),
+            ActorRecord {
+                episodes: 0,
+                lag_sum: 0,
+                lag_min: u64::MAX,
+                lag_max: 0,
+                last_seen: Instant::now(),
+                starts: starts.clone(),
+            },
+        );
+        let weights = self.weights().map_err(|e| e.to_string())?;
+        Ok(Welcome { spec: self.spec.spec(), weights, starts })
+    }
+
+    /// Whether an episode fits this experiment: its id, states, times and policy sizes.
+    fn check(&self, report: &EpisodeReport) -> Result<(), String> {
+        if report.origin.experiment_id != self.id {
+            return Err(format!("episode for experiment `{}` sent to `{}`", report.origin.experiment_id, self.id));
+        }
+        if !self.learning.valid_starts().contains(&report.episode.start) {
+            return Err(format!("start {} is not a valid start of this experiment", report.episode.start));
+        }
+        let (worlds, dfas) = (self.product.world().states(), self.product.dfa().states());
+        let horizon = self.spec.config.horizon;
+        for (i, step) in report.episode.steps.iter().enumerate() {
+            if step.state.world as usize >= worlds || step.state.dfa as usize >= dfas {
+                return Err(format!("step {i}: state {:?} is outside the product", step.state));
+            }
+            if step.remaining as usize >= horizon {
+                return Err(format!("step {i}: {} moves left at horizon {horizon}", step.remaining));
+            }
+        }
+        if report.episode.steps.len() >= horizon {
+            return Err(format!("{} steps at horizon {horizon}", report.episode.steps.len()));
+        }
+        Ok(())
+    }
+
+    fn ingest(&mut self, report: &EpisodeReport) -> anyhow::Result<Ack> {
+        let origin = &report.origin;
+        let lag = self.weights_version.saturating_sub(origin.weights_version);
+        let accepted = self.state == ExperimentState::Running && lag <= self.spec.config.training.max_policy_lag;
+        if self.state == ExperimentState::Running {
+            if !accepted {
+                self.dropped += 1;
+            }
+            self.learning.record(&report.episode, accepted);
+            if let Err(e) = self.tree.merge(&report.statistics) {
+                tracing::warn!(experiment = %self.id, actor = %origin.actor_run_id, error = %e, "statistics not merged");
+            }
+        }
+        let running = self.state == ExperimentState::Running;
+        let next_start = if running { self.learning.next_start() } else { None };
+        if let Some(actor) = self.actors.get_mut(&origin.actor_run_id) {
+            if let Some(i) = actor.starts.iter().position(|&s| s == report.episode.start) {
+                actor.starts.swap_remove(i);
+            }
+            actor.starts.extend(next_start);
+            actor.episodes += 1;
+            actor.lag_sum += lag;
+            actor.lag_min = actor.lag_min.min(lag);
+            actor.lag_max = actor.lag_max.max(lag);
+            actor.last_seen = Instant::now();
+        } else if let Some(start) = next_start {
+            // An actor that never joined in this process (the learner restarted): it will
+            // join again once it sees the stream end; keep the start accounted for.
+            self.learning.release(start);
+        }
+        Ok(Ack { sequence: origin.sequence, next_start, stop: !running, weights_version: self.weights_version, accepted })
+    }
+
+    fn finish(&mut self, reason: Option<StopReason>) -> anyhow::Result<()> {
+        if self.learning.state.last_evaluation != self.learning.state.episodes && !self.learning.valid_starts().is_empty() {
+            self.evaluate()?;
+        }
+        (self.state, self.reason) = match reason {
+            Some(r) if r.met() => (ExperimentState::Solved, r.name().to_string()),
+            Some(r) => (ExperimentState::Stopped, r.name().to_string()),
+            None => (ExperimentState::Stopped, "stopped".to_string()),
+        };
+        tracing::info!(
+            experiment = %self.id,
+            state = self.state.name(),
+            reason = %self.reason,
+            episodes = self.learning.state.episodes,
+            success_exact = self.learning.state.success_exact,
+            "experiment ended"
+        );
+        self.publish()?;
+        self.checkpoint()?;
+        self.write_run()
+    }
+
+    /// The run files, as `learner train` writes them.
+    fn write_run(&self) -> anyhow::Result<()> {
+        let table = PolicyTable::from_tree(&self.tree, self.spec.config.training.search.extraction);
+        let s = &self.learning.state;
+        let outcome = ltlzero::method::training::TrainingOutcome {
+            episodes: s.episodes,
+            successful_episodes: s.successful_episodes,
+            train_seconds: self.seconds(),
+            search_steps: s.search_steps,
+            seconds_episodes: self.seconds(),
+            seconds_training: 0.0,
+            seconds_evaluation: 0.0,
+            stop_reason: StopReason::from_name(&self.reason).unwrap_or(StopReason::TimeBudget),
+            success_exact: s.success_exact,
+            optimum: self.learning.optimum(),
+            valid_starts: self.learning.valid_starts().to_vec(),
+        };
+        let parts = run_dir::RunParts {
+            case: &self.case,
+            config: &self.spec.config,
+            product: &self.product,
+            tree: &self.tree,
+            table: &table,
+            net: &self.learning.trainer.net,
+            encoder: self.learning.encoder(),
+            outcome: &outcome,
+            actors: self.joined,
+        };
+        run_dir::write_run(&self.dir, &parts, 0).map(|_| ())
+    }
+
+    fn checkpoint(&mut self) -> anyhow::Result<()> {
+        let checkpoint = Checkpoint {
+            state: CheckpointState {
+                learning: self.learning.state.clone(),
+                weights_version: self.weights_version,
+                log_offset: self.log.len(),
+                seconds: self.seconds(),
+                dropped_episodes: self.dropped,
+                state: self.state,
+                reason: self.reason.clone(),
+            },
+            network: self.learning.trainer.net.to_bytes()?,
+            optimizer: self.learning.trainer.net.optimizer_bytes()?,
+            statistics: self.tree.snapshot(),
+            buffer: self.learning.buffer().cloned().collect(),
+        };
+        checkpoint.write(&self.dir).with_context(|| format!("experiment {}: checkpoint", self.id))?;
+        self.last_checkpoint = Instant::now();
+        Ok(())
+    }
+
+    fn status(&mut self) -> ExperimentStatus {
+        let s = &self.learning.state;
+        let (mark, episodes, steps) = self.rate_mark;
+        let elapsed = mark.elapsed().as_secs_f64();
+        if elapsed >= 2.0 {
+            self.rates = (
+                (s.episodes as u64 - episodes) as f64 / elapsed,
+                (s.search_steps - steps) as f64 / elapsed,
+            );
+            self.rate_mark = (Instant::now(), s.episodes as u64, s.search_steps);
+        }
+        let (fill, capacity) = self.learning.trainer.fill();
+        let recent = Duration::from_secs(10);
+        ExperimentStatus {
+            experiment_id: self.id.clone(),
+            case_name: self.spec.case_name.clone(),
+            state: self.state,
+            reason: self.reason.clone(),
+            episodes: s.episodes as u64,
+            successful_episodes: s.successful_episodes as u64,
+            success_exact: s.success_exact,
+            optimum: self.learning.optimum(),
+            weights_version: self.weights_version,
+            actors: self.actors.values().filter(|a| a.last_seen.elapsed() < recent).count() as u32,
+            episodes_per_second: self.rates.0,
+            search_steps_per_second: self.rates.1,
+            dropped_episodes: self.dropped,
+            buffer_fill: fill as u64,
+            buffer_capacity: capacity as u64,
+            training_steps: s.training_steps,
+            seconds: self.seconds(),
+            actor_details: self
+                .actors
+                .iter()
+                .map(|(id, a)| ActorStatus {
+                    actor_run_id: id.clone(),
+                    episodes: a.episodes,
+                    lag_min: if a.episodes == 0 { 0 } else { a.lag_min },
+                    lag_avg: a.lag_sum as f64 / a.episodes.max(1) as f64,
+                    lag_max: a.lag_max,
+                    idle_seconds: a.last_seen.elapsed().as_secs_f64(),
+                })
+                .collect(),
+        }
+    }
+}
