@@ -55,3 +55,41 @@ pub fn command(name: &str) -> Command {
     command.current_dir(workspace());
     command
 }
+
+/// A spawned process that is killed (by its id) when dropped, also when a test fails.
+pub struct Spawned(pub std::process::Child);
+
+impl Spawned {
+    pub fn spawn(command: &mut Command) -> Spawned {
+        Spawned(command.spawn().expect("the binary starts"))
+    }
+
+    /// SIGKILL, now.
+    pub fn kill(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for Spawned {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Polls `condition` every 100 ms for up to `seconds`; panics with `what` on timeout.
+pub fn wait_until(seconds: f64, what: &str, mut condition: impl FnMut() -> bool) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(seconds);
+    while std::time::Instant::now() < deadline {
+        if condition() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    panic!("timed out after {seconds} s waiting for {what}");
+}
+
+/// A TCP port on 127.0.0.1 that was free a moment ago.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}

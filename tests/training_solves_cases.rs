@@ -84,12 +84,21 @@ fn exact_and_sampled_success_agree_within_sampling_error_when_stochastic() {
     assert!(p <= outcome.optimum + 1e-9, "no policy beats the optimum");
 }
 
+/// Single-process and with two local actors over shared memory: the same run files.
 #[test]
 fn learner_train_writes_a_run_that_eval_reads() {
-    let out = std::env::temp_dir().join(format!("ltlzero-train-{}", std::process::id()));
+    for actors in ["0", "2"] {
+        train_and_eval(actors);
+    }
+}
+
+fn train_and_eval(actors: &str) {
+    let out = std::env::temp_dir().join(format!("ltlzero-train-{}-{actors}", std::process::id()));
     let status = command("learner")
         .args(["train", "cases/sequential_delivery_1.toml", "--slip", "1", "--horizon", "30", "--json", "--out"])
         .arg(&out)
+        .args(["--actors", actors])
+        .env("LTLZERO_ACTOR", ltlzero_tests::binary("actor"))
         .output()
         .unwrap();
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
@@ -98,6 +107,9 @@ fn learner_train_writes_a_run_that_eval_reads() {
         assert!(summary[key].is_number(), "summary.json lacks {key}: {summary}");
     }
     assert_eq!(summary["success_exact"], 1.0);
+    // Actor processes that joined (a fast solve may end before the second joins).
+    let joined = summary["actors"].as_u64().unwrap();
+    assert!(if actors == "0" { joined == 0 } else { (1..=2).contains(&joined) }, "{summary}");
     for file in ["config.json", "case.toml", "network.safetensors", "policy.json", "metrics.jsonl", "summary.json"] {
         assert!(out.join(file).is_file(), "{file} missing");
     }

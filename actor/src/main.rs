@@ -94,6 +94,10 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
             }
             Err(LinkError::Refused(reason)) => anyhow::bail!("the learner refused this actor: {reason}"),
             Err(LinkError::NoExperiment(reason)) if args.exit_when_done => anyhow::bail!("{reason}"),
+            Err(LinkError::NoExperiment(reason)) => {
+                tracing::info!(%reason, "waiting for an experiment");
+                std::thread::sleep(Duration::from_secs(1));
+            }
             Err(e) => {
                 // Growing backoff with jitter, so that many actors do not return at once.
                 let pause = backoff.mul_f64(0.5 + rand::random::<f64>());

@@ -290,6 +290,46 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 200)]
         repeat: usize,
     },
+    /// Transport throughput and one-way latency: iceoryx2 against the gRPC data plane on
+    /// loopback, 10 KB and 1 MB messages, medians over repeated runs.
+    ///
+    /// Example: learner bench transport --repeat 5
+    Transport {
+        /// Repetitions of each measurement.
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        /// Print one JSON object per measurement instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// How fast the learner loop takes small episodes (log write and sync, merge,
+    /// acknowledgement), fed in-process by simulated actors.
+    ///
+    /// Example: learner bench ingest --episodes 50000
+    Ingest {
+        /// Episodes per repetition.
+        #[arg(long, default_value_t = 50_000)]
+        episodes: usize,
+        /// Simulated actors sending at once.
+        #[arg(long, default_value_t = 64)]
+        actors: usize,
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+    },
+    /// Episodes/s with 1 and 2 local actors over shared memory (and the ratio), on a case
+    /// that keeps training for the whole measurement.
+    ///
+    /// Example: learner bench scaling --case cases/office_world.toml --seconds 20
+    Scaling {
+        #[arg(long, default_value = "cases/office_world.toml")]
+        case: PathBuf,
+        /// Seconds of training per measurement (the first 3 are not counted).
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// Measurements per actor count (alternating 1 and 2).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+    },
     /// Time LTLf → minimal DFA translation for every case file's formula.
     ///
     /// Example: learner bench translate --cases cases --repeat 200

@@ -83,7 +83,11 @@ fn checked<T>(result: Result<T, wire::WireError>, what: &str) -> Result<T, Statu
 }
 
 fn hub_error(e: HubError) -> Status {
-    tracing::warn!(error = %e, "request refused");
+    match &e {
+        // Idle actors ask for work every second or so: not worth a warning.
+        HubError::NotFound(_) => tracing::debug!(error = %e, "request refused"),
+        _ => tracing::warn!(error = %e, "request refused"),
+    }
     e.into()
 }
 

@@ -6,7 +6,9 @@
 //! - [`grpc`]: the `Learner` gRPC service (data and control plane) across machines: a
 //!   server over any [`grpc::Hub`], and clients for actors and `learner ctl`.
 //! - [`shm`]: the same data plane over iceoryx2 shared memory on one machine.
+//! - [`bench`]: throughput and latency of both, for `learner bench transport`.
 
+pub mod bench;
 pub mod grpc;
 pub mod protocol;
 pub mod shm;

@@ -19,10 +19,16 @@ pub struct ExperimentSpec {
 }
 
 /// Versioned network weights (safetensors bytes); the checksum is checked by the wire.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct WeightsUpdate {
     pub version: u64,
     pub safetensors: Arc<Vec<u8>>,
+}
+
+impl std::fmt::Debug for WeightsUpdate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "WeightsUpdate {{ version: {}, {} bytes }}", self.version, self.safetensors.len())
+    }
 }
 
 /// Who sent an episode, and with which weights.

@@ -321,3 +321,70 @@ impl ActorLink for ShmActorLink {
         Ok(self.next(timeout)?)
     }
 }
+
+/// One end of the benchmark's byte channel (`ltlzero/<name>/bench`), on the same
+/// primitives as the data plane.
+pub struct BenchEnd {
+    _node: Node<S>,
+    sender: Sender,
+    receiver: Receiver,
+    name: String,
+}
+
+impl BenchEnd {
+    pub fn sender(name: &str) -> Result<BenchEnd, ShmError> {
+        let node = node(&format!("ltlzero-bench-tx-{name}"))?;
+        let sender = Sender::new(&node, name, "bench", 1)?;
+        let receiver = Receiver::new(&node, name, "bench-back", 1)?;
+        Ok(BenchEnd { _node: node, sender, receiver, name: name.into() })
+    }
+
+    pub fn receiver(name: &str) -> Result<BenchEnd, ShmError> {
+        let node = node(&format!("ltlzero-bench-rx-{name}"))?;
+        let receiver = Receiver::new(&node, name, "bench", 1)?;
+        let sender = Sender::new(&node, name, "bench-back", 1)?;
+        Ok(BenchEnd { _node: node, sender, receiver, name: name.into() })
+    }
+
+    /// Sender side: repeats a hello until the receiver answers (see the module doc).
+    pub fn handshake(&self) -> Result<(), ShmError> {
+        let (sender, receiver) = (&self.sender, &self.receiver);
+        for _ in 0..1000 {
+            sender.send(b"hello")?;
+            if receiver.receive(Duration::from_millis(10))?.is_some() {
+                return Ok(());
+            }
+        }
+        Err(ShmError { what: format!("bench {}", self.name), reason: "no answer to the handshake".into() })
+    }
+
+    /// Receiver side: waits for a hello, answers it, and drops any repeats.
+    pub fn answer_handshake(&self) -> Result<(), ShmError> {
+        let (sender, receiver) = (&self.sender, &self.receiver);
+        loop {
+            if let Some(bytes) = receiver.receive(Duration::from_secs(10))? {
+                if bytes == b"hello" {
+                    break;
+                }
+            }
+        }
+        sender.send(b"ack")?;
+        Ok(())
+    }
+
+    pub fn send(&self, bytes: &[u8]) -> Result<(), ShmError> {
+        self.sender.send(bytes)
+    }
+
+    /// The next message that is not a late hello, waiting on the event.
+    pub fn receive_one(&self) -> Result<Vec<u8>, ShmError> {
+        let receiver = &self.receiver;
+        loop {
+            if let Some(bytes) = receiver.receive(Duration::from_secs(10))? {
+                if bytes != b"hello" {
+                    return Ok(bytes);
+                }
+            }
+        }
+    }
+}

@@ -196,3 +196,213 @@ pub fn train(
     }
     Ok(())
 }
+
+pub fn transport(repeat: usize, json: bool) -> anyhow::Result<()> {
+    use ltlzero::transport::bench::{self, Figures};
+    let runs: [(&str, usize, usize); 4] =
+        [("iceoryx2", 10_000, 50_000), ("iceoryx2", 1 << 20, 2_000), ("gRPC", 10_000, 20_000), ("gRPC", 1 << 20, 200)];
+    if !json {
+        println!("{:<9} {:>9} {:>12} {:>10} {:>10} {:>10}", "transport", "message", "messages/s", "MB/s", "p50 µs", "p99 µs");
+    }
+    for (transport, bytes, count) in runs {
+        let mut all: Vec<Figures> = Vec::new();
+        for _ in 0..repeat.max(1) {
+            let figures = match transport {
+                "iceoryx2" => bench::shm(bytes, count, 1000)?,
+                _ => bench::grpc(bytes, count, 1000).map_err(|e| anyhow::anyhow!("gRPC benchmark: {e}"))?,
+            };
+            all.push(figures);
+        }
+        let median = |f: fn(&Figures) -> f64| {
+            let mut v: Vec<f64> = all.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let m = Figures {
+            messages_per_second: median(|f| f.messages_per_second),
+            megabytes_per_second: median(|f| f.megabytes_per_second),
+            latency_p50_us: median(|f| f.latency_p50_us),
+            latency_p99_us: median(|f| f.latency_p99_us),
+            ..all[0].clone()
+        };
+        if json {
+            println!("{}", serde_json::to_string(&m)?);
+        } else {
+            let size = if bytes >= 1 << 20 { "1 MiB".to_string() } else { format!("{} KB", bytes / 1000) };
+            println!(
+                "{:<9} {:>9} {:>12.0} {:>10.0} {:>10.1} {:>10.1}",
+                m.transport, size, m.messages_per_second, m.megabytes_per_second, m.latency_p50_us, m.latency_p99_us
+            );
+        }
+    }
+    println!("(medians of {repeat}; latency: one-way, messages sent 0.5 ms apart, the receiver asleep on its event)");
+    Ok(())
+}
+
+/// Feeds the learner loop small episodes from `actors` simulated actors (each with the
+/// usual credits), training and evaluation off: the ingest path alone.
+pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<()> {
+    use crate::experiment::{self, LoopOptions, SpecFile};
+    use ltlzero::method::config::RunConfig;
+    use ltlzero::method::episode::{Episode, EpisodeStep};
+    use ltlzero::method::search::NodeDelta;
+    use ltlzero::transport::protocol::*;
+    let case = load_case(Path::new("cases/office_world.toml"))?;
+    let settings: Vec<(String, String)> = [
+        ("slip", "0.8"),
+        ("horizon", "100"),
+        ("train_steps_per_episode", "0"),
+        ("evaluate_every", "1000000000"),
+        ("max_episodes", "1000000000"),
+        ("max_seconds", "1000000"),
+    ]
+    .iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
+    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+    let mut rates = Vec::new();
+    for round in 0..repeat.max(1) {
+        let dir = std::env::temp_dir().join(format!("ltlzero-ingest-{}-{round}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        let spec = SpecFile {
+            experiment_id: format!("ingest{round}"),
+            case_name: case.name.clone(),
+            case_toml: case.source.clone(),
+            config: config.clone(),
+        };
+        let handle = experiment::launch(&dir, spec, LoopOptions::default())?;
+        let runtime = tokio::runtime::Runtime::new()?;
+        let per_actor = episodes / actors.max(1);
+        let seconds = runtime.block_on(async {
+            let started = Instant::now();
+            let mut tasks = Vec::new();
+            for a in 0..actors.max(1) {
+                let link = handle.link.clone();
+                let first = product.start(0);
+                tasks.push(tokio::spawn(async move {
+                    let run = format!("sim{a}");
+                    let (reply, answer) = tokio::sync::oneshot::channel();
+                    let join = JoinRequest { experiment_id: None, actor_run_id: run.clone() };
+                    link.inbound.send(Inbound::Join { request: join, reply }).await.ok()?;
+                    let welcome = answer.await.ok()?.ok()?;
+                    let mut starts: Vec<usize> = welcome.starts;
+                    let mut pending = std::collections::VecDeque::new();
+                    for sequence in 0..per_actor as u64 {
+                        while starts.is_empty() {
+                            let answer: tokio::sync::oneshot::Receiver<Result<Ack, String>> = pending.pop_front()?;
+                            starts.extend(answer.await.ok()?.ok()?.next_start);
+                        }
+                        let start = starts.pop().expect("a credit");
+                        let state = ltlzero::product::ProductState { world: first.world, dfa: first.dfa };
+                        let step = EpisodeStep { state, remaining: 5, policy: [0.25; 4] };
+                        let delta = NodeDelta {
+                            key: 0,
+                            prior: [0.25; 4],
+                            leaf_value: 0.5,
+                            visits: [1, 0, 0, 0],
+                            value_sum: [0.5, 0.0, 0.0, 0.0],
+                            successors: Vec::new(),
+                        };
+                        let report = EpisodeReport {
+                            origin: EpisodeOrigin {
+                                experiment_id: link.experiment_id.clone(),
+                                actor_run_id: run.clone(),
+                                sequence,
+                                weights_version: 0,
+                            },
+                            episode: Episode { start, steps: vec![step; 5], success: false, search_steps: 100 },
+                            statistics: vec![delta; 5],
+                        };
+                        let (reply, answer) = tokio::sync::oneshot::channel();
+                        link.inbound.send(Inbound::Episode { report: Box::new(report), reply }).await.ok()?;
+                        pending.push_back(answer);
+                    }
+                    for answer in pending {
+                        answer.await.ok()?.ok()?;
+                    }
+                    Some(())
+                }));
+            }
+            for task in tasks {
+                task.await?.ok_or_else(|| anyhow::anyhow!("a simulated actor was refused"))?;
+            }
+            anyhow::Ok(started.elapsed().as_secs_f64())
+        })?;
+        let done = handle.status().episodes;
+        handle.request_stop();
+        handle.shutdown();
+        let _ = std::fs::remove_dir_all(&dir);
+        anyhow::ensure!(done as usize == per_actor * actors.max(1), "{done} episodes counted");
+        let rate = done as f64 / seconds;
+        println!("round {round}: {done} episodes in {seconds:.2} s: {rate:.0} episodes/s");
+        rates.push(rate);
+    }
+    rates.sort_by(f64::total_cmp);
+    println!(
+        "ingest: median {:.0} episodes/s ({actors} simulated actors, 5-step episodes with 5 statistics nodes, log synced per batch)",
+        rates[rates.len() / 2]
+    );
+    Ok(())
+}
+
+/// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
+pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
+    use crate::experiment::{self, LoopOptions, SpecFile};
+    use ltlzero::method::config::RunConfig;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    anyhow::ensure!(seconds > 3.0, "--seconds {seconds}: more than the 3 s warm-up, please");
+    let case = load_case(case)?;
+    let settings: Vec<(String, String)> = [("slip", "0.8"), ("target_fraction", "1"), ("max_seconds", "100000")]
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
+    let mut rates: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for round in 0..repeat.max(1) {
+        for actors in [1usize, 2] {
+            let dir = std::env::temp_dir().join(format!("ltlzero-scaling-{}-{round}-{actors}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::create_dir_all(&dir)?;
+            let id = format!("scaling-{:08x}", rand::random::<u32>());
+            let spec = SpecFile {
+                experiment_id: id.clone(),
+                case_name: case.name.clone(),
+                case_toml: case.source.clone(),
+                config: config.clone(),
+            };
+            let handle = experiment::launch(&dir, spec, LoopOptions::default())?;
+            let stop = Arc::new(AtomicBool::new(false));
+            let shm = {
+                let (link, stop) = (handle.link.clone(), stop.clone());
+                std::thread::spawn(move || ltlzero::transport::shm::serve(link, stop))
+            };
+            let children = super::train::spawn_local_actors(&id, actors)?;
+            std::thread::sleep(std::time::Duration::from_secs(3));
+            let (t0, e0) = (Instant::now(), handle.status().episodes);
+            std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 3.0));
+            let rate = (handle.status().episodes - e0) as f64 / t0.elapsed().as_secs_f64();
+            drop(children);
+            stop.store(true, Ordering::SeqCst);
+            handle.request_stop();
+            handle.shutdown();
+            shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
+            let _ = std::fs::remove_dir_all(&dir);
+            println!("round {round}, {actors} actor(s): {rate:.1} episodes/s");
+            rates[actors - 1].push(rate);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (one, two) = (median(&mut rates[0]), median(&mut rates[1]));
+    println!(
+        "{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}×",
+        case.name,
+        two / one.max(1e-9)
+    );
+    Ok(())
+}

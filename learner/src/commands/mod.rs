@@ -7,7 +7,7 @@ mod dfa;
 mod eval;
 mod serve;
 mod solve;
-mod train;
+pub(crate) mod train;
 
 use crate::cli::{BenchCommand, Cli, Command};
 use anyhow::Context;
@@ -29,6 +29,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             bench::search(&cases, simulations, repeat)
         }
         Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
+        Command::Bench(BenchCommand::Transport { repeat, json }) => bench::transport(repeat, json),
+        Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => bench::ingest(episodes, actors, repeat),
+        Command::Bench(BenchCommand::Scaling { case, seconds, repeat }) => bench::scaling(&case, seconds, repeat),
         Command::Serve(args) => serve::run(&args),
         Command::Ctl(args) => ctl::run(&args),
         Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds }) => {

@@ -177,7 +177,7 @@ fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
 }
 
 /// Child processes that are killed when dropped (also when training fails).
-struct Children(Vec<Child>);
+pub(crate) struct Children(pub(crate) Vec<Child>);
 
 impl Drop for Children {
     fn drop(&mut self) {
@@ -198,7 +198,7 @@ fn actor_binary() -> PathBuf {
 }
 
 /// Starts `count` local actors of `experiment_id` over shared memory, one core each.
-fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
+pub(crate) fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
     let binary = actor_binary();
     let mut children = Children(Vec::new());
     for _ in 0..count {

@@ -144,6 +144,10 @@ struct Engine {
     /// Every actor's statistics, merged.
     tree: SearchTree,
     log: EpisodeLog,
+    /// metrics.jsonl: one `EpisodeRecord` per episode, as the single-process trainer writes.
+    metrics: std::io::BufWriter<std::fs::File>,
+    last_loss: Option<f32>,
+    last_exact: Option<f64>,
     options: LoopOptions,
     weights_version: u64,
     weights_tx: Option<watch::Sender<WeightsUpdate>>,
@@ -196,8 +200,17 @@ impl Engine {
             learning.record(&report.episode, true);
             tree.merge(&report.statistics).map_err(|e| anyhow::anyhow!("episode log: {e}"))?;
         }
+        let metrics_path = dir.join("metrics.jsonl");
+        let metrics = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&metrics_path)
+            .with_context(|| format!("{}: cannot open", metrics_path.display()))?;
         let now = Instant::now();
         Ok(Engine {
+            metrics: std::io::BufWriter::new(metrics),
+            last_loss: None,
+            last_exact: None,
             id: spec.experiment_id.clone(),
             dir: dir.to_path_buf(),
             spec,
@@ -287,14 +300,17 @@ impl Engine {
         if let Some(reason) = self.learning.exhausted(self.seconds()) {
             return self.finish(Some(reason));
         }
-        if self.learning.train_due(&self.product, 1)?.is_some() {
+        if let Some(loss) = self.learning.train_due(&self.product, 1)? {
             self.trained_since_publish = true;
+            self.last_loss = Some(loss);
         }
         if self.trained_since_publish && self.last_publish.elapsed() >= self.options.publish_every {
             self.publish()?;
         }
         if self.learning.evaluation_due() {
-            if let Some(reason) = self.evaluate()? {
+            let done = self.evaluate()?;
+            self.last_exact = Some(self.learning.state.success_exact);
+            if let Some(reason) = done {
                 return self.finish(Some(reason));
             }
         }
@@ -338,9 +354,9 @@ impl Engine {
                     }
                 },
                 Inbound::Left { actor_run_id } => {
-                    if let Some(actor) = self.actors.remove(&actor_run_id) {
+                    if let Some(actor) = self.actors.get_mut(&actor_run_id) {
                         tracing::info!(experiment = %self.id, actor = %actor_run_id, "actor left");
-                        for start in actor.starts {
+                        for start in std::mem::take(&mut actor.starts) {
                             self.learning.release(start);
                         }
                     }
@@ -422,6 +438,7 @@ impl Engine {
             if let Err(e) = self.tree.merge(&report.statistics) {
                 tracing::warn!(experiment = %self.id, actor = %origin.actor_run_id, error = %e, "statistics not merged");
             }
+            self.write_metrics_line(report)?;
         }
         let running = self.state == ExperimentState::Running;
         let next_start = if running { self.learning.next_start() } else { None };
@@ -496,7 +513,27 @@ impl Engine {
         run_dir::write_run(&self.dir, &parts, 0).map(|_| ())
     }
 
+    /// One line of metrics.jsonl per episode, with the loss and evaluation since the last.
+    fn write_metrics_line(&mut self, report: &EpisodeReport) -> anyhow::Result<()> {
+        use std::io::Write;
+        let record = ltlzero::method::training::EpisodeRecord {
+            episode: self.learning.state.episodes,
+            start: report.episode.start,
+            success: report.episode.success,
+            steps: report.episode.steps.len(),
+            search_steps: report.episode.search_steps,
+            loss: self.last_loss.take(),
+            success_exact: self.last_exact.take(),
+            seconds: self.seconds(),
+        };
+        serde_json::to_writer(&mut self.metrics, &record)?;
+        writeln!(self.metrics)?;
+        Ok(())
+    }
+
     fn checkpoint(&mut self) -> anyhow::Result<()> {
+        use std::io::Write;
+        self.metrics.flush()?;
         let checkpoint = Checkpoint {
             state: CheckpointState {
                 learning: self.learning.state.clone(),

@@ -1,0 +1,255 @@
+//! The learner service with real processes: `learner serve`, `actor run` and `learner ctl`
+//! over gRPC on loopback; actors and learners killed with SIGKILL; bad tokens and
+//! malformed episodes. Every spawned process is killed by its id when its guard drops,
+//! also when an assertion fails. The tests run one at a time (they share two cores).
+
+use ltlzero::method::episode::{Episode, EpisodeStep};
+use ltlzero::product::ProductState;
+use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
+use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor};
+use ltlzero_tests::{Spawned, binary, case_path, command, free_port, wait_until};
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Output, Stdio};
+use std::sync::Mutex;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+const TOKEN: &str = "test-token";
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ltlzero-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// `learner serve` on `port` (0: any) with the token; returns it and its port.
+fn serve(data_dir: &Path, port: u16) -> (Spawned, u16) {
+    let mut learner = Spawned::spawn(
+        command("learner")
+            .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--checkpoint-seconds", "1", "--data-dir"])
+            .arg(data_dir)
+            .env("LTLZERO_TOKEN", TOKEN)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    );
+    let mut line = String::new();
+    BufReader::new(learner.0.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let port = line.trim().rsplit(':').next().and_then(|p| p.parse().ok());
+    (learner, port.unwrap_or_else(|| panic!("no port in {line:?}")))
+}
+
+fn actor(port: u16) -> Spawned {
+    Spawned::spawn(
+        std::process::Command::new(binary("actor"))
+            .args(["run", "--learner", &format!("http://127.0.0.1:{port}")])
+            .env("LTLZERO_TOKEN", TOKEN)
+            .env("RAYON_NUM_THREADS", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    )
+}
+
+fn ctl(port: u16, args: &[&str]) -> Output {
+    command("learner")
+        .args(["ctl", "--learner", &format!("http://127.0.0.1:{port}")])
+        .args(args)
+        .env("LTLZERO_TOKEN", TOKEN)
+        .output()
+        .unwrap()
+}
+
+fn start(port: u16, case: &str, settings: &[&str]) -> String {
+    let mut args = vec!["start".to_string(), case_path(case).display().to_string()];
+    for s in settings {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let out = ctl(port, &args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().lines().last().unwrap().to_string()
+}
+
+fn status(port: u16, id: &str) -> Value {
+    let out = ctl(port, &["status", id, "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn episodes(port: u16, id: &str) -> u64 {
+    status(port, id)["episodes"].as_u64().unwrap()
+}
+
+/// A stochastic case that keeps training (its target is out of reach) until stopped.
+const LONG: &[&str] = &["slip=0.8", "horizon=100", "target_fraction=1", "max_seconds=120"];
+
+#[test]
+fn two_grpc_actors_solve_a_deterministic_case_and_ctl_round_trips() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = temp_dir("grpc-solve");
+    let (_learner, port) = serve(&data, 0);
+    let id = start(port, "craft_world_3", &["slip=1", "horizon=40"]);
+    let listed = String::from_utf8(ctl(port, &["list"]).stdout).unwrap();
+    assert!(listed.contains(&id) && listed.contains("running"), "{listed}");
+    let _actors = [actor(port), actor(port)];
+    wait_until(90.0, "the experiment to be solved", || status(port, &id)["state"] == "solved");
+    let s = status(port, &id);
+    assert_eq!(s["success_exact"], 1.0, "{s}");
+    assert_eq!(s["reason"], "solved");
+    assert!(s["weights_version"].as_u64().unwrap() >= 1, "{s}");
+    let joined = s["actor_details"].as_array().unwrap();
+    assert_eq!(joined.len(), 2, "both actors played: {s}");
+    assert!(joined.iter().all(|a| a["episodes"].as_u64().unwrap() > 0), "{s}");
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(data.join("experiments").join(&id).join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["success_exact"], 1.0);
+    assert_eq!(summary["stop_reason"], "solved");
+
+    // Stop round trip on a running experiment that no actor plays.
+    let other = start(port, "office_world", LONG);
+    assert_eq!(status(port, &other)["state"], "running");
+    let stopped = ctl(port, &["stop", &other]);
+    assert!(stopped.status.success(), "{}", String::from_utf8_lossy(&stopped.stderr));
+    assert_eq!(status(port, &other)["state"], "stopped");
+    assert_eq!(status(port, &other)["reason"], "stopped");
+    let unknown = ctl(port, &["status", "no-such-experiment"]);
+    assert!(!unknown.status.success());
+    assert!(String::from_utf8_lossy(&unknown.stderr).contains("no experiment `no-such-experiment`"));
+    std::fs::remove_dir_all(&data).unwrap();
+}
+
+#[test]
+fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = temp_dir("kill-actor");
+    let (_learner, port) = serve(&data, 0);
+    let id = start(port, "office_world", LONG);
+    let mut first = actor(port);
+    let _second = actor(port);
+    wait_until(60.0, "both actors to play", || {
+        let s = status(port, &id);
+        s["actor_details"].as_array().unwrap().iter().filter(|a| a["episodes"].as_u64().unwrap() > 0).count() == 2
+    });
+    first.kill();
+    let before = episodes(port, &id);
+    wait_until(60.0, "episodes after the kill", || episodes(port, &id) >= before + 10);
+    let known: Vec<String> = status(port, &id)["actor_details"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["actor_run_id"].as_str().unwrap().to_string())
+        .collect();
+    let _third = actor(port);
+    wait_until(60.0, "a restarted actor to rejoin and play", || {
+        status(port, &id)["actor_details"].as_array().unwrap().iter().any(|a| {
+            !known.contains(&a["actor_run_id"].as_str().unwrap().to_string()) && a["episodes"].as_u64().unwrap() > 0
+        })
+    });
+    assert_eq!(status(port, &id)["state"], "running");
+    assert!(ctl(port, &["stop", &id]).status.success());
+    std::fs::remove_dir_all(&data).unwrap();
+}
+
+#[test]
+fn a_killed_learner_resumes_with_every_acknowledged_episode() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = temp_dir("kill-learner");
+    let port = free_port();
+    let (mut learner, _) = serve(&data, port);
+    let id = start(port, "office_world", LONG);
+    let _actors = [actor(port), actor(port)];
+    wait_until(60.0, "episodes", || episodes(port, &id) >= 30);
+    // Every episode counted here was acknowledged or about to be: all were logged first.
+    let acknowledged = episodes(port, &id);
+    learner.kill();
+    let (_again, _) = serve(&data, port);
+    let resumed = status(port, &id);
+    assert_eq!(resumed["state"], "running", "{resumed}");
+    assert!(resumed["episodes"].as_u64().unwrap() >= acknowledged, "{resumed} after {acknowledged}");
+    // The actors reconnect by themselves (backoff) and training goes on.
+    let after = resumed["episodes"].as_u64().unwrap();
+    wait_until(60.0, "the actors to come back", || episodes(port, &id) >= after + 10);
+    assert!(ctl(port, &["stop", &id]).status.success());
+    std::fs::remove_dir_all(&data).unwrap();
+}
+
+#[test]
+fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = temp_dir("refusals");
+    let (_learner, port) = serve(&data, 0);
+    let id = start(port, "sequential_delivery_0", &["slip=1", "horizon=30"]);
+    let url = format!("http://127.0.0.1:{port}");
+    let wrong = command("learner").args(["ctl", "--learner", &url, "--token", "nope", "list"]).output().unwrap();
+    assert!(!wrong.status.success());
+    assert!(String::from_utf8_lossy(&wrong.stderr).contains("wrong bearer token"), "{wrong:?}");
+    let none = command("learner").args(["ctl", "--learner", &url, "list"]).env_remove("LTLZERO_TOKEN").output().unwrap();
+    assert!(String::from_utf8_lossy(&none.stderr).contains("Bearer"), "{none:?}");
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let mut options = ClientOptions::new(url.clone());
+        options.token = Some(TOKEN.into());
+        let mut client = LearnerClient::connect(&options).await.unwrap();
+        let welcome = client
+            .join(&JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "probe".into() })
+            .await
+            .unwrap();
+        let start = welcome.starts[0];
+        let report = |state: ProductState, policy: [f32; 4]| EpisodeReport {
+            origin: EpisodeOrigin {
+                experiment_id: id.clone(),
+                actor_run_id: "probe".into(),
+                sequence: 0,
+                weights_version: 0,
+            },
+            episode: Episode {
+                start,
+                steps: vec![EpisodeStep { state, remaining: 5, policy }],
+                success: false,
+                search_steps: 1,
+            },
+            statistics: vec![],
+        };
+        let outside = ProductState { world: 1 << 30, dfa: 0 };
+        let not_a_distribution = ProductState { world: 0, dfa: 0 };
+        for (bad, expected) in [
+            (report(outside, [0.25; 4]), "outside the product"),
+            (report(not_a_distribution, [f32::NAN, 0.5, 0.25, 0.25]), "not a distribution"),
+        ] {
+            // Refused either when the stream opens (the first episode is checked there)
+            // or on the stream.
+            let (_tx, mut rx) = match client.play(bad).await {
+                Ok(stream) => stream,
+                Err(e) => {
+                    assert!(e.to_string().contains(expected), "{e}");
+                    continue;
+                }
+            };
+            loop {
+                match rx.recv().await {
+                    Some(Ok(ToActor::Weights(_))) => continue,
+                    Some(Err(e)) => {
+                        assert!(e.to_string().contains(expected), "{e}");
+                        break;
+                    }
+                    other => panic!("expected a refusal with `{expected}`, got {other:?}"),
+                }
+            }
+        }
+        // A well-formed episode is still acknowledged.
+        let good = report(not_a_distribution, [0.25; 4]);
+        let (_tx, mut rx) = client.play(good).await.unwrap();
+        loop {
+            match rx.recv().await {
+                Some(Ok(ToActor::Ack(ack))) => {
+                    assert!(ack.accepted);
+                    break;
+                }
+                Some(Ok(_)) => continue,
+                other => panic!("expected an acknowledgement, got {other:?}"),
+            }
+        }
+    });
+    assert_eq!(status(port, &id)["episodes"], 1, "the refused episodes were not counted");
+    std::fs::remove_dir_all(&data).unwrap();
+}
