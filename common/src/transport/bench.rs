@@ -98,7 +98,7 @@ impl Hub for AckingHub {
     }
 }
 
-/// An episode whose encoding is about `bytes` long (each step is ~30 bytes).
+/// An episode whose encoding is about `bytes` long (each step is 20 bytes).
 fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
     let step = EpisodeStep { state: ProductState { world: 3, dfa: 1 }, remaining: 7, policy: [0.25; 4] };
     EpisodeReport {
@@ -108,7 +108,7 @@ fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
             sequence,
             weights_version: 0,
         },
-        episode: Episode { start: 0, steps: vec![step; (bytes / 30).max(1)], success: true, search_steps: stamp },
+        episode: Episode { start: 0, steps: vec![step; (bytes / 20).max(1)], success: true, search_steps: stamp },
         statistics: Vec::new(),
     }
 }
@@ -181,6 +181,8 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
             tx.send(episode_of(bytes, (count + i) as u64, stamp)).await?;
         }
         let acked = acks.await?;
+        // A graceful shutdown would wait for this client's connection: end it first.
+        drop((tx, client));
         let _ = stop_tx.send(());
         let _ = server.await;
         let mut latencies = Vec::new();
@@ -201,4 +203,18 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
             latency_p99_us: percentile(&latencies, 0.99),
         })
     })
+}
+
+#[cfg(test)]
+mod tests {
+    /// Both benchmarks deliver every message (the figures are computed from counts that
+    /// are checked): a loopback round trip of each transport.
+    #[test]
+    fn both_transports_deliver_every_message() {
+        let g = super::grpc(2_000, 50, 5).unwrap();
+        assert_eq!(g.messages, 50);
+        assert!(g.messages_per_second > 0.0 && g.latency_p50_us > 0.0);
+        let s = super::shm(2_000, 50, 5).unwrap();
+        assert!(s.messages_per_second > 0.0 && s.latency_p50_us > 0.0);
+    }
 }

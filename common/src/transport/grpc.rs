@@ -73,6 +73,9 @@ pub struct ServerOptions {
 
 struct Service<H> {
     hub: std::sync::Arc<H>,
+    /// Turns true when the server shuts down: episode streams end then, so that a
+    /// graceful shutdown does not wait for actors to hang up.
+    closing: tokio::sync::watch::Receiver<bool>,
 }
 
 fn checked<T>(result: Result<T, wire::WireError>, what: &str) -> Result<T, Status> {
@@ -161,13 +164,26 @@ impl<H: Hub> Learner for Service<H> {
             }
         });
         let mut weights = link.weights.clone();
+        let mut closing = self.closing.clone();
         tokio::spawn(async move {
             weights.mark_changed();
-            while weights.changed().await.is_ok() {
-                let update = weights.borrow_and_update().clone();
-                let message = pb::LearnerMessage { kind: Some(pb::learner_message::Kind::Weights(wire::weights_to_pb(&update))) };
-                if out.send(Ok(message)).await.is_err() {
-                    break;
+            loop {
+                tokio::select! {
+                    changed = weights.changed() => {
+                        if changed.is_err() {
+                            break;
+                        }
+                        let update = weights.borrow_and_update().clone();
+                        let kind = pb::learner_message::Kind::Weights(wire::weights_to_pb(&update));
+                        if out.send(Ok(pb::LearnerMessage { kind: Some(kind) })).await.is_err() {
+                            break;
+                        }
+                    }
+                    _ = out.closed() => break,
+                    _ = async { closing.wait_for(|closing| *closing).await.is_ok() } => {
+                        let _ = out.send(Err(Status::unavailable("the learner is shutting down"))).await;
+                        break;
+                    }
                 }
             }
         });
@@ -229,7 +245,12 @@ pub async fn serve<H: Hub>(
             }
         }
     };
-    let learner = LearnerServer::new(Service { hub })
+    let (closing_tx, closing) = tokio::sync::watch::channel(false);
+    let shutdown = async move {
+        shutdown.await;
+        let _ = closing_tx.send(true);
+    };
+    let learner = LearnerServer::new(Service { hub, closing })
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let learner = tonic::service::interceptor::InterceptedService::new(learner, authorise);

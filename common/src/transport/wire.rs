@@ -57,15 +57,10 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         sequence: origin.sequence,
         weights_version: origin.weights_version,
         start: episode.start as u32,
-        steps: episode
-            .steps
-            .iter()
-            .map(|s| pb::EpisodeStep {
-                state: Some(pb::ProductState { world: s.state.world, dfa: s.state.dfa }),
-                remaining: s.remaining,
-                policy: s.policy.to_vec(),
-            })
-            .collect(),
+        step_world: episode.steps.iter().map(|s| s.state.world).collect(),
+        step_dfa: episode.steps.iter().map(|s| s.state.dfa).collect(),
+        step_remaining: episode.steps.iter().map(|s| s.remaining).collect(),
+        step_policy: episode.steps.iter().flat_map(|s| s.policy).flat_map(f32::to_le_bytes).collect(),
         success: episode.success,
         search_steps: episode.search_steps,
         statistics: statistics
@@ -99,21 +94,41 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
 /// values and actions below four. Whether states and keys exist in the receiver's product
 /// is the receiver's check.
 pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, WireError> {
-    let steps = message
-        .steps
-        .into_iter()
-        .enumerate()
-        .map(|(i, s)| {
+    let steps = message.step_world.len();
+    if message.step_dfa.len() != steps || message.step_remaining.len() != steps {
+        return Err(WireError::BadStep {
+            step: steps.min(message.step_dfa.len()).min(message.step_remaining.len()),
+            reason: format!(
+                "{steps} world states, {} DFA states and {} remaining counts: the columns differ in length",
+                message.step_dfa.len(),
+                message.step_remaining.len()
+            ),
+        });
+    }
+    const STEP_BYTES: usize = ACTIONS * 4;
+    if message.step_policy.len() != steps * STEP_BYTES {
+        return Err(WireError::BadStep {
+            step: message.step_policy.len() / STEP_BYTES,
+            reason: format!(
+                "{} policy bytes for {steps} steps, expected {STEP_BYTES} per step",
+                message.step_policy.len()
+            ),
+        });
+    }
+    let steps = (0..steps)
+        .map(|i| {
             let bad = |reason: String| WireError::BadStep { step: i, reason };
-            let state = s.state.ok_or_else(|| bad("no state".into()))?;
-            let policy = four(&s.policy, "policy").map_err(bad)?;
+            let bytes = &message.step_policy[i * STEP_BYTES..(i + 1) * STEP_BYTES];
+            let policy: [f32; ACTIONS] =
+                std::array::from_fn(|a| f32::from_le_bytes(bytes[4 * a..4 * a + 4].try_into().expect("4 bytes")));
             if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
                 return Err(bad(format!("policy {policy:?} is not a distribution")));
             }
             if (policy.iter().sum::<f32>() - 1.0).abs() > 1e-3 {
                 return Err(bad(format!("policy {policy:?} does not sum to 1")));
             }
-            Ok(EpisodeStep { state: ProductState { world: state.world, dfa: state.dfa }, remaining: s.remaining, policy })
+            let state = ProductState { world: message.step_world[i], dfa: message.step_dfa[i] };
+            Ok(EpisodeStep { state, remaining: message.step_remaining[i], policy })
         })
         .collect::<Result<Vec<_>, _>>()?;
     let statistics = message
@@ -439,17 +454,18 @@ mod tests {
         assert!(decode_episode(&encode_episode(&bad)).unwrap_err().to_string().contains("sum to 1"));
         let e = decode_episode(&[0xff, 0xff, 0xff]).unwrap_err();
         assert!(matches!(e, WireError::Decode { message: "Episode", .. }), "{e}");
-        // A policy of the wrong length, written with the raw message type.
+        // Columns of the wrong lengths, written with the raw message type.
         let short = pb::Episode {
-            steps: vec![pb::EpisodeStep {
-                state: Some(pb::ProductState { world: 0, dfa: 0 }),
-                remaining: 1,
-                policy: vec![1.0],
-            }],
+            step_world: vec![0],
+            step_dfa: vec![0],
+            step_remaining: vec![1],
+            step_policy: 1.0f32.to_le_bytes().to_vec(),
             ..Default::default()
-        }
-        .encode_to_vec();
-        assert!(decode_episode(&short).unwrap_err().to_string().contains("1 policy entries, expected 4"));
+        };
+        let e = decode_episode(&short.encode_to_vec()).unwrap_err().to_string();
+        assert!(e.contains("4 policy bytes for 1 steps, expected 16 per step"), "{e}");
+        let ragged = pb::Episode { step_dfa: vec![], step_policy: vec![0; 16], ..short };
+        assert!(decode_episode(&ragged.encode_to_vec()).unwrap_err().to_string().contains("differ in length"));
         let mut stats = report();
         stats.statistics[0].value_sum[2] = f32::INFINITY;
         let e = decode_episode(&encode_episode(&stats)).unwrap_err();
