@@ -7,7 +7,7 @@ use ltlzero::method::episode::{Episode, EpisodeStep};
 use ltlzero::product::ProductState;
 use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
 use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor};
-use ltlzero_tests::{Spawned, binary, case_path, command, free_port, wait_until};
+use ltlzero_tests::{Spawned, binary, case_path, command, free_port, tls_material, wait_until};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -26,10 +26,15 @@ fn temp_dir(name: &str) -> PathBuf {
 
 /// `learner serve` on `port` (0: any) with the token; returns it and its port.
 fn serve(data_dir: &Path, port: u16) -> (Spawned, u16) {
+    serve_with(data_dir, port, &[])
+}
+
+fn serve_with(data_dir: &Path, port: u16, extra: &[&std::ffi::OsStr]) -> (Spawned, u16) {
     let mut learner = Spawned::spawn(
         command("learner")
             .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--checkpoint-seconds", "1", "--data-dir"])
             .arg(data_dir)
+            .args(extra)
             .env("LTLZERO_TOKEN", TOKEN)
             .stdout(Stdio::piped())
             .stderr(Stdio::null()),
@@ -101,7 +106,8 @@ fn two_grpc_actors_solve_a_deterministic_case_and_ctl_round_trips() {
     assert_eq!(joined.len(), 2, "both actors played: {s}");
     assert!(joined.iter().all(|a| a["episodes"].as_u64().unwrap() > 0), "{s}");
     let summary: Value =
-        serde_json::from_slice(&std::fs::read(data.join("experiments").join(&id).join("summary.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(data.join("experiments").join(&id).join("summary.json")).unwrap())
+            .unwrap();
     assert_eq!(summary["success_exact"], 1.0);
     assert_eq!(summary["stop_reason"], "solved");
 
@@ -183,17 +189,16 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
     let wrong = command("learner").args(["ctl", "--learner", &url, "--token", "nope", "list"]).output().unwrap();
     assert!(!wrong.status.success());
     assert!(String::from_utf8_lossy(&wrong.stderr).contains("wrong bearer token"), "{wrong:?}");
-    let none = command("learner").args(["ctl", "--learner", &url, "list"]).env_remove("LTLZERO_TOKEN").output().unwrap();
+    let none =
+        command("learner").args(["ctl", "--learner", &url, "list"]).env_remove("LTLZERO_TOKEN").output().unwrap();
     assert!(String::from_utf8_lossy(&none.stderr).contains("Bearer"), "{none:?}");
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
         let mut options = ClientOptions::new(url.clone());
         options.token = Some(TOKEN.into());
         let mut client = LearnerClient::connect(&options).await.unwrap();
-        let welcome = client
-            .join(&JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "probe".into() })
-            .await
-            .unwrap();
+        let welcome =
+            client.join(&JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "probe".into() }).await.unwrap();
         let start = welcome.starts[0];
         let report = |state: ProductState, policy: [f32; 4]| EpisodeReport {
             origin: EpisodeOrigin {
@@ -251,5 +256,52 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
         }
     });
     assert_eq!(status(port, &id)["episodes"], 1, "the refused episodes were not counted");
+    std::fs::remove_dir_all(&data).unwrap();
+}
+
+#[test]
+fn tls_with_a_token_serves_ctl_and_actors_and_refuses_plain_text() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = temp_dir("tls");
+    let (ca, cert, key) = tls_material(&data.join("tls"), &["localhost"]);
+    let (_learner, port) =
+        serve_with(&data, 0, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()]);
+    let url = format!("https://localhost:{port}");
+    let ctl_tls = |args: &[&str]| {
+        command("learner")
+            .args(["ctl", "--learner", &url, "--tls-ca"])
+            .arg(&ca)
+            .args(args)
+            .env("LTLZERO_TOKEN", TOKEN)
+            .output()
+            .unwrap()
+    };
+    let listed = ctl_tls(&["list"]);
+    assert!(listed.status.success(), "{}", String::from_utf8_lossy(&listed.stderr));
+    let plain = ctl(port, &["list"]);
+    assert!(!plain.status.success(), "plain text must not reach a TLS learner");
+    let started = ctl_tls(&[
+        "start",
+        case_path("sequential_delivery_0").to_str().unwrap(),
+        "--set",
+        "slip=1",
+        "--set",
+        "horizon=30",
+    ]);
+    assert!(started.status.success(), "{}", String::from_utf8_lossy(&started.stderr));
+    let id = String::from_utf8(started.stdout).unwrap().lines().last().unwrap().to_string();
+    let _actor = Spawned::spawn(
+        std::process::Command::new(binary("actor"))
+            .args(["run", "--learner", &url, "--tls-ca"])
+            .arg(&ca)
+            .env("LTLZERO_TOKEN", TOKEN)
+            .env("RAYON_NUM_THREADS", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    wait_until(60.0, "the experiment to be solved over TLS", || {
+        let out = ctl_tls(&["status", &id, "--json"]);
+        out.status.success() && serde_json::from_slice::<Value>(&out.stdout).unwrap()["state"] == "solved"
+    });
     std::fs::remove_dir_all(&data).unwrap();
 }

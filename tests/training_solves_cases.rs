@@ -98,7 +98,6 @@ fn train_and_eval(actors: &str) {
         .args(["train", "cases/sequential_delivery_1.toml", "--slip", "1", "--horizon", "30", "--json", "--out"])
         .arg(&out)
         .args(["--actors", actors])
-        .env("LTLZERO_ACTOR", ltlzero_tests::binary("actor"))
         .output()
         .unwrap();
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));

@@ -198,8 +198,7 @@ impl PolicyValueNet {
     /// Restores Adam's state written by [`Self::optimizer_bytes`] of a network of this shape.
     pub fn load_optimizer_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
         let incompatible = |m: String| NetworkError::Incompatible(m);
-        let (_, metadata) =
-            safetensors::SafeTensors::read_metadata(bytes).map_err(|e| incompatible(e.to_string()))?;
+        let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| incompatible(e.to_string()))?;
         let step = metadata
             .metadata()
             .as_ref()
@@ -210,7 +209,9 @@ impl PolicyValueNet {
         let mut moments = Vec::new();
         for (name, var, m, _) in &self.optimizer.moments {
             let get = |prefix: &str| -> Result<Tensor, NetworkError> {
-                let t = loaded.get(&format!("{prefix}.{name}")).ok_or_else(|| incompatible(format!("no `{prefix}.{name}`")))?;
+                let t = loaded
+                    .get(&format!("{prefix}.{name}"))
+                    .ok_or_else(|| incompatible(format!("no `{prefix}.{name}`")))?;
                 if t.dims() != m.dims() {
                     return Err(incompatible(format!("`{prefix}.{name}` is {:?}, expected {:?}", t.dims(), m.dims())));
                 }
@@ -404,4 +405,3 @@ mod tests {
         assert!(matches!(b.load_bytes(&a.to_bytes().unwrap()), Err(NetworkError::Incompatible(_))));
     }
 }
-

@@ -110,6 +110,9 @@ pub enum Command {
     ///
     /// Example: learner serve --listen 127.0.0.1:50051 --data-dir /var/lib/ltlzero --token-file token
     Serve(ServeArgs),
+    /// Run an actor: what `train --actors N` starts, in copies of this executable.
+    #[command(hide = true)]
+    Actor(actor::RunArgs),
     /// Control a learner over gRPC: start, stop, watch and list experiments.
     ///
     /// Example: learner ctl start cases/office_world.toml --set slip=0.8 --set horizon=100
@@ -278,6 +281,9 @@ pub enum BenchCommand {
         /// Budget per run.
         #[arg(long, default_value_t = 60.0)]
         max_seconds: f64,
+        /// Local actor processes per run (0: the single-process trainer, in this process).
+        #[arg(long, default_value_t = 0)]
+        actors: usize,
     },
     /// Network forward latency at batch 1 and 64, and one training step at batch 32.
     ///

@@ -11,8 +11,8 @@
 
 use anyhow::Context;
 use ltlzero::encoding::Encoder;
-pub use ltlzero::method::config::RunConfig;
 use ltlzero::method::config::Preset;
+pub use ltlzero::method::config::RunConfig;
 use ltlzero::method::policy::{ExtractedPolicy, PolicyEntry, PolicyTable, evaluate_online, evaluate_sampled};
 use ltlzero::method::search::SearchTree;
 use ltlzero::method::training::TrainingOutcome;

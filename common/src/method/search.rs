@@ -238,7 +238,9 @@ impl SearchTree {
     pub fn merge(&mut self, deltas: &[NodeDelta]) -> Result<usize, MergeError> {
         for d in deltas {
             let nodes = self.index.len();
-            let check = |key: NodeKey| if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) };
+            let check = |key: NodeKey| {
+                if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) }
+            };
             check(d.key)?;
             let finite = d.prior.iter().chain(&d.value_sum).chain([&d.leaf_value]).all(|v| v.is_finite());
             if !finite {

@@ -357,7 +357,11 @@ impl Learning {
     /// Restores counters, generators and the buffer's samples from a checkpoint.
     pub fn restore(&mut self, state: LearningState, buffer: Vec<Sample>) -> Result<(), String> {
         if state.solved.len() != self.valid.len() {
-            return Err(format!("{} starts in the checkpoint, {} valid starts here", state.solved.len(), self.valid.len()));
+            return Err(format!(
+                "{} starts in the checkpoint, {} valid starts here",
+                state.solved.len(),
+                self.valid.len()
+            ));
         }
         self.trainer.buffer = buffer.into();
         self.state = state;

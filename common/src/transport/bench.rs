@@ -145,9 +145,10 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let url = format!("http://{}", listener.local_addr()?);
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(grpc::serve(Arc::new(AckingHub { link }), listener, ServerOptions::default(), async {
-            let _ = stop_rx.await;
-        }));
+        let server =
+            tokio::spawn(grpc::serve(Arc::new(AckingHub { link }), listener, ServerOptions::default(), async {
+                let _ = stop_rx.await;
+            }));
         let mut client = LearnerClient::connect(&ClientOptions::new(url)).await?;
         let template = episode_of(bytes, 0, 0);
         let (tx, mut rx) = client.play(template.clone()).await?;

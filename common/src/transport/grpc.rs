@@ -153,7 +153,9 @@ impl<H: Hub> Learner for Service<H> {
         tokio::spawn(async move {
             while let Some(answer) = pending_rx.recv().await {
                 let message = match answer.await {
-                    Ok(Ok(ack)) => Ok(pb::LearnerMessage { kind: Some(pb::learner_message::Kind::Ack(wire::ack_to_pb(&ack))) }),
+                    Ok(Ok(ack)) => {
+                        Ok(pb::LearnerMessage { kind: Some(pb::learner_message::Kind::Ack(wire::ack_to_pb(&ack))) })
+                    }
                     Ok(Err(reason)) => Err(Status::invalid_argument(reason)),
                     Err(_) => Err(Status::unavailable("the experiment has ended")),
                 };
@@ -290,7 +292,13 @@ pub struct ClientOptions {
 
 impl ClientOptions {
     pub fn new(url: impl Into<String>) -> ClientOptions {
-        ClientOptions { url: url.into(), token: None, tls_ca_pem: None, tls_domain: None, connect_timeout: Duration::from_secs(5) }
+        ClientOptions {
+            url: url.into(),
+            token: None,
+            tls_ca_pem: None,
+            tls_domain: None,
+            connect_timeout: Duration::from_secs(5),
+        }
     }
 }
 
@@ -310,7 +318,9 @@ impl ClientError {
     pub fn is_transient(&self) -> bool {
         match self {
             ClientError::Connect { .. } => true,
-            ClientError::Refused(s) => matches!(s.code(), tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled),
+            ClientError::Refused(s) => {
+                matches!(s.code(), tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled)
+            }
             ClientError::Wire(_) => false,
         }
     }
@@ -418,7 +428,8 @@ impl LearnerClient {
             .stop(pb::StopRequest { experiment_id: experiment_id.to_string() })
             .await
             .map_err(ClientError::Refused)?;
-        let status = reply.into_inner().status.ok_or(wire::WireError::Missing { message: "StopReply", field: "status" })?;
+        let status =
+            reply.into_inner().status.ok_or(wire::WireError::Missing { message: "StopReply", field: "status" })?;
         Ok(wire::status_from_pb(status)?)
     }
 
@@ -445,12 +456,13 @@ fn source_chain(e: &dyn std::error::Error) -> String {
     parts.join(": ")
 }
 
-
 impl From<ClientError> for super::LinkError {
     fn from(e: ClientError) -> super::LinkError {
         use super::LinkError;
         match &e {
-            ClientError::Refused(s) if s.code() == tonic::Code::NotFound => LinkError::NoExperiment(s.message().to_string()),
+            ClientError::Refused(s) if s.code() == tonic::Code::NotFound => {
+                LinkError::NoExperiment(s.message().to_string())
+            }
             ClientError::Refused(s) if s.code() == tonic::Code::FailedPrecondition => {
                 LinkError::NoExperiment(s.message().to_string())
             }

@@ -171,10 +171,18 @@ pub struct ExperimentStatus {
 /// the acknowledgements).
 #[derive(Debug)]
 pub enum Inbound {
-    Join { request: JoinRequest, reply: tokio::sync::oneshot::Sender<Result<Welcome, String>> },
-    Episode { report: Box<EpisodeReport>, reply: tokio::sync::oneshot::Sender<Result<Ack, String>> },
+    Join {
+        request: JoinRequest,
+        reply: tokio::sync::oneshot::Sender<Result<Welcome, String>>,
+    },
+    Episode {
+        report: Box<EpisodeReport>,
+        reply: tokio::sync::oneshot::Sender<Result<Ack, String>>,
+    },
     /// The actor's connection ended: its outstanding starts return to the pool.
-    Left { actor_run_id: String },
+    Left {
+        actor_run_id: String,
+    },
 }
 
 /// A running experiment as a transport reaches it.

@@ -144,6 +144,7 @@ pub fn train(
     preset: PresetArg,
     seeds: u64,
     max_seconds: f64,
+    actors: usize,
 ) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&slip), "--slip {slip}: not a probability in [0, 1]");
     anyhow::ensure!(
@@ -153,7 +154,7 @@ pub fn train(
     let preset = Preset::from(preset);
     let cases = load_case_dir(dir)?;
     println!(
-        "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, RAYON_NUM_THREADS={}",
+        "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, {actors} actors, RAYON_NUM_THREADS={}",
         preset.name(),
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into())
     );
@@ -172,13 +173,18 @@ pub fn train(
             let mut config = preset.config(slip);
             config.seed = seed;
             config.max_seconds = max_seconds;
-            let (_, outcome) = training::train(&product, horizon, case.semantics, &config, &mut |_| {})?;
-            seconds.push(outcome.train_seconds);
-            episodes.push(outcome.episodes);
-            optimum = outcome.optimum;
-            min_exact = min_exact.min(outcome.success_exact);
-            min_ratio =
-                min_ratio.min(if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 });
+            let (train_seconds, run_episodes, run_optimum, exact) = if actors == 0 {
+                let (_, outcome) = training::train(&product, horizon, case.semantics, &config, &mut |_| {})?;
+                (outcome.train_seconds, outcome.episodes, outcome.optimum, outcome.success_exact)
+            } else {
+                let summary = train_with_actors(case, preset, slip, horizon, seed, max_seconds, actors)?;
+                (summary.train_seconds, summary.episodes, summary.optimum, summary.success_exact)
+            };
+            seconds.push(train_seconds);
+            episodes.push(run_episodes);
+            optimum = run_optimum;
+            min_exact = min_exact.min(exact);
+            min_ratio = min_ratio.min(if run_optimum > 0.0 { exact / run_optimum } else { 0.0 });
         }
         seconds.sort_by(f64::total_cmp);
         episodes.sort_unstable();
@@ -197,12 +203,43 @@ pub fn train(
     Ok(())
 }
 
+/// One `learner train --actors N` run of this executable, its summary.
+fn train_with_actors(
+    case: &ltlzero::world::Case,
+    preset: Preset,
+    slip: f64,
+    horizon: usize,
+    seed: u64,
+    max_seconds: f64,
+    actors: usize,
+) -> anyhow::Result<crate::run_dir::Summary> {
+    let out = std::env::temp_dir().join(format!("ltlzero-bench-{}-{}-{seed}", std::process::id(), case.name));
+    let file = out.with_extension("toml");
+    std::fs::write(&file, &case.source)?;
+    let run = std::process::Command::new(std::env::current_exe()?)
+        .arg("train")
+        .arg(&file)
+        .args(["--preset", preset.name(), "--slip", &slip.to_string(), "--horizon", &horizon.to_string()])
+        .args(["--seed", &seed.to_string(), "--max-seconds", &max_seconds.to_string()])
+        .args(["--actors", &actors.to_string(), "--json", "--out"])
+        .arg(&out)
+        .stderr(std::process::Stdio::null())
+        .output()?;
+    anyhow::ensure!(run.status.success(), "{}: training with actors failed", case.name);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_file(&file);
+    Ok(serde_json::from_slice(&run.stdout)?)
+}
+
 pub fn transport(repeat: usize, json: bool) -> anyhow::Result<()> {
     use ltlzero::transport::bench::{self, Figures};
     let runs: [(&str, usize, usize); 4] =
         [("iceoryx2", 10_000, 50_000), ("iceoryx2", 1 << 20, 2_000), ("gRPC", 10_000, 20_000), ("gRPC", 1 << 20, 200)];
     if !json {
-        println!("{:<9} {:>9} {:>12} {:>10} {:>10} {:>10}", "transport", "message", "messages/s", "MB/s", "p50 µs", "p99 µs");
+        println!(
+            "{:<9} {:>9} {:>12} {:>10} {:>10} {:>10}",
+            "transport", "message", "messages/s", "MB/s", "p50 µs", "p99 µs"
+        );
     }
     for (transport, bytes, count) in runs {
         let mut all: Vec<Figures> = Vec::new();
@@ -330,9 +367,9 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
             }
             anyhow::Ok(started.elapsed().as_secs_f64())
         })?;
-        let done = handle.status().episodes;
-        handle.request_stop();
+        // After the loop has ended, the status holds its last batch too.
         handle.shutdown();
+        let done = handle.status().episodes;
         let _ = std::fs::remove_dir_all(&dir);
         anyhow::ensure!(done as usize == per_actor * actors.max(1), "{done} episodes counted");
         let rate = done as f64 / seconds;
@@ -399,10 +436,6 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
         v[v.len() / 2]
     };
     let (one, two) = (median(&mut rates[0]), median(&mut rates[1]));
-    println!(
-        "{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}×",
-        case.name,
-        two / one.max(1e-9)
-    );
+    println!("{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}×", case.name, two / one.max(1e-9));
     Ok(())
 }

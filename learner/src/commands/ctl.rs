@@ -18,7 +18,8 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<()> {
         let mut client = LearnerClient::connect(&options).await?;
         match &args.command {
             CtlCommand::Start { case, settings } => {
-                let case_toml = std::fs::read_to_string(case).with_context(|| format!("{}: cannot read", case.display()))?;
+                let case_toml =
+                    std::fs::read_to_string(case).with_context(|| format!("{}: cannot read", case.display()))?;
                 // Check the file here too, for errors that name the user's own path.
                 let parsed = ltlzero::world::Case::load(case)?;
                 let settings = settings

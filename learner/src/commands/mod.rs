@@ -33,9 +33,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => bench::ingest(episodes, actors, repeat),
         Command::Bench(BenchCommand::Scaling { case, seconds, repeat }) => bench::scaling(&case, seconds, repeat),
         Command::Serve(args) => serve::run(&args),
+        Command::Actor(args) => actor::run(&args),
         Command::Ctl(args) => ctl::run(&args),
-        Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds }) => {
-            bench::train(&cases, slip, horizon, preset, seeds, max_seconds)
+        Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds, actors }) => {
+            bench::train(&cases, slip, horizon, preset, seeds, max_seconds, actors)
         }
     }
 }

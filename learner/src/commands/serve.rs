@@ -17,7 +17,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     );
     let tls = match (&args.tls_cert, &args.tls_key) {
         (Some(cert), Some(key)) => Some(ServerTls {
-            cert_pem: std::fs::read(cert).with_context(|| format!("{}: cannot read the certificate", cert.display()))?,
+            cert_pem: std::fs::read(cert)
+                .with_context(|| format!("{}: cannot read the certificate", cert.display()))?,
             key_pem: std::fs::read(key).with_context(|| format!("{}: cannot read the key", key.display()))?,
         }),
         _ => None,
@@ -25,7 +26,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     if let Some(token) = &args.token {
         anyhow::ensure!(!token.is_empty() && token.is_ascii(), "--token: must be non-empty ASCII");
     }
-    let options = LoopOptions { checkpoint_every: Duration::from_secs_f64(args.checkpoint_seconds), ..LoopOptions::default() };
+    let options =
+        LoopOptions { checkpoint_every: Duration::from_secs_f64(args.checkpoint_seconds), ..LoopOptions::default() };
     let hub = Arc::new(LearnerHub::open(args.data_dir.clone(), options)?);
     let runtime = tokio::runtime::Runtime::new()?;
     let served = runtime.block_on(async {

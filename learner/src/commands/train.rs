@@ -188,28 +188,20 @@ impl Drop for Children {
     }
 }
 
-/// The `actor` binary: beside this executable, else on PATH (LTLZERO_ACTOR overrides).
-fn actor_binary() -> PathBuf {
-    if let Some(path) = std::env::var_os("LTLZERO_ACTOR") {
-        return PathBuf::from(path);
-    }
-    let beside = std::env::current_exe().ok().and_then(|p| Some(p.parent()?.join("actor")));
-    beside.filter(|p| p.exists()).unwrap_or_else(|| PathBuf::from("actor"))
-}
-
-/// Starts `count` local actors of `experiment_id` over shared memory, one core each.
+/// Starts `count` local actor processes of `experiment_id` over shared memory, one core each.
 pub(crate) fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
-    let binary = actor_binary();
+    // This executable runs the actor too (a hidden subcommand): no version skew.
+    let binary = std::env::current_exe().context("cannot find this executable to start actors")?;
     let mut children = Children(Vec::new());
     for _ in 0..count {
         let child = Command::new(&binary)
-            .args(["run", "--local", "--experiment", experiment_id, "--exit-when-done"])
+            .args(["actor", "--local", "--experiment", experiment_id, "--exit-when-done"])
             .env("RAYON_NUM_THREADS", "1")
             .env("RUST_LOG", std::env::var("LTLZERO_ACTOR_LOG").unwrap_or_else(|_| "warn".into()))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .spawn()
-            .with_context(|| format!("cannot start the actor `{}` (set LTLZERO_ACTOR to its path)", binary.display()))?;
+            .with_context(|| format!("cannot start an actor ({})", binary.display()))?;
         children.0.push(child);
     }
     Ok(children)

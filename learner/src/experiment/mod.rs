@@ -178,8 +178,7 @@ impl Engine {
         let config = &spec.config;
         let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
         let mut seeds = rand_chacha::ChaCha8Rng::seed_from_u64(config.training.seed);
-        let mut learning =
-            Learning::new(&product, config.horizon, config.semantics, &config.training, &mut seeds)?;
+        let mut learning = Learning::new(&product, config.horizon, config.semantics, &config.training, &mut seeds)?;
         let mut tree = SearchTree::new(&product, config.horizon, config.training.search.time_aware);
         let checkpoint = Checkpoint::read(dir)?;
         let mut engine_state = (0u64, 0.0, 0u64, ExperimentState::Running, String::new(), 0u64);
@@ -242,7 +241,10 @@ impl Engine {
     }
 
     fn weights(&self) -> anyhow::Result<WeightsUpdate> {
-        Ok(WeightsUpdate { version: self.weights_version, safetensors: Arc::new(self.learning.trainer.net.to_bytes()?) })
+        Ok(WeightsUpdate {
+            version: self.weights_version,
+            safetensors: Arc::new(self.learning.trainer.net.to_bytes()?),
+        })
     }
 
     fn run(
@@ -262,7 +264,8 @@ impl Engine {
                     batch.push(message);
                 }
             } else {
-                match runtime.block_on(async { tokio::time::timeout(Duration::from_millis(100), inbound.recv()).await }) {
+                match runtime.block_on(async { tokio::time::timeout(Duration::from_millis(100), inbound.recv()).await })
+                {
                     Ok(Some(message)) => batch.push(message),
                     Ok(None) => break,
                     Err(_) => {}
@@ -457,11 +460,19 @@ impl Engine {
             // join again once it sees the stream end; keep the start accounted for.
             self.learning.release(start);
         }
-        Ok(Ack { sequence: origin.sequence, next_start, stop: !running, weights_version: self.weights_version, accepted })
+        Ok(Ack {
+            sequence: origin.sequence,
+            next_start,
+            stop: !running,
+            weights_version: self.weights_version,
+            accepted,
+        })
     }
 
     fn finish(&mut self, reason: Option<StopReason>) -> anyhow::Result<()> {
-        if self.learning.state.last_evaluation != self.learning.state.episodes && !self.learning.valid_starts().is_empty() {
+        if self.learning.state.last_evaluation != self.learning.state.episodes
+            && !self.learning.valid_starts().is_empty()
+        {
             self.evaluate()?;
         }
         (self.state, self.reason) = match reason {
@@ -559,10 +570,7 @@ impl Engine {
         let (mark, episodes, steps) = self.rate_mark;
         let elapsed = mark.elapsed().as_secs_f64();
         if elapsed >= 2.0 {
-            self.rates = (
-                (s.episodes as u64 - episodes) as f64 / elapsed,
-                (s.search_steps - steps) as f64 / elapsed,
-            );
+            self.rates = ((s.episodes as u64 - episodes) as f64 / elapsed, (s.search_steps - steps) as f64 / elapsed);
             self.rate_mark = (Instant::now(), s.episodes as u64, s.search_steps);
         }
         let (fill, capacity) = self.learning.trainer.fill();

@@ -1,0 +1,91 @@
+//! The actor: plays MCTS episodes of a learner's experiment and sends them back.
+//!
+//! [`Cli`] is the raw flags; `play` is one session (join, play until the experiment ends
+//! or the link fails); [`run`] reconnects with growing, jittered backoff and a fresh run
+//! id, so that an actor outlives a learner restart. The `actor` binary is this library's
+//! command line; `learner train --actors N` runs the same code in copies of itself, so
+//! that local actors always match the learner's version.
+
+mod play;
+
+use clap::{Args, Parser, Subcommand};
+use ltlzero::transport::LinkError;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Plays Monte-Carlo tree search episodes on a case's product MDP for a learner: the
+/// learner hands out starts and weights, the actor sends back each episode (states,
+/// per-step search policies, the LTLf reward) with the search statistics it gained.
+#[derive(Parser, Debug)]
+#[command(name = "actor", version, about, long_about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Join a learner's experiment and play episodes until told to stop.
+    ///
+    /// Over gRPC (another machine, or this one) with --learner, or over shared memory
+    /// with --local (the learner's machine; needs --experiment). Without --experiment the
+    /// actor joins any running experiment, and after it ends waits for the next one.
+    ///
+    /// Example: actor run --learner http://learner:50051 --token-file /run/secrets/token
+    Run(RunArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The learner's gRPC URL (https:// with TLS).
+    #[arg(long, conflicts_with = "local", required_unless_present = "local")]
+    pub learner: Option<String>,
+    /// Talk to a learner on this machine over shared memory.
+    #[arg(long, requires = "experiment")]
+    pub local: bool,
+    /// The experiment to join (default: any running one).
+    #[arg(long)]
+    pub experiment: Option<String>,
+    /// Bearer token (also from LTLZERO_TOKEN).
+    #[arg(long, env = "LTLZERO_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// CA certificate (PEM) that signed the learner's certificate.
+    #[arg(long)]
+    pub tls_ca: Option<PathBuf>,
+    /// The name the learner's certificate is for, if not the URL's host.
+    #[arg(long)]
+    pub tls_domain: Option<String>,
+    /// Exit once the joined experiment ends, instead of waiting for the next.
+    #[arg(long)]
+    pub exit_when_done: bool,
+}
+
+/// Plays episodes until the experiment ends (with --exit-when-done or --experiment) or forever.
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    let target = play::Target::from_args(args)?;
+    let mut backoff = Duration::from_millis(200);
+    loop {
+        let run_id = format!("a{:016x}", rand::random::<u64>());
+        match play::session(&target, &run_id) {
+            Ok(()) if args.exit_when_done || args.experiment.is_some() => return Ok(()),
+            Ok(()) => {
+                backoff = Duration::from_millis(200);
+                tracing::info!("the experiment ended; waiting for the next one");
+                std::thread::sleep(Duration::from_secs(1));
+            }
+            Err(LinkError::Refused(reason)) => anyhow::bail!("the learner refused this actor: {reason}"),
+            Err(LinkError::NoExperiment(reason)) if args.exit_when_done => anyhow::bail!("{reason}"),
+            Err(LinkError::NoExperiment(reason)) => {
+                tracing::info!(%reason, "waiting for an experiment");
+                std::thread::sleep(Duration::from_secs(1));
+            }
+            Err(e) => {
+                // Growing backoff with jitter, so that many actors do not return at once.
+                let pause = backoff.mul_f64(0.5 + rand::random::<f64>());
+                tracing::warn!(error = %e, retry_in = format!("{:.1} s", pause.as_secs_f64()), "learner unavailable");
+                std::thread::sleep(pause);
+                backoff = (backoff * 2).min(Duration::from_secs(10));
+            }
+        }
+    }
+}
