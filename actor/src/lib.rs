@@ -60,6 +60,20 @@ pub struct RunArgs {
     pub exit_when_done: bool,
 }
 
+/// Logs to stderr (coloured only on a terminal) at RUST_LOG's level, `info` by default:
+/// the setup of both binaries.
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+}
+
 /// Plays episodes until the experiment ends (with --exit-when-done or --experiment) or forever.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let target = play::Target::from_args(args)?;

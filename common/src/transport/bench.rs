@@ -26,8 +26,20 @@ pub struct Figures {
     pub latency_p99_us: f64,
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+impl Figures {
+    fn new(transport: &'static str, bytes: usize, messages: usize, seconds: f64, mut latencies: Vec<f64>) -> Figures {
+        latencies.sort_by(f64::total_cmp);
+        let percentile = |q: f64| latencies[((latencies.len() - 1) as f64 * q).round() as usize];
+        Figures {
+            transport,
+            message_bytes: bytes,
+            messages,
+            messages_per_second: messages as f64 / seconds,
+            megabytes_per_second: (messages * bytes) as f64 / seconds / 1e6,
+            latency_p50_us: percentile(0.5),
+            latency_p99_us: percentile(0.99),
+        }
+    }
 }
 
 /// iceoryx2: `count` messages of `bytes` as fast as they go, then `probes` one at a
@@ -66,16 +78,7 @@ pub fn shm(bytes: usize, count: usize, probes: usize) -> Result<Figures, ShmErro
         latencies.push((epoch.elapsed().as_nanos() as u64).saturating_sub(sent) as f64 / 1e3);
     }
     sender.join().expect("the sender thread")?;
-    latencies.sort_by(f64::total_cmp);
-    Ok(Figures {
-        transport: "iceoryx2",
-        message_bytes: bytes,
-        messages: count,
-        messages_per_second: count as f64 / seconds,
-        megabytes_per_second: (count * bytes) as f64 / seconds / 1e6,
-        latency_p50_us: percentile(&latencies, 0.5),
-        latency_p99_us: percentile(&latencies, 0.99),
-    })
+    Ok(Figures::new("iceoryx2", bytes, count, seconds, latencies))
 }
 
 /// A hub that acknowledges every episode at once, and notes when each arrived.
@@ -190,19 +193,10 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
         while let Ok(l) = latency_rx.try_recv() {
             latencies.push(l);
         }
-        latencies.sort_by(f64::total_cmp);
         if acked < count + probes || latencies.is_empty() {
             return Err(format!("only {acked} of {} acknowledgements", count + probes).into());
         }
-        Ok(Figures {
-            transport: "gRPC",
-            message_bytes: bytes,
-            messages: count,
-            messages_per_second: count as f64 / seconds,
-            megabytes_per_second: (count * bytes) as f64 / seconds / 1e6,
-            latency_p50_us: percentile(&latencies, 0.5),
-            latency_p99_us: percentile(&latencies, 0.99),
-        })
+        Ok(Figures::new("gRPC", bytes, count, seconds, latencies))
     })
 }
 
