@@ -137,6 +137,10 @@ pub struct ServeArgs {
     /// The certificate's private key (PEM).
     #[arg(long, requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+    /// Also serve the gRPC health service alone, in plain text, here (for probes that
+    /// speak no TLS, such as kubelet's), e.g. 0.0.0.0:8081.
+    #[arg(long)]
+    pub health_listen: Option<String>,
     /// Seconds between checkpoints of each running experiment.
     #[arg(long, default_value_t = 30.0)]
     pub checkpoint_seconds: f64,

@@ -65,10 +65,12 @@ pub struct ServerTls {
 }
 
 /// How the server listens and whom it lets in.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct ServerOptions {
     pub token: Option<String>,
     pub tls: Option<ServerTls>,
+    /// A second listener serving only the health service, in plain text.
+    pub health: Option<tokio::net::TcpListener>,
 }
 
 struct Service<H> {
@@ -252,17 +254,35 @@ pub async fn serve<H: Hub>(
         shutdown.await;
         let _ = closing_tx.send(true);
     };
+    let health_closing = closing.clone();
     let learner = LearnerServer::new(Service { hub, closing })
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let learner = tonic::service::interceptor::InterceptedService::new(learner, authorise);
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<LearnerServer<Service<H>>>().await;
+    if let Some(listener) = options.health {
+        let mut closing = health_closing.clone();
+        let probes = Server::builder().add_service(health_service.clone()).serve_with_incoming_shutdown(
+            tokio_stream::wrappers::TcpListenerStream::new(listener),
+            async move {
+                let _ = closing.wait_for(|c| *c).await;
+            },
+        );
+        tokio::spawn(async move {
+            if let Err(e) = probes.await {
+                tracing::error!(error = %e, "the health listener failed");
+            }
+        });
+    }
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::DESCRIPTOR)
         .build_v1()
         .expect("the embedded descriptor set is valid");
     let mut server = Server::builder()
+        // A vanished actor (power, network) is noticed and its starts handed out again.
+        .http2_keepalive_interval(Some(Duration::from_secs(10)))
+        .http2_keepalive_timeout(Some(Duration::from_secs(10)))
         .initial_stream_window_size(STREAM_WINDOW)
         .initial_connection_window_size(CONNECTION_WINDOW)
         .tcp_nodelay(true);
@@ -353,6 +373,10 @@ impl LearnerClient {
         let mut endpoint = Endpoint::from_shared(options.url.clone())
             .map_err(|e| connect_error(e.to_string()))?
             .connect_timeout(options.connect_timeout)
+            // A cut link shows as missed pings within ~10 s, not a stream silent forever.
+            .http2_keep_alive_interval(Duration::from_secs(5))
+            .keep_alive_timeout(Duration::from_secs(5))
+            .keep_alive_while_idle(true)
             .initial_stream_window_size(STREAM_WINDOW)
             .initial_connection_window_size(CONNECTION_WINDOW)
             .tcp_nodelay(true);

@@ -47,7 +47,15 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
             }
             tracing::info!("shutting down: checkpointing every experiment");
         };
-        let options = ServerOptions { token: args.token.clone(), tls };
+        let health = match &args.health_listen {
+            Some(address) => Some(
+                tokio::net::TcpListener::bind(address)
+                    .await
+                    .with_context(|| format!("--health-listen {address}: cannot bind"))?,
+            ),
+            None => None,
+        };
+        let options = ServerOptions { token: args.token.clone(), tls, health };
         grpc::serve(hub.clone(), listener, options, shutdown).await.context("the gRPC server failed")
     });
     hub.shutdown();

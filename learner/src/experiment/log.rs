@@ -90,3 +90,49 @@ impl EpisodeLog {
         self.len
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ltlzero::method::episode::{Episode, EpisodeStep};
+    use ltlzero::product::ProductState;
+    use ltlzero::transport::protocol::EpisodeOrigin;
+
+    fn report(sequence: u64) -> EpisodeReport {
+        let step = EpisodeStep { state: ProductState { world: 2, dfa: 1 }, remaining: 3, policy: [0.25; 4] };
+        EpisodeReport {
+            origin: EpisodeOrigin { experiment_id: "e".into(), actor_run_id: "a".into(), sequence, weights_version: 1 },
+            episode: Episode { start: 4, steps: vec![step; 3], success: sequence % 2 == 0, search_steps: 9 },
+            statistics: vec![],
+        }
+    }
+
+    /// What a learner killed in the middle of a write leaves: whole records are kept,
+    /// the torn one is cut off, and replay starts where a checkpoint says.
+    #[test]
+    fn a_torn_tail_is_cut_and_whole_records_replay() {
+        let dir = std::env::temp_dir().join(format!("ltlzero-log-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("episodes.log");
+        let (mut log, replay) = EpisodeLog::open(&path, 0).unwrap();
+        assert!(replay.is_empty());
+        log.append(&[&report(0), &report(1)]).unwrap();
+        let after_two = log.len();
+        log.append(&[&report(2)]).unwrap();
+        let whole = log.len();
+        drop(log);
+        // A torn record: a header promising more bytes than follow.
+        let mut file = OpenOptions::new().append(true).open(&path).unwrap();
+        file.write_all(&[200, 0, 0, 0, 1, 2, 3, 4, 9, 9]).unwrap();
+        drop(file);
+        let (log, replay) = EpisodeLog::open(&path, 0).unwrap();
+        assert_eq!(replay, vec![report(0), report(1), report(2)]);
+        assert_eq!(log.len(), whole);
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), whole, "the torn tail is gone");
+        drop(log);
+        let (_, tail) = EpisodeLog::open(&path, after_two).unwrap();
+        assert_eq!(tail, vec![report(2)], "replay starts at the checkpoint's offset");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

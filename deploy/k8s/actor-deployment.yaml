@@ -1,0 +1,54 @@
+# Actors: each joins whichever experiment is running on the learner, plays episodes on one
+# core, reconnects after learner restarts, and waits for the next experiment when one
+# ends. Scale with: kubectl scale deployment/actor --replicas=64
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: actor
+spec:
+  replicas: 2
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: actor
+  template:
+    metadata:
+      labels:
+        app.kubernetes.io/name: actor
+    spec:
+      securityContext:
+        runAsUser: 10001
+      containers:
+        - name: actor
+          image: ltlzero
+          command: ["actor"]
+          args:
+            - run
+            - --learner=https://learner:50051
+            - --tls-ca=/tls/ca.crt
+          env:
+            - name: LTLZERO_TOKEN
+              valueFrom:
+                secretKeyRef:
+                  name: ltlzero-token
+                  key: token
+            # candle reads this once: one core per actor.
+            - name: RAYON_NUM_THREADS
+              value: "1"
+          resources:
+            requests:
+              cpu: "1"
+              memory: 512Mi
+            limits:
+              cpu: "1"
+              memory: 2Gi
+          volumeMounts:
+            - name: tls
+              mountPath: /tls
+              readOnly: true
+      volumes:
+        - name: tls
+          secret:
+            secretName: ltlzero-tls
+            items:
+              - key: ca.crt
+                path: ca.crt
