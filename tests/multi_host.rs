@@ -122,6 +122,7 @@ fn actors_on_other_hosts_train_over_tls_and_survive_a_cut_link() {
             .map(|a| a["actor_run_id"].as_str().unwrap().to_string())
             .collect()
     };
+    let logs: Vec<_> = (1..=2).map(|k| dir.join(format!("actor{k}.log"))).collect();
     let _actors: Vec<Spawned> = (1..=2)
         .map(|k| {
             Spawned::spawn(
@@ -130,24 +131,32 @@ fn actors_on_other_hosts_train_over_tls_and_survive_a_cut_link() {
                     .arg(&ca)
                     .env("RAYON_NUM_THREADS", "1")
                     .stdout(Stdio::null())
-                    .stderr(Stdio::null()),
+                    .stderr(std::fs::File::create(&logs[k - 1]).unwrap()),
             )
         })
         .collect();
+    let actor_log = |k: usize| std::fs::read_to_string(&logs[k - 1]).unwrap_or_default();
     wait_until(90.0, "both remote actors to play", || playing(&status()).len() == 2);
 
-    // Cut the second actor's link: the learner goes on with the first.
+    // Cut the second actor's link for 25 s, long enough for both ends to give the
+    // connection up (HTTP/2 keep-alives): the learner goes on with the first actor.
     must(&["-n", &names[2], "link", "set", &links[1], "down"]);
+    let cut = std::time::Instant::now();
     let before = status()["episodes"].as_u64().unwrap();
     wait_until(90.0, "training to go on without the cut actor", || {
         status()["episodes"].as_u64().unwrap() >= before + 10
     });
+    std::thread::sleep(std::time::Duration::from_secs(25).saturating_sub(cut.elapsed()));
     assert_eq!(status()["state"], "running");
     let known = playing(&status());
 
     // The link returns: the cut actor rejoins (a fresh run id) and plays again.
     must(&["-n", &names[2], "link", "set", &links[1], "up"]);
-    wait_until(120.0, "the cut actor to rejoin", || playing(&status()).iter().any(|run| !known.contains(run)));
+    let rejoined = (0..1200).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        playing(&status()).iter().any(|run| !known.contains(run))
+    });
+    assert!(rejoined, "the cut actor did not rejoin within 120 s; its log:\n{}", actor_log(2));
     assert!(ctl(&["stop", &id]).status.success());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -335,12 +335,18 @@ pub enum ClientError {
 
 impl ClientError {
     /// Whether retrying later may help (the learner is down or restarting).
+    ///
+    /// Anything but a refusal of this client itself (a bad token, a malformed message, an
+    /// unknown method) or a malformed reply: a broken connection shows as Unavailable,
+    /// Unknown, Cancelled, Internal or DeadlineExceeded, depending on where it broke.
     pub fn is_transient(&self) -> bool {
+        use tonic::Code;
         match self {
             ClientError::Connect { .. } => true,
-            ClientError::Refused(s) => {
-                matches!(s.code(), tonic::Code::Unavailable | tonic::Code::Unknown | tonic::Code::Cancelled)
-            }
+            ClientError::Refused(s) => !matches!(
+                s.code(),
+                Code::Unauthenticated | Code::PermissionDenied | Code::InvalidArgument | Code::Unimplemented
+            ),
             ClientError::Wire(_) => false,
         }
     }
