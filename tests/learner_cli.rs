@@ -111,12 +111,16 @@ fn check_accepts_every_shipped_case() {
 
 #[test]
 fn help_teaches_with_examples() {
-    let out = learner(&["solve", "--help"]);
-    let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("Example: learner solve"), "{text}");
+    for sub in ["dfa", "solve", "train", "eval", "check", "serve", "ctl"] {
+        let out = learner(&[sub, "--help"]);
+        let text = String::from_utf8(out.stdout).unwrap();
+        let example = text.lines().find(|l| l.trim_start().starts_with("Example:"));
+        assert!(example.is_some_and(|e| e.contains(&format!("learner {sub}"))), "{sub}: {text}");
+    }
     let out = learner(&["--help"]);
     let text = String::from_utf8(out.stdout).unwrap();
-    for sub in ["dfa", "solve", "check", "bench"] {
+    for sub in ["dfa", "solve", "check", "bench", "serve", "ctl"] {
         assert!(text.contains(sub), "{text}");
     }
+    assert!(!text.contains("actor "), "the hidden actor subcommand stays hidden: {text}");
 }

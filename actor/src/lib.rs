@@ -31,7 +31,7 @@ pub enum Command {
     /// with --local (the learner's machine; needs --experiment). Without --experiment the
     /// actor joins any running experiment, and after it ends waits for the next one.
     ///
-    /// Example: actor run --learner http://learner:50051 --token-file /run/secrets/token
+    /// Example: LTLZERO_TOKEN=$(cat token) actor run --learner https://learner:50051 --tls-ca ca.pem
     Run(RunArgs),
 }
 

@@ -108,7 +108,7 @@ pub enum Command {
     /// the `ltlzero.v1.Learner` service (proto/ltlzero.proto), gRPC server reflection and
     /// the standard health service.
     ///
-    /// Example: learner serve --listen 127.0.0.1:50051 --data-dir /var/lib/ltlzero --token-file token
+    /// Example: LTLZERO_TOKEN=$(cat token) learner serve --listen 0.0.0.0:50051 --data-dir /var/lib/ltlzero
     Serve(ServeArgs),
     /// Run an actor: what `train --actors N` starts, in copies of this executable.
     #[command(hide = true)]
