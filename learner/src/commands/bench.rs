@@ -386,10 +386,8 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
 
 /// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
 pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
-    use crate::experiment::{self, LoopOptions, SpecFile};
+    use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
-    use std::sync::Arc;
-    use std::sync::atomic::{AtomicBool, Ordering};
     anyhow::ensure!(seconds > 3.0, "--seconds {seconds}: more than the 3 s warm-up, please");
     let case = load_case(case)?;
     let settings: Vec<(String, String)> = [("slip", "0.8"), ("target_fraction", "1"), ("max_seconds", "100000")]
@@ -410,22 +408,12 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
                 case_toml: case.source.clone(),
                 config: config.clone(),
             };
-            let handle = experiment::launch(&dir, spec, LoopOptions::default())?;
-            let stop = Arc::new(AtomicBool::new(false));
-            let shm = {
-                let (link, stop) = (handle.link.clone(), stop.clone());
-                std::thread::spawn(move || ltlzero::transport::shm::serve(link, stop))
-            };
-            let children = super::train::spawn_local_actors(&id, actors)?;
+            let run = super::train::LocalRun::start(&dir, spec, actors)?;
             std::thread::sleep(std::time::Duration::from_secs(3));
-            let (t0, e0) = (Instant::now(), handle.status().episodes);
+            let (t0, e0) = (Instant::now(), run.handle.status().episodes);
             std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 3.0));
-            let rate = (handle.status().episodes - e0) as f64 / t0.elapsed().as_secs_f64();
-            drop(children);
-            stop.store(true, Ordering::SeqCst);
-            handle.request_stop();
-            handle.shutdown();
-            shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
+            let rate = (run.handle.status().episodes - e0) as f64 / t0.elapsed().as_secs_f64();
+            run.finish(std::time::Duration::ZERO)?;
             let _ = std::fs::remove_dir_all(&dir);
             println!("round {round}, {actors} actor(s): {rate:.1} episodes/s");
             rates[actors - 1].push(rate);

@@ -189,7 +189,7 @@ impl Drop for Children {
 }
 
 /// Starts `count` local actor processes of `experiment_id` over shared memory, one core each.
-pub(crate) fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
+fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
     // This executable runs the actor too (a hidden subcommand): no version skew.
     let binary = std::env::current_exe().context("cannot find this executable to start actors")?;
     let mut children = Children(Vec::new());
@@ -217,6 +217,46 @@ fn on_interrupt(flag: Arc<AtomicBool>) {
     });
 }
 
+/// An experiment whose learner loop runs in this process, with local actor processes
+/// over shared memory: what `train --actors N` and `bench scaling` run.
+pub(crate) struct LocalRun {
+    pub(crate) handle: experiment::ExperimentHandle,
+    pub(crate) children: Children,
+    shm_stop: Arc<AtomicBool>,
+    shm: std::thread::JoinHandle<Result<(), ltlzero::transport::shm::ShmError>>,
+}
+
+impl LocalRun {
+    /// Launches the experiment in `dir`, its shared-memory server and `actors` actors.
+    pub(crate) fn start(dir: &std::path::Path, spec: SpecFile, actors: usize) -> anyhow::Result<LocalRun> {
+        let id = spec.experiment_id.clone();
+        let handle = experiment::launch(dir, spec, LoopOptions::default())?;
+        let shm_stop = Arc::new(AtomicBool::new(false));
+        let shm = {
+            let (link, stop) = (handle.link.clone(), shm_stop.clone());
+            std::thread::Builder::new().name("shm".into()).spawn(move || ltlzero::transport::shm::serve(link, stop))?
+        };
+        let children = spawn_local_actors(&id, actors)?;
+        Ok(LocalRun { handle, children, shm_stop, shm })
+    }
+
+    /// Ends it all: actors get `grace` to exit after their `stop` acknowledgement and are
+    /// killed then; the experiment is stopped if still running, checkpointed, its loop and
+    /// the shared-memory server ended.
+    pub(crate) fn finish(mut self, grace: Duration) -> anyhow::Result<()> {
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && self.children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        drop(self.children);
+        self.shm_stop.store(true, Ordering::SeqCst);
+        self.handle.request_stop();
+        self.handle.shutdown();
+        self.shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
+        Ok(())
+    }
+}
+
 fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     let TrainRequest { case, config, out, actors, .. } = request;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
@@ -233,15 +273,10 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
         config: config.clone(),
     };
     write_json(out, "spec.json", &spec)?;
-    let handle = experiment::launch(out, spec, LoopOptions::default())?;
-    let shm_stop = Arc::new(AtomicBool::new(false));
-    let shm = {
-        let (link, stop) = (handle.link.clone(), shm_stop.clone());
-        std::thread::Builder::new().name("shm".into()).spawn(move || ltlzero::transport::shm::serve(link, stop))?
-    };
+    let mut run = LocalRun::start(out, spec, *actors)?;
     let interrupted = Arc::new(AtomicBool::new(false));
     on_interrupt(interrupted.clone());
-    let mut children = spawn_local_actors(&experiment_id, *actors)?;
+    let handle = &run.handle;
     tracing::info!(experiment = %experiment_id, actors, "training with local actors over shared memory");
     let mut progress = Progress::new(config.training.max_episodes);
     let started = Instant::now();
@@ -256,22 +291,14 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
             tracing::warn!("interrupted: stopping the experiment");
             handle.request_stop();
         }
-        let exited = children.0.iter_mut().filter_map(|c| c.try_wait().ok().flatten()).count();
-        if exited == children.0.len() && started.elapsed() > Duration::from_secs(1) {
+        let exited = run.children.0.iter_mut().filter_map(|c| c.try_wait().ok().flatten()).count();
+        if exited == run.children.0.len() && started.elapsed() > Duration::from_secs(1) {
             handle.request_stop();
             break Err(anyhow::anyhow!("every actor exited before training ended (run with LTLZERO_ACTOR_LOG=info)"));
         }
     };
     progress.bar.finish_and_clear();
-    // Actors see `stop` in their next acknowledgement and exit; the rest are killed.
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < deadline && children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    drop(children);
-    shm_stop.store(true, Ordering::SeqCst);
-    handle.shutdown();
-    shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
+    run.finish(Duration::from_secs(5))?;
     let status = result?;
     anyhow::ensure!(status.state != ExperimentState::Failed, "training failed: {}", status.reason);
     read_json(out, "summary.json")
