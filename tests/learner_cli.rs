@@ -111,7 +111,7 @@ fn check_accepts_every_shipped_case() {
 
 #[test]
 fn help_teaches_with_examples() {
-    for sub in ["dfa", "solve", "train", "eval", "check", "serve", "ctl"] {
+    for sub in ["dfa", "solve", "train", "baseline", "eval", "playback", "experiment", "check", "serve", "ctl"] {
         let out = learner(&[sub, "--help"]);
         let text = String::from_utf8(out.stdout).unwrap();
         let example = text.lines().find(|l| l.trim_start().starts_with("Example:"));
@@ -119,7 +119,7 @@ fn help_teaches_with_examples() {
     }
     let out = learner(&["--help"]);
     let text = String::from_utf8(out.stdout).unwrap();
-    for sub in ["dfa", "solve", "check", "bench", "serve", "ctl"] {
+    for sub in ["dfa", "solve", "baseline", "playback", "experiment", "check", "bench", "serve", "ctl"] {
         assert!(text.contains(sub), "{text}");
     }
     assert!(!text.contains("actor "), "the hidden actor subcommand stays hidden: {text}");

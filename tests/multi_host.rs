@@ -5,7 +5,7 @@
 //! removes its namespaces itself, and is skipped with a message where it cannot (not root,
 //! no iproute2).
 
-use ltlzero_tests::{Spawned, binary, case_path, in_ci, tls_material, wait_until};
+use ltlzero_tests::{Spawned, binary, case_path, in_ci, scratch_dir, tls_material, wait_until};
 use serde_json::Value;
 use std::process::{Command, Stdio};
 
@@ -74,8 +74,7 @@ fn on(host: &str, program: &std::path::Path) -> Command {
 #[test]
 fn actors_on_other_hosts_train_over_tls_and_survive_a_cut_link() {
     let Some((_hosts, names, links)) = make_hosts() else { return };
-    let dir = std::env::temp_dir().join(format!("ltlzero-multi-host-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = scratch_dir("multi-host");
     let (ca, cert, key) = tls_material(&dir.join("tls"), &["198.18.1.1", "198.18.2.1"]);
     let (learner_bin, actor_bin) = (binary("learner"), binary("actor"));
     let _learner = Spawned::spawn(

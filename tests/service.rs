@@ -7,7 +7,7 @@ use ltlzero::method::episode::{Episode, EpisodeStep};
 use ltlzero::product::ProductState;
 use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
 use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor};
-use ltlzero_tests::{Spawned, binary, case_path, command, free_port, tls_material, wait_until};
+use ltlzero_tests::{Spawned, binary, case_path, command, free_port, scratch_dir, tls_material, wait_until};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -17,12 +17,6 @@ use std::sync::Mutex;
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 const TOKEN: &str = "test-token";
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ltlzero-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 /// `learner serve` on `port` (0: any) with the token; returns it and its port.
 fn serve(data_dir: &Path, port: u16) -> (Spawned, u16) {
@@ -91,7 +85,7 @@ const LONG: &[&str] = &["slip=0.8", "horizon=100", "target_fraction=1", "max_sec
 #[test]
 fn two_grpc_actors_solve_a_deterministic_case_and_ctl_round_trips() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let data = temp_dir("grpc-solve");
+    let data = scratch_dir("grpc-solve");
     let (_learner, port) = serve(&data, 0);
     let id = start(port, "craft_world_3", &["slip=1", "horizon=40"]);
     let listed = String::from_utf8(ctl(port, &["list"]).stdout).unwrap();
@@ -127,7 +121,7 @@ fn two_grpc_actors_solve_a_deterministic_case_and_ctl_round_trips() {
 #[test]
 fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let data = temp_dir("kill-actor");
+    let data = scratch_dir("kill-actor");
     let (_learner, port) = serve(&data, 0);
     let id = start(port, "office_world", LONG);
     let mut first = actor(port);
@@ -159,7 +153,7 @@ fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
 #[test]
 fn a_killed_learner_resumes_with_every_acknowledged_episode() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let data = temp_dir("kill-learner");
+    let data = scratch_dir("kill-learner");
     let port = free_port();
     let (mut learner, _) = serve(&data, port);
     let id = start(port, "office_world", LONG);
@@ -182,7 +176,7 @@ fn a_killed_learner_resumes_with_every_acknowledged_episode() {
 #[test]
 fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let data = temp_dir("refusals");
+    let data = scratch_dir("refusals");
     let (_learner, port) = serve(&data, 0);
     let id = start(port, "sequential_delivery_0", &["slip=1", "horizon=30"]);
     let url = format!("http://127.0.0.1:{port}");
@@ -262,7 +256,7 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
 #[test]
 fn tls_with_a_token_serves_ctl_and_actors_and_refuses_plain_text() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let data = temp_dir("tls");
+    let data = scratch_dir("tls");
     let (ca, cert, key) = tls_material(&data.join("tls"), &["localhost"]);
     let (_learner, port) =
         serve_with(&data, 0, &["--tls-cert".as_ref(), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()]);

@@ -49,6 +49,13 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
+/// An empty scratch directory for one test of this process (not created).
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ltlzero-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
 /// A command for a workspace binary, run from the workspace root.
 pub fn command(name: &str) -> Command {
     let mut command = Command::new(binary(name));

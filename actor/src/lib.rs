@@ -60,16 +60,16 @@ pub struct RunArgs {
     pub exit_when_done: bool,
 }
 
-/// Logs to stderr (coloured only on a terminal) at RUST_LOG's level, `info` by default:
+/// Logs to stderr (coloured only on a terminal) at RUST_LOG's level, `default_level` without it:
 /// the setup of both binaries.
-pub fn init_logging() {
+pub fn init_logging(default_level: &str) {
     use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level)),
         )
         .init();
 }

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = actor::Cli::parse();
-    actor::init_logging();
+    actor::init_logging("info");
     let actor::Command::Run(args) = cli.command;
     match actor::run(&args) {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,12 +13,15 @@
 //! - [`encoding`]: the network's tensor view of a product state.
 //! - [`network`]: the candle policy/value network.
 //! - [`method`]: MCTS, episodes, training, policy extraction (the paper's Sec. 4).
+//! - [`baseline`]: the paper's baselines, CSRL-style and CRM Q-learning, on the same
+//!   product, simulator and evaluator.
 //! - [`transport`]: what travels between actors and learners (protobuf, checked).
 //!
 //! Invariant: only [`solver`] (and evaluation built on it) reads the world's
 //! probabilities through [`world::World::transition`]; learning code samples with
 //! [`world::World::sample`].
 
+pub mod baseline;
 pub mod dfa;
 pub mod encoding;
 pub mod letter;

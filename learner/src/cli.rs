@@ -74,7 +74,19 @@ pub enum Command {
     ///
     /// Example: learner train cases/sequential_delivery_0.toml --slip 1 --horizon 30
     Train(TrainArgs),
-    /// Re-evaluate a saved run, exactly and by sampled runs, at other horizons.
+    /// Train a baseline on a case — CSRL-style or CRM Q-learning — evaluate it and save the run.
+    ///
+    /// The baselines learn on the same product MDP, simulator, starts and horizon as ours,
+    /// and stop at the same target (every valid start solved; in stochastic worlds
+    /// --target of the optimum; --whole-budget runs on) or when the budget runs out. The budget defaults to the
+    /// published one: CSRL 3 million episodes, CRM 100,000 steps. The greedy policy is
+    /// checked exactly at growing intervals (not counted as learning time); the run
+    /// directory holds baseline.json, case.toml, policy.json and summary.json, which
+    /// `learner eval` and `learner playback` read.
+    ///
+    /// Example: learner baseline csrl cases/sequential_delivery_2.toml --slip 0.8 --seconds 10
+    Baseline(BaselineArgs),
+    /// Re-evaluate a saved run (ours or a baseline's), exactly and by sampled runs, at other horizons.
     ///
     /// Example: learner eval runs/office_world-best-p0.8-T100-s0 --horizon 60,100,200
     Eval {
@@ -90,6 +102,26 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Draw one rollout of a saved run's policy: an animated GIF and a PNG strip.
+    ///
+    /// Each frame shows the grid (walls dark, labelled cells coloured and named), the path
+    /// so far, the robot, the automaton state and the step count; the last frame says
+    /// whether the run succeeded. The world's own dynamics (the run's p) move the robot.
+    ///
+    /// Example: learner playback runs/office_world-best-p0.8-T150-s0 --start 4,0 --seed 3
+    Playback(PlaybackArgs),
+    /// Run the paper's experiments: every case, p = 1 and p = 0.8, ours against the baselines.
+    ///
+    /// `paper` trains ours (paper and best presets; the best preset with local actors),
+    /// CSRL and CRM under a wall-clock budget equal to ours and under their published
+    /// budgets, at the horizons of the paper, and evaluates every policy exactly (and by
+    /// 1000 sampled runs) at the horizons its figures sweep, beside the exact optimum.
+    /// Finished cells are kept under OUT/cells and skipped by a rerun. Writes OUT/REPORT.md,
+    /// OUT/results.csv and the plots (OUT/*.png).
+    ///
+    /// Example: learner experiment paper --quick --out /tmp/paper-quick
+    #[command(subcommand)]
+    Experiment(ExperimentCommand),
     /// Validate case files and summarise them: map, labels, automaton, starts.
     ///
     /// Example: learner check cases/*.toml
@@ -117,6 +149,111 @@ pub enum Command {
     ///
     /// Example: learner ctl start cases/office_world.toml --set slip=0.8 --set horizon=100
     Ctl(CtlArgs),
+}
+
+/// `learner baseline`'s flags, as typed.
+#[derive(Args, Debug)]
+pub struct BaselineArgs {
+    /// Which baseline.
+    #[arg(value_enum)]
+    pub method: MethodArg,
+    /// The case file.
+    pub case: PathBuf,
+    /// Probability that the intended move happens, overriding the file.
+    #[arg(long)]
+    pub slip: Option<f64>,
+    /// Horizon T (states per trajectory), overriding the file.
+    #[arg(long)]
+    pub horizon: Option<i64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Budget: this many episodes (the same seed then gives the same run).
+    #[arg(long, group = "budget")]
+    pub episodes: Option<u64>,
+    /// Budget: this many simulated steps (reproducible too).
+    #[arg(long, group = "budget")]
+    pub steps: Option<u64>,
+    /// Budget: this many seconds of learning (depends on the machine's speed).
+    #[arg(long, group = "budget")]
+    pub seconds: Option<f64>,
+    /// Stochastic worlds: stop at this fraction of the optimum.
+    #[arg(long, default_value_t = 0.98)]
+    pub target: f64,
+    /// Spend the whole budget, as the published baselines do, instead of stopping at the
+    /// target (the first time it was met is still reported).
+    #[arg(long)]
+    pub whole_budget: bool,
+    /// Run directory (default: runs/<case>-<method>-p<slip>-T<horizon>-s<seed>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print summary.json on stdout instead of a report.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum MethodArg {
+    /// CSRL-style Q-learning on the product (Bozkurt et al.).
+    Csrl,
+    /// Q-learning with counterfactual experiences (Toro Icarte et al.).
+    Crm,
+}
+
+/// `learner playback`'s flags.
+#[derive(Args, Debug)]
+pub struct PlaybackArgs {
+    /// A directory written by `learner train` or `learner baseline`.
+    pub run: PathBuf,
+    /// The start cell, as ROW,COL (0-indexed, row 0 at the top).
+    #[arg(long, value_name = "ROW,COL")]
+    pub start: String,
+    /// Seed of the world's random moves.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Horizon T; default: the run's own.
+    #[arg(long)]
+    pub horizon: Option<i64>,
+    /// Output path without extension (default: RUN/playback-ROW-COL-sSEED); writes .gif and .png.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Milliseconds per frame of the GIF.
+    #[arg(long, default_value_t = 250)]
+    pub frame_ms: u32,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ExperimentCommand {
+    /// The paper's case studies, ours against CSRL and CRM, with the optimum as ceiling.
+    ///
+    /// Example: learner experiment paper --out results/paper
+    Paper(PaperArgs),
+}
+
+/// `learner experiment paper`'s flags.
+#[derive(Args, Debug)]
+pub struct PaperArgs {
+    /// Where cells, runs, REPORT.md, results.csv and the plots go.
+    #[arg(long, default_value = "results/paper")]
+    pub out: PathBuf,
+    /// Directory of the case files.
+    #[arg(long, default_value = "cases")]
+    pub cases: PathBuf,
+    /// A few cases only (sequential delivery 0 and 4, craft task 3; p = 1 and 0.8), no
+    /// published budgets: a few minutes. Checks what must hold and fails otherwise.
+    #[arg(long)]
+    pub quick: bool,
+    /// Seed of every run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Local actor processes for our best preset (0: the single-process trainer).
+    #[arg(long)]
+    pub actors: Option<usize>,
+    /// Budget of each of our runs, in seconds.
+    #[arg(long, default_value_t = 60.0)]
+    pub max_seconds: f64,
+    /// Forget finished cells and run everything again.
+    #[arg(long)]
+    pub fresh: bool,
 }
 
 /// `learner serve`'s flags.
@@ -353,7 +490,7 @@ pub enum BenchCommand {
     },
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum PresetArg {
     Paper,
     Best,

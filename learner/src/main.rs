@@ -8,14 +8,18 @@ mod cli;
 mod commands;
 mod experiment;
 mod hub;
+mod pictures;
 mod run_dir;
+mod suite;
 
 use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
-    actor::init_logging();
+    // A suite shows its own progress; its runs' info lines would only scroll it away.
+    let quiet = matches!(args.command, cli::Command::Experiment(_));
+    actor::init_logging(if quiet { "warn" } else { "info" });
     match commands::run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

@@ -1,19 +1,24 @@
-//! The run directory `learner train` writes and `learner eval` reads.
+//! The run directories `learner train` and `learner baseline` write and `learner eval` and
+//! `learner playback` read ([`LoadedRun`]).
 //!
 //! | file | content |
 //! |---|---|
-//! | `config.json` | [`RunConfig`]: the case's name, overrides, preset and every constant |
+//! | `config.json` | [`RunConfig`]: the case's name, overrides, preset and every constant (ours) |
+//! | `baseline.json` | [`BaselineConfig`]: the method, budget and constants (a baseline's run) |
 //! | `case.toml` | the case file as it was read |
-//! | `network.safetensors` | the network's weights |
-//! | `policy.json` | [`SavedPolicy`]: the extracted policy, one row per visited node |
-//! | `metrics.jsonl` | one `EpisodeRecord` per line |
-//! | `summary.json` | [`Summary`] |
+//! | `network.safetensors` | the network's weights (ours) |
+//! | `policy.json` | [`SavedPolicy`]: the extracted policy, one row per visited node (ours), or the greedy move of every product state a run can be in (a baseline's) |
+//! | `metrics.jsonl` | one `EpisodeRecord` per line (ours) |
+//! | `summary.json` | [`Summary`] (ours) or [`BaselineSummary`] |
 
 use anyhow::Context;
+use ltlzero::baseline::{BaselineConfig, BaselineOutcome, BaselineStop, Budget, Check, Method};
 use ltlzero::encoding::Encoder;
 use ltlzero::method::config::Preset;
 pub use ltlzero::method::config::RunConfig;
-use ltlzero::method::policy::{ExtractedPolicy, PolicyEntry, PolicyTable, evaluate_online, evaluate_sampled};
+use ltlzero::method::policy::{
+    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, StationaryPolicy, evaluate_online, evaluate_sampled,
+};
 use ltlzero::method::search::SearchTree;
 use ltlzero::method::training::TrainingOutcome;
 use ltlzero::network::PolicyValueNet;
@@ -162,4 +167,162 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
     };
     write_json(dir, "summary.json", &summary)?;
     Ok(summary)
+}
+
+/// What a baseline run achieved; its summary.json.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BaselineSummary {
+    pub case: String,
+    pub method: Method,
+    pub slip: f64,
+    pub horizon: usize,
+    pub semantics: Semantics,
+    pub seed: u64,
+    pub budget: Budget,
+    /// Exact success probability of the final greedy policy over the valid starts.
+    pub success_exact: f64,
+    /// The same over sampled runs from uniformly random valid starts.
+    pub success_sampled: f64,
+    pub optimum: f64,
+    pub ratio: f64,
+    pub episodes: u64,
+    pub steps: u64,
+    /// Seconds of learning (checks of the policy excluded).
+    pub train_seconds: f64,
+    pub steps_per_second: f64,
+    pub seconds_checking: f64,
+    /// Seconds of learning until the greedy policy first met the target, if it did.
+    pub seconds_to_target: Option<f64>,
+    pub stop: BaselineStop,
+    pub valid_starts: usize,
+    /// Every check of the greedy policy, in order.
+    pub checks: Vec<Check>,
+}
+
+/// Scores a baseline's final policy by sampled runs and writes its run directory.
+pub fn write_baseline_run(
+    dir: &Path,
+    case: &Case,
+    config: &BaselineConfig,
+    product: &Product,
+    outcome: &BaselineOutcome,
+) -> anyhow::Result<BaselineSummary> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the run directory", dir.display()))?;
+    let mut policy = outcome.policy(product);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.settings.seed ^ 0x5eed);
+    let success_sampled =
+        evaluate_sampled(&mut policy, config.horizon, config.semantics, &outcome.valid_starts, SAMPLED_RUNS, &mut rng)?;
+    std::fs::write(dir.join("case.toml"), &case.source)
+        .with_context(|| format!("{}: cannot write case.toml", dir.display()))?;
+    write_json(dir, "baseline.json", config)?;
+    let table = policy.table(config.semantics);
+    write_json(
+        dir,
+        "policy.json",
+        &SavedPolicy { train_horizon: config.horizon, time_slots: 1, entries: table.entries(product) },
+    )?;
+    let summary = BaselineSummary {
+        case: case.name.clone(),
+        method: config.method,
+        slip: config.slip,
+        horizon: config.horizon,
+        semantics: config.semantics,
+        seed: config.settings.seed,
+        budget: config.settings.budget,
+        success_exact: outcome.success_exact,
+        success_sampled,
+        optimum: outcome.optimum,
+        ratio: if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 },
+        episodes: outcome.episodes,
+        steps: outcome.steps,
+        train_seconds: outcome.seconds,
+        steps_per_second: outcome.steps as f64 / outcome.seconds.max(1e-9),
+        seconds_checking: outcome.seconds_checking,
+        seconds_to_target: outcome.solved_at.map(|c| c.seconds),
+        stop: outcome.stop,
+        valid_starts: outcome.valid_starts.len(),
+        checks: outcome.checks.clone(),
+    };
+    write_json(dir, "summary.json", &summary)?;
+    Ok(summary)
+}
+
+/// A saved run's policy, ready to play.
+pub enum SavedMethod {
+    /// Ours: the extracted table with the network as fallback.
+    Ours { table: PolicyTable, net: PolicyValueNet, encoder: Encoder, train_horizon: usize },
+    /// A baseline's stationary greedy table.
+    Baseline { method: Method, table: PolicyTable },
+}
+
+/// A run directory read back: the case, its product and the policy.
+pub struct LoadedRun {
+    pub case: Case,
+    pub product: Product,
+    pub slip: f64,
+    pub horizon: usize,
+    pub semantics: Semantics,
+    pub seed: u64,
+    pub method: SavedMethod,
+}
+
+impl LoadedRun {
+    /// Reads a directory written by `learner train` or `learner baseline`.
+    pub fn load(dir: &Path) -> anyhow::Result<LoadedRun> {
+        let baseline: Option<BaselineConfig> =
+            if dir.join("baseline.json").exists() { Some(read_json(dir, "baseline.json")?) } else { None };
+        let ours: Option<RunConfig> = if baseline.is_none() { Some(read_json(dir, "config.json")?) } else { None };
+        let (name, slip, horizon, semantics, seed) = match (&baseline, &ours) {
+            (Some(b), _) => (&b.case, b.slip, b.horizon, b.semantics, b.settings.seed),
+            (None, Some(c)) => (&c.case, c.slip, c.horizon, c.semantics, c.training.seed),
+            (None, None) => unreachable!("one of the two was read"),
+        };
+        anyhow::ensure!(horizon >= 1, "{}: the configuration's horizon must be at least 1", dir.display());
+        let saved: SavedPolicy = read_json(dir, "policy.json")?;
+        anyhow::ensure!(
+            saved.train_horizon >= 1 && (saved.time_slots == 1 || saved.time_slots == saved.train_horizon),
+            "{}: policy.json: time_slots must be 1 or train_horizon (≥ 1)",
+            dir.display()
+        );
+        let case_path = dir.join("case.toml");
+        let text =
+            std::fs::read_to_string(&case_path).with_context(|| format!("{}: cannot read", case_path.display()))?;
+        let case = Case::parse(&text, &case_path.display().to_string(), name)?;
+        let product = Product::new(case.world.clone().with_slip(slip), &case.formula)?;
+        let table = PolicyTable::from_entries(&product, saved.time_slots, &saved.entries)
+            .with_context(|| format!("{}: policy.json names states this case does not have", dir.display()))?;
+        let method = match (baseline, ours) {
+            (Some(b), _) => {
+                anyhow::ensure!(saved.time_slots == 1, "{}: a baseline's policy.json has time_slots 1", dir.display());
+                SavedMethod::Baseline { method: b.method, table }
+            }
+            (None, Some(config)) => {
+                let encoder = Encoder::new(&product, config.training.search.time_aware);
+                let mut net = PolicyValueNet::new(encoder.shape(), &config.training.network, 0)?;
+                net.load(&dir.join("network.safetensors"))
+                    .with_context(|| format!("{}: network.safetensors", dir.display()))?;
+                SavedMethod::Ours { table, net, encoder, train_horizon: saved.train_horizon }
+            }
+            (None, None) => unreachable!("one of the two was read"),
+        };
+        Ok(LoadedRun { case, product, slip, horizon, semantics, seed, method })
+    }
+
+    /// A short name of the method: `ours (best)`, `csrl`, ...
+    pub fn method_name(&self) -> String {
+        match &self.method {
+            SavedMethod::Ours { .. } => "ours".to_string(),
+            SavedMethod::Baseline { method, .. } => method.name().to_string(),
+        }
+    }
+
+    /// The saved policy, to play or evaluate.
+    pub fn policy(&self) -> Box<dyn Policy<'_> + '_> {
+        match &self.method {
+            SavedMethod::Ours { table, net, encoder, train_horizon } => {
+                Box::new(ExtractedPolicy::new(table, net, encoder, &self.product, *train_horizon))
+            }
+            SavedMethod::Baseline { table, .. } => Box::new(StationaryPolicy::from_table(&self.product, table)),
+        }
+    }
 }

@@ -139,6 +139,62 @@ impl PolicyTable {
     }
 }
 
+/// Anything that picks a move: the extracted policy, a baseline's greedy table. Evaluation,
+/// sampling and playback take any of them.
+pub trait Policy<'a> {
+    /// The product the policy plays on.
+    fn product(&self) -> &'a Product;
+    /// The move in `state` with `remaining` moves left.
+    fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError>;
+}
+
+/// A stationary policy: one move per product state, whatever the time left (what the
+/// baselines learn). States it was not given play `Up`, the greedy choice among equal values.
+#[derive(Clone, Debug)]
+pub struct StationaryPolicy<'a> {
+    product: &'a Product,
+    /// By product-state index.
+    actions: Vec<Action>,
+}
+
+impl<'a> StationaryPolicy<'a> {
+    /// `actions[index]` is the move in the product state of dense index `index`.
+    pub fn new(product: &'a Product, actions: Vec<Action>) -> StationaryPolicy<'a> {
+        assert_eq!(actions.len(), product.states(), "one action per product state");
+        StationaryPolicy { product, actions }
+    }
+
+    /// The policy a saved stationary table describes.
+    pub fn from_table(product: &'a Product, table: &PolicyTable) -> StationaryPolicy<'a> {
+        let actions =
+            (0..product.states()).map(|i| table.get(product, product.state_at(i), 0).unwrap_or(Action::Up)).collect();
+        StationaryPolicy { product, actions }
+    }
+
+    /// The policy as a table (time_slots 1) of every state a run can be in, for saving.
+    pub fn table(&self, semantics: Semantics) -> PolicyTable {
+        let world = self.product.world();
+        let actions = (0..self.product.states())
+            .filter(|&i| {
+                let state = self.product.state_at(i);
+                !world.is_wall(world.cell_of(state.world)) && self.product.status(state, semantics) == Status::Running
+            })
+            .map(|i| (i as NodeKey, self.actions[i]))
+            .collect();
+        PolicyTable::new(1, actions)
+    }
+}
+
+impl<'a> Policy<'a> for StationaryPolicy<'a> {
+    fn product(&self) -> &'a Product {
+        self.product
+    }
+
+    fn action(&mut self, state: ProductState, _remaining: usize) -> Result<Action, NetworkError> {
+        Ok(self.actions[self.product.index(state)])
+    }
+}
+
 /// The policy read off the search statistics, with the network as fallback.
 pub struct ExtractedPolicy<'a> {
     pub table: &'a PolicyTable,
@@ -160,9 +216,14 @@ impl<'a> ExtractedPolicy<'a> {
     ) -> Self {
         ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::new() }
     }
+}
 
-    /// The move in `state` with `remaining` moves left.
-    pub fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
+impl<'a> Policy<'a> for ExtractedPolicy<'a> {
+    fn product(&self) -> &'a Product {
+        self.product
+    }
+
+    fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
         if let Some(action) = self.table.get(self.product, state, remaining) {
             return Ok(action);
         }
@@ -219,13 +280,13 @@ pub fn evaluate_online(
 }
 
 /// Exact success probability of `policy` at `horizon` from each of `starts`.
-pub fn evaluate_exact(
-    policy: &mut ExtractedPolicy,
+pub fn evaluate_exact<'a>(
+    policy: &mut (impl Policy<'a> + ?Sized),
     horizon: usize,
     semantics: Semantics,
     starts: &[CellIndex],
 ) -> Result<solver::StartValues, NetworkError> {
-    let product = policy.product;
+    let product = policy.product();
     let mut error = None;
     let values = solver::evaluate(product, horizon, semantics, starts, &mut |t, state| match policy
         .action(state, horizon - 1 - t)
@@ -244,8 +305,8 @@ pub fn evaluate_exact(
 
 /// The fraction of `runs` sampled runs, from uniformly random starts among `starts`, that
 /// succeed.
-pub fn evaluate_sampled(
-    policy: &mut ExtractedPolicy,
+pub fn evaluate_sampled<'a>(
+    policy: &mut (impl Policy<'a> + ?Sized),
     horizon: usize,
     semantics: Semantics,
     starts: &[CellIndex],
@@ -255,25 +316,47 @@ pub fn evaluate_sampled(
     if starts.is_empty() || runs == 0 {
         return Ok(0.0);
     }
-    let product = policy.product;
     let mut successes = 0;
     for _ in 0..runs {
-        let mut state = product.start(starts[rng.random_range(0..starts.len())]);
-        let mut t = 0;
-        let success = loop {
-            match product.status(state, semantics) {
-                Status::Succeeded => break true,
-                Status::Failed => break false,
-                Status::Running if t + 1 >= horizon => break product.succeeds_at_horizon(state),
-                Status::Running => {}
-            }
-            let action = policy.action(state, horizon - 1 - t)?;
-            state = product.advance(state, product.world().sample(state.world, action, rng));
-            t += 1;
-        };
-        successes += usize::from(success);
+        let start = starts[rng.random_range(0..starts.len())];
+        successes += usize::from(rollout(policy, horizon, semantics, start, rng)?.success);
     }
     Ok(successes as f64 / runs as f64)
+}
+
+/// One sampled run of a policy: the product states visited (the start first), the moves
+/// made, and whether it succeeded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rollout {
+    pub states: Vec<ProductState>,
+    pub actions: Vec<Action>,
+    pub success: bool,
+}
+
+/// Plays `policy` once from `start` for at most `horizon` states, with the world's sampler.
+pub fn rollout<'a>(
+    policy: &mut (impl Policy<'a> + ?Sized),
+    horizon: usize,
+    semantics: Semantics,
+    start: CellIndex,
+    rng: &mut impl Rng,
+) -> Result<Rollout, NetworkError> {
+    let product = policy.product();
+    let mut state = product.start(start);
+    let (mut states, mut actions) = (vec![state], Vec::new());
+    let success = loop {
+        match product.status(state, semantics) {
+            Status::Succeeded => break true,
+            Status::Failed => break false,
+            Status::Running if states.len() >= horizon => break product.succeeds_at_horizon(state),
+            Status::Running => {}
+        }
+        let action = policy.action(state, horizon - states.len())?;
+        state = product.advance(state, product.world().sample(state.world, action, rng));
+        actions.push(action);
+        states.push(state);
+    };
+    Ok(Rollout { states, actions, success })
 }
 
 #[cfg(test)]

@@ -1,15 +1,17 @@
 //! One module per subcommand: each validates its raw flags and runs.
 
+pub(crate) mod baseline;
 mod bench;
 mod check;
 mod ctl;
 mod dfa;
-mod eval;
+pub(crate) mod eval;
+mod playback;
 mod serve;
 mod solve;
 pub(crate) mod train;
 
-use crate::cli::{BenchCommand, Cli, Command};
+use crate::cli::{BenchCommand, Cli, Command, ExperimentCommand};
 use anyhow::Context;
 use ltlzero::world::Case;
 use std::path::Path;
@@ -24,6 +26,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(&train::TrainRequest::new(&args)?),
         Command::Eval { run, horizon, runs, json } => eval::run(&run, &horizon, runs, json),
         Command::Check { cases } => check::run(&cases),
+        Command::Baseline(args) => baseline::run(&baseline::BaselineRequest::new(&args)?),
+        Command::Playback(args) => playback::run(&args),
+        Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::run(&args),
         Command::Bench(BenchCommand::Translate { cases, repeat }) => bench::translate(&cases, repeat),
         Command::Bench(BenchCommand::Search { cases, simulations, repeat }) => {
             bench::search(&cases, simulations, repeat)
@@ -42,12 +47,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 /// Loads a case file; its error already names the file, line and column.
-fn load_case(path: &Path) -> anyhow::Result<Case> {
+pub(crate) fn load_case(path: &Path) -> anyhow::Result<Case> {
     Case::load(path).map_err(anyhow::Error::new)
 }
 
-/// Loads every `*.toml` in a directory, sorted by name.
-fn load_case_dir(dir: &Path) -> anyhow::Result<Vec<Case>> {
+/// The `*.toml` files of a directory, sorted by name.
+pub(crate) fn case_paths(dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
     let mut paths: Vec<_> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list case files", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -55,5 +60,10 @@ fn load_case_dir(dir: &Path) -> anyhow::Result<Vec<Case>> {
         .collect();
     paths.sort();
     anyhow::ensure!(!paths.is_empty(), "{}: no *.toml case files", dir.display());
-    paths.iter().map(|p| load_case(p)).collect()
+    Ok(paths)
+}
+
+/// Loads every `*.toml` in a directory, sorted by name.
+fn load_case_dir(dir: &Path) -> anyhow::Result<Vec<Case>> {
+    case_paths(dir)?.iter().map(|p| load_case(p)).collect()
 }

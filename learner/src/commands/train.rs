@@ -26,6 +26,8 @@ pub struct TrainRequest {
     json: bool,
     online_runs: usize,
     actors: usize,
+    /// No progress bar or progress log (when a caller shows its own).
+    quiet: bool,
 }
 
 impl TrainRequest {
@@ -93,7 +95,12 @@ impl TrainRequest {
                 config.training.seed
             ))
         });
-        Ok(TrainRequest { case, config, out, json: *json, online_runs: *online_runs, actors })
+        Ok(TrainRequest { case, config, out, json: *json, online_runs: *online_runs, actors, quiet: false })
+    }
+
+    /// The same request without progress output.
+    pub(crate) fn quiet(self) -> TrainRequest {
+        TrainRequest { quiet: true, ..self }
     }
 }
 
@@ -116,8 +123,9 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(max_episodes: usize) -> Progress {
-        Progress { bar: progress_bar(max_episodes), last_log: 0.0 }
+    fn new(max_episodes: usize, quiet: bool) -> Progress {
+        let bar = if quiet { ProgressBar::hidden() } else { progress_bar(max_episodes) };
+        Progress { bar, last_log: if quiet { f64::INFINITY } else { 0.0 } }
     }
 
     fn show(&mut self, episodes: u64, successful: u64, exact: Option<f64>, seconds: f64) {
@@ -132,18 +140,22 @@ impl Progress {
 }
 
 pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
-    let summary = if request.actors == 0 { run_here(request)? } else { run_with_actors(request)? };
-    report(request, &summary)
+    report(request, &train_and_save(request)?)
+}
+
+/// Trains as requested and writes the run directory.
+pub(crate) fn train_and_save(request: &TrainRequest) -> anyhow::Result<Summary> {
+    if request.actors == 0 { run_here(request) } else { run_with_actors(request) }
 }
 
 fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
-    let TrainRequest { case, config, out, online_runs, .. } = request;
+    let TrainRequest { case, config, out, online_runs, quiet, .. } = request;
     let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     let mut metrics = std::io::BufWriter::new(
         std::fs::File::create(out.join("metrics.jsonl")).with_context(|| format!("{}: cannot write", out.display()))?,
     );
-    let mut progress = Progress::new(config.training.max_episodes);
+    let mut progress = Progress::new(config.training.max_episodes, *quiet);
     let mut successes = 0;
     let mut write_error = None;
     let (model, outcome) =
@@ -258,7 +270,7 @@ impl LocalRun {
 }
 
 fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
-    let TrainRequest { case, config, out, actors, .. } = request;
+    let TrainRequest { case, config, out, actors, quiet, .. } = request;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     // A fresh run: no log or checkpoint of an earlier run in this directory.
     for stale in ["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json"] {
@@ -277,8 +289,10 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     let interrupted = Arc::new(AtomicBool::new(false));
     on_interrupt(interrupted.clone());
     let handle = &run.handle;
-    tracing::info!(experiment = %experiment_id, actors, "training with local actors over shared memory");
-    let mut progress = Progress::new(config.training.max_episodes);
+    if !quiet {
+        tracing::info!(experiment = %experiment_id, actors, "training with local actors over shared memory");
+    }
+    let mut progress = Progress::new(config.training.max_episodes, *quiet);
     let started = Instant::now();
     let result = loop {
         std::thread::sleep(Duration::from_millis(100));

@@ -1,0 +1,448 @@
+//! The two baselines the paper is compared with, learning on the same product MDP, with the
+//! same simulator ([`crate::world::World::sample`]), the same starts and horizons, and
+//! scored by the same exact evaluator:
+//!
+//! - [`csrl`]: Q-learning on the product with CSRL's reward and schedules (Bozkurt et al.).
+//! - [`crm`]: tabular Q-learning with counterfactual experiences for every automaton state
+//!   (Toro Icarte et al.'s CRM).
+//!
+//! Our minimal DFA stands in for CSRL's limit-deterministic Büchi automaton and for CRM's
+//! reward machine: on finite traces a DFA is the exact automaton, and it has no epsilon
+//! moves. Both baselines learn a stationary policy — one move per product state, read off
+//! greedily — which [`crate::method::policy::StationaryPolicy`] plays.
+//!
+//! The loop around them ([`learn`]) is shared: uniformly random valid starts, episodes of
+//! at most T states that end where the run ends, a budget of episodes, steps or seconds,
+//! and a check of the greedy policy (exact evaluation) at growing intervals, which records
+//! when it first met the same target as ours and, if asked, stops the run there.
+
+pub mod crm;
+pub mod csrl;
+
+use crate::method::policy::{StationaryPolicy, evaluate_exact};
+use crate::product::{Product, ProductState, Semantics, Status};
+use crate::solver;
+use crate::world::{Action, CellIndex};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// Which baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Csrl,
+    Crm,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Csrl => "csrl",
+            Method::Crm => "crm",
+        }
+    }
+
+    /// The budget behind the published numbers: CSRL 3 million episodes, CRM 100,000 steps.
+    pub fn published_budget(self) -> Budget {
+        match self {
+            Method::Csrl => Budget::Episodes(3_000_000),
+            Method::Crm => Budget::Steps(100_000),
+        }
+    }
+}
+
+/// Everything that defines a baseline run besides the case file: what a baseline run
+/// directory's baseline.json holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaselineConfig {
+    /// The case's name.
+    pub case: String,
+    pub method: Method,
+    pub slip: f64,
+    pub horizon: usize,
+    pub semantics: Semantics,
+    pub settings: RunSettings,
+    #[serde(default)]
+    pub csrl: csrl::CsrlConfig,
+    #[serde(default)]
+    pub crm: crm::CrmConfig,
+}
+
+impl BaselineConfig {
+    /// `method` on `case` at intended-move probability `slip` and `horizon`, with the
+    /// case's semantics, the method's published constants, and `target_fraction` of the
+    /// optimum as the stochastic target.
+    pub fn new(
+        case: &crate::world::Case,
+        method: Method,
+        slip: f64,
+        horizon: usize,
+        settings: RunSettings,
+        target_fraction: f64,
+    ) -> BaselineConfig {
+        BaselineConfig {
+            case: case.name.clone(),
+            method,
+            slip,
+            horizon,
+            semantics: case.semantics,
+            settings: RunSettings { target_fraction, ..settings },
+            csrl: csrl::CsrlConfig::default(),
+            crm: crm::CrmConfig::default(),
+        }
+    }
+
+    /// Learns on `product` (built with this configuration's slip), calling `on_check`
+    /// after every check of the greedy policy.
+    pub fn run(&self, product: &Product, on_check: &mut dyn FnMut(&Check)) -> BaselineOutcome {
+        let (horizon, semantics) = (self.horizon, self.semantics);
+        match self.method {
+            Method::Csrl => {
+                let mut learner = csrl::Csrl::new(product, semantics, self.csrl.clone());
+                learn(product, horizon, semantics, &self.settings, &mut learner, on_check)
+            }
+            Method::Crm => {
+                let mut learner = crm::Crm::new(product, semantics, self.crm.clone());
+                learn(product, horizon, semantics, &self.settings, &mut learner, on_check)
+            }
+        }
+    }
+}
+
+/// How long a baseline learns.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Budget {
+    /// This many episodes (CSRL's K; its published runs use 3 million).
+    Episodes(u64),
+    /// This many simulated steps (CRM's published runs use 100,000).
+    Steps(u64),
+    /// This many seconds of learning (checks of the policy excluded). The schedules then
+    /// run on the fraction of the time used, and the run depends on the machine's speed.
+    Seconds(f64),
+}
+
+impl Budget {
+    /// The fraction of the budget used, in [0, 1] (1: spent).
+    fn used(&self, episodes: u64, steps: u64, seconds: f64) -> f64 {
+        let fraction = match *self {
+            Budget::Episodes(k) => episodes as f64 / k.max(1) as f64,
+            Budget::Steps(n) => steps as f64 / n.max(1) as f64,
+            Budget::Seconds(s) => seconds / s,
+        };
+        fraction.min(1.0)
+    }
+}
+
+impl std::fmt::Display for Budget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Budget::Episodes(k) => write!(f, "{k} episodes"),
+            Budget::Steps(n) => write!(f, "{n} steps"),
+            Budget::Seconds(s) => write!(f, "{s:.2} s"),
+        }
+    }
+}
+
+/// What every baseline run shares.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSettings {
+    pub seed: u64,
+    pub budget: Budget,
+    /// Stochastic worlds: stop once the greedy policy reaches this fraction of the optimum
+    /// (ours uses the same). Deterministic worlds stop when every valid start is solved.
+    pub target_fraction: f64,
+    /// Whether the world is deterministic (then the target is every valid start solved).
+    pub deterministic: bool,
+    /// Stop once the target is met (as ours does), or spend the whole budget (as the
+    /// published baselines do) and report the first time it was met.
+    #[serde(default = "yes")]
+    pub stop_at_target: bool,
+    /// Check the policy after episode `e` when `e` reaches the next check, which then grows
+    /// by this factor (at least one episode).
+    pub check_growth: f64,
+}
+
+impl RunSettings {
+    pub fn new(seed: u64, budget: Budget, slip: f64) -> RunSettings {
+        RunSettings {
+            seed,
+            budget,
+            target_fraction: 0.98,
+            deterministic: slip >= 1.0,
+            stop_at_target: true,
+            check_growth: 1.2,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One check of the greedy policy.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Check {
+    pub episodes: u64,
+    pub steps: u64,
+    /// Seconds of learning so far.
+    pub seconds: f64,
+    /// Exact success probability, averaged over the valid starts.
+    pub success_exact: f64,
+}
+
+/// Why a baseline run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaselineStop {
+    /// The greedy policy reached the target.
+    Target,
+    /// The budget ran out first.
+    Budget,
+    /// No start can succeed at this horizon: nothing to learn.
+    NoValidStart,
+}
+
+/// The result of a baseline run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BaselineOutcome {
+    /// The greedy action of every product state, by index.
+    pub actions: Vec<Action>,
+    pub episodes: u64,
+    pub steps: u64,
+    /// Seconds of learning (checks excluded).
+    pub seconds: f64,
+    /// Seconds spent checking the policy.
+    pub seconds_checking: f64,
+    pub success_exact: f64,
+    pub optimum: f64,
+    pub valid_starts: Vec<CellIndex>,
+    pub stop: BaselineStop,
+    /// The first check that met the target.
+    pub solved_at: Option<Check>,
+    /// Every check, in order; the last one is the final policy's.
+    pub checks: Vec<Check>,
+}
+
+impl BaselineOutcome {
+    /// The learned policy.
+    pub fn policy<'a>(&self, product: &'a Product) -> StationaryPolicy<'a> {
+        StationaryPolicy::new(product, self.actions.clone())
+    }
+}
+
+/// A tabular learner: how it picks a move and what it learns from one simulated step. The
+/// loop in [`learn`] does the rest.
+pub trait StepLearner {
+    /// The move in `state` (exploring), with `used` of the budget spent.
+    fn choose(&mut self, state: ProductState, used: f64, rng: &mut ChaCha8Rng) -> Action;
+    /// Learns from the step `state --action--> next`.
+    fn learn(&mut self, state: ProductState, action: Action, next: ProductState, used: f64);
+    /// The greedy move of every product state, by index.
+    fn greedy(&self) -> Vec<Action>;
+}
+
+/// Action values of every product state, `[index * 4 + action]`.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct QTable {
+    values: Vec<f64>,
+}
+
+impl QTable {
+    pub(crate) fn new(states: usize, initial: f64) -> QTable {
+        QTable { values: vec![initial; states * 4] }
+    }
+
+    #[inline]
+    pub(crate) fn row(&self, index: usize) -> &[f64] {
+        &self.values[index * 4..index * 4 + 4]
+    }
+
+    #[inline]
+    pub(crate) fn max(&self, index: usize) -> f64 {
+        self.row(index).iter().copied().fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The first action of highest value (numpy's argmax).
+    #[inline]
+    pub(crate) fn argmax(&self, index: usize) -> Action {
+        let row = self.row(index);
+        let best = (1..4).fold(0, |b, a| if row[a] > row[b] { a } else { b });
+        Action::ALL[best]
+    }
+
+    /// An action of highest value, ties broken uniformly at random.
+    #[inline]
+    pub(crate) fn argmax_random(&self, index: usize, rng: &mut ChaCha8Rng) -> Action {
+        let row = self.row(index);
+        let best = self.max(index);
+        let ties = row.iter().filter(|&&v| v == best).count();
+        let pick = if ties == 1 { 0 } else { rng.random_range(0..ties) };
+        let a = (0..4).filter(|&a| row[a] == best).nth(pick).expect("pick < ties");
+        Action::ALL[a]
+    }
+
+    #[inline]
+    pub(crate) fn update(&mut self, index: usize, action: Action, target: f64, rate: f64) {
+        let q = &mut self.values[index * 4 + action as usize];
+        *q += rate * (target - *q);
+    }
+
+    pub(crate) fn greedy(&self) -> Vec<Action> {
+        (0..self.values.len() / 4).map(|i| self.argmax(i)).collect()
+    }
+}
+
+/// ε-greedy exploration over a Q-table.
+#[inline]
+pub(crate) fn explore(q: &QTable, index: usize, epsilon: f64, random_ties: bool, rng: &mut ChaCha8Rng) -> Action {
+    if rng.random::<f64>() < epsilon {
+        Action::ALL[rng.random_range(0..4)]
+    } else if random_ties {
+        q.argmax_random(index, rng)
+    } else {
+        q.argmax(index)
+    }
+}
+
+/// Runs `learner` on `product` at `horizon` until the target or the budget, calling
+/// `on_check` after every check of the greedy policy.
+pub fn learn(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    settings: &RunSettings,
+    learner: &mut dyn StepLearner,
+    on_check: &mut dyn FnMut(&Check),
+) -> BaselineOutcome {
+    assert!(horizon >= 1, "a trajectory has at least one state");
+    let optimum = solver::solve(product, horizon, semantics).start_values(product);
+    let valid = optimum.valid();
+    let best = optimum.mean_over_valid();
+    let mut outcome = BaselineOutcome {
+        actions: learner.greedy(),
+        episodes: 0,
+        steps: 0,
+        seconds: 0.0,
+        seconds_checking: 0.0,
+        success_exact: 0.0,
+        optimum: best,
+        valid_starts: valid.clone(),
+        stop: BaselineStop::NoValidStart,
+        solved_at: None,
+        checks: Vec::new(),
+    };
+    if valid.is_empty() {
+        return outcome;
+    }
+    let met = |success: f64| {
+        if settings.deterministic { success >= 1.0 - 1e-12 } else { success >= settings.target_fraction * best }
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let (mut episodes, mut steps) = (0u64, 0u64);
+    let mut learning = Duration::ZERO;
+    let mut next_check = 1u64;
+    let stop = loop {
+        let started = Instant::now();
+        let used = settings.budget.used(episodes, steps, learning.as_secs_f64());
+        if used >= 1.0 {
+            break BaselineStop::Budget;
+        }
+        let mut state = product.start(valid[rng.random_range(0..valid.len())]);
+        for _ in 1..horizon {
+            if product.status(state, semantics) != Status::Running {
+                break;
+            }
+            let action = learner.choose(state, used, &mut rng);
+            let next = product.advance(state, product.world().sample(state.world, action, &mut rng));
+            learner.learn(state, action, next, used);
+            state = next;
+            steps += 1;
+            if matches!(settings.budget, Budget::Steps(n) if steps >= n) {
+                break;
+            }
+        }
+        episodes += 1;
+        learning += started.elapsed();
+        if episodes >= next_check {
+            next_check = (episodes as f64 * settings.check_growth).ceil().max(episodes as f64 + 1.0) as u64;
+            let check = check(product, horizon, semantics, &valid, learner, episodes, steps, learning, &mut outcome);
+            on_check(&check);
+            if settings.stop_at_target && met(check.success_exact) {
+                break BaselineStop::Target;
+            }
+        }
+    };
+    if outcome.checks.last().is_none_or(|c| c.episodes != episodes) {
+        let check = check(product, horizon, semantics, &valid, learner, episodes, steps, learning, &mut outcome);
+        on_check(&check);
+    }
+    let last = *outcome.checks.last().expect("checked at least once");
+    outcome.success_exact = last.success_exact;
+    outcome.solved_at = outcome.checks.iter().find(|c| met(c.success_exact)).copied();
+    outcome.episodes = episodes;
+    outcome.steps = steps;
+    outcome.seconds = learning.as_secs_f64();
+    outcome.stop = stop;
+    outcome
+}
+
+/// Scores the greedy policy exactly and records the check (and the policy) in `outcome`.
+#[allow(clippy::too_many_arguments)]
+fn check(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    valid: &[CellIndex],
+    learner: &dyn StepLearner,
+    episodes: u64,
+    steps: u64,
+    learning: Duration,
+    outcome: &mut BaselineOutcome,
+) -> Check {
+    let started = Instant::now();
+    outcome.actions = learner.greedy();
+    let mut policy = StationaryPolicy::new(product, outcome.actions.clone());
+    let success_exact =
+        evaluate_exact(&mut policy, horizon, semantics, valid).expect("a table policy cannot fail").mean_over(valid);
+    let check = Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact };
+    outcome.checks.push(check);
+    outcome.seconds_checking += started.elapsed().as_secs_f64();
+    check
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::ltlf::parse;
+    use crate::world::{CellSpec, World};
+
+    /// A 1×n corridor with `g` at the right end and starts everywhere else.
+    pub(crate) fn corridor(n: usize, slip: f64) -> Product {
+        let mut cells = vec![CellSpec::default(); n];
+        cells[n - 1].labels = vec![0];
+        let world = World::new(1, n, cells, vec!["g".into()], vec![], slip, (0..n - 1).collect());
+        Product::new(world, &parse("F g").unwrap()).unwrap()
+    }
+
+    #[test]
+    fn budgets_report_the_fraction_used() {
+        assert_eq!(Budget::Episodes(10).used(5, 999, 9.0), 0.5);
+        assert_eq!(Budget::Steps(100).used(5, 25, 9.0), 0.25);
+        assert_eq!(Budget::Seconds(2.0).used(5, 25, 3.0), 1.0);
+    }
+
+    #[test]
+    fn argmax_takes_the_first_best_and_random_ties_reach_every_best() {
+        let mut q = QTable::new(1, 0.0);
+        q.update(0, Action::Down, 1.0, 1.0);
+        q.update(0, Action::Left, 1.0, 1.0);
+        assert_eq!(q.argmax(0), Action::Down);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let picks: std::collections::HashSet<Action> = (0..64).map(|_| q.argmax_random(0, &mut rng)).collect();
+        assert_eq!(picks, [Action::Down, Action::Left].into_iter().collect());
+    }
+}

@@ -1,0 +1,131 @@
+//! The baselines, the paper's experiment runner and the playbacks, through the built
+//! `learner` binary.
+
+use ltlzero_tests::{case_path, command, scratch_dir};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Output;
+
+fn run_ok(output: Output, what: &str) -> String {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{what} failed: {stderr}");
+    String::from_utf8(output.stdout).expect("utf-8 output")
+}
+
+fn is_png(path: &Path) -> bool {
+    std::fs::read(path).is_ok_and(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 1000)
+}
+
+/// Rows of results.csv as maps from the header's names.
+fn csv_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).expect("results.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    lines.map(|l| header.iter().map(|h| h.to_string()).zip(l.split(',').map(String::from)).collect()).collect()
+}
+
+#[test]
+fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
+    let out = scratch_dir("paper-quick");
+    let first = run_ok(
+        command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
+        "experiment paper --quick",
+    );
+    assert!(first.contains("24 cells (0 already done)"), "{first}");
+    let rows = csv_rows(&out.join("results.csv"));
+    assert!(rows.len() >= 24, "{} rows", rows.len());
+    let number = |row: &std::collections::HashMap<String, String>, key: &str| -> f64 {
+        row[key].parse().unwrap_or_else(|_| panic!("{key} = {}", row[key]))
+    };
+    for row in &rows {
+        assert!(
+            number(row, "success_exact") <= number(row, "optimum") + 1e-9,
+            "above the optimum: {row:?}"
+        );
+        let sampled = number(row, "success_sampled");
+        assert!((0.0..=1.0).contains(&sampled), "{row:?}");
+    }
+    let deterministic_ours: Vec<_> =
+        rows.iter().filter(|r| r["slip"] == "1" && r["contender"] == "ours-best").collect();
+    assert_eq!(deterministic_ours.len(), 3, "three quick cases at p = 1");
+    for row in deterministic_ours {
+        assert_eq!(number(row, "success_exact"), 1.0, "ours solves every deterministic case: {row:?}");
+        assert!(!row["seconds_to_target"].is_empty(), "{row:?}");
+    }
+    for contender in ["ours-paper", "csrl", "crm"] {
+        assert!(rows.iter().any(|r| r["contender"] == contender), "no {contender} rows");
+    }
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    for heading in ["## Deterministic (p = 1)", "## Stochastic (p = 0.8)", "## Sequential delivery, p = 0.8"] {
+        assert!(report.contains(heading), "REPORT.md lacks {heading}");
+    }
+    assert!(is_png(&out.join("fig5-sequential-delivery.png")));
+
+    let csv = std::fs::read(out.join("results.csv")).unwrap();
+    let second = run_ok(
+        command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
+        "the rerun",
+    );
+    assert!(second.contains("24 cells (24 already done)"), "{second}");
+    assert_eq!(std::fs::read(out.join("results.csv")).unwrap(), csv, "a rerun reports the same cells");
+}
+
+#[test]
+fn a_baseline_run_is_evaluated_and_played_back() {
+    let dir = scratch_dir("baseline-playback");
+    let run = dir.join("crm");
+    let case = case_path("sequential_delivery_0");
+    let summary = run_ok(
+        command("learner")
+            .args(["baseline", "crm"])
+            .arg(&case)
+            .args(["--slip", "1", "--horizon", "30", "--steps", "200000", "--json", "--out"])
+            .arg(&run)
+            .output()
+            .unwrap(),
+        "baseline crm",
+    );
+    let summary: Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(summary["success_exact"], 1.0, "CRM solves deterministic sequential delivery: {summary}");
+    assert_eq!(summary["stop"], "target");
+
+    let eval = run_ok(command("learner").arg("eval").arg(&run).arg("--json").output().unwrap(), "eval");
+    let eval: Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(eval[0]["success_exact"], summary["success_exact"], "eval reads the baseline's policy back");
+
+    let played = run_ok(
+        command("learner").arg("playback").arg(&run).args(["--start", "4,4", "--seed", "2"]).output().unwrap(),
+        "playback",
+    );
+    assert!(played.contains("succeeded"), "{played}");
+    let gif = std::fs::read(run.join("playback-4-4-s2.gif")).unwrap();
+    assert!(gif.starts_with(b"GIF89a"), "an animated GIF");
+    assert!(is_png(&run.join("playback-4-4-s2.png")));
+
+    let wall = command("learner").arg("playback").arg(&run).args(["--start", "1,1"]).output().unwrap();
+    assert!(!wall.status.success());
+    assert!(String::from_utf8_lossy(&wall.stderr).contains("--start 1,1: a wall"));
+}
+
+#[test]
+fn baselines_with_an_episode_budget_repeat_from_their_seed() {
+    let dir = scratch_dir("baseline-seed");
+    let case = case_path("sequential_delivery_2");
+    let learn = |name: &str, seed: &str| {
+        let run = dir.join(name);
+        run_ok(
+            command("learner")
+                .args(["baseline", "csrl"])
+                .arg(&case)
+                .args(["--slip", "0.8", "--episodes", "3000", "--seed", seed, "--out"])
+                .arg(&run)
+                .output()
+                .unwrap(),
+            "baseline csrl",
+        );
+        let summary: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+        (std::fs::read_to_string(run.join("policy.json")).unwrap(), summary["steps"].clone())
+    };
+    assert_eq!(learn("a", "4"), learn("b", "4"));
+    assert_ne!(learn("a", "4"), learn("c", "5"), "another seed simulates other steps");
+}
