@@ -61,13 +61,13 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
     }
     assert!(is_png(&out.join("fig5-sequential-delivery.png")));
 
-    let csv = std::fs::read(out.join("results.csv")).unwrap();
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
     let second = run_ok(
         command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
         "the rerun",
     );
     assert!(second.contains("24 cells (24 already done)"), "{second}");
-    assert_eq!(std::fs::read(out.join("results.csv")).unwrap(), csv, "a rerun reports the same cells");
+    assert!(std::fs::read_to_string(out.join("results.csv")).unwrap() == csv, "a rerun reports other numbers");
 }
 
 #[test]

@@ -158,6 +158,9 @@ pub struct CellResult {
     /// worlds 98% of the optimum), or none.
     pub seconds_to_target: Option<f64>,
     pub episodes: u64,
+    /// A baseline's simulated steps per second of learning.
+    #[serde(default)]
+    pub steps_per_second: Option<f64>,
     /// The budget, in words.
     pub budget: String,
     /// The policy at every evaluated horizon, exactly and by sampled runs.
@@ -275,6 +278,22 @@ fn write_atomically(path: &Path, result: &CellResult) -> anyhow::Result<()> {
     std::fs::rename(dir.join(&tmp), path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
+/// Removes what only resuming a run needs (the episode log, its statistics included, and the
+/// checkpoints: gigabytes over a suite) from a finished run of ours.
+fn prune_service_files(run_dir: &Path) -> anyhow::Result<()> {
+    for name in ["episodes.log", "checkpoint", "checkpoint.old"] {
+        let path = run_dir.join(name);
+        let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+        match removed {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e).with_context(|| format!("{}: cannot remove", path.display()));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// Trains `contender` on `cell` and evaluates its policy at the cell's horizons.
 fn play_cell(
     args: &PaperArgs,
@@ -285,7 +304,7 @@ fn play_cell(
 ) -> anyhow::Result<CellResult> {
     let run_rel = format!("runs/{}-{}", cell.id(), contender.name());
     let run_dir = args.out.join(&run_rel);
-    let (train_seconds, seconds_to_target, episodes, budget) = match contender.baseline() {
+    let (train_seconds, seconds_to_target, episodes, steps_per_second, budget) = match contender.baseline() {
         None => {
             let preset = if contender == Contender::OursBest { PresetArg::Best } else { PresetArg::Paper };
             let paper_budget = preset == PresetArg::Paper && cell.slip < 1.0;
@@ -306,12 +325,13 @@ fn play_cell(
             })?
             .quiet();
             let summary = train_and_save(&request)?;
+            prune_service_files(&run_dir)?;
             let reached = summary.stop_reason.met().then_some(summary.train_seconds);
             let budget = match paper_budget {
                 true => format!("{PAPER_STOCHASTIC_EPISODES} episodes or {} s", args.max_seconds),
                 false => format!("{} s", args.max_seconds),
             };
-            (summary.train_seconds, reached, summary.episodes as u64, budget)
+            (summary.train_seconds, reached, summary.episodes as u64, None, budget)
         }
         Some(method) => {
             let budget = if published(contender) {
@@ -333,7 +353,8 @@ fn play_cell(
             let settings = RunSettings { stop_at_target: false, ..RunSettings::new(args.seed, budget, cell.slip) };
             let config = BaselineConfig::new(&cell.case, method, cell.slip, cell.train_horizon, settings, 0.98);
             let summary = baseline::train(&cell.case, &config, &run_dir, false)?;
-            (summary.train_seconds, summary.seconds_to_target, summary.episodes, budget.to_string())
+            let rate = Some(summary.steps_per_second);
+            (summary.train_seconds, summary.seconds_to_target, summary.episodes, rate, budget.to_string())
         }
     };
     let run = LoadedRun::load(&run_dir)?;
@@ -353,6 +374,7 @@ fn play_cell(
         train_seconds,
         seconds_to_target,
         episodes,
+        steps_per_second,
         budget,
         evaluations,
         run: run_rel,

@@ -122,6 +122,19 @@ impl Suite<'_> {
         self.sequential_table(out, &contenders);
         self.office_table(out, &contenders);
         self.craft_tables(out, &contenders);
+        let _ = writeln!(out, "## Reading the tables\n");
+        let _ = writeln!(
+            out,
+            "- Our target stops our training at 98% of the optimum in stochastic worlds; a baseline that \
+             spends its whole budget may end above it.\n\
+             - The stationary policies (paper preset, CSRL, CRM) cannot depend on the time left, which a \
+             finite horizon rewards; ours (best preset) can.\n\
+             - CRM's learning rate stays at 0.5 and its ε at 0.1, constants chosen for deterministic \
+             worlds; in stochastic ones its greedy policy need not settle from one check to the next, and \
+             the tables give the final one (every check is in the run's summary.json).\n\
+             - CSRL's γ = 0.99999 makes a late success worth almost as much as an early one, so its greedy \
+             policy may not hurry when T is short.\n"
+        );
         let _ = writeln!(out, "## Files\n");
         let _ = writeln!(
             out,
@@ -135,13 +148,26 @@ impl Suite<'_> {
 
     fn totals(&self, out: &mut String, contenders: &[Contender]) {
         let _ = writeln!(out, "## Cost\n");
-        let _ = writeln!(out, "| contender | cells | targets met | training time, all cells |");
-        let _ = writeln!(out, "|---|---|---|---|");
+        let _ = writeln!(
+            out,
+            "| contender | cells | targets met / cells where success is possible | training time, all cells | \
+             simulated steps/s (median) |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|");
         for &c in contenders {
             let cells: Vec<&CellResult> = self.results.iter().filter(|r| r.contender == c).collect();
             let met = cells.iter().filter(|r| r.seconds_to_target.is_some()).count();
+            let possible = cells.iter().filter(|r| r.at(r.train_horizon).is_some_and(|e| e.optimum > 0.0)).count();
             let total: f64 = cells.iter().map(|r| r.train_seconds).sum();
-            let _ = writeln!(out, "| {} | {} | {met} | {total:.1} s |", c.label(), cells.len());
+            let mut rates: Vec<f64> = cells.iter().filter_map(|r| r.steps_per_second).collect();
+            rates.sort_by(f64::total_cmp);
+            let rate = rates.get(rates.len() / 2).map_or("—".to_string(), |r| format!("{:.1} M", r / 1e6));
+            let _ = writeln!(out, "| {} | {} | {met} / {possible} | {total:.1} s | {rate} |", c.label(), cells.len());
+        }
+        let _ = writeln!(out);
+        let _ = writeln!(out, "The published implementations, measured on a 2-core machine like this one:\n");
+        for (what, cost) in published::ANCHOR_COSTS {
+            let _ = writeln!(out, "- {what}: {cost}.");
         }
         let _ = writeln!(out);
     }
