@@ -38,10 +38,7 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         row[key].parse().unwrap_or_else(|_| panic!("{key} = {}", row[key]))
     };
     for row in &rows {
-        assert!(
-            number(row, "success_exact") <= number(row, "optimum") + 1e-9,
-            "above the optimum: {row:?}"
-        );
+        assert!(number(row, "success_exact") <= number(row, "optimum") + 1e-9, "above the optimum: {row:?}");
         let sampled = number(row, "success_sampled");
         assert!((0.0..=1.0).contains(&sampled), "{row:?}");
     }

@@ -151,12 +151,9 @@ pub enum Command {
     Ctl(CtlArgs),
 }
 
-/// `learner baseline`'s flags, as typed.
-#[derive(Args, Debug)]
-pub struct BaselineArgs {
-    /// Which baseline.
-    #[arg(value_enum)]
-    pub method: MethodArg,
+/// The task of a training command: a case file, with p and T overridden if asked.
+#[derive(Args, Debug, Clone)]
+pub struct TaskArgs {
     /// The case file.
     pub case: PathBuf,
     /// Probability that the intended move happens, overriding the file.
@@ -165,6 +162,29 @@ pub struct BaselineArgs {
     /// Horizon T (states per trajectory), overriding the file.
     #[arg(long)]
     pub horizon: Option<i64>,
+}
+
+impl TaskArgs {
+    /// Refuses a slip outside [0, 1] and a horizon below 1, naming the flag.
+    pub fn check(&self) -> anyhow::Result<()> {
+        if let Some(p) = self.slip {
+            anyhow::ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
+        }
+        if let Some(t) = self.horizon {
+            anyhow::ensure!(t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// `learner baseline`'s flags, as typed.
+#[derive(Args, Debug)]
+pub struct BaselineArgs {
+    /// Which baseline.
+    #[arg(value_enum)]
+    pub method: MethodArg,
+    #[command(flatten)]
+    pub task: TaskArgs,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Budget: this many episodes (the same seed then gives the same run).
@@ -337,14 +357,8 @@ pub enum CtlCommand {
 /// `learner train`'s flags, as typed; `commands::train` validates them.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// The case file.
-    pub case: PathBuf,
-    /// Probability that the intended move happens, overriding the file.
-    #[arg(long)]
-    pub slip: Option<f64>,
-    /// Horizon T (states per trajectory), overriding the file.
-    #[arg(long)]
-    pub horizon: Option<i64>,
+    #[command(flatten)]
+    pub task: TaskArgs,
     /// Seed: the same seed and configuration give the same run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -21,26 +21,8 @@ pub struct BaselineRequest {
 
 impl BaselineRequest {
     pub fn new(args: &BaselineArgs) -> anyhow::Result<BaselineRequest> {
-        let BaselineArgs {
-            method,
-            case,
-            slip,
-            horizon,
-            seed,
-            episodes,
-            steps,
-            seconds,
-            target,
-            whole_budget,
-            out,
-            json,
-        } = args;
-        if let Some(p) = slip {
-            ensure!((0.0..=1.0).contains(p), "--slip {p}: not a probability in [0, 1]");
-        }
-        if let Some(t) = horizon {
-            ensure!(*t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
-        }
+        let BaselineArgs { method, task, seed, episodes, steps, seconds, target, whole_budget, out, json } = args;
+        task.check()?;
         ensure!(*target > 0.0 && *target <= 1.0, "--target {target}: a fraction of the optimum in (0, 1]");
         let method = match method {
             MethodArg::Csrl => Method::Csrl,
@@ -57,9 +39,9 @@ impl BaselineRequest {
             Budget::Seconds(s) => ensure!(s.is_finite() && s > 0.0, "--seconds {s}: must be positive"),
             _ => {}
         }
-        let case = load_case(case)?;
-        let slip = slip.unwrap_or(case.world.slip());
-        let horizon = horizon.map_or(case.horizon, |t| t as usize);
+        let case = load_case(&task.case)?;
+        let slip = task.slip.unwrap_or(case.world.slip());
+        let horizon = task.horizon.map_or(case.horizon, |t| t as usize);
         let settings = RunSettings { stop_at_target: !whole_budget, ..RunSettings::new(*seed, budget, slip) };
         let config = BaselineConfig::new(&case, method, slip, horizon, settings, *target);
         let out = out.clone().unwrap_or_else(|| {

@@ -2,7 +2,7 @@
 //! with a learner loop here and actor processes over shared memory.
 
 use super::load_case;
-use crate::cli::TrainArgs;
+use crate::cli::{TaskArgs, TrainArgs};
 use crate::experiment::{self, LoopOptions, SpecFile};
 use crate::run_dir::{RunConfig, RunParts, SAMPLED_RUNS, Summary, read_json, write_json, write_run};
 use anyhow::{Context, ensure};
@@ -33,9 +33,7 @@ pub struct TrainRequest {
 impl TrainRequest {
     pub fn new(args: &TrainArgs) -> anyhow::Result<TrainRequest> {
         let TrainArgs {
-            case,
-            slip,
-            horizon,
+            task,
             seed,
             preset,
             max_episodes,
@@ -47,12 +45,8 @@ impl TrainRequest {
             online_runs,
             actors,
         } = args;
-        if let Some(p) = slip {
-            ensure!((0.0..=1.0).contains(p), "--slip {p}: not a probability in [0, 1]");
-        }
-        if let Some(t) = horizon {
-            ensure!(*t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
-        }
+        task.check()?;
+        let TaskArgs { case, slip, horizon } = task;
         if let Some(s) = max_seconds {
             ensure!(*s > 0.0, "--max-seconds {s}: must be positive");
         }

@@ -9,7 +9,7 @@
 pub mod published;
 mod report;
 
-use crate::cli::{PaperArgs, PresetArg, TrainArgs};
+use crate::cli::{PaperArgs, PresetArg, TaskArgs, TrainArgs};
 use crate::commands::baseline;
 use crate::commands::eval::{HorizonEvaluation, evaluate_at};
 use crate::commands::train::{TrainRequest, train_and_save};
@@ -309,9 +309,11 @@ fn play_cell(
             let preset = if contender == Contender::OursBest { PresetArg::Best } else { PresetArg::Paper };
             let paper_budget = preset == PresetArg::Paper && cell.slip < 1.0;
             let request = TrainRequest::new(&TrainArgs {
-                case: cell.path.clone(),
-                slip: Some(cell.slip),
-                horizon: Some(cell.train_horizon as i64),
+                task: TaskArgs {
+                    case: cell.path.clone(),
+                    slip: Some(cell.slip),
+                    horizon: Some(cell.train_horizon as i64),
+                },
                 seed: args.seed,
                 preset,
                 max_episodes: paper_budget.then_some(PAPER_STOCHASTIC_EPISODES),

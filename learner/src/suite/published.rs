@@ -32,10 +32,19 @@ pub const CRAFT_OURS: [[f64; 7]; 10] = [
 /// What the anchors cost, measured on a 2-core machine like ours (results-in-paper.md):
 /// the published implementations, against which "time to solve" is also judged.
 pub const ANCHOR_COSTS: [(&str, &str); 4] = [
-    ("the paper's code (Python, TensorFlow, 100 simulations a step)", "12–88 s to 100% on deterministic sequential delivery (three seeds); 568 s for 50 episodes at p = 0.8, 0 zones, ending at 87.8%"),
-    ("CSRL (Python)", "27k–38k Q-learning steps/s on one core; its 3 million episodes of 100 steps take 2–3 hours per case"),
+    (
+        "the paper's code (Python, TensorFlow, 100 simulations a step)",
+        "12–88 s to 100% on deterministic sequential delivery (three seeds); 568 s for 50 episodes at p = 0.8, 0 zones, ending at 87.8%",
+    ),
+    (
+        "CSRL (Python)",
+        "27k–38k Q-learning steps/s on one core; its 3 million episodes of 100 steps take 2–3 hours per case",
+    ),
     ("CRM (Python, tabular)", "6k–9.5k steps/s on the office world"),
-    ("known faults, not copied here", "CRM's office tasks pay the goal reward on a forbidden cell; CSRL explores the LDBA's epsilon moves; the paper's code makes the craft world's bridge retroactive"),
+    (
+        "known faults, not copied here",
+        "CRM's office tasks pay the goal reward on a forbidden cell; CSRL explores the LDBA's epsilon moves; the paper's code makes the craft world's bridge retroactive",
+    ),
 ];
 
 /// The paper's published success of its method on `case` at `horizon` (p = 0.8), if any.
