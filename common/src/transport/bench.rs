@@ -101,7 +101,7 @@ impl Hub for AckingHub {
     }
 }
 
-/// An episode whose encoding is about `bytes` long (each step is 20 bytes).
+/// An episode whose encoding is about `bytes` long (each step is 28 bytes on the wire).
 fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
     let step = EpisodeStep { state: ProductState { world: 3, dfa: 1 }, remaining: 7, policy: [0.25; 4] };
     EpisodeReport {
@@ -111,7 +111,7 @@ fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
             sequence,
             weights_version: 0,
         },
-        episode: Episode { start: 0, steps: vec![step; (bytes / 20).max(1)], success: true, search_steps: stamp },
+        episode: Episode { start: 0, steps: vec![step; (bytes / 28).max(1)], success: true, search_steps: stamp },
         statistics: Vec::new(),
     }
 }
@@ -196,7 +196,9 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
         if acked < count + probes || latencies.is_empty() {
             return Err(format!("only {acked} of {} acknowledgements", count + probes).into());
         }
-        Ok(Figures::new("gRPC", bytes, count, seconds, latencies))
+        // Throughput in the bytes that actually went over the wire.
+        let encoded = super::wire::encode_episode(&template).len();
+        Ok(Figures::new("gRPC", encoded, count, seconds, latencies))
     })
 }
 

@@ -57,10 +57,8 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         sequence: origin.sequence,
         weights_version: origin.weights_version,
         start: episode.start as u32,
-        step_world: episode.steps.iter().map(|s| s.state.world).collect(),
-        step_dfa: episode.steps.iter().map(|s| s.state.dfa).collect(),
-        step_remaining: episode.steps.iter().map(|s| s.remaining).collect(),
-        step_policy: episode.steps.iter().flat_map(|s| s.policy).flat_map(f32::to_le_bytes).collect(),
+        step_states: state_bytes(&episode.steps),
+        step_policy: policy_bytes(&episode.steps),
         success: episode.success,
         search_steps: episode.search_steps,
         statistics: statistics
@@ -89,48 +87,71 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
     }
 }
 
+/// Bytes per step of `step_states`: world state, DFA state, moves left.
+const STATE_BYTES: usize = 12;
+/// Bytes per step of `step_policy`.
+const POLICY_BYTES: usize = ACTIONS * 4;
+
+/// The steps' states as little-endian u32 triples.
+fn state_bytes(steps: &[EpisodeStep]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(steps.len() * STATE_BYTES);
+    for step in steps {
+        for v in [step.state.world, step.state.dfa, step.remaining] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    bytes
+}
+
+/// The steps' policies as little-endian f32s, four per step (a flat_map collect would push
+/// byte by byte: a fifth of the gRPC data plane's time).
+fn policy_bytes(steps: &[EpisodeStep]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(steps.len() * POLICY_BYTES);
+    for step in steps {
+        for p in step.policy {
+            bytes.extend_from_slice(&p.to_le_bytes());
+        }
+    }
+    bytes
+}
+
 /// Each step must have a state and a policy of four finite, non-negative probabilities
 /// summing to 1 (within 1e-3); statistics must have four entries per action field, finite
 /// values and actions below four. Whether states and keys exist in the receiver's product
 /// is the receiver's check.
 pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, WireError> {
-    let steps = message.step_world.len();
-    if message.step_dfa.len() != steps || message.step_remaining.len() != steps {
+    if message.step_states.len() % STATE_BYTES != 0 {
         return Err(WireError::BadStep {
-            step: steps.min(message.step_dfa.len()).min(message.step_remaining.len()),
-            reason: format!(
-                "{steps} world states, {} DFA states and {} remaining counts: the columns differ in length",
-                message.step_dfa.len(),
-                message.step_remaining.len()
-            ),
+            step: message.step_states.len() / STATE_BYTES,
+            reason: format!("{} state bytes: not {STATE_BYTES} per step", message.step_states.len()),
         });
     }
-    const STEP_BYTES: usize = ACTIONS * 4;
-    if message.step_policy.len() != steps * STEP_BYTES {
+    let steps = message.step_states.len() / STATE_BYTES;
+    if message.step_policy.len() != steps * POLICY_BYTES {
         return Err(WireError::BadStep {
-            step: message.step_policy.len() / STEP_BYTES,
+            step: steps.min(message.step_policy.len() / POLICY_BYTES),
             reason: format!(
-                "{} policy bytes for {steps} steps, expected {STEP_BYTES} per step",
+                "{} policy bytes for {steps} steps, expected {POLICY_BYTES} per step: the columns differ in length",
                 message.step_policy.len()
             ),
         });
     }
-    let steps = (0..steps)
-        .map(|i| {
-            let bad = |reason: String| WireError::BadStep { step: i, reason };
-            let bytes = &message.step_policy[i * STEP_BYTES..(i + 1) * STEP_BYTES];
-            let policy: [f32; ACTIONS] =
-                std::array::from_fn(|a| f32::from_le_bytes(bytes[4 * a..4 * a + 4].try_into().expect("4 bytes")));
-            if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
-                return Err(bad(format!("policy {policy:?} is not a distribution")));
-            }
-            if (policy.iter().sum::<f32>() - 1.0).abs() > 1e-3 {
-                return Err(bad(format!("policy {policy:?} does not sum to 1")));
-            }
-            let state = ProductState { world: message.step_world[i], dfa: message.step_dfa[i] };
-            Ok(EpisodeStep { state, remaining: message.step_remaining[i], policy })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let u32_at = |bytes: &[u8], i: usize| u32::from_le_bytes(bytes[4 * i..4 * i + 4].try_into().expect("4 bytes"));
+    let mut decoded = Vec::with_capacity(steps);
+    let columns = message.step_states.chunks_exact(STATE_BYTES).zip(message.step_policy.chunks_exact(POLICY_BYTES));
+    for (i, (state, policy)) in columns.enumerate() {
+        let bad = |reason: String| WireError::BadStep { step: i, reason };
+        let policy: [f32; ACTIONS] = std::array::from_fn(|a| f32::from_bits(u32_at(policy, a)));
+        if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
+            return Err(bad(format!("policy {policy:?} is not a distribution")));
+        }
+        if (policy.iter().sum::<f32>() - 1.0).abs() > 1e-3 {
+            return Err(bad(format!("policy {policy:?} does not sum to 1")));
+        }
+        let state_of = ProductState { world: u32_at(state, 0), dfa: u32_at(state, 1) };
+        decoded.push(EpisodeStep { state: state_of, remaining: u32_at(state, 2), policy });
+    }
+    let steps = decoded;
     let statistics = message
         .statistics
         .into_iter()
@@ -455,16 +476,14 @@ mod tests {
         assert!(matches!(e, WireError::Decode { message: "Episode", .. }), "{e}");
         // Columns of the wrong lengths, written with the raw message type.
         let short = pb::Episode {
-            step_world: vec![0],
-            step_dfa: vec![0],
-            step_remaining: vec![1],
+            step_states: vec![0; STATE_BYTES],
             step_policy: 1.0f32.to_le_bytes().to_vec(),
             ..Default::default()
         };
         let e = decode_episode(&short.encode_to_vec()).unwrap_err().to_string();
         assert!(e.contains("4 policy bytes for 1 steps, expected 16 per step"), "{e}");
-        let ragged = pb::Episode { step_dfa: vec![], step_policy: vec![0; 16], ..short };
-        assert!(decode_episode(&ragged.encode_to_vec()).unwrap_err().to_string().contains("differ in length"));
+        let ragged = pb::Episode { step_states: vec![0; STATE_BYTES + 5], step_policy: vec![0; 16], ..short };
+        assert!(decode_episode(&ragged.encode_to_vec()).unwrap_err().to_string().contains("17 state bytes"));
         let mut stats = report();
         stats.statistics[0].value_sum[2] = f32::INFINITY;
         let e = decode_episode(&encode_episode(&stats)).unwrap_err();

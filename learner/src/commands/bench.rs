@@ -265,7 +265,8 @@ pub fn transport(repeat: usize, json: bool) -> anyhow::Result<()> {
         if json {
             println!("{}", serde_json::to_string(&m)?);
         } else {
-            let size = if bytes >= 1 << 20 { "1 MiB".to_string() } else { format!("{} KB", bytes / 1000) };
+            // The size actually sent (gRPC: the encoded episode).
+            let size = format!("{:.1} KB", m.message_bytes as f64 / 1000.0);
             println!(
                 "{:<9} {:>9} {:>12.0} {:>10.0} {:>10.1} {:>10.1}",
                 m.transport, size, m.messages_per_second, m.megabytes_per_second, m.latency_p50_us, m.latency_p99_us
