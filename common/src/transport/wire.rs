@@ -42,10 +42,6 @@ fn decode_error(message: &'static str) -> impl Fn(prost::DecodeError) -> WireErr
     move |e| WireError::Decode { message, reason: e.to_string() }
 }
 
-fn four<T: Copy>(values: &[T], what: &str) -> Result<[T; ACTIONS], String> {
-    values.try_into().map_err(|_| format!("{} {what} entries, expected {ACTIONS}", values.len()))
-}
-
 const SUCCESS_TARGET: u64 = u64::MAX;
 const FAILURE_TARGET: u64 = u64::MAX - 1;
 
@@ -61,29 +57,7 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         step_policy: policy_bytes(&episode.steps),
         success: episode.success,
         search_steps: episode.search_steps,
-        statistics: statistics
-            .iter()
-            .map(|d| pb::NodeDelta {
-                key: d.key,
-                prior: d.prior.to_vec(),
-                leaf_value: d.leaf_value,
-                visits: d.visits.to_vec(),
-                value_sum: d.value_sum.to_vec(),
-                successors: d
-                    .successors
-                    .iter()
-                    .map(|&(action, target, count)| pb::SuccessorCount {
-                        action: action as u32,
-                        target: match target {
-                            Successor::Node(key) => key,
-                            Successor::Success => SUCCESS_TARGET,
-                            Successor::Failure => FAILURE_TARGET,
-                        },
-                        count,
-                    })
-                    .collect(),
-            })
-            .collect(),
+        statistics: Some(deltas_to_pb(statistics)),
     }
 }
 
@@ -152,35 +126,7 @@ pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, Wir
         decoded.push(EpisodeStep { state: state_of, remaining: u32_at(state, 2), policy });
     }
     let steps = decoded;
-    let statistics = message
-        .statistics
-        .into_iter()
-        .map(|d| {
-            let bad = |reason: String| WireError::BadStatistics { key: d.key, reason };
-            let prior = four(&d.prior, "prior").map_err(bad)?;
-            let visits = four(&d.visits, "visits").map_err(bad)?;
-            let value_sum = four(&d.value_sum, "value_sum").map_err(bad)?;
-            if !prior.iter().chain(&value_sum).chain([&d.leaf_value]).all(|v| v.is_finite()) {
-                return Err(bad("a value is not finite".into()));
-            }
-            let successors = d
-                .successors
-                .iter()
-                .map(|c| {
-                    if c.action as usize >= ACTIONS {
-                        return Err(bad(format!("action {} does not exist", c.action)));
-                    }
-                    let target = match c.target {
-                        SUCCESS_TARGET => Successor::Success,
-                        FAILURE_TARGET => Successor::Failure,
-                        key => Successor::Node(key),
-                    };
-                    Ok((c.action as usize, target, c.count))
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            Ok(NodeDelta { key: d.key, prior, leaf_value: d.leaf_value, visits, value_sum, successors })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let statistics = deltas_from_pb(message.statistics.unwrap_or_default())?;
     Ok(EpisodeReport {
         origin: EpisodeOrigin {
             experiment_id: message.experiment_id,
@@ -209,22 +155,115 @@ pub fn decode_episode(bytes: &[u8]) -> Result<EpisodeReport, WireError> {
 
 /// Search statistics as bytes (a checkpoint of the merged tree).
 pub fn encode_statistics(nodes: &[NodeDelta]) -> Vec<u8> {
-    let carrier = EpisodeReport {
-        origin: EpisodeOrigin {
-            experiment_id: String::new(),
-            actor_run_id: String::new(),
-            sequence: 0,
-            weights_version: 0,
-        },
-        episode: Episode { start: 0, steps: Vec::new(), success: false, search_steps: 0 },
-        statistics: nodes.to_vec(),
-    };
-    pb::Statistics { nodes: episode_to_pb(&carrier).statistics }.encode_to_vec()
+    pb::Statistics { nodes: Some(deltas_to_pb(nodes)) }.encode_to_vec()
 }
 
 pub fn decode_statistics(bytes: &[u8]) -> Result<Vec<NodeDelta>, WireError> {
-    let nodes = pb::Statistics::decode(bytes).map_err(decode_error("Statistics"))?.nodes;
-    Ok(episode_from_pb(pb::Episode { statistics: nodes, ..Default::default() })?.statistics)
+    deltas_from_pb(pb::Statistics::decode(bytes).map_err(decode_error("Statistics"))?.nodes.unwrap_or_default())
+}
+
+/// Bytes per successor in `NodeDeltas.successors`: action u32, target u64, count u32.
+const SUCCESSOR_BYTES: usize = 16;
+
+fn deltas_to_pb(nodes: &[NodeDelta]) -> pb::NodeDeltas {
+    let mut pb = pb::NodeDeltas {
+        key: Vec::with_capacity(nodes.len() * 8),
+        prior: Vec::with_capacity(nodes.len() * 16),
+        leaf_value: Vec::with_capacity(nodes.len() * 4),
+        visits: Vec::with_capacity(nodes.len() * 16),
+        value_sum: Vec::with_capacity(nodes.len() * 16),
+        successor_count: Vec::with_capacity(nodes.len() * 4),
+        successors: Vec::with_capacity(nodes.iter().map(|d| d.successors.len()).sum::<usize>() * SUCCESSOR_BYTES),
+    };
+    for d in nodes {
+        pb.key.extend_from_slice(&d.key.to_le_bytes());
+        d.prior.iter().for_each(|v| pb.prior.extend_from_slice(&v.to_le_bytes()));
+        pb.leaf_value.extend_from_slice(&d.leaf_value.to_le_bytes());
+        d.visits.iter().for_each(|v| pb.visits.extend_from_slice(&v.to_le_bytes()));
+        d.value_sum.iter().for_each(|v| pb.value_sum.extend_from_slice(&v.to_le_bytes()));
+        pb.successor_count.extend_from_slice(&(d.successors.len() as u32).to_le_bytes());
+        for &(action, target, count) in &d.successors {
+            let target = match target {
+                Successor::Node(key) => key,
+                Successor::Success => SUCCESS_TARGET,
+                Successor::Failure => FAILURE_TARGET,
+            };
+            pb.successors.extend_from_slice(&(action as u32).to_le_bytes());
+            pb.successors.extend_from_slice(&target.to_le_bytes());
+            pb.successors.extend_from_slice(&count.to_le_bytes());
+        }
+    }
+    pb
+}
+
+/// Reads `N` little-endian 4-byte words at entry `i` of a column.
+fn words<const N: usize>(column: &[u8], i: usize) -> [u32; N] {
+    std::array::from_fn(|k| u32::from_le_bytes(column[(i * N + k) * 4..(i * N + k) * 4 + 4].try_into().expect("4")))
+}
+
+fn u64_at(column: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(column[at..at + 8].try_into().expect("8 bytes"))
+}
+
+/// Every column must hold whole entries for the same nodes; values must be finite, actions
+/// below four and the successor counts must add up to the successors given.
+fn deltas_from_pb(pb: pb::NodeDeltas) -> Result<Vec<NodeDelta>, WireError> {
+    let nodes = pb.key.len() / 8;
+    let columns = [
+        ("key", pb.key.len(), 8),
+        ("prior", pb.prior.len(), 16),
+        ("leaf_value", pb.leaf_value.len(), 4),
+        ("visits", pb.visits.len(), 16),
+        ("value_sum", pb.value_sum.len(), 16),
+        ("successor_count", pb.successor_count.len(), 4),
+    ];
+    if let Some((name, len, width)) = columns.iter().find(|(_, len, width)| *len != nodes * width) {
+        return Err(WireError::BadStatistics {
+            key: 0,
+            reason: format!("{len} bytes of {name} for {nodes} nodes, expected {width} per node"),
+        });
+    }
+    let given = pb.successors.len() / SUCCESSOR_BYTES;
+    let counted: usize = (0..nodes).map(|i| words::<1>(&pb.successor_count, i)[0] as usize).sum();
+    if pb.successors.len() % SUCCESSOR_BYTES != 0 || counted != given {
+        return Err(WireError::BadStatistics {
+            key: 0,
+            reason: format!(
+                "{} bytes of successors, {SUCCESSOR_BYTES} per successor, for {counted} counted successors",
+                pb.successors.len()
+            ),
+        });
+    }
+    let mut decoded = Vec::with_capacity(nodes);
+    let mut next = 0;
+    for i in 0..nodes {
+        let key = u64_at(&pb.key, i * 8);
+        let bad = |reason: String| WireError::BadStatistics { key, reason };
+        let prior = words::<ACTIONS>(&pb.prior, i).map(f32::from_bits);
+        let leaf_value = f32::from_bits(words::<1>(&pb.leaf_value, i)[0]);
+        let visits = words::<ACTIONS>(&pb.visits, i);
+        let value_sum = words::<ACTIONS>(&pb.value_sum, i).map(f32::from_bits);
+        if !prior.iter().chain(&value_sum).chain([&leaf_value]).all(|v| v.is_finite()) {
+            return Err(bad("a value is not finite".into()));
+        }
+        let count = words::<1>(&pb.successor_count, i)[0] as usize;
+        let mut successors = Vec::with_capacity(count);
+        for at in (next..next + count).map(|s| s * SUCCESSOR_BYTES) {
+            let action = words::<1>(&pb.successors[at..at + 4], 0)[0] as usize;
+            if action >= ACTIONS {
+                return Err(bad(format!("action {action} does not exist")));
+            }
+            let target = match u64_at(&pb.successors, at + 4) {
+                SUCCESS_TARGET => Successor::Success,
+                FAILURE_TARGET => Successor::Failure,
+                key => Successor::Node(key),
+            };
+            successors.push((action, target, words::<1>(&pb.successors[at + 12..at + 16], 0)[0]));
+        }
+        next += count;
+        decoded.push(NodeDelta { key, prior, leaf_value, visits, value_sum, successors });
+    }
+    Ok(decoded)
 }
 
 pub(super) fn weights_to_pb(weights: &WeightsUpdate) -> pb::Weights {
@@ -484,6 +523,15 @@ mod tests {
         assert!(e.contains("4 policy bytes for 1 steps, expected 16 per step"), "{e}");
         let ragged = pb::Episode { step_states: vec![0; STATE_BYTES + 5], step_policy: vec![0; 16], ..short };
         assert!(decode_episode(&ragged.encode_to_vec()).unwrap_err().to_string().contains("17 state bytes"));
+        // Statistics columns that do not line up.
+        let mut columns = deltas_to_pb(&report().statistics);
+        columns.visits.pop();
+        let e = deltas_from_pb(columns).unwrap_err().to_string();
+        assert!(e.contains("bytes of visits for 1 nodes"), "{e}");
+        let mut columns = deltas_to_pb(&report().statistics);
+        columns.successor_count[0] += 1;
+        let e = deltas_from_pb(columns).unwrap_err().to_string();
+        assert!(e.contains("counted successors"), "{e}");
         let mut stats = report();
         stats.statistics[0].value_sum[2] = f32::INFINITY;
         let e = decode_episode(&encode_episode(&stats)).unwrap_err();
