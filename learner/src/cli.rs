@@ -112,7 +112,7 @@ pub enum Command {
     Playback(PlaybackArgs),
     /// Run the paper's experiments: every case, p = 1 and p = 0.8, ours against the baselines.
     ///
-    /// `paper` trains ours (paper and best presets; the best preset with local actors),
+    /// `paper` trains ours (the best preset with local actors, the paper preset in one process),
     /// CSRL and CRM under a wall-clock budget equal to ours and under their published
     /// budgets, at the horizons of the paper, and evaluates every policy exactly (and by
     /// 1000 sampled runs) at the horizons its figures sweep, beside the exact optimum.
@@ -265,7 +265,8 @@ pub struct PaperArgs {
     /// Seed of every run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Local actor processes for our best preset (0: the single-process trainer).
+    /// Local actor processes for our best preset (0: the single-process trainer, which
+    /// repeats from its seed); the paper preset always trains in one process.
     #[arg(long)]
     pub actors: Option<usize>,
     /// Budget of each of our runs, in seconds.

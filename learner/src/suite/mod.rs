@@ -35,7 +35,7 @@ pub const PAPER_STOCHASTIC_EPISODES: usize = 50;
 pub enum Contender {
     /// Ours, best preset, with local actors.
     OursBest,
-    /// Ours, the paper's preset (the published method).
+    /// Ours, the paper's preset (the published method), in one process.
     OursPaper,
     /// CSRL under a wall-clock budget equal to ours (best preset, same cell).
     Csrl,
@@ -323,7 +323,9 @@ fn play_cell(
                 online_runs: 0,
                 settings: Vec::new(),
                 json: false,
-                actors: Some(actors),
+                // The published method runs in one process, as the paper's code does, and so
+                // repeats from its seed.
+                actors: Some(if preset == PresetArg::Paper { 0 } else { actors }),
             })?
             .quiet();
             let summary = train_and_save(&request)?;

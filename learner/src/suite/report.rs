@@ -108,8 +108,9 @@ impl Suite<'_> {
         );
         let _ = writeln!(
             out,
-            "Ours trains with local actors, with the best preset or the paper's, stopping at the target or after \
-             its budget (60 s; at p = 0.8 the paper preset also stops after the paper's 50 episodes). CSRL and CRM get a wall-clock budget equal to our best preset's training time on the \
+            "Ours trains with the best preset and local actors, or with the paper's preset in one process (which \
+             repeats from its seed), stopping at the target or after its budget (60 s; at p = 0.8 the paper preset \
+             also stops after the paper's 50 episodes). CSRL and CRM get a wall-clock budget equal to our best preset's training time on the \
              same cell (\"our time\"), and, where listed, their published budgets (CSRL 3 million episodes, \
              CRM 100,000 steps). Both learn on our minimal DFA, which stands in for CSRL's LDBA and CRM's \
              reward machine, with the same simulator, starts and horizons. Like the published baselines they \
