@@ -31,6 +31,16 @@ use std::path::Path;
 /// Sampled runs for the paper's protocol.
 pub const SAMPLED_RUNS: usize = 1000;
 
+/// A run's success as its report prints it: exact, sampled, the optimum and their ratio.
+pub fn success_line(exact: f64, sampled: f64, optimum: f64, ratio: f64) -> String {
+    format!(
+        "success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {ratio:.3}",
+        100.0 * exact,
+        100.0 * sampled,
+        100.0 * optimum
+    )
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SavedPolicy {
     /// The horizon the policy was trained for.

@@ -2,7 +2,7 @@
 
 use super::load_case;
 use crate::cli::{BaselineArgs, MethodArg};
-use crate::run_dir::{BaselineSummary, SAMPLED_RUNS, write_baseline_run};
+use crate::run_dir::{BaselineSummary, success_line, write_baseline_run};
 use anyhow::ensure;
 use indicatif::{ProgressBar, ProgressStyle};
 use ltlzero::baseline::{BaselineConfig, Budget, Method, RunSettings};
@@ -100,13 +100,7 @@ pub fn run(request: &BaselineRequest) -> anyhow::Result<()> {
         summary.train_seconds,
         summary.stop
     );
-    println!(
-        "  success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {:.3}",
-        100.0 * summary.success_exact,
-        100.0 * summary.success_sampled,
-        100.0 * summary.optimum,
-        summary.ratio
-    );
+    println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
     println!("  run saved in {}", out.display());
     Ok(())
 }

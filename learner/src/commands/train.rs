@@ -4,7 +4,7 @@
 use super::load_case;
 use crate::cli::{TaskArgs, TrainArgs};
 use crate::experiment::{self, LoopOptions, SpecFile};
-use crate::run_dir::{RunConfig, RunParts, SAMPLED_RUNS, Summary, read_json, write_json, write_run};
+use crate::run_dir::{RunConfig, RunParts, Summary, read_json, success_line, write_json, write_run};
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use ltlzero::method::training::{EpisodeRecord, train};
@@ -331,13 +331,7 @@ fn report(request: &TrainRequest, summary: &Summary) -> anyhow::Result<()> {
         "  trained {} episodes ({} successful) in {:.2} s, stopped: {:?}",
         summary.episodes, summary.successful_episodes, summary.train_seconds, summary.stop_reason
     );
-    println!(
-        "  success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {:.3}",
-        100.0 * summary.success_exact,
-        100.0 * summary.success_sampled,
-        100.0 * summary.optimum,
-        summary.ratio
-    );
+    println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
     if let Some(online) = summary.success_online {
         println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);
     }
