@@ -64,6 +64,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false };
     state.load(&welcome.weights)?;
     let mut sequence = 0;
+    let mut reports = StatisticsSchedule::new(&config.training);
     loop {
         while let Some(message) = link.recv(Duration::ZERO)? {
             state.apply(message)?;
@@ -88,7 +89,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         };
         let episode = generator.run(start, &state.net).map_err(fatal)?;
         generator.grow_exploration();
-        let statistics = generator.tree_mut().take_deltas();
+        let statistics = if reports.due() { generator.tree_mut().take_deltas() } else { Vec::new() };
         let origin = EpisodeOrigin {
             experiment_id: spec.experiment_id.clone(),
             actor_run_id: run_id.to_string(),
@@ -97,6 +98,37 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         };
         link.send(EpisodeReport { origin, episode, statistics })?;
         sequence += 1;
+    }
+}
+
+/// When an episode carries the statistics gained since the previous report: every
+/// `statistics_every`-th episode, or the first one `statistics_max_seconds` after it.
+struct StatisticsSchedule {
+    every: usize,
+    max_wait: Duration,
+    unreported: usize,
+    last_report: Instant,
+}
+
+impl StatisticsSchedule {
+    fn new(config: &ltlzero::method::config::TrainingConfig) -> StatisticsSchedule {
+        StatisticsSchedule {
+            every: config.statistics_every.max(1),
+            max_wait: Duration::try_from_secs_f64(config.statistics_max_seconds).unwrap_or(Duration::MAX),
+            unreported: 0,
+            last_report: Instant::now(),
+        }
+    }
+
+    /// Counts an episode; whether it carries the statistics.
+    fn due(&mut self) -> bool {
+        self.unreported += 1;
+        let due = self.unreported >= self.every || self.last_report.elapsed() >= self.max_wait;
+        if due {
+            self.unreported = 0;
+            self.last_report = Instant::now();
+        }
+        due
     }
 }
 

@@ -110,6 +110,14 @@ pub struct TrainingConfig {
     /// Episodes played with weights more than this many versions old are counted and
     /// dropped from training (their search statistics still count). Learner service only.
     pub max_policy_lag: u64,
+    /// Actors send the search statistics they gained with every `statistics_every`-th
+    /// episode, or with the first episode that ends `statistics_max_seconds` after their
+    /// previous report. Deltas add up, so nothing is lost, and consecutive episodes touch
+    /// many of the same nodes (on the office world four episodes touch half the nodes of
+    /// four reports): the learner merges and logs less. The delay bounds how late the
+    /// learner's policy sees a gain. Learner service only.
+    pub statistics_every: usize,
+    pub statistics_max_seconds: f64,
     /// Evaluate the extracted policy (exactly) at least this many episodes apart, and a
     /// tenth of the episodes so far apart; in deterministic worlds also whenever every
     /// smart start's last episode succeeded.
@@ -130,6 +138,8 @@ impl Default for TrainingConfig {
             train_steps_per_episode: 1.0,
             samples_per_insert: None,
             max_policy_lag: 50,
+            statistics_every: 4,
+            statistics_max_seconds: 0.25,
             evaluate_every: 10,
             search: SearchConfig::default(),
             network: NetworkConfig::default(),
@@ -256,7 +266,7 @@ impl TrainingConfig {
     /// Refuses settings the training loop cannot run with, naming the setting.
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
-        let checks: [(bool, &str); 13] = [
+        let checks: [(bool, &str); 15] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
@@ -269,6 +279,11 @@ impl TrainingConfig {
             (
                 self.samples_per_insert.is_none_or(|r| r.is_finite() && r >= 0.0),
                 "samples_per_insert must be a finite number ≥ 0",
+            ),
+            (self.statistics_every >= 1, "statistics_every must be at least 1"),
+            (
+                self.statistics_max_seconds.is_finite() && self.statistics_max_seconds >= 0.0,
+                "statistics_max_seconds must be a finite number ≥ 0",
             ),
             (s.c_puct.is_finite() && s.c_puct >= 0.0, "search.c_puct must be a finite number ≥ 0"),
             (s.c_growth.is_finite() && s.c_growth > 0.0, "search.c_growth must be positive"),

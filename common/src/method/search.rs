@@ -17,6 +17,7 @@ use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::Action;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use smallvec::SmallVec;
 
 /// The search statistics of one node.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -58,6 +59,11 @@ impl NodeStats {
 
 /// Where the search's statistics are kept: a node per product state (and remaining moves,
 /// in time-aware mode).
+///
+/// The layout is chosen for the hot loop, which is bound by memory latency (two actors on
+/// two cores contend for it): successor lists are inline, and each node's Bellman value is
+/// kept in a dense column so that an expectation over successors reads 4 bytes per
+/// successor instead of its whole statistics.
 #[derive(Clone, Debug)]
 pub struct SearchTree {
     /// 1, or T in time-aware mode.
@@ -67,12 +73,27 @@ pub struct SearchTree {
     nodes: Vec<NodeStats>,
     keys: Vec<u64>,
     /// Bellman backups only: per node and action, the successors seen and how often.
-    successors: Vec<[Vec<(Target, u32)>; ACTIONS]>,
+    successors: Vec<[Seen; ACTIONS]>,
     /// Per node, the value it was given when expanded (its value until an action is tried).
     leaf_values: Vec<f32>,
+    /// Per node, its value for Bellman backups (see [`SearchTree::refresh`]), kept up to
+    /// date with `nodes` by every writer.
+    values: Vec<f32>,
     /// What was learned since the last [`SearchTree::take_deltas`], when tracked (actors
     /// report it to the learner, which merges every actor's statistics).
     pending: Option<Pending>,
+}
+
+/// The successors seen after one action and how often. A move has at most three
+/// outcomes in these worlds (the intended one and two slips), so the list stays inline.
+type Seen = SmallVec<[(Target, u32); 3]>;
+
+/// Adds `count` sightings of `target` to `seen`.
+fn see(seen: &mut Seen, target: Target, count: u32) {
+    match seen.iter_mut().find(|(t, _)| *t == target) {
+        Some((_, n)) => *n += count,
+        None => seen.push((target, count)),
+    }
 }
 
 /// Statistics gained since the last report: per touched node, its increments.
@@ -80,7 +101,18 @@ pub struct SearchTree {
 struct Pending {
     /// Node slot → index into `deltas`, `u32::MAX` for untouched.
     position: Vec<u32>,
-    deltas: Vec<(usize, [u32; ACTIONS], [f32; ACTIONS], Vec<(usize, Target, u32)>)>,
+    deltas: Vec<PendingNode>,
+}
+
+/// One touched node's increments since the last report.
+#[derive(Clone, Debug)]
+struct PendingNode {
+    slot: u32,
+    /// Expanded since the last report: its prior and leaf value go with it.
+    expanded: bool,
+    visits: [u32; ACTIONS],
+    value_sum: [f32; ACTIONS],
+    successors: [Seen; ACTIONS],
 }
 
 /// Where a simulated move led, in a form that is the same in every tree: a node key or
@@ -97,14 +129,23 @@ pub enum Successor {
 #[derive(Clone, Debug, PartialEq)]
 pub struct NodeDelta {
     pub key: NodeKey,
-    /// The prior and leaf value the node was expanded with; the first report wins.
-    pub prior: [f32; ACTIONS],
-    pub leaf_value: f32,
+    /// How the node was expanded: reported once, with the report that follows its
+    /// expansion (and in every snapshot); the first report wins.
+    pub expansion: Option<Expansion>,
     /// Increments of N(s, a) and (mean backups) of W(s, a).
     pub visits: [u32; ACTIONS],
     pub value_sum: [f32; ACTIONS],
     /// Bellman backups: (action, successor, count) increments.
     pub successors: Vec<(usize, Successor, u32)>,
+}
+
+/// What a node is given when it is expanded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Expansion {
+    /// P(s, a) from the network.
+    pub prior: [f32; ACTIONS],
+    /// Its value until an action is tried.
+    pub leaf_value: f32,
 }
 
 /// Why statistics could not be merged.
@@ -118,17 +159,28 @@ pub enum MergeError {
     NotFinite { key: NodeKey },
 }
 
-/// The value of a run's end: `success` for acceptance, `failure` otherwise.
-fn end_value(end: Target, success: f32, failure: f32) -> f32 {
-    if end == Target::Success { success } else { failure }
-}
-
-/// Where a simulated move led: a node, or the end of the run.
+/// Where a simulated move led inside one tree: a node's slot, or one of the run's two
+/// ends, packed in 4 bytes (slots stay below the two reserved values).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Target {
-    Node(u32),
-    Success,
-    Failure,
+struct Target(u32);
+
+impl Target {
+    const SUCCESS: Target = Target(u32::MAX);
+    const FAILURE: Target = Target(u32::MAX - 1);
+
+    fn node(slot: usize) -> Target {
+        debug_assert!(slot < Self::FAILURE.0 as usize);
+        Target(slot as u32)
+    }
+
+    fn slot(self) -> Option<usize> {
+        (self.0 < Self::FAILURE.0).then_some(self.0 as usize)
+    }
+
+    /// The value of a run's end: `success` for acceptance, `failure` otherwise.
+    fn end_value(self, success: f32, failure: f32) -> f32 {
+        if self == Target::SUCCESS { success } else { failure }
+    }
 }
 
 /// The identity of a node: a dense product-state index and, in time-aware mode, the
@@ -154,6 +206,7 @@ impl SearchTree {
             keys: Vec::new(),
             successors: Vec::new(),
             leaf_values: Vec::new(),
+            values: Vec::new(),
             pending: None,
         }
     }
@@ -163,33 +216,47 @@ impl SearchTree {
         self.pending.get_or_insert_with(Pending::default);
     }
 
-    /// Records one backup into the pending report, when tracked.
-    fn note(&mut self, slot: usize, action: usize, value: f32, target: Option<Target>) {
-        let Some(pending) = &mut self.pending else { return };
+    /// The pending entry of `slot`, made on first touch; `None` when not tracked.
+    fn pending_node(&mut self, slot: usize) -> Option<&mut PendingNode> {
+        let pending = self.pending.as_mut()?;
         if pending.position.len() <= slot {
             pending.position.resize(slot + 1, u32::MAX);
         }
         if pending.position[slot] == u32::MAX {
             pending.position[slot] = pending.deltas.len() as u32;
-            pending.deltas.push((slot, [0; ACTIONS], [0.0; ACTIONS], Vec::new()));
+            pending.deltas.push(PendingNode {
+                slot: slot as u32,
+                expanded: false,
+                visits: [0; ACTIONS],
+                value_sum: [0.0; ACTIONS],
+                successors: Default::default(),
+            });
         }
-        let delta = &mut pending.deltas[pending.position[slot] as usize];
-        delta.1[action] += 1;
-        delta.2[action] += value;
+        let position = pending.position[slot] as usize;
+        Some(&mut pending.deltas[position])
+    }
+
+    /// Records one backup into the pending report, when tracked.
+    fn note(&mut self, slot: usize, action: usize, value: f32, target: Option<Target>) {
+        let Some(delta) = self.pending_node(slot) else { return };
+        delta.visits[action] += 1;
+        delta.value_sum[action] += value;
         if let Some(target) = target {
-            match delta.3.iter_mut().find(|(a, t, _)| *a == action && *t == target) {
-                Some((_, _, count)) => *count += 1,
-                None => delta.3.push((action, target, 1)),
-            }
+            see(&mut delta.successors[action], target, 1);
         }
     }
 
     fn successor(&self, target: Target) -> Successor {
         match target {
-            Target::Node(slot) => Successor::Node(self.keys[slot as usize]),
-            Target::Success => Successor::Success,
-            Target::Failure => Successor::Failure,
+            Target::SUCCESS => Successor::Success,
+            Target::FAILURE => Successor::Failure,
+            Target(slot) => Successor::Node(self.keys[slot as usize]),
         }
+    }
+
+    /// The (action, successor, count) list of per-action successor lists.
+    fn successor_list(&self, seen: &[Seen; ACTIONS]) -> Vec<(usize, Successor, u32)> {
+        (0..ACTIONS).flat_map(|a| seen[a].iter().map(move |&(t, n)| (a, self.successor(t), n))).collect()
     }
 
     /// What was learned since the previous call (empty when not tracked).
@@ -198,13 +265,15 @@ impl SearchTree {
         let deltas = pending
             .deltas
             .iter()
-            .map(|(slot, visits, value_sum, successors)| NodeDelta {
-                key: self.keys[*slot],
-                prior: self.nodes[*slot].prior,
-                leaf_value: self.leaf_values[*slot],
-                visits: *visits,
-                value_sum: *value_sum,
-                successors: successors.iter().map(|&(a, t, n)| (a, self.successor(t), n)).collect(),
+            .map(|d| {
+                let slot = d.slot as usize;
+                NodeDelta {
+                    key: self.keys[slot],
+                    expansion: d.expanded.then(|| self.expansion(slot)),
+                    visits: d.visits,
+                    value_sum: d.value_sum,
+                    successors: self.successor_list(&d.successors),
+                }
             })
             .collect();
         let mut position = pending.position;
@@ -213,28 +282,28 @@ impl SearchTree {
         deltas
     }
 
+    fn expansion(&self, slot: usize) -> Expansion {
+        Expansion { prior: self.nodes[slot].prior, leaf_value: self.leaf_values[slot] }
+    }
+
     /// Everything the tree holds, as deltas that rebuild it when merged into an empty tree.
     pub fn snapshot(&self) -> Vec<NodeDelta> {
         (0..self.nodes.len())
             .map(|slot| NodeDelta {
                 key: self.keys[slot],
-                prior: self.nodes[slot].prior,
-                leaf_value: self.leaf_values[slot],
+                expansion: Some(self.expansion(slot)),
                 visits: self.nodes[slot].visits,
                 value_sum: self.nodes[slot].value_sum,
-                successors: (0..ACTIONS)
-                    .flat_map(|a| self.successors[slot][a].iter().map(move |&(t, n)| (a, t, n)))
-                    .map(|(a, t, n)| (a, self.successor(t), n))
-                    .collect(),
+                successors: self.successor_list(&self.successors[slot]),
             })
             .collect()
     }
 
     /// Adds another tree's deltas to this one: visits, mean-backup values and observed
-    /// successors add up; a node new here takes the reported prior and leaf value. The
-    /// deltas are checked first, so that a refused batch changes nothing. Bellman values
-    /// are stale until the next [`SearchTree::sweep`]. Returns the successors skipped
-    /// because their node was never reported.
+    /// successors add up; a node new here takes the reported expansion. The deltas are
+    /// checked first, so that a refused batch changes nothing. Bellman values are stale
+    /// until the next [`SearchTree::sweep`]. Returns how many node deltas and successors
+    /// were skipped because their node's expansion never arrived (its report was lost).
     pub fn merge(&mut self, deltas: &[NodeDelta]) -> Result<usize, MergeError> {
         for d in deltas {
             let nodes = self.index.len();
@@ -242,8 +311,8 @@ impl SearchTree {
                 if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) }
             };
             check(d.key)?;
-            let finite = d.prior.iter().chain(&d.value_sum).chain([&d.leaf_value]).all(|v| v.is_finite());
-            if !finite {
+            let expansion = d.expansion.iter().flat_map(|e| e.prior.iter().chain([&e.leaf_value]));
+            if !expansion.chain(&d.value_sum).all(|v| v.is_finite()) {
                 return Err(MergeError::NotFinite { key: d.key });
             }
             for &(action, successor, _) in &d.successors {
@@ -256,34 +325,34 @@ impl SearchTree {
             }
         }
         for d in deltas {
-            if self.slot(d.key).is_none() {
-                self.insert(d.key, d.prior, d.leaf_value);
+            if let (None, Some(e)) = (self.slot(d.key), d.expansion) {
+                self.insert(d.key, e.prior, e.leaf_value);
             }
         }
         let mut skipped = 0;
         for d in deltas {
-            let slot = self.slot(d.key).expect("inserted above");
+            let Some(slot) = self.slot(d.key) else {
+                skipped += 1;
+                continue;
+            };
             for a in 0..ACTIONS {
                 self.nodes[slot].visits[a] += d.visits[a];
                 self.nodes[slot].value_sum[a] += d.value_sum[a];
             }
+            self.refresh(slot);
             for &(action, successor, count) in &d.successors {
                 let target = match successor {
                     Successor::Node(key) => match self.slot(key) {
-                        Some(s) => Target::Node(s as u32),
+                        Some(s) => Target::node(s),
                         None => {
                             skipped += 1;
                             continue;
                         }
                     },
-                    Successor::Success => Target::Success,
-                    Successor::Failure => Target::Failure,
+                    Successor::Success => Target::SUCCESS,
+                    Successor::Failure => Target::FAILURE,
                 };
-                let seen = &mut self.successors[slot][action];
-                match seen.iter_mut().find(|(t, _)| *t == target) {
-                    Some((_, n)) => *n += count,
-                    None => seen.push((target, count)),
-                }
+                see(&mut self.successors[slot][action], target, count);
             }
         }
         Ok(skipped)
@@ -319,7 +388,20 @@ impl SearchTree {
         self.keys.push(key);
         self.successors.push(Default::default());
         self.leaf_values.push(leaf_value);
+        self.values.push(leaf_value);
+        if let Some(pending) = self.pending_node(i) {
+            pending.expanded = true;
+        }
         i
+    }
+
+    /// Records one more sighting of `target` after `action` at `slot` and sets that
+    /// action's Q to the expectation over what was seen (a Bellman backup).
+    fn back_up(&mut self, slot: usize, action: usize, target: Target, success: f32, failure: f32) {
+        see(&mut self.successors[slot][action], target, 1);
+        self.nodes[slot].visits[action] += 1;
+        self.set_expected_value(slot, action, success, failure);
+        self.refresh(slot);
     }
 
     /// Recomputes every Bellman Q from the successors observed so far, deepest nodes first
@@ -327,45 +409,66 @@ impl SearchTree {
     /// every ancestor, not only those on its path: dynamic programming on the empirical
     /// model. Without time-awareness the tree may have cycles; `passes` sweeps are made.
     pub fn sweep(&mut self, success: f32, failure: f32, passes: usize) {
-        let mut order: Vec<usize> = (0..self.nodes.len()).collect();
-        order.sort_by_key(|&slot| self.keys[slot] as usize % self.time_slots);
+        let order = self.deepest_first();
         let passes = if self.time_slots > 1 { 1 } else { passes.max(1) };
         for _ in 0..passes {
-            for &slot in &order {
+            for slot in order.iter().map(|&s| s as usize) {
                 for action in 0..ACTIONS {
-                    if self.successors[slot][action].is_empty() {
-                        continue;
+                    if !self.successors[slot][action].is_empty() {
+                        self.set_expected_value(slot, action, success, failure);
                     }
-                    let q = self.expected_value(slot, action, success, failure);
-                    let stats = &mut self.nodes[slot];
-                    stats.value_sum[action] = q * stats.visits[action] as f32;
                 }
+                self.refresh(slot);
             }
         }
     }
 
-    /// Q(slot, action) under the empirical successor distribution.
-    fn expected_value(&self, slot: usize, action: usize, success: f32, failure: f32) -> f32 {
+    /// The slots ordered by their time slot, fewest moves left first, in slot order within
+    /// one time slot (a counting sort).
+    fn deepest_first(&self) -> Vec<u32> {
+        let time_slot = |slot: usize| self.keys[slot] as usize % self.time_slots;
+        let mut starts = vec![0usize; self.time_slots + 1];
+        for slot in 0..self.nodes.len() {
+            starts[time_slot(slot) + 1] += 1;
+        }
+        for t in 0..self.time_slots {
+            starts[t + 1] += starts[t];
+        }
+        let mut order = vec![0u32; self.nodes.len()];
+        for slot in 0..self.nodes.len() {
+            let t = time_slot(slot);
+            order[starts[t]] = slot as u32;
+            starts[t] += 1;
+        }
+        order
+    }
+
+    /// Sets Q(slot, action) to its value under the empirical successor distribution.
+    fn set_expected_value(&mut self, slot: usize, action: usize, success: f32, failure: f32) {
         let (mut total, mut count) = (0.0f32, 0u32);
         for &(target, n) in &self.successors[slot][action] {
-            let v = match target {
-                Target::Node(s) => self.node_value(s as usize),
-                end => end_value(end, success, failure),
+            let v = match target.slot() {
+                Some(s) => self.values[s],
+                None => target.end_value(success, failure),
             };
             total += v * n as f32;
             count += n;
         }
-        total / count.max(1) as f32
+        let q = total / count.max(1) as f32;
+        let stats = &mut self.nodes[slot];
+        stats.value_sum[action] = q * stats.visits[action] as f32;
     }
 
-    /// A node's value for Bellman backups: its best tried action's Q, or its leaf value.
-    fn node_value(&self, slot: usize) -> f32 {
+    /// Brings a node's value for Bellman backups up to date with its statistics: its best
+    /// tried action's Q, or its leaf value. Every change to a node's visits or values
+    /// calls this.
+    fn refresh(&mut self, slot: usize) {
         let stats = &self.nodes[slot];
-        (0..ACTIONS)
+        self.values[slot] = (0..ACTIONS)
             .filter(|&a| stats.visits[a] > 0)
             .map(|a| stats.q(a))
             .fold(None, |best: Option<f32>, q| Some(best.map_or(q, |b| b.max(q))))
-            .unwrap_or(self.leaf_values[slot])
+            .unwrap_or(self.leaf_values[slot]);
     }
 
     /// Number of expanded nodes.
@@ -501,10 +604,10 @@ impl<'a> Search<'a> {
             state = self.product.advance(state, next);
             left -= 1;
             let end = match self.product.status(state, self.semantics) {
-                Status::Succeeded => Some(Target::Success),
-                Status::Failed => Some(Target::Failure),
+                Status::Succeeded => Some(Target::SUCCESS),
+                Status::Failed => Some(Target::FAILURE),
                 Status::Running if left == 0 => {
-                    Some(if self.product.succeeds_at_horizon(state) { Target::Success } else { Target::Failure })
+                    Some(if self.product.succeeds_at_horizon(state) { Target::SUCCESS } else { Target::FAILURE })
                 }
                 Status::Running => None,
             };
@@ -514,28 +617,23 @@ impl<'a> Search<'a> {
             }
             let key = tree.key(self.product, state, left);
             let (next_slot, new_value) = self.expand(tree, key, state, left, evaluator)?;
-            path.push((slot, action, Target::Node(next_slot as u32)));
+            path.push((slot, action, Target::node(next_slot)));
             if let Some(v) = new_value {
                 break v;
             }
             slot = next_slot;
         };
+        let (success, failure) = (self.config.success_reward, self.config.failure_value);
         for (slot, action, target) in path.into_iter().rev() {
-            tree.nodes[slot].visits[action] += 1;
             match self.config.backup {
                 Backup::Mean => {
+                    tree.nodes[slot].visits[action] += 1;
                     tree.nodes[slot].value_sum[action] += value;
+                    tree.refresh(slot);
                     tree.note(slot, action, value, None);
                 }
                 Backup::Bellman => {
-                    let seen = &mut tree.successors[slot][action];
-                    match seen.iter_mut().find(|(t, _)| *t == target) {
-                        Some((_, count)) => *count += 1,
-                        None => seen.push((target, 1)),
-                    }
-                    let q = tree.expected_value(slot, action, self.config.success_reward, self.config.failure_value);
-                    let stats = &mut tree.nodes[slot];
-                    stats.value_sum[action] = q * stats.visits[action] as f32;
+                    tree.back_up(slot, action, target, success, failure);
                     tree.note(slot, action, 0.0, Some(target));
                 }
             }
@@ -544,7 +642,7 @@ impl<'a> Search<'a> {
     }
 
     fn terminal_value(&self, end: Target) -> f32 {
-        end_value(end, self.config.success_reward, self.config.failure_value)
+        end.end_value(self.config.success_reward, self.config.failure_value)
     }
 
     /// Runs the configured number of simulations from `root` and returns the step's policy
@@ -673,17 +771,15 @@ mod tests {
         let root = tree.insert(tree.key(&p, p.start(1), 2), [0.25; 4], 0.6);
         let child = tree.insert(tree.key(&p, p.start(2), 1), [0.25; 4], 0.6);
         // The root moved right once into the child, while the child was still a leaf (0.6).
-        tree.successors[root][1].push((Target::Node(child as u32), 1));
-        tree.nodes[root].visits[1] = 1;
-        tree.nodes[root].value_sum[1] = 0.6;
+        tree.back_up(root, 1, Target::node(child), 1.0, 0.0);
+        assert_eq!(tree.nodes[root].q(1), 0.6);
         // Later, another path tried the child's "right" and failed for good.
-        tree.successors[child][1].push((Target::Failure, 1));
-        tree.nodes[child].visits[1] = 1;
-        tree.nodes[child].value_sum[1] = 0.0;
+        tree.back_up(child, 1, Target::FAILURE, 1.0, 0.0);
+        assert_eq!(tree.values[child], 0.0);
         assert_eq!(tree.nodes[root].q(1), 0.6, "a path backup leaves the root stale");
         tree.sweep(1.0, 0.0, 1);
         assert_eq!(tree.nodes[root].q(1), 0.0);
-        assert_eq!(tree.node_value(root), 0.0);
+        assert_eq!(tree.values[root], 0.0);
     }
 
     /// Two trees searched apart, merged through their deltas, hold what one tree would
@@ -721,14 +817,48 @@ mod tests {
         let mut tree = SearchTree::new(&p, 10, true);
         let bad = NodeDelta {
             key: 1 << 40,
-            prior: [0.25; 4],
-            leaf_value: 0.0,
+            expansion: Some(Expansion { prior: [0.25; 4], leaf_value: 0.0 }),
             visits: [1, 0, 0, 0],
             value_sum: [0.0; 4],
             successors: vec![],
         };
         assert!(matches!(tree.merge(&[bad]), Err(MergeError::KeyOutOfRange { .. })));
         assert!(tree.is_empty(), "a refused batch changes nothing");
+    }
+
+    /// What an actor reports, round after round, rebuilds its tree exactly in the learner's:
+    /// every expanded node arrives once with its expansion (leaves included, so that the
+    /// edges to them are kept), and visits and successors add up.
+    #[test]
+    fn reports_rebuild_the_actors_tree() {
+        let p = corridor();
+        let config = SearchConfig { backup: Backup::Bellman, ..SearchConfig::default() };
+        let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(6);
+        let mut actor = SearchTree::new(&p, 10, true);
+        actor.track_deltas();
+        let mut learner = SearchTree::new(&p, 10, true);
+        for (round, start) in [1, 2, 1, 0].into_iter().enumerate() {
+            search.policy(&mut actor, p.start(start), 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            let deltas = actor.take_deltas();
+            let expanded = deltas.iter().filter(|d| d.expansion.is_some()).count();
+            assert_eq!(learner.len() + expanded, actor.len(), "round {round}: each new node once");
+            assert_eq!(learner.merge(&deltas), Ok(0), "round {round}: nothing is skipped");
+        }
+        actor.sweep(1.0, 0.0, 1);
+        learner.sweep(1.0, 0.0, 1);
+        assert_eq!(learner.snapshot(), actor.snapshot());
+        // A node whose expansion was lost is skipped, and so are edges to it.
+        let lost = NodeDelta {
+            key: 3,
+            expansion: None,
+            visits: [1, 0, 0, 0],
+            value_sum: [0.0; 4],
+            successors: vec![(0, Successor::Failure, 1)],
+        };
+        let mut fresh = SearchTree::new(&p, 10, true);
+        assert_eq!(fresh.merge(&[lost]), Ok(1));
+        assert!(fresh.is_empty());
     }
 
     #[test]

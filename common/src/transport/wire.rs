@@ -6,7 +6,7 @@
 use super::protocol::*;
 use crate::method::config::RunConfig;
 use crate::method::episode::{Episode, EpisodeStep};
-use crate::method::search::{NodeDelta, Successor};
+use crate::method::search::{Expansion, NodeDelta, Successor};
 use crate::network::ACTIONS;
 use crate::product::ProductState;
 use prost::Message;
@@ -162,25 +162,44 @@ pub fn decode_statistics(bytes: &[u8]) -> Result<Vec<NodeDelta>, WireError> {
     deltas_from_pb(pb::Statistics::decode(bytes).map_err(decode_error("Statistics"))?.nodes.unwrap_or_default())
 }
 
-/// Bytes per successor in `NodeDeltas.successors`: action u32, target u64, count u32.
-const SUCCESSOR_BYTES: usize = 16;
+/// Bytes per successor in `NodeDeltas.successors`: action u8, target u64, count u32.
+const SUCCESSOR_BYTES: usize = 13;
+
+/// Whether every action's visits are the counts of its successors (Bellman backups), so
+/// that the visits column can be left out.
+fn visits_are_successor_counts(d: &NodeDelta) -> bool {
+    let mut counted = [0u32; ACTIONS];
+    d.successors.iter().for_each(|&(action, _, n)| counted[action] = counted[action].saturating_add(n));
+    counted == d.visits
+}
 
 fn deltas_to_pb(nodes: &[NodeDelta]) -> pb::NodeDeltas {
+    let expanded = nodes.iter().filter(|d| d.expansion.is_some()).count();
+    let with_visits = !nodes.iter().all(visits_are_successor_counts);
+    let with_values = nodes.iter().any(|d| d.value_sum.iter().any(|&v| v != 0.0));
     let mut pb = pb::NodeDeltas {
         key: Vec::with_capacity(nodes.len() * 8),
-        prior: Vec::with_capacity(nodes.len() * 16),
-        leaf_value: Vec::with_capacity(nodes.len() * 4),
-        visits: Vec::with_capacity(nodes.len() * 16),
-        value_sum: Vec::with_capacity(nodes.len() * 16),
+        expanded: Vec::with_capacity(nodes.len()),
+        prior: Vec::with_capacity(expanded * 16),
+        leaf_value: Vec::with_capacity(expanded * 4),
+        visits: Vec::with_capacity(if with_visits { nodes.len() * 16 } else { 0 }),
+        value_sum: Vec::with_capacity(if with_values { nodes.len() * 16 } else { 0 }),
         successor_count: Vec::with_capacity(nodes.len() * 4),
         successors: Vec::with_capacity(nodes.iter().map(|d| d.successors.len()).sum::<usize>() * SUCCESSOR_BYTES),
     };
     for d in nodes {
         pb.key.extend_from_slice(&d.key.to_le_bytes());
-        d.prior.iter().for_each(|v| pb.prior.extend_from_slice(&v.to_le_bytes()));
-        pb.leaf_value.extend_from_slice(&d.leaf_value.to_le_bytes());
-        d.visits.iter().for_each(|v| pb.visits.extend_from_slice(&v.to_le_bytes()));
-        d.value_sum.iter().for_each(|v| pb.value_sum.extend_from_slice(&v.to_le_bytes()));
+        pb.expanded.push(u8::from(d.expansion.is_some()));
+        if let Some(e) = &d.expansion {
+            e.prior.iter().for_each(|v| pb.prior.extend_from_slice(&v.to_le_bytes()));
+            pb.leaf_value.extend_from_slice(&e.leaf_value.to_le_bytes());
+        }
+        if with_visits {
+            d.visits.iter().for_each(|v| pb.visits.extend_from_slice(&v.to_le_bytes()));
+        }
+        if with_values {
+            d.value_sum.iter().for_each(|v| pb.value_sum.extend_from_slice(&v.to_le_bytes()));
+        }
         pb.successor_count.extend_from_slice(&(d.successors.len() as u32).to_le_bytes());
         for &(action, target, count) in &d.successors {
             let target = match target {
@@ -188,7 +207,7 @@ fn deltas_to_pb(nodes: &[NodeDelta]) -> pb::NodeDeltas {
                 Successor::Success => SUCCESS_TARGET,
                 Successor::Failure => FAILURE_TARGET,
             };
-            pb.successors.extend_from_slice(&(action as u32).to_le_bytes());
+            pb.successors.push(action as u8);
             pb.successors.extend_from_slice(&target.to_le_bytes());
             pb.successors.extend_from_slice(&count.to_le_bytes());
         }
@@ -205,63 +224,85 @@ fn u64_at(column: &[u8], at: usize) -> u64 {
     u64::from_le_bytes(column[at..at + 8].try_into().expect("8 bytes"))
 }
 
-/// Every column must hold whole entries for the same nodes; values must be finite, actions
-/// below four and the successor counts must add up to the successors given.
+/// Every column must hold whole entries for the same nodes (the optional ones may be
+/// empty); values must be finite, actions below four and the successor counts must add up
+/// to the successors given.
 fn deltas_from_pb(pb: pb::NodeDeltas) -> Result<Vec<NodeDelta>, WireError> {
     let nodes = pb.key.len() / 8;
+    let column_error = |reason: String| WireError::BadStatistics { key: 0, reason };
+    if let Some(flag) = pb.expanded.iter().find(|&&flag| flag > 1) {
+        return Err(column_error(format!("expanded flag {flag}, expected 0 or 1")));
+    }
+    let expanded = pb.expanded.iter().filter(|&&flag| flag == 1).count();
+    let optional = |len: usize, width: usize| if len == 0 { 0 } else { nodes * width };
     let columns = [
-        ("key", pb.key.len(), 8),
-        ("prior", pb.prior.len(), 16),
-        ("leaf_value", pb.leaf_value.len(), 4),
-        ("visits", pb.visits.len(), 16),
-        ("value_sum", pb.value_sum.len(), 16),
-        ("successor_count", pb.successor_count.len(), 4),
+        ("key", pb.key.len(), nodes * 8, "8 per node"),
+        ("expanded", pb.expanded.len(), nodes, "1 per node"),
+        ("prior", pb.prior.len(), expanded * 16, "16 per expanded node"),
+        ("leaf_value", pb.leaf_value.len(), expanded * 4, "4 per expanded node"),
+        ("visits", pb.visits.len(), optional(pb.visits.len(), 16), "none or 16 per node"),
+        ("value_sum", pb.value_sum.len(), optional(pb.value_sum.len(), 16), "none or 16 per node"),
+        ("successor_count", pb.successor_count.len(), nodes * 4, "4 per node"),
     ];
-    if let Some((name, len, width)) = columns.iter().find(|(_, len, width)| *len != nodes * width) {
-        return Err(WireError::BadStatistics {
-            key: 0,
-            reason: format!("{len} bytes of {name} for {nodes} nodes, expected {width} per node"),
-        });
+    if let Some((name, len, _, expected)) = columns.iter().find(|(_, len, wanted, _)| len != wanted) {
+        return Err(column_error(format!(
+            "{len} bytes of {name} for {nodes} nodes ({expanded} expanded), expected {expected}"
+        )));
     }
     let given = pb.successors.len() / SUCCESSOR_BYTES;
     let counted: usize = (0..nodes).map(|i| words::<1>(&pb.successor_count, i)[0] as usize).sum();
     if pb.successors.len() % SUCCESSOR_BYTES != 0 || counted != given {
-        return Err(WireError::BadStatistics {
-            key: 0,
-            reason: format!(
-                "{} bytes of successors, {SUCCESSOR_BYTES} per successor, for {counted} counted successors",
-                pb.successors.len()
-            ),
-        });
+        return Err(column_error(format!(
+            "{} bytes of successors, {SUCCESSOR_BYTES} per successor, for {counted} counted successors",
+            pb.successors.len()
+        )));
     }
     let mut decoded = Vec::with_capacity(nodes);
-    let mut next = 0;
+    let (mut next, mut next_expanded) = (0, 0);
     for i in 0..nodes {
         let key = u64_at(&pb.key, i * 8);
         let bad = |reason: String| WireError::BadStatistics { key, reason };
-        let prior = words::<ACTIONS>(&pb.prior, i).map(f32::from_bits);
-        let leaf_value = f32::from_bits(words::<1>(&pb.leaf_value, i)[0]);
-        let visits = words::<ACTIONS>(&pb.visits, i);
-        let value_sum = words::<ACTIONS>(&pb.value_sum, i).map(f32::from_bits);
-        if !prior.iter().chain(&value_sum).chain([&leaf_value]).all(|v| v.is_finite()) {
+        let expansion = (pb.expanded[i] == 1).then(|| {
+            let e = Expansion {
+                prior: words::<ACTIONS>(&pb.prior, next_expanded).map(f32::from_bits),
+                leaf_value: f32::from_bits(words::<1>(&pb.leaf_value, next_expanded)[0]),
+            };
+            next_expanded += 1;
+            e
+        });
+        let value_sum = if pb.value_sum.is_empty() {
+            [0.0; ACTIONS]
+        } else {
+            words::<ACTIONS>(&pb.value_sum, i).map(f32::from_bits)
+        };
+        let expansion_values = expansion.iter().flat_map(|e| e.prior.iter().chain([&e.leaf_value]));
+        if !expansion_values.chain(&value_sum).all(|v| v.is_finite()) {
             return Err(bad("a value is not finite".into()));
         }
         let count = words::<1>(&pb.successor_count, i)[0] as usize;
         let mut successors = Vec::with_capacity(count);
         for at in (next..next + count).map(|s| s * SUCCESSOR_BYTES) {
-            let action = words::<1>(&pb.successors[at..at + 4], 0)[0] as usize;
+            let action = pb.successors[at] as usize;
             if action >= ACTIONS {
                 return Err(bad(format!("action {action} does not exist")));
             }
-            let target = match u64_at(&pb.successors, at + 4) {
+            let target = match u64_at(&pb.successors, at + 1) {
                 SUCCESS_TARGET => Successor::Success,
                 FAILURE_TARGET => Successor::Failure,
                 key => Successor::Node(key),
             };
-            successors.push((action, target, words::<1>(&pb.successors[at + 12..at + 16], 0)[0]));
+            successors.push((action, target, words::<1>(&pb.successors[at + 9..at + 13], 0)[0]));
         }
         next += count;
-        decoded.push(NodeDelta { key, prior, leaf_value, visits, value_sum, successors });
+        let mut delta = NodeDelta { key, expansion, visits: [0; ACTIONS], value_sum, successors };
+        if pb.visits.is_empty() {
+            for &(action, _, n) in &delta.successors {
+                delta.visits[action] = delta.visits[action].saturating_add(n);
+            }
+        } else {
+            delta.visits = words::<ACTIONS>(&pb.visits, i);
+        }
+        decoded.push(delta);
     }
     Ok(decoded)
 }
@@ -487,8 +528,7 @@ mod tests {
             },
             statistics: vec![NodeDelta {
                 key: 12,
-                prior: [0.25; 4],
-                leaf_value: 0.6,
+                expansion: Some(Expansion { prior: [0.25; 4], leaf_value: 0.6 }),
                 visits: [1, 2, 0, 0],
                 value_sum: [0.5, 1.0, 0.0, 0.0],
                 successors: vec![(1, Successor::Node(40), 2), (0, Successor::Success, 1), (0, Successor::Failure, 3)],
@@ -536,6 +576,41 @@ mod tests {
         stats.statistics[0].value_sum[2] = f32::INFINITY;
         let e = decode_episode(&encode_episode(&stats)).unwrap_err();
         assert!(matches!(e, WireError::BadStatistics { key: 12, .. }), "{e}");
+    }
+
+    /// Bellman deltas leave out the visits (their successor counts) and the all-zero
+    /// values, and a node's expansion travels only in the report after it: the columns
+    /// shrink and decoding restores every field.
+    #[test]
+    fn statistics_leave_out_what_they_imply() {
+        let bellman = |key, expansion| NodeDelta {
+            key,
+            expansion,
+            visits: [3, 0, 1, 0],
+            value_sum: [0.0; ACTIONS],
+            successors: vec![(0, Successor::Node(7), 2), (0, Successor::Failure, 1), (2, Successor::Success, 1)],
+        };
+        let nodes =
+            vec![bellman(5, Some(Expansion { prior: [0.1, 0.2, 0.3, 0.4], leaf_value: 0.6 })), bellman(6, None)];
+        let columns = deltas_to_pb(&nodes);
+        assert!(columns.visits.is_empty() && columns.value_sum.is_empty());
+        assert_eq!((columns.expanded.as_slice(), columns.prior.len(), columns.leaf_value.len()), (&[1, 0][..], 16, 4));
+        assert_eq!(decode_statistics(&encode_statistics(&nodes)).unwrap(), nodes);
+        // Mean backups: visits without successors and values are sent.
+        let mut mean = nodes.clone();
+        mean[1].successors.clear();
+        mean[1].value_sum = [1.5, 0.0, 0.5, 0.0];
+        let columns = deltas_to_pb(&mean);
+        assert_eq!((columns.visits.len(), columns.value_sum.len()), (32, 32));
+        assert_eq!(decode_statistics(&encode_statistics(&mean)).unwrap(), mean);
+        // An expanded flag without its prior, or a flag that is neither 0 nor 1.
+        let mut columns = deltas_to_pb(&nodes);
+        columns.expanded[1] = 1;
+        let e = deltas_from_pb(columns).unwrap_err().to_string();
+        assert!(e.contains("16 bytes of prior for 2 nodes (2 expanded), expected 16 per expanded node"), "{e}");
+        let mut columns = deltas_to_pb(&nodes);
+        columns.expanded[0] = 2;
+        assert!(deltas_from_pb(columns).unwrap_err().to_string().contains("expanded flag 2"));
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use super::{load_case, load_case_dir};
 use crate::cli::PresetArg;
+use anyhow::Context;
 use ltlzero::dfa::Dfa;
 use ltlzero::encoding::Encoder;
 use ltlzero::method::config::{Preset, SearchConfig};
@@ -337,8 +338,7 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
                         let step = EpisodeStep { state, remaining: 5, policy: [0.25; 4] };
                         let delta = NodeDelta {
                             key: 0,
-                            prior: [0.25; 4],
-                            leaf_value: 0.5,
+                            expansion: Some(ltlzero::method::search::Expansion { prior: [0.25; 4], leaf_value: 0.5 }),
                             visits: [1, 0, 0, 0],
                             value_sum: [0.5, 0.0, 0.0, 0.0],
                             successors: Vec::new(),
@@ -386,6 +386,20 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
 }
 
 /// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
+/// The search steps of the episodes in a metrics log that ended between two experiment
+/// times (seconds).
+fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u64> {
+    let text = std::fs::read_to_string(metrics).with_context(|| format!("{}: cannot read", metrics.display()))?;
+    let mut steps = 0;
+    for line in text.lines() {
+        let record: ltlzero::method::training::EpisodeRecord = serde_json::from_str(line)?;
+        if record.seconds > from && record.seconds <= to {
+            steps += record.search_steps;
+        }
+    }
+    Ok(steps)
+}
+
 pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
@@ -396,7 +410,8 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
     let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
-    let mut rates: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    // Per actor count: episodes/s and search steps/s of each measurement.
+    let mut rates: [Vec<(f64, f64)>; 2] = [Vec::new(), Vec::new()];
     for round in 0..repeat.max(1) {
         for actors in [1usize, 2] {
             let dir = std::env::temp_dir().join(format!("ltlzero-scaling-{}-{round}-{actors}", std::process::id()));
@@ -411,20 +426,33 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
             };
             let run = super::train::LocalRun::start(&dir, spec, actors)?;
             std::thread::sleep(std::time::Duration::from_secs(3));
-            let (t0, e0) = (Instant::now(), run.handle.status().episodes);
+            let (t0, e0, s0) = (Instant::now(), run.handle.status().episodes, run.handle.status().seconds);
             std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 3.0));
-            let rate = (run.handle.status().episodes - e0) as f64 / t0.elapsed().as_secs_f64();
+            let elapsed = t0.elapsed().as_secs_f64();
+            let status = run.handle.status();
             run.finish(std::time::Duration::ZERO)?;
+            let rate = (status.episodes - e0) as f64 / elapsed;
+            // The search steps of the episodes that ended in the measured window.
+            let steps = search_steps_between(&dir.join("metrics.jsonl"), s0, status.seconds)? as f64 / elapsed;
             let _ = std::fs::remove_dir_all(&dir);
-            println!("round {round}, {actors} actor(s): {rate:.1} episodes/s");
-            rates[actors - 1].push(rate);
+            println!("round {round}, {actors} actor(s): {rate:.1} episodes/s, {:.2} M search steps/s", steps / 1e6);
+            rates[actors - 1].push((rate, steps));
         }
     }
-    let median = |v: &mut Vec<f64>| {
+    let median = |v: &[(f64, f64)], pick: fn(&(f64, f64)) -> f64| {
+        let mut v: Vec<f64> = v.iter().map(pick).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (one, two) = (median(&mut rates[0]), median(&mut rates[1]));
+    let (one, two) = (median(&rates[0], |r| r.0), median(&rates[1], |r| r.0));
+    let (steps_one, steps_two) = (median(&rates[0], |r| r.1), median(&rates[1], |r| r.1));
     println!("{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}×", case.name, two / one.max(1e-9));
+    println!(
+        "{}: median {:.2} M search steps/s with 1 actor, {:.2} M with 2: {:.2}×",
+        case.name,
+        steps_one / 1e6,
+        steps_two / 1e6,
+        steps_two / steps_one.max(1e-9)
+    );
     Ok(())
 }

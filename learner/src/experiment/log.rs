@@ -1,6 +1,7 @@
 //! The append-only episode log: every episode the learner acknowledges is here first.
 //!
-//! A record is a little-endian u32 length, the first 4 bytes of the SHA-256 of the bytes,
+//! A record is a little-endian u32 length, the little-endian CRC-32 of the bytes (enough to
+//! tell a torn or garbled record; a cryptographic hash cost a third of the log's time),
 //! and the protobuf bytes of the episode report. A batch is written and synced before any
 //! of its acknowledgements goes out, so that a learner killed at any moment (SIGKILL
 //! included) loses no acknowledged episode. A torn record at the end (the batch being
@@ -9,7 +10,6 @@
 use anyhow::Context;
 use ltlzero::transport::protocol::EpisodeReport;
 use ltlzero::transport::wire;
-use sha2::{Digest, Sha256};
 use std::fs::{File, OpenOptions};
 use std::io::{BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -22,8 +22,7 @@ pub struct EpisodeLog {
 }
 
 fn checksum(bytes: &[u8]) -> [u8; 4] {
-    let digest = Sha256::digest(bytes);
-    [digest[0], digest[1], digest[2], digest[3]]
+    crc32fast::hash(bytes).to_le_bytes()
 }
 
 impl EpisodeLog {
