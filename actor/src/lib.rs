@@ -60,6 +60,18 @@ pub struct RunArgs {
     pub exit_when_done: bool,
 }
 
+/// Sets `RAYON_NUM_THREADS`, when it is unset, to `threads` or else the count candle would
+/// choose: candle otherwise counts the cores again at every matrix product (a tenth of
+/// the learner loop's evaluation time went to reading /proc/cpuinfo). The first call in
+/// both binaries' `main`, before any thread exists.
+pub fn settle_thread_count(threads: Option<usize>) {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        let threads = threads.unwrap_or_else(ltlzero::network::cpu_threads);
+        // SAFETY: called first in `main`, while the process has a single thread.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+    }
+}
+
 /// Logs to stderr (coloured only on a terminal) at RUST_LOG's level, `default_level` without it:
 /// the setup of both binaries.
 pub fn init_logging(default_level: &str) {

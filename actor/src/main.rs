@@ -4,6 +4,7 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    actor::settle_thread_count(None);
     let cli = actor::Cli::parse();
     actor::init_logging("info");
     let actor::Command::Run(args) = cli.command;

@@ -18,6 +18,13 @@ use serde::{Deserialize, Serialize};
 /// Number of policy outputs: the four moves.
 pub const ACTIONS: usize = 4;
 
+/// The threads candle's CPU kernels use: `RAYON_NUM_THREADS`, or the physical cores.
+/// Without the variable candle counts the cores again for every matrix product (reading
+/// /proc/cpuinfo), which is why the binaries set it once at start to this number.
+pub fn cpu_threads() -> usize {
+    candle_core::utils::get_num_threads()
+}
+
 /// Layer sizes and optimiser settings; the defaults are the paper's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

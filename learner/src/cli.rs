@@ -396,6 +396,19 @@ pub struct TrainArgs {
     pub actors: Option<usize>,
 }
 
+impl Command {
+    /// Whether the command runs a learner loop in this process beside local actor
+    /// processes (one per core by default).
+    pub fn runs_beside_local_actors(&self) -> bool {
+        match self {
+            Command::Train(args) => args.actors != Some(0),
+            Command::Bench(BenchCommand::Scaling { .. }) => true,
+            Command::Bench(BenchCommand::Train { actors, .. }) => *actors > 0,
+            _ => false,
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
     /// Search steps per second on one core: select, simulate one move, step the

@@ -17,6 +17,9 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
+    // Beside local actors, which keep every core busy, the learner's own network work runs
+    // on one thread: a parallel kernel would wait at its barrier for a descheduled thread.
+    actor::settle_thread_count(args.command.runs_beside_local_actors().then_some(1));
     // A suite shows its own progress; its runs' info lines would only scroll it away.
     let quiet = matches!(args.command, cli::Command::Experiment(_));
     actor::init_logging(if quiet { "warn" } else { "info" });

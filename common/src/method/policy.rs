@@ -16,7 +16,9 @@ use crate::solver;
 use crate::world::{Action, CellIndex};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+// Integer keys: Fx hashing is several times cheaper than SipHash in the learner loop's
+// evaluations.
+use rustc_hash::FxHashMap as HashMap;
 
 /// The chosen action (argmax N, or argmax Q) for every node the search visited. In time-aware tables a state
 /// seen with another time left answers for the times it was not seen with, nearest first.
@@ -54,7 +56,7 @@ impl PolicyTable {
     }
 
     fn new(time_slots: usize, actions: HashMap<NodeKey, Action>) -> PolicyTable {
-        let mut slots: HashMap<usize, Vec<usize>> = HashMap::new();
+        let mut slots: HashMap<usize, Vec<usize>> = HashMap::default();
         for &key in actions.keys() {
             let key = key as usize;
             slots.entry(key / time_slots).or_default().push(key % time_slots);
@@ -126,7 +128,7 @@ impl PolicyTable {
     /// Rebuilds a table from its rows; `None` if a row names no state of `product`.
     pub fn from_entries(product: &Product, time_slots: usize, entries: &[PolicyEntry]) -> Option<PolicyTable> {
         let world = product.world();
-        let mut actions = HashMap::new();
+        let mut actions = HashMap::default();
         for e in entries {
             let cell = world.cell_at(crate::world::Position { row: e.row, col: e.col })?;
             if e.progress >= world.progress_states() || e.dfa as usize >= product.dfa().states() {
@@ -214,7 +216,7 @@ impl<'a> ExtractedPolicy<'a> {
         product: &'a Product,
         train_horizon: usize,
     ) -> Self {
-        ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::new() }
+        ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::default() }
     }
 }
 
@@ -376,7 +378,7 @@ mod tests {
     fn table_round_trips_through_entries_and_answers_for_the_nearest_time() {
         let p = corridor();
         let state = p.start(0);
-        let mut actions = HashMap::new();
+        let mut actions = HashMap::default();
         actions.insert(node_key(&p, state, 2, 10), Action::Right);
         actions.insert(node_key(&p, state, 7, 10), Action::Left);
         let table = PolicyTable::new(10, actions);

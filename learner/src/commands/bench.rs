@@ -386,6 +386,31 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
 }
 
 /// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
+/// One measurement of `bench scaling`: per second, over the measured window.
+struct Throughput {
+    episodes: f64,
+    steps: f64,
+    /// CPU seconds the actor processes used per second (Linux only).
+    actor_cores: Option<f64>,
+}
+
+/// The CPU seconds (user and system) the processes have used so far, from /proc; `None`
+/// where it cannot be read.
+fn cpu_seconds(pids: &[u32]) -> Option<f64> {
+    // SAFETY: sysconf only reads a constant of the system.
+    let ticks_per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    let mut total = 0.0;
+    for pid in pids {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // Fields after the command name (in parentheses, which may hold spaces): utime and
+        // stime are the 12th and 13th.
+        let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+        let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+        total += ticks / ticks_per_second;
+    }
+    (ticks_per_second > 0.0).then_some(total)
+}
+
 /// The search steps of the episodes in a metrics log that ended between two experiment
 /// times (seconds).
 fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u64> {
@@ -410,8 +435,8 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
     let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
-    // Per actor count: episodes/s and search steps/s of each measurement.
-    let mut rates: [Vec<(f64, f64)>; 2] = [Vec::new(), Vec::new()];
+    // Per actor count, one measurement per round.
+    let mut measured: [Vec<Throughput>; 2] = [Vec::new(), Vec::new()];
     for round in 0..repeat.max(1) {
         for actors in [1usize, 2] {
             let dir = std::env::temp_dir().join(format!("ltlzero-scaling-{}-{round}-{actors}", std::process::id()));
@@ -425,34 +450,66 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
                 config: config.clone(),
             };
             let run = super::train::LocalRun::start(&dir, spec, actors)?;
+            let pids: Vec<u32> = run.children.0.iter().map(|c| c.id()).collect();
             std::thread::sleep(std::time::Duration::from_secs(3));
-            let (t0, e0, s0) = (Instant::now(), run.handle.status().episodes, run.handle.status().seconds);
+            let (t0, e0, s0, cpu0) =
+                (Instant::now(), run.handle.status().episodes, run.handle.status().seconds, cpu_seconds(&pids));
             std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 3.0));
             let elapsed = t0.elapsed().as_secs_f64();
-            let status = run.handle.status();
+            let (status, cpu1) = (run.handle.status(), cpu_seconds(&pids));
             run.finish(std::time::Duration::ZERO)?;
-            let rate = (status.episodes - e0) as f64 / elapsed;
             // The search steps of the episodes that ended in the measured window.
-            let steps = search_steps_between(&dir.join("metrics.jsonl"), s0, status.seconds)? as f64 / elapsed;
+            let steps = search_steps_between(&dir.join("metrics.jsonl"), s0, status.seconds)?;
             let _ = std::fs::remove_dir_all(&dir);
-            println!("round {round}, {actors} actor(s): {rate:.1} episodes/s, {:.2} M search steps/s", steps / 1e6);
-            rates[actors - 1].push((rate, steps));
+            let m = Throughput {
+                episodes: (status.episodes - e0) as f64 / elapsed,
+                steps: steps as f64 / elapsed,
+                actor_cores: cpu0.zip(cpu1).map(|(a, b)| (b - a) / elapsed),
+            };
+            let cores = m.actor_cores.map_or(String::new(), |c| format!(", actors busy {c:.2} cores"));
+            println!(
+                "round {round}, {actors} actor(s): {:.1} episodes/s, {:.2} M search steps/s{cores}",
+                m.episodes,
+                m.steps / 1e6
+            );
+            measured[actors - 1].push(m);
         }
     }
-    let median = |v: &[(f64, f64)], pick: fn(&(f64, f64)) -> f64| {
-        let mut v: Vec<f64> = v.iter().map(pick).collect();
+    let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (one, two) = (median(&rates[0], |r| r.0), median(&rates[1], |r| r.0));
-    let (steps_one, steps_two) = (median(&rates[0], |r| r.1), median(&rates[1], |r| r.1));
-    println!("{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}×", case.name, two / one.max(1e-9));
+    let of = |actors: usize, pick: fn(&Throughput) -> f64| median(measured[actors - 1].iter().map(pick).collect());
+    let paired = |pick: fn(&Throughput) -> f64| {
+        median(measured[1].iter().zip(&measured[0]).map(|(two, one)| pick(two) / pick(one).max(1e-9)).collect())
+    };
+    let (one, two) = (of(1, |m| m.episodes), of(2, |m| m.episodes));
     println!(
-        "{}: median {:.2} M search steps/s with 1 actor, {:.2} M with 2: {:.2}×",
+        "{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
         case.name,
-        steps_one / 1e6,
-        steps_two / 1e6,
-        steps_two / steps_one.max(1e-9)
+        two / one.max(1e-9),
+        paired(|m| m.episodes)
     );
+    let (one, two) = (of(1, |m| m.steps), of(2, |m| m.steps));
+    println!(
+        "{}: median {:.2} M search steps/s with 1 actor, {:.2} M with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
+        case.name,
+        one / 1e6,
+        two / 1e6,
+        two / one.max(1e-9),
+        paired(|m| m.steps)
+    );
+    if measured.iter().flatten().all(|m| m.actor_cores.is_some()) {
+        let cores = |actors| of(actors, |m| m.actor_cores.unwrap_or(0.0));
+        let per_core = |actors| of(actors, |m| m.steps / m.actor_cores.unwrap_or(1.0).max(1e-9));
+        println!(
+            "{}: actors busy {:.2} cores with 1 actor, {:.2} with 2; {:.2} M search steps per actor CPU-second with 1, {:.2} M with 2",
+            case.name,
+            cores(1),
+            cores(2),
+            per_core(1) / 1e6,
+            per_core(2) / 1e6
+        );
+    }
     Ok(())
 }
