@@ -77,7 +77,8 @@ pub struct SearchTree {
     /// Per node, the value it was given when expanded (its value until an action is tried).
     leaf_values: Vec<f32>,
     /// Per node, its value for Bellman backups (see [`SearchTree::refresh`]), kept up to
-    /// date with `nodes` by every writer.
+    /// date with `nodes` by Bellman backups, merges and sweeps; mean backups never read it
+    /// and leave it alone (refreshing cost them a tenth of their speed).
     values: Vec<f32>,
     /// What was learned since the last [`SearchTree::take_deltas`], when tracked (actors
     /// report it to the learner, which merges every actor's statistics).
@@ -629,7 +630,6 @@ impl<'a> Search<'a> {
                 Backup::Mean => {
                     tree.nodes[slot].visits[action] += 1;
                     tree.nodes[slot].value_sum[action] += value;
-                    tree.refresh(slot);
                     tree.note(slot, action, value, None);
                 }
                 Backup::Bellman => {
