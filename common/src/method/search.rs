@@ -425,22 +425,10 @@ impl SearchTree {
     }
 
     /// The slots ordered by their time slot, fewest moves left first, in slot order within
-    /// one time slot (a counting sort).
+    /// one time slot.
     fn deepest_first(&self) -> Vec<u32> {
-        let time_slot = |slot: usize| self.keys[slot] as usize % self.time_slots;
-        let mut starts = vec![0usize; self.time_slots + 1];
-        for slot in 0..self.nodes.len() {
-            starts[time_slot(slot) + 1] += 1;
-        }
-        for t in 0..self.time_slots {
-            starts[t + 1] += starts[t];
-        }
-        let mut order = vec![0u32; self.nodes.len()];
-        for slot in 0..self.nodes.len() {
-            let t = time_slot(slot);
-            order[starts[t]] = slot as u32;
-            starts[t] += 1;
-        }
+        let mut order: Vec<u32> = (0..self.nodes.len() as u32).collect();
+        order.sort_by_key(|&slot| self.keys[slot as usize] as usize % self.time_slots);
         order
     }
 

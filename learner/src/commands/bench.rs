@@ -385,7 +385,6 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
     Ok(())
 }
 
-/// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
 /// One measurement of `bench scaling`: per second, over the measured window.
 struct Throughput {
     episodes: f64,
@@ -425,6 +424,7 @@ fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u6
     Ok(steps)
 }
 
+/// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
 pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
@@ -452,17 +452,16 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
             let run = super::train::LocalRun::start(&dir, spec, actors)?;
             let pids: Vec<u32> = run.children.0.iter().map(|c| c.id()).collect();
             std::thread::sleep(std::time::Duration::from_secs(3));
-            let (t0, e0, s0, cpu0) =
-                (Instant::now(), run.handle.status().episodes, run.handle.status().seconds, cpu_seconds(&pids));
+            let (t0, start, cpu0) = (Instant::now(), run.handle.status(), cpu_seconds(&pids));
             std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 3.0));
             let elapsed = t0.elapsed().as_secs_f64();
             let (status, cpu1) = (run.handle.status(), cpu_seconds(&pids));
             run.finish(std::time::Duration::ZERO)?;
             // The search steps of the episodes that ended in the measured window.
-            let steps = search_steps_between(&dir.join("metrics.jsonl"), s0, status.seconds)?;
+            let steps = search_steps_between(&dir.join("metrics.jsonl"), start.seconds, status.seconds)?;
             let _ = std::fs::remove_dir_all(&dir);
             let m = Throughput {
-                episodes: (status.episodes - e0) as f64 / elapsed,
+                episodes: (status.episodes - start.episodes) as f64 / elapsed,
                 steps: steps as f64 / elapsed,
                 actor_cores: cpu0.zip(cpu1).map(|(a, b)| (b - a) / elapsed),
             };
@@ -483,22 +482,19 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
     let paired = |pick: fn(&Throughput) -> f64| {
         median(measured[1].iter().zip(&measured[0]).map(|(two, one)| pick(two) / pick(one).max(1e-9)).collect())
     };
-    let (one, two) = (of(1, |m| m.episodes), of(2, |m| m.episodes));
-    println!(
-        "{}: median {one:.1} episodes/s with 1 actor, {two:.1} with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
-        case.name,
-        two / one.max(1e-9),
-        paired(|m| m.episodes)
-    );
-    let (one, two) = (of(1, |m| m.steps), of(2, |m| m.steps));
-    println!(
-        "{}: median {:.2} M search steps/s with 1 actor, {:.2} M with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
-        case.name,
-        one / 1e6,
-        two / 1e6,
-        two / one.max(1e-9),
-        paired(|m| m.steps)
-    );
+    let compare = |what: &str, unit: f64, pick: fn(&Throughput) -> f64| {
+        let (one, two) = (of(1, pick), of(2, pick));
+        println!(
+            "{}: median {:.2} {what} with 1 actor, {:.2} with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
+            case.name,
+            one / unit,
+            two / unit,
+            two / one.max(1e-9),
+            paired(pick)
+        );
+    };
+    compare("episodes/s", 1.0, |m| m.episodes);
+    compare("M search steps/s", 1e6, |m| m.steps);
     if measured.iter().flatten().all(|m| m.actor_cores.is_some()) {
         let cores = |actors| of(actors, |m| m.actor_cores.unwrap_or(0.0));
         let per_core = |actors| of(actors, |m| m.steps / m.actor_cores.unwrap_or(1.0).max(1e-9));
