@@ -1,9 +1,11 @@
 //! One session of an actor: join, play the experiment's episodes with the weights the
-//! learner broadcasts, send each with the statistics it gained, until the learner says
-//! stop or the link fails.
+//! learner broadcasts, send each with the statistics it gained and absorb what the other
+//! actors gained, until the learner says stop or the link fails.
 
 use anyhow::Context;
+use ltlzero::method::config::Backup;
 use ltlzero::method::episode::EpisodeGenerator;
+use ltlzero::method::search::NodeDelta;
 use ltlzero::network::PolicyValueNet;
 use ltlzero::product::Product;
 use ltlzero::transport::grpc::{ClientOptions, GrpcActorLink};
@@ -12,6 +14,7 @@ use ltlzero::transport::shm::ShmActorLink;
 use ltlzero::transport::{ActorLink, LinkError};
 use ltlzero::world::Case;
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Where the learner is.
@@ -61,13 +64,18 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         EpisodeGenerator::new(&product, config.horizon, config.semantics, config.training.search.clone(), seed);
     generator.tree_mut().track_deltas();
     let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed).map_err(fatal)?;
-    let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false };
+    let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false, shared: Vec::new() };
+    let search = &config.training.search;
+    let bellman = (search.backup == Backup::Bellman).then_some((search.success_reward, search.failure_value));
     state.load(&welcome.weights)?;
     let mut sequence = 0;
     let mut reports = StatisticsSchedule::new(&config.training);
     loop {
         while let Some(message) = link.recv(Duration::ZERO)? {
             state.apply(message)?;
+        }
+        for report in state.shared.drain(..) {
+            generator.tree_mut().absorb(&report, bellman).map_err(fatal)?;
         }
         if state.stop {
             tracing::info!(experiment = %spec.experiment_id, episodes = sequence, "the learner says stop");
@@ -132,13 +140,16 @@ impl StatisticsSchedule {
     }
 }
 
-/// What the learner's messages change: the weights, the credits, the stop flag.
+/// What the learner's messages change: the weights, the credits, the stop flag, the
+/// statistics to absorb.
 struct State {
     net: PolicyValueNet,
     version: u64,
     /// Starts handed out by the learner, one per episode it lets this actor play.
     starts: VecDeque<usize>,
     stop: bool,
+    /// Other actors' statistics, forwarded with the acknowledgements, not yet absorbed.
+    shared: Vec<Arc<Vec<NodeDelta>>>,
 }
 
 impl State {
@@ -155,6 +166,7 @@ impl State {
             ToActor::Ack(ack) => {
                 self.starts.extend(ack.next_start);
                 self.stop |= ack.stop;
+                self.shared.extend(ack.shared);
                 Ok(())
             }
             ToActor::Weights(update) => self.load(&update),

@@ -118,6 +118,12 @@ pub struct TrainingConfig {
     /// learner's policy sees a gain. Learner service only.
     pub statistics_every: usize,
     pub statistics_max_seconds: f64,
+    /// The learner forwards each actor's statistics to the other actors with their next
+    /// acknowledgement, so that every actor's tree holds what all of them found (as one
+    /// process's tree does) instead of searching alone. Each actor then receives every
+    /// report: turn it off when hundreds of actors make that traffic too much. Learner
+    /// service only.
+    pub share_statistics: bool,
     /// Evaluate the extracted policy (exactly) at least this many episodes apart, and a
     /// tenth of the episodes so far apart; in deterministic worlds also whenever every
     /// smart start's last episode succeeded.
@@ -140,6 +146,7 @@ impl Default for TrainingConfig {
             max_policy_lag: 50,
             statistics_every: 4,
             statistics_max_seconds: 0.25,
+            share_statistics: true,
             evaluate_every: 10,
             search: SearchConfig::default(),
             network: NetworkConfig::default(),

@@ -359,6 +359,29 @@ impl SearchTree {
         Ok(skipped)
     }
 
+    /// Merges what other actors' trees gained (forwarded by the learner) into this one
+    /// without reporting it again: the tracked report holds this tree's own gains only, so
+    /// nothing echoes back and is counted twice. With `bellman` (the search's success and
+    /// failure values), the touched nodes' Q are recomputed at once, deepest first, from
+    /// the successors now known: the next simulation reads them, long before a sweep.
+    /// Returns what [`SearchTree::merge`] skipped.
+    pub fn absorb(&mut self, deltas: &[NodeDelta], bellman: Option<(f32, f32)>) -> Result<usize, MergeError> {
+        let own = self.pending.take();
+        let merged = self.merge(deltas);
+        self.pending = own;
+        let skipped = merged?;
+        if let Some((success, failure)) = bellman {
+            let mut touched: Vec<u32> = deltas.iter().filter_map(|d| self.slot(d.key)).map(|s| s as u32).collect();
+            touched.sort_unstable();
+            touched.dedup();
+            self.sort_deepest_first(&mut touched);
+            for slot in touched {
+                self.recompute(slot as usize, success, failure);
+            }
+        }
+        Ok(skipped)
+    }
+
     /// The key of `state` with `remaining` moves left (clamped to the tree's horizon).
     #[inline]
     pub fn key(&self, product: &Product, state: ProductState, remaining: usize) -> NodeKey {
@@ -410,26 +433,31 @@ impl SearchTree {
     /// every ancestor, not only those on its path: dynamic programming on the empirical
     /// model. Without time-awareness the tree may have cycles; `passes` sweeps are made.
     pub fn sweep(&mut self, success: f32, failure: f32, passes: usize) {
-        let order = self.deepest_first();
+        let mut order: Vec<u32> = (0..self.nodes.len() as u32).collect();
+        self.sort_deepest_first(&mut order);
         let passes = if self.time_slots > 1 { 1 } else { passes.max(1) };
         for _ in 0..passes {
-            for slot in order.iter().map(|&s| s as usize) {
-                for action in 0..ACTIONS {
-                    if !self.successors[slot][action].is_empty() {
-                        self.set_expected_value(slot, action, success, failure);
-                    }
-                }
-                self.refresh(slot);
+            for &slot in &order {
+                self.recompute(slot as usize, success, failure);
             }
         }
     }
 
-    /// The slots ordered by their time slot, fewest moves left first, in slot order within
-    /// one time slot.
-    fn deepest_first(&self) -> Vec<u32> {
-        let mut order: Vec<u32> = (0..self.nodes.len() as u32).collect();
-        order.sort_by_key(|&slot| self.keys[slot as usize] as usize % self.time_slots);
-        order
+    /// Orders slots by their time slot, fewest moves left first, keeping the given order
+    /// within one time slot.
+    fn sort_deepest_first(&self, slots: &mut [u32]) {
+        slots.sort_by_key(|&slot| self.keys[slot as usize] as usize % self.time_slots);
+    }
+
+    /// Sets every tried action's Q at `slot` to its expectation over the observed
+    /// successors, and the node's value with them.
+    fn recompute(&mut self, slot: usize, success: f32, failure: f32) {
+        for action in 0..ACTIONS {
+            if !self.successors[slot][action].is_empty() {
+                self.set_expected_value(slot, action, success, failure);
+            }
+        }
+        self.refresh(slot);
     }
 
     /// Sets Q(slot, action) to its value under the empirical successor distribution.
@@ -847,6 +875,34 @@ mod tests {
         let mut fresh = SearchTree::new(&p, 10, true);
         assert_eq!(fresh.merge(&[lost]), Ok(1));
         assert!(fresh.is_empty());
+    }
+
+    /// An actor that absorbs another actor's reports holds what the learner's merged tree
+    /// holds, and its own next report carries only its own gains (nothing echoes back).
+    #[test]
+    fn absorbed_statistics_are_not_reported_again() {
+        let p = corridor();
+        let config = SearchConfig { backup: Backup::Bellman, ..SearchConfig::default() };
+        let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (mut mine, mut theirs, mut learner) =
+            (SearchTree::new(&p, 10, true), SearchTree::new(&p, 10, true), SearchTree::new(&p, 10, true));
+        mine.track_deltas();
+        theirs.track_deltas();
+        search.policy(&mut theirs, p.start(2), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        let forwarded = theirs.take_deltas();
+        learner.merge(&forwarded).unwrap();
+        assert_eq!(mine.absorb(&forwarded, Some((1.0, 0.0))), Ok(0));
+        assert!(mine.take_deltas().is_empty(), "absorbed gains are not this actor's to report");
+        theirs.sweep(1.0, 0.0, 1);
+        assert_eq!(mine.snapshot(), theirs.snapshot(), "Q recomputed on absorption, as a sweep would");
+        search.policy(&mut mine, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        let own = mine.take_deltas();
+        assert!(!own.is_empty());
+        learner.merge(&own).unwrap();
+        mine.sweep(1.0, 0.0, 1);
+        learner.sweep(1.0, 0.0, 1);
+        assert_eq!(learner.snapshot(), mine.snapshot(), "the learner counts every backup once");
     }
 
     #[test]

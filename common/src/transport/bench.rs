@@ -140,6 +140,7 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
                         stop: false,
                         weights_version: 0,
                         accepted: true,
+                        shared: Vec::new(),
                     };
                     let _ = reply.send(Ok(ack));
                 }

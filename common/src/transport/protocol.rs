@@ -64,7 +64,7 @@ pub struct Welcome {
 }
 
 /// The learner has the episode durably.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Ack {
     pub sequence: u64,
     /// One more episode's start (the credit back), `None` when the experiment is over.
@@ -73,6 +73,10 @@ pub struct Ack {
     pub weights_version: u64,
     /// False when the episode's weights were too old to train on.
     pub accepted: bool,
+    /// The statistics other actors reported since this actor's previous acknowledgement
+    /// (`training.share_statistics`): merged into its tree, so that every actor searches
+    /// with what all of them found. Shared, not copied, between the acknowledgements.
+    pub shared: Vec<Arc<Vec<NodeDelta>>>,
 }
 
 /// Shared memory: what an actor publishes.

@@ -57,7 +57,7 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         step_policy: policy_bytes(&episode.steps),
         success: episode.success,
         search_steps: episode.search_steps,
-        statistics: Some(deltas_to_pb(statistics)),
+        statistics: Some(deltas_to_pb(statistics.iter())),
     }
 }
 
@@ -155,7 +155,7 @@ pub fn decode_episode(bytes: &[u8]) -> Result<EpisodeReport, WireError> {
 
 /// Search statistics as bytes (a checkpoint of the merged tree).
 pub fn encode_statistics(nodes: &[NodeDelta]) -> Vec<u8> {
-    pb::Statistics { nodes: Some(deltas_to_pb(nodes)) }.encode_to_vec()
+    pb::Statistics { nodes: Some(deltas_to_pb(nodes.iter())) }.encode_to_vec()
 }
 
 pub fn decode_statistics(bytes: &[u8]) -> Result<Vec<NodeDelta>, WireError> {
@@ -173,19 +173,21 @@ fn visits_are_successor_counts(d: &NodeDelta) -> bool {
     counted == d.visits
 }
 
-fn deltas_to_pb(nodes: &[NodeDelta]) -> pb::NodeDeltas {
-    let expanded = nodes.iter().filter(|d| d.expansion.is_some()).count();
-    let with_visits = !nodes.iter().all(visits_are_successor_counts);
-    let with_values = nodes.iter().any(|d| d.value_sum.iter().any(|&v| v != 0.0));
+/// The columns of `nodes` (a slice's iterator, or several reports' chained).
+fn deltas_to_pb<'a>(nodes: impl Iterator<Item = &'a NodeDelta> + Clone) -> pb::NodeDeltas {
+    let count = nodes.clone().count();
+    let expanded = nodes.clone().filter(|d| d.expansion.is_some()).count();
+    let with_visits = !nodes.clone().all(visits_are_successor_counts);
+    let with_values = nodes.clone().any(|d| d.value_sum.iter().any(|&v| v != 0.0));
     let mut pb = pb::NodeDeltas {
-        key: Vec::with_capacity(nodes.len() * 8),
-        expanded: Vec::with_capacity(nodes.len()),
+        key: Vec::with_capacity(count * 8),
+        expanded: Vec::with_capacity(count),
         prior: Vec::with_capacity(expanded * 16),
         leaf_value: Vec::with_capacity(expanded * 4),
-        visits: Vec::with_capacity(if with_visits { nodes.len() * 16 } else { 0 }),
-        value_sum: Vec::with_capacity(if with_values { nodes.len() * 16 } else { 0 }),
-        successor_count: Vec::with_capacity(nodes.len() * 4),
-        successors: Vec::with_capacity(nodes.iter().map(|d| d.successors.len()).sum::<usize>() * SUCCESSOR_BYTES),
+        visits: Vec::with_capacity(if with_visits { count * 16 } else { 0 }),
+        value_sum: Vec::with_capacity(if with_values { count * 16 } else { 0 }),
+        successor_count: Vec::with_capacity(count * 4),
+        successors: Vec::with_capacity(nodes.clone().map(|d| d.successors.len()).sum::<usize>() * SUCCESSOR_BYTES),
     };
     for d in nodes {
         pb.key.extend_from_slice(&d.key.to_le_bytes());
@@ -359,23 +361,30 @@ pub(super) fn welcome_from_pb(message: pb::JoinReply) -> Result<Welcome, WireErr
 }
 
 pub(super) fn ack_to_pb(ack: &Ack) -> pb::Ack {
+    let shared = ack.shared.iter().flat_map(|report| report.iter());
     pb::Ack {
         sequence: ack.sequence,
         next_start: ack.next_start.map(|s| s as u32),
         stop: ack.stop,
         weights_version: ack.weights_version,
         accepted: ack.accepted,
+        shared: (!ack.shared.is_empty()).then(|| deltas_to_pb(shared)),
     }
 }
 
-pub(super) fn ack_from_pb(message: pb::Ack) -> Ack {
-    Ack {
+pub(super) fn ack_from_pb(message: pb::Ack) -> Result<Ack, WireError> {
+    let shared = match message.shared {
+        Some(nodes) => vec![Arc::new(deltas_from_pb(nodes)?)],
+        None => Vec::new(),
+    };
+    Ok(Ack {
         sequence: message.sequence,
         next_start: message.next_start.map(|s| s as usize),
         stop: message.stop,
         weights_version: message.weights_version,
         accepted: message.accepted,
-    }
+        shared,
+    })
 }
 
 pub(super) fn join_to_pb(join: &JoinRequest) -> pb::JoinRequest {
@@ -430,7 +439,7 @@ pub fn decode_to_actor(bytes: &[u8]) -> Result<(String, ToActor), WireError> {
     let kind = message.kind.ok_or(WireError::Missing { message: "LearnerEnvelope", field: "kind" })?;
     let decoded = match kind {
         Kind::Welcome(welcome) => ToActor::Welcome(Box::new(welcome_from_pb(welcome)?)),
-        Kind::Ack(ack) => ToActor::Ack(ack_from_pb(ack)),
+        Kind::Ack(ack) => ToActor::Ack(ack_from_pb(ack)?),
         Kind::Weights(weights) => ToActor::Weights(weights_from_pb(weights)?),
         Kind::Refused(reason) => ToActor::Refused(reason),
     };
@@ -543,6 +552,31 @@ mod tests {
         assert_eq!(decode_to_learner(&envelope).unwrap(), ToLearner::Episode(Box::new(report())));
     }
 
+    /// Several reports forwarded with one acknowledgement arrive as one list, in order;
+    /// an acknowledgement without them carries no statistics field at all.
+    #[test]
+    fn acknowledgements_carry_the_shared_statistics() {
+        let mut other = report().statistics;
+        other[0].key = 13;
+        other[0].expansion = None;
+        let mut ack = Ack {
+            sequence: 4,
+            next_start: Some(2),
+            stop: false,
+            weights_version: 7,
+            accepted: true,
+            shared: vec![Arc::new(report().statistics), Arc::new(other.clone())],
+        };
+        let (to, decoded) = decode_to_actor(&encode_to_actor("a-1", &ToActor::Ack(ack.clone()))).unwrap();
+        assert_eq!(to, "a-1");
+        let ToActor::Ack(decoded) = decoded else { panic!("an acknowledgement") };
+        let expected: Vec<NodeDelta> = report().statistics.into_iter().chain(other).collect();
+        assert_eq!(decoded.shared, vec![Arc::new(expected)]);
+        ack.shared.clear();
+        assert_eq!(ack_to_pb(&ack).shared, None);
+        assert_eq!(ack_from_pb(ack_to_pb(&ack)).unwrap(), ack);
+    }
+
     #[test]
     fn malformed_episodes_are_refused_with_the_step() {
         let mut bad = report();
@@ -564,11 +598,11 @@ mod tests {
         let ragged = pb::Episode { step_states: vec![0; STATE_BYTES + 5], step_policy: vec![0; 16], ..short };
         assert!(decode_episode(&ragged.encode_to_vec()).unwrap_err().to_string().contains("17 state bytes"));
         // Statistics columns that do not line up.
-        let mut columns = deltas_to_pb(&report().statistics);
+        let mut columns = deltas_to_pb(report().statistics.iter());
         columns.visits.pop();
         let e = deltas_from_pb(columns).unwrap_err().to_string();
         assert!(e.contains("bytes of visits for 1 nodes"), "{e}");
-        let mut columns = deltas_to_pb(&report().statistics);
+        let mut columns = deltas_to_pb(report().statistics.iter());
         columns.successor_count[0] += 1;
         let e = deltas_from_pb(columns).unwrap_err().to_string();
         assert!(e.contains("counted successors"), "{e}");
@@ -592,7 +626,7 @@ mod tests {
         };
         let nodes =
             vec![bellman(5, Some(Expansion { prior: [0.1, 0.2, 0.3, 0.4], leaf_value: 0.6 })), bellman(6, None)];
-        let columns = deltas_to_pb(&nodes);
+        let columns = deltas_to_pb(nodes.iter());
         assert!(columns.visits.is_empty() && columns.value_sum.is_empty());
         assert_eq!((columns.expanded.as_slice(), columns.prior.len(), columns.leaf_value.len()), (&[1, 0][..], 16, 4));
         assert_eq!(decode_statistics(&encode_statistics(&nodes)).unwrap(), nodes);
@@ -600,15 +634,15 @@ mod tests {
         let mut mean = nodes.clone();
         mean[1].successors.clear();
         mean[1].value_sum = [1.5, 0.0, 0.5, 0.0];
-        let columns = deltas_to_pb(&mean);
+        let columns = deltas_to_pb(mean.iter());
         assert_eq!((columns.visits.len(), columns.value_sum.len()), (32, 32));
         assert_eq!(decode_statistics(&encode_statistics(&mean)).unwrap(), mean);
         // An expanded flag without its prior, or a flag that is neither 0 nor 1.
-        let mut columns = deltas_to_pb(&nodes);
+        let mut columns = deltas_to_pb(nodes.iter());
         columns.expanded[1] = 1;
         let e = deltas_from_pb(columns).unwrap_err().to_string();
         assert!(e.contains("16 bytes of prior for 2 nodes (2 expanded), expected 16 per expanded node"), "{e}");
-        let mut columns = deltas_to_pb(&nodes);
+        let mut columns = deltas_to_pb(nodes.iter());
         columns.expanded[0] = 2;
         assert!(deltas_from_pb(columns).unwrap_err().to_string().contains("expanded flag 2"));
     }

@@ -17,7 +17,7 @@ use checkpoint::{Checkpoint, CheckpointState};
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
 use ltlzero::method::policy::PolicyTable;
-use ltlzero::method::search::SearchTree;
+use ltlzero::method::search::{NodeDelta, SearchTree};
 use ltlzero::method::training::{Learning, StopReason};
 use ltlzero::product::Product;
 use ltlzero::transport::protocol::*;
@@ -132,6 +132,42 @@ struct ActorRecord {
     last_seen: Instant,
     /// Starts handed out and not yet played back.
     starts: Vec<CellIndex>,
+    /// Other actors' statistics to forward with this actor's next acknowledgement.
+    shared: SharedQueue,
+    /// Its connection ended: nothing more is forwarded to it.
+    left: bool,
+}
+
+/// Node deltas waiting to be forwarded to one actor, bounded: beyond [`SHARED_NODES`]
+/// the oldest reports are dropped (they only speed that actor's search up; the learner's
+/// merged tree has them).
+#[derive(Default)]
+struct SharedQueue {
+    reports: std::collections::VecDeque<Arc<Vec<NodeDelta>>>,
+    nodes: usize,
+}
+
+/// Most node deltas waiting for one actor (about 16 MB on the wire).
+const SHARED_NODES: usize = 1 << 18;
+
+impl SharedQueue {
+    /// Queues a report; how many old ones were dropped to make room.
+    fn push(&mut self, report: Arc<Vec<NodeDelta>>) -> usize {
+        self.nodes += report.len();
+        self.reports.push_back(report);
+        let mut dropped = 0;
+        while self.nodes > SHARED_NODES && self.reports.len() > 1 {
+            let oldest = self.reports.pop_front().expect("more than one");
+            self.nodes -= oldest.len();
+            dropped += 1;
+        }
+        dropped
+    }
+
+    fn take(&mut self) -> Vec<Arc<Vec<NodeDelta>>> {
+        self.nodes = 0;
+        self.reports.drain(..).collect()
+    }
 }
 
 struct Engine {
@@ -362,6 +398,8 @@ impl Engine {
                         for start in std::mem::take(&mut actor.starts) {
                             self.learning.release(start);
                         }
+                        actor.left = true;
+                        actor.shared = SharedQueue::default();
                     }
                 }
             }
@@ -371,8 +409,8 @@ impl Engine {
         }
         // Durable first, then acknowledged.
         self.log.append(&episodes.iter().map(|(r, _)| r.as_ref()).collect::<Vec<_>>())?;
-        for (report, reply) in episodes {
-            let ack = self.ingest(&report)?;
+        for (mut report, reply) in episodes {
+            let ack = self.ingest(&mut report)?;
             let _ = reply.send(Ok(ack));
         }
         Ok(())
@@ -399,6 +437,8 @@ impl Engine {
                 lag_max: 0,
                 last_seen: Instant::now(),
                 starts: starts.clone(),
+                shared: SharedQueue::default(),
+                left: false,
             },
         );
         let weights = self.weights().map_err(|e| e.to_string())?;
@@ -429,7 +469,10 @@ impl Engine {
         Ok(())
     }
 
-    fn ingest(&mut self, report: &EpisodeReport) -> anyhow::Result<Ack> {
+    /// Counts an episode, merges its statistics (and queues them for the other actors),
+    /// and answers with the next start and what the others reported meanwhile.
+    fn ingest(&mut self, report: &mut EpisodeReport) -> anyhow::Result<Ack> {
+        let statistics = std::mem::take(&mut report.statistics);
         let origin = &report.origin;
         let lag = self.weights_version.saturating_sub(origin.weights_version);
         let accepted = self.state == ExperimentState::Running && lag <= self.spec.config.training.max_policy_lag;
@@ -438,14 +481,19 @@ impl Engine {
                 self.dropped += 1;
             }
             self.learning.record(&report.episode, accepted);
-            if let Err(e) = self.tree.merge(&report.statistics) {
-                tracing::warn!(experiment = %self.id, actor = %origin.actor_run_id, error = %e, "statistics not merged");
+            match self.tree.merge(&statistics) {
+                Ok(_) => self.share(&origin.actor_run_id, statistics),
+                Err(e) => {
+                    tracing::warn!(experiment = %self.id, actor = %origin.actor_run_id, error = %e, "statistics not merged")
+                }
             }
             self.write_metrics_line(report)?;
         }
         let running = self.state == ExperimentState::Running;
         let next_start = if running { self.learning.next_start() } else { None };
+        let mut shared = Vec::new();
         if let Some(actor) = self.actors.get_mut(&origin.actor_run_id) {
+            shared = actor.shared.take();
             if let Some(i) = actor.starts.iter().position(|&s| s == report.episode.start) {
                 actor.starts.swap_remove(i);
             }
@@ -466,7 +514,22 @@ impl Engine {
             stop: !running,
             weights_version: self.weights_version,
             accepted,
+            shared,
         })
+    }
+
+    /// Queues `statistics` from `from` for every other actor still connected
+    /// (`training.share_statistics`).
+    fn share(&mut self, from: &str, statistics: Vec<NodeDelta>) {
+        if !self.spec.config.training.share_statistics || statistics.is_empty() {
+            return;
+        }
+        let statistics = Arc::new(statistics);
+        for (id, actor) in &mut self.actors {
+            if id != from && !actor.left && actor.shared.push(statistics.clone()) > 0 {
+                tracing::debug!(experiment = %self.id, actor = %id, "the actor lags: old shared statistics dropped");
+            }
+        }
     }
 
     fn finish(&mut self, reason: Option<StopReason>) -> anyhow::Result<()> {
@@ -605,6 +668,117 @@ impl Engine {
                     idle_seconds: a.last_seen.elapsed().as_secs_f64(),
                 })
                 .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ltlzero::method::episode::{Episode, EpisodeStep};
+    use ltlzero::method::search::Expansion;
+
+    /// An experiment on sequential delivery 0 in a fresh directory, with statistics
+    /// sharing on or off.
+    fn experiment(name: &str, share: bool) -> (ExperimentHandle, PathBuf) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
+        let case = Case::load(&path).unwrap();
+        let settings = [("train_steps_per_episode", "0"), ("evaluate_every", "1000000000")]
+            .into_iter()
+            .chain([("share_statistics", if share { "true" } else { "false" })])
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect::<Vec<_>>();
+        let config = RunConfig::build(&case, &settings).unwrap();
+        let dir = std::env::temp_dir().join(format!("ltlzero-share-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let spec =
+            SpecFile { experiment_id: name.into(), case_name: case.name.clone(), case_toml: case.source, config };
+        (launch(&dir, spec, LoopOptions::default()).unwrap(), dir)
+    }
+
+    /// A simulated actor: joins, then plays one-step episodes from its credits.
+    struct Actor {
+        id: String,
+        starts: Vec<CellIndex>,
+        sequence: u64,
+    }
+
+    impl Actor {
+        async fn join(link: &ExperimentLink, id: &str) -> Actor {
+            let (reply, answer) = tokio::sync::oneshot::channel();
+            let request = JoinRequest { experiment_id: None, actor_run_id: id.into() };
+            link.inbound.send(Inbound::Join { request, reply }).await.unwrap();
+            let welcome = answer.await.unwrap().unwrap();
+            Actor { id: id.into(), starts: welcome.starts, sequence: 0 }
+        }
+
+        /// Sends an episode with `statistics` and returns the acknowledgement.
+        async fn play(&mut self, link: &ExperimentLink, statistics: Vec<NodeDelta>) -> Ack {
+            let start = self.starts.pop().expect("a credit");
+            // The loop checks only that states and times are in range.
+            let state = ltlzero::product::ProductState { world: 0, dfa: 0 };
+            let step = EpisodeStep { state, remaining: 3, policy: [0.25; 4] };
+            let report = EpisodeReport {
+                origin: EpisodeOrigin {
+                    experiment_id: link.experiment_id.clone(),
+                    actor_run_id: self.id.clone(),
+                    sequence: self.sequence,
+                    weights_version: 0,
+                },
+                episode: Episode { start, steps: vec![step], success: false, search_steps: 10 },
+                statistics,
+            };
+            self.sequence += 1;
+            let (reply, answer) = tokio::sync::oneshot::channel();
+            link.inbound.send(Inbound::Episode { report: Box::new(report), reply }).await.unwrap();
+            let ack = answer.await.unwrap().unwrap();
+            self.starts.extend(ack.next_start);
+            ack
+        }
+    }
+
+    fn delta(key: u64) -> NodeDelta {
+        NodeDelta {
+            key,
+            expansion: Some(Expansion { prior: [0.25; 4], leaf_value: 0.5 }),
+            visits: [1, 0, 0, 0],
+            value_sum: [0.5, 0.0, 0.0, 0.0],
+            successors: Vec::new(),
+        }
+    }
+
+    /// What one actor reports reaches every other connected actor once, with its next
+    /// acknowledgement, and never the actor that sent it; a departed actor gets nothing,
+    /// and with `share_statistics` off nobody does.
+    #[test]
+    fn statistics_are_forwarded_to_the_other_actors() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        for share in [true, false] {
+            let (handle, dir) = experiment(if share { "shared" } else { "alone" }, share);
+            let link = handle.link.clone();
+            runtime.block_on(async {
+                let mut a = Actor::join(&link, "a").await;
+                let mut b = Actor::join(&link, "b").await;
+                let mut c = Actor::join(&link, "c").await;
+                assert!(a.play(&link, vec![delta(1), delta(2)]).await.shared.is_empty(), "nothing echoes back");
+                c.play(&link, vec![delta(3)]).await;
+                let forwarded = b.play(&link, Vec::new()).await.shared;
+                if share {
+                    let keys: Vec<Vec<u64>> = forwarded.iter().map(|r| r.iter().map(|d| d.key).collect()).collect();
+                    assert_eq!(keys, vec![vec![1, 2], vec![3]], "both reports, in order");
+                } else {
+                    assert!(forwarded.is_empty());
+                }
+                assert!(b.play(&link, Vec::new()).await.shared.is_empty(), "each report once");
+                let a_gets = a.play(&link, Vec::new()).await.shared;
+                assert_eq!(a_gets.len(), usize::from(share), "a gets c's report");
+                link.inbound.send(Inbound::Left { actor_run_id: "b".into() }).await.unwrap();
+                c.play(&link, vec![delta(4)]).await;
+                assert!(b.play(&link, Vec::new()).await.shared.is_empty(), "nothing queued for a departed actor");
+            });
+            handle.shutdown();
+            let _ = std::fs::remove_dir_all(dir);
         }
     }
 }
