@@ -111,18 +111,27 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
 
 /// When an episode carries the statistics gained since the previous report: every
 /// `statistics_every`-th episode, or the first one `statistics_max_seconds` after it.
+/// The batch starts at one episode and grows by one every [`RAMP`] episodes: the learner
+/// evaluates a tenth of the episodes apart (at least `evaluate_every`), so early in a run,
+/// when evaluations are a few episodes apart, a batch would hide a large part of what an
+/// evaluation should see; short runs would then need more episodes to stop.
 struct StatisticsSchedule {
     every: usize,
     max_wait: Duration,
+    played: usize,
     unreported: usize,
     last_report: Instant,
 }
+
+/// Episodes an actor plays before its statistics batch grows by one.
+const RAMP: usize = 16;
 
 impl StatisticsSchedule {
     fn new(config: &ltlzero::method::config::TrainingConfig) -> StatisticsSchedule {
         StatisticsSchedule {
             every: config.statistics_every.max(1),
             max_wait: Duration::try_from_secs_f64(config.statistics_max_seconds).unwrap_or(Duration::MAX),
+            played: 0,
             unreported: 0,
             last_report: Instant::now(),
         }
@@ -130,8 +139,10 @@ impl StatisticsSchedule {
 
     /// Counts an episode; whether it carries the statistics.
     fn due(&mut self) -> bool {
+        let batch = self.every.min(1 + self.played / RAMP);
+        self.played += 1;
         self.unreported += 1;
-        let due = self.unreported >= self.every || self.last_report.elapsed() >= self.max_wait;
+        let due = self.unreported >= batch || self.last_report.elapsed() >= self.max_wait;
         if due {
             self.unreported = 0;
             self.last_report = Instant::now();
@@ -173,5 +184,29 @@ impl State {
             ToActor::Refused(reason) => Err(LinkError::Refused(reason)),
             ToActor::Welcome(_) => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Early episodes each carry their statistics; the batch then grows by one every
+    /// `RAMP` episodes up to `statistics_every`, and the delay still forces a report.
+    #[test]
+    fn statistics_batches_grow_with_the_run() {
+        let config = ltlzero::method::config::TrainingConfig {
+            statistics_every: 3,
+            statistics_max_seconds: 3600.0,
+            ..Default::default()
+        };
+        let mut schedule = StatisticsSchedule::new(&config);
+        let due: Vec<bool> = (0..5 * RAMP).map(|_| schedule.due()).collect();
+        let reports = |from: usize, to: usize| due[from * RAMP..to * RAMP].iter().filter(|&&d| d).count();
+        assert_eq!((reports(0, 1), reports(1, 2), reports(2, 5)), (RAMP, RAMP / 2, RAMP), "batches of 1, 2, then 3");
+        let config = ltlzero::method::config::TrainingConfig { statistics_max_seconds: 0.0, ..config };
+        let mut schedule = StatisticsSchedule::new(&config);
+        schedule.played = 10 * RAMP;
+        assert!(schedule.due() && schedule.due(), "the delay forces every report");
     }
 }

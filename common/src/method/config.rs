@@ -115,7 +115,9 @@ pub struct TrainingConfig {
     /// previous report. Deltas add up, so nothing is lost, and consecutive episodes touch
     /// many of the same nodes (on the office world four episodes touch half the nodes of
     /// four reports): the learner merges and logs less. The delay bounds how late the
-    /// learner's policy sees a gain. Learner service only.
+    /// learner's policy sees a gain. An actor's first 16 episodes each carry their
+    /// statistics, and its batch grows by one every 16 episodes up to `statistics_every`:
+    /// evaluations early in a run are only a few episodes apart. Learner service only.
     pub statistics_every: usize,
     pub statistics_max_seconds: f64,
     /// The learner forwards each actor's statistics to the other actors with their next
