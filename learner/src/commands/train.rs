@@ -252,7 +252,7 @@ impl LocalRun {
     pub(crate) fn finish(mut self, grace: Duration) -> anyhow::Result<()> {
         let deadline = Instant::now() + grace;
         while Instant::now() < deadline && self.children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
-            std::thread::sleep(Duration::from_millis(50));
+            std::thread::sleep(Duration::from_millis(10));
         }
         drop(self.children);
         self.shm_stop.store(true, Ordering::SeqCst);
@@ -289,7 +289,7 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     let mut progress = Progress::new(config.training.max_episodes, *quiet);
     let started = Instant::now();
     let result = loop {
-        std::thread::sleep(Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(20));
         let status = handle.status();
         progress.show(status.episodes, status.successful_episodes, Some(status.success_exact), status.seconds);
         if status.state != ExperimentState::Running {

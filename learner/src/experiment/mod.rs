@@ -69,12 +69,31 @@ impl SpecFile {
     }
 }
 
+/// The request to end an experiment's loop, which also wakes it from waiting for messages.
+#[derive(Default)]
+struct Shutdown {
+    flag: AtomicBool,
+    wake: tokio::sync::Notify,
+}
+
+impl Shutdown {
+    fn request(&self) {
+        self.flag.store(true, Ordering::SeqCst);
+        // A permit is kept if the loop is not waiting yet, so the wake-up is never lost.
+        self.wake.notify_one();
+    }
+
+    fn requested(&self) -> bool {
+        self.flag.load(Ordering::SeqCst)
+    }
+}
+
 /// A running (or ended) experiment, as the hub holds it.
 pub struct ExperimentHandle {
     pub link: ExperimentLink,
     status: Arc<Mutex<ExperimentStatus>>,
     stop: Arc<AtomicBool>,
-    shutdown: Arc<AtomicBool>,
+    shutdown: Arc<Shutdown>,
     thread: Mutex<Option<std::thread::JoinHandle<()>>>,
 }
 
@@ -82,7 +101,7 @@ impl ExperimentHandle {
     pub fn status(&self) -> ExperimentStatus {
         let mut status = self.status.lock().expect("status lock").clone();
         let ended = self.thread.lock().expect("thread lock").as_ref().is_none_or(|t| t.is_finished());
-        if ended && status.state == ExperimentState::Running && !self.shutdown.load(Ordering::SeqCst) {
+        if ended && status.state == ExperimentState::Running && !self.shutdown.requested() {
             status.state = ExperimentState::Failed;
             status.reason = "the experiment loop ended unexpectedly (see the learner's log)".into();
         }
@@ -97,7 +116,7 @@ impl ExperimentHandle {
     /// Checkpoints and ends the loop without ending the experiment (it resumes when the
     /// learner restarts).
     pub fn shutdown(&self) {
-        self.shutdown.store(true, Ordering::SeqCst);
+        self.shutdown.request();
         if let Some(thread) = self.thread.lock().expect("thread lock").take() {
             let _ = thread.join();
         }
@@ -112,7 +131,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     engine.weights_tx = Some(weights_tx);
     let status = Arc::new(Mutex::new(engine.status()));
     let stop = Arc::new(AtomicBool::new(false));
-    let shutdown = Arc::new(AtomicBool::new(false));
+    let shutdown = Arc::new(Shutdown::default());
     let link = ExperimentLink { experiment_id: engine.id.clone(), inbound: inbound_tx, weights: weights_rx };
     let thread = {
         let (status, stop, shutdown) = (status.clone(), stop.clone(), shutdown.clone());
@@ -288,11 +307,11 @@ impl Engine {
         mut inbound: mpsc::Receiver<Inbound>,
         status: &Mutex<ExperimentStatus>,
         stop: &AtomicBool,
-        shutdown: &AtomicBool,
+        shutdown: &Shutdown,
     ) {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_time().build().expect("a runtime");
         tracing::info!(experiment = %self.id, case = %self.spec.case_name, "experiment loop started");
-        while !shutdown.load(Ordering::SeqCst) {
+        while !shutdown.requested() {
             let busy = self.state == ExperimentState::Running && self.learning.training_due();
             let mut batch = Vec::new();
             if busy {
@@ -300,11 +319,17 @@ impl Engine {
                     batch.push(message);
                 }
             } else {
-                match runtime.block_on(async { tokio::time::timeout(Duration::from_millis(100), inbound.recv()).await })
-                {
-                    Ok(Some(message)) => batch.push(message),
-                    Ok(None) => break,
-                    Err(_) => {}
+                let wait = async {
+                    tokio::select! {
+                        message = inbound.recv() => Some(message),
+                        () = shutdown.wake.notified() => None,
+                        () = tokio::time::sleep(Duration::from_millis(100)) => None,
+                    }
+                };
+                match runtime.block_on(wait) {
+                    Some(Some(message)) => batch.push(message),
+                    Some(None) => break,
+                    None => {}
                 }
             }
             while batch.len() < 256 {
