@@ -494,6 +494,11 @@ pub enum BenchCommand {
     /// Episodes/s with 1 and 2 local actors over shared memory (and the ratio), on a case
     /// that keeps training for the whole measurement.
     ///
+    /// Each round runs one actor, then two. The two-actor run is measured over the same
+    /// episodes as the one-actor window (the same stage of learning: actors share their
+    /// statistics, so two actors' trees grow twice as fast and their episodes cost more
+    /// search steps) and over the same seconds; both ratios are printed.
+    ///
     /// Example: learner bench scaling --case cases/office_world.toml --seconds 20
     Scaling {
         #[arg(long, default_value = "cases/office_world.toml")]

@@ -80,6 +80,10 @@ pub struct SearchTree {
     /// date with `nodes` by Bellman backups, merges and sweeps; mean backups never read it
     /// and leave it alone (refreshing cost them a tenth of their speed).
     values: Vec<f32>,
+    /// Per time slot (moves left, clamped), its nodes in slot order: the sweep's
+    /// deepest-first order, kept as nodes are added instead of sorted at every sweep
+    /// (sorting was a tenth of an actor's time).
+    by_time: Vec<Vec<u32>>,
     /// What was learned since the last [`SearchTree::take_deltas`], when tracked (actors
     /// report it to the learner, which merges every actor's statistics).
     pending: Option<Pending>,
@@ -208,6 +212,7 @@ impl SearchTree {
             successors: Vec::new(),
             leaf_values: Vec::new(),
             values: Vec::new(),
+            by_time: vec![Vec::new(); time_slots],
             pending: None,
         }
     }
@@ -371,12 +376,13 @@ impl SearchTree {
         self.pending = own;
         let skipped = merged?;
         if let Some((success, failure)) = bellman {
-            let mut touched: Vec<u32> = deltas.iter().filter_map(|d| self.slot(d.key)).map(|s| s as u32).collect();
+            // Deepest first: (time slot, node slot), each node once.
+            let mut touched: Vec<(usize, usize)> =
+                deltas.iter().filter_map(|d| self.slot(d.key)).map(|s| (self.time_slot(s), s)).collect();
             touched.sort_unstable();
             touched.dedup();
-            self.sort_deepest_first(&mut touched);
-            for slot in touched {
-                self.recompute(slot as usize, success, failure);
+            for (_, slot) in touched {
+                self.recompute(slot, success, failure);
             }
         }
         Ok(skipped)
@@ -413,6 +419,8 @@ impl SearchTree {
         self.successors.push(Default::default());
         self.leaf_values.push(leaf_value);
         self.values.push(leaf_value);
+        let time = self.time_slot(i);
+        self.by_time[time].push(i as u32);
         if let Some(pending) = self.pending_node(i) {
             pending.expanded = true;
         }
@@ -433,20 +441,19 @@ impl SearchTree {
     /// every ancestor, not only those on its path: dynamic programming on the empirical
     /// model. Without time-awareness the tree may have cycles; `passes` sweeps are made.
     pub fn sweep(&mut self, success: f32, failure: f32, passes: usize) {
-        let mut order: Vec<u32> = (0..self.nodes.len() as u32).collect();
-        self.sort_deepest_first(&mut order);
         let passes = if self.time_slots > 1 { 1 } else { passes.max(1) };
+        let by_time = std::mem::take(&mut self.by_time);
         for _ in 0..passes {
-            for &slot in &order {
+            for &slot in by_time.iter().flatten() {
                 self.recompute(slot as usize, success, failure);
             }
         }
+        self.by_time = by_time;
     }
 
-    /// Orders slots by their time slot, fewest moves left first, keeping the given order
-    /// within one time slot.
-    fn sort_deepest_first(&self, slots: &mut [u32]) {
-        slots.sort_by_key(|&slot| self.keys[slot as usize] as usize % self.time_slots);
+    /// The time slot of the node at `slot` (0: no move left; always 0 without time-awareness).
+    fn time_slot(&self, slot: usize) -> usize {
+        self.keys[slot] as usize % self.time_slots
     }
 
     /// Sets every tried action's Q at `slot` to its expectation over the observed

@@ -12,7 +12,7 @@ use ltlzero::network::{ACTIONS, Example, NetworkConfig, PolicyValueNet};
 use ltlzero::product::Product;
 use rand::SeedableRng;
 use std::path::Path;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Median and 90th percentile, in microseconds, of `repeat` runs of `f`.
 fn time_us(repeat: usize, mut f: impl FnMut()) -> (f64, f64) {
@@ -393,6 +393,34 @@ struct Throughput {
     actor_cores: Option<f64>,
 }
 
+/// What a run had done at one moment: for the rates between two moments.
+#[derive(Clone, Copy)]
+struct Mark {
+    at: Instant,
+    episodes: u64,
+    /// The experiment's clock, which the metrics log's records carry.
+    seconds: f64,
+    cpu: Option<f64>,
+}
+
+impl Mark {
+    fn take(run: &super::train::LocalRun, pids: &[u32]) -> Mark {
+        let status = run.handle.status();
+        Mark { at: Instant::now(), episodes: status.episodes, seconds: status.seconds, cpu: cpu_seconds(pids) }
+    }
+
+    /// The rates from `self` to `end`, the search steps read from the run's metrics log.
+    fn to(self, end: Mark, metrics: &Path) -> anyhow::Result<Throughput> {
+        let elapsed = (end.at - self.at).as_secs_f64().max(1e-9);
+        let steps = search_steps_between(metrics, self.seconds, end.seconds)?;
+        Ok(Throughput {
+            episodes: (end.episodes - self.episodes) as f64 / elapsed,
+            steps: steps as f64 / elapsed,
+            actor_cores: self.cpu.zip(end.cpu).map(|(a, b)| (b - a) / elapsed),
+        })
+    }
+}
+
 /// The CPU seconds (user and system) the processes have used so far, from /proc; `None`
 /// where it cannot be read.
 fn cpu_seconds(pids: &[u32]) -> Option<f64> {
@@ -425,6 +453,14 @@ fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u6
 }
 
 /// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
+///
+/// A one-actor run is measured from its 3rd second to `seconds`. The two-actor run of the
+/// same round is measured twice: over the same episodes (from the count the one-actor
+/// window started at to the count it ended at), and over the same seconds. Actors share
+/// their search statistics, so at a given second two actors' trees hold twice the
+/// episodes of one actor's, and each simulation there runs deeper before it reaches a new
+/// leaf: an episode costs more search steps. Over the same episodes both runs search trees
+/// of the same size, so it compares like with like; both figures are printed.
 pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
@@ -435,9 +471,12 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
     let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
-    // Per actor count, one measurement per round.
-    let mut measured: [Vec<Throughput>; 2] = [Vec::new(), Vec::new()];
+    const WARM_UP: Duration = Duration::from_secs(3);
+    let window = Duration::from_secs_f64(seconds);
+    // One measurement per round: one actor, two over the same episodes, two over the same seconds.
+    let mut measured: [Vec<Throughput>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     for round in 0..repeat.max(1) {
+        let mut episodes = (0, 0);
         for actors in [1usize, 2] {
             let dir = std::env::temp_dir().join(format!("ltlzero-scaling-{}-{round}-{actors}", std::process::id()));
             let _ = std::fs::remove_dir_all(&dir);
@@ -451,61 +490,87 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
             };
             let run = super::train::LocalRun::start(&dir, spec, actors)?;
             let pids: Vec<u32> = run.children.0.iter().map(|c| c.id()).collect();
-            std::thread::sleep(std::time::Duration::from_secs(3));
-            let (t0, start, cpu0) = (Instant::now(), run.handle.status(), cpu_seconds(&pids));
-            std::thread::sleep(std::time::Duration::from_secs_f64(seconds - 3.0));
-            let elapsed = t0.elapsed().as_secs_f64();
-            let (status, cpu1) = (run.handle.status(), cpu_seconds(&pids));
-            run.finish(std::time::Duration::ZERO)?;
-            // The search steps of the episodes that ended in the measured window.
-            let steps = search_steps_between(&dir.join("metrics.jsonl"), start.seconds, status.seconds)?;
+            let started = Instant::now();
+            let metrics = dir.join("metrics.jsonl");
+            if actors == 1 {
+                std::thread::sleep(WARM_UP);
+                let first = Mark::take(&run, &pids);
+                std::thread::sleep(window - WARM_UP);
+                let last = Mark::take(&run, &pids);
+                run.finish(Duration::ZERO)?;
+                episodes = (first.episodes, last.episodes);
+                let m = first.to(last, &metrics)?;
+                print_throughput(&format!("round {round}, 1 actor"), &m);
+                measured[0].push(m);
+            } else {
+                // Marks at the one-actor window's first and last episode counts and at its seconds.
+                let (mut from, mut to, mut first, mut last) = (None, None, None, None);
+                let give_up = started + 10 * window;
+                while (to.is_none() || last.is_none()) && Instant::now() < give_up {
+                    let mark = Mark::take(&run, &pids);
+                    let elapsed = mark.at - started;
+                    from = from.or((mark.episodes >= episodes.0).then_some(mark));
+                    to = to.or((mark.episodes >= episodes.1).then_some(mark));
+                    first = first.or((elapsed >= WARM_UP).then_some(mark));
+                    last = last.or((elapsed >= window).then_some(mark));
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                run.finish(Duration::ZERO)?;
+                let (Some(from), Some(to), Some(first), Some(last)) = (from, to, first, last) else {
+                    anyhow::bail!("round {round}: two actors did not reach episode {} in {:?}", episodes.1, 10 * window);
+                };
+                let same_episodes = from.to(to, &metrics)?;
+                let same_seconds = first.to(last, &metrics)?;
+                print_throughput(
+                    &format!("round {round}, 2 actors, episodes {}–{}", from.episodes, to.episodes),
+                    &same_episodes,
+                );
+                print_throughput(&format!("round {round}, 2 actors, the same seconds"), &same_seconds);
+                measured[1].push(same_episodes);
+                measured[2].push(same_seconds);
+            }
             let _ = std::fs::remove_dir_all(&dir);
-            let m = Throughput {
-                episodes: (status.episodes - start.episodes) as f64 / elapsed,
-                steps: steps as f64 / elapsed,
-                actor_cores: cpu0.zip(cpu1).map(|(a, b)| (b - a) / elapsed),
-            };
-            let cores = m.actor_cores.map_or(String::new(), |c| format!(", actors busy {c:.2} cores"));
-            println!(
-                "round {round}, {actors} actor(s): {:.1} episodes/s, {:.2} M search steps/s{cores}",
-                m.episodes,
-                m.steps / 1e6
-            );
-            measured[actors - 1].push(m);
         }
     }
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let of = |actors: usize, pick: fn(&Throughput) -> f64| median(measured[actors - 1].iter().map(pick).collect());
-    let paired = |pick: fn(&Throughput) -> f64| {
-        median(measured[1].iter().zip(&measured[0]).map(|(two, one)| pick(two) / pick(one).max(1e-9)).collect())
+    let of = |i: usize, pick: &dyn Fn(&Throughput) -> f64| median(measured[i].iter().map(pick).collect());
+    let paired = |i: usize, pick: &dyn Fn(&Throughput) -> f64| {
+        median(measured[i].iter().zip(&measured[0]).map(|(two, one)| pick(two) / pick(one).max(1e-9)).collect())
     };
-    let compare = |what: &str, unit: f64, pick: fn(&Throughput) -> f64| {
-        let (one, two) = (of(1, pick), of(2, pick));
-        println!(
-            "{}: median {:.2} {what} with 1 actor, {:.2} with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
-            case.name,
-            one / unit,
-            two / unit,
-            two / one.max(1e-9),
-            paired(pick)
-        );
-    };
-    compare("episodes/s", 1.0, |m| m.episodes);
-    compare("M search steps/s", 1e6, |m| m.steps);
-    if measured.iter().flatten().all(|m| m.actor_cores.is_some()) {
-        let cores = |actors| of(actors, |m| m.actor_cores.unwrap_or(0.0));
-        let per_core = |actors| of(actors, |m| m.steps / m.actor_cores.unwrap_or(1.0).max(1e-9));
-        println!(
-            "{}: actors busy {:.2} cores with 1 actor, {:.2} with 2; {:.2} M search steps per actor CPU-second with 1, {:.2} M with 2",
-            case.name,
-            cores(1),
-            cores(2),
-            per_core(1) / 1e6,
-            per_core(2) / 1e6
-        );
+    for (i, over) in [(1, "the same episodes"), (2, "the same seconds")] {
+        let compare = |what: &str, unit: f64, pick: &dyn Fn(&Throughput) -> f64| {
+            let (one, two) = (of(0, pick), of(i, pick));
+            println!(
+                "{}, {over}: median {:.2} {what} with 1 actor, {:.2} with 2: {:.2}× (median of the rounds' ratios {:.2}×)",
+                case.name,
+                one / unit,
+                two / unit,
+                two / one.max(1e-9),
+                paired(i, pick)
+            );
+        };
+        compare("episodes/s", 1.0, &|m| m.episodes);
+        compare("M search steps/s", 1e6, &|m| m.steps);
+        if measured[0].iter().chain(&measured[i]).all(|m| m.actor_cores.is_some()) {
+            let cores = |i| of(i, &|m| m.actor_cores.unwrap_or(0.0));
+            let per_core = |i| of(i, &|m| m.steps / m.actor_cores.unwrap_or(1.0).max(1e-9));
+            println!(
+                "{}, {over}: actors busy {:.2} cores with 1 actor, {:.2} with 2; {:.2} M search steps per actor CPU-second with 1, {:.2} M with 2",
+                case.name,
+                cores(0),
+                cores(i),
+                per_core(0) / 1e6,
+                per_core(i) / 1e6
+            );
+        }
     }
     Ok(())
+}
+
+fn print_throughput(what: &str, m: &Throughput) {
+    let cores = m.actor_cores.map_or(String::new(), |c| format!(", actors busy {c:.2} cores"));
+    println!("{what}: {:.1} episodes/s, {:.2} M search steps/s{cores}", m.episodes, m.steps / 1e6);
 }
