@@ -75,7 +75,12 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             state.apply(message)?;
         }
         for report in state.shared.drain(..) {
-            generator.tree_mut().absorb(&report, bellman).map_err(fatal)?;
+            // Shared statistics only speed the search up: a bad report is skipped, not fatal.
+            match generator.tree_mut().absorb(&report, bellman) {
+                Ok(0) => {}
+                Ok(skipped) => tracing::debug!(skipped, "shared statistics for nodes this actor never saw"),
+                Err(e) => tracing::warn!(error = %e, "left out shared statistics"),
+            }
         }
         if state.stop {
             tracing::info!(experiment = %spec.experiment_id, episodes = sequence, "the learner says stop");

@@ -6,7 +6,7 @@
 //! holds.
 
 use super::config::{Backup, SearchConfig};
-use super::search::{LeafEvaluator, Search, SearchTree, visit_policy};
+use super::search::{LeafEvaluator, SWEEP_PASSES, Search, SearchTree, visit_policy};
 use crate::encoding::Encoder;
 use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
 use crate::product::{Product, ProductState, Semantics, Status};
@@ -227,7 +227,7 @@ impl<'a> EpisodeGenerator<'a> {
         };
         self.seen_success |= success;
         if self.config.backup == Backup::Bellman && self.config.sweep {
-            self.tree.sweep(self.config.success_reward, self.config.failure_value, 3);
+            self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
         }
         Ok(Episode { start, steps, success, search_steps: search.steps })
     }

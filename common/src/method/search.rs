@@ -93,6 +93,10 @@ pub struct SearchTree {
 /// outcomes in these worlds (the intended one and two slips), so the list stays inline.
 type Seen = SmallVec<[(Target, u32); 3]>;
 
+/// Passes a sweep (and an absorption) makes over a tree without time slots, which may
+/// have cycles.
+pub const SWEEP_PASSES: usize = 3;
+
 /// Adds `count` sightings of `target` to `seen`.
 fn see(seen: &mut Seen, target: Target, count: u32) {
     match seen.iter_mut().find(|(t, _)| *t == target) {
@@ -369,6 +373,8 @@ impl SearchTree {
     /// nothing echoes back and is counted twice. With `bellman` (the search's success and
     /// failure values), the touched nodes' Q are recomputed at once, deepest first, from
     /// the successors now known: the next simulation reads them, long before a sweep.
+    /// Without time-awareness the tree may have cycles and there is no deepest first: the
+    /// touched nodes are recomputed in [`SWEEP_PASSES`] passes, as a sweep would.
     /// Returns what [`SearchTree::merge`] skipped.
     pub fn absorb(&mut self, deltas: &[NodeDelta], bellman: Option<(f32, f32)>) -> Result<usize, MergeError> {
         let own = self.pending.take();
@@ -381,8 +387,11 @@ impl SearchTree {
                 deltas.iter().filter_map(|d| self.slot(d.key)).map(|s| (self.time_slot(s), s)).collect();
             touched.sort_unstable();
             touched.dedup();
-            for (_, slot) in touched {
-                self.recompute(slot, success, failure);
+            let passes = if self.time_slots > 1 { 1 } else { SWEEP_PASSES };
+            for _ in 0..passes {
+                for &(_, slot) in &touched {
+                    self.recompute(slot, success, failure);
+                }
             }
         }
         Ok(skipped)
@@ -892,24 +901,26 @@ mod tests {
         let config = SearchConfig { backup: Backup::Bellman, ..SearchConfig::default() };
         let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-        let (mut mine, mut theirs, mut learner) =
-            (SearchTree::new(&p, 10, true), SearchTree::new(&p, 10, true), SearchTree::new(&p, 10, true));
-        mine.track_deltas();
-        theirs.track_deltas();
-        search.policy(&mut theirs, p.start(2), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
-        let forwarded = theirs.take_deltas();
-        learner.merge(&forwarded).unwrap();
-        assert_eq!(mine.absorb(&forwarded, Some((1.0, 0.0))), Ok(0));
-        assert!(mine.take_deltas().is_empty(), "absorbed gains are not this actor's to report");
-        theirs.sweep(1.0, 0.0, 1);
-        assert_eq!(mine.snapshot(), theirs.snapshot(), "Q recomputed on absorption, as a sweep would");
-        search.policy(&mut mine, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
-        let own = mine.take_deltas();
-        assert!(!own.is_empty());
-        learner.merge(&own).unwrap();
-        mine.sweep(1.0, 0.0, 1);
-        learner.sweep(1.0, 0.0, 1);
-        assert_eq!(learner.snapshot(), mine.snapshot(), "the learner counts every backup once");
+        for time_aware in [true, false] {
+            let tree = || SearchTree::new(&p, 10, time_aware);
+            let (mut mine, mut theirs, mut learner) = (tree(), tree(), tree());
+            mine.track_deltas();
+            theirs.track_deltas();
+            search.policy(&mut theirs, p.start(2), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            let forwarded = theirs.take_deltas();
+            learner.merge(&forwarded).unwrap();
+            assert_eq!(mine.absorb(&forwarded, Some((1.0, 0.0))), Ok(0));
+            assert!(mine.take_deltas().is_empty(), "absorbed gains are not this actor's to report");
+            theirs.sweep(1.0, 0.0, SWEEP_PASSES);
+            assert_eq!(mine.snapshot(), theirs.snapshot(), "time-aware {time_aware}: Q recomputed as a sweep would");
+            search.policy(&mut mine, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            let own = mine.take_deltas();
+            assert!(!own.is_empty());
+            learner.merge(&own).unwrap();
+            mine.sweep(1.0, 0.0, SWEEP_PASSES);
+            learner.sweep(1.0, 0.0, SWEEP_PASSES);
+            assert_eq!(learner.snapshot(), mine.snapshot(), "time-aware {time_aware}: every backup counted once");
+        }
     }
 
     #[test]

@@ -425,9 +425,7 @@ impl LearnerClient {
             loop {
                 let item = match incoming.message().await {
                     Ok(Some(message)) => match message.kind {
-                        Some(pb::learner_message::Kind::Ack(ack)) => {
-                            wire::ack_from_pb(ack).map(ToActor::Ack).map_err(ClientError::from)
-                        }
+                        Some(pb::learner_message::Kind::Ack(ack)) => Ok(ToActor::Ack(wire::ack_from_pb(ack))),
                         Some(pb::learner_message::Kind::Weights(w)) => {
                             wire::weights_from_pb(w).map(ToActor::Weights).map_err(ClientError::from)
                         }

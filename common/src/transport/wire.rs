@@ -372,19 +372,25 @@ pub(super) fn ack_to_pb(ack: &Ack) -> pb::Ack {
     }
 }
 
-pub(super) fn ack_from_pb(message: pb::Ack) -> Result<Ack, WireError> {
-    let shared = match message.shared {
-        Some(nodes) => vec![Arc::new(deltas_from_pb(nodes)?)],
+/// A malformed `shared` list is logged and left out: it only speeds the actor's search
+/// up, while the rest of the acknowledgement (its credit, the stop flag) must arrive.
+pub(super) fn ack_from_pb(message: pb::Ack) -> Ack {
+    let shared = match message.shared.map(deltas_from_pb) {
+        Some(Ok(nodes)) => vec![Arc::new(nodes)],
+        Some(Err(e)) => {
+            tracing::warn!(error = %e, "left out malformed shared statistics from an acknowledgement");
+            Vec::new()
+        }
         None => Vec::new(),
     };
-    Ok(Ack {
+    Ack {
         sequence: message.sequence,
         next_start: message.next_start.map(|s| s as usize),
         stop: message.stop,
         weights_version: message.weights_version,
         accepted: message.accepted,
         shared,
-    })
+    }
 }
 
 pub(super) fn join_to_pb(join: &JoinRequest) -> pb::JoinRequest {
@@ -439,7 +445,7 @@ pub fn decode_to_actor(bytes: &[u8]) -> Result<(String, ToActor), WireError> {
     let kind = message.kind.ok_or(WireError::Missing { message: "LearnerEnvelope", field: "kind" })?;
     let decoded = match kind {
         Kind::Welcome(welcome) => ToActor::Welcome(Box::new(welcome_from_pb(welcome)?)),
-        Kind::Ack(ack) => ToActor::Ack(ack_from_pb(ack)?),
+        Kind::Ack(ack) => ToActor::Ack(ack_from_pb(ack)),
         Kind::Weights(weights) => ToActor::Weights(weights_from_pb(weights)?),
         Kind::Refused(reason) => ToActor::Refused(reason),
     };
@@ -574,7 +580,11 @@ mod tests {
         assert_eq!(decoded.shared, vec![Arc::new(expected)]);
         ack.shared.clear();
         assert_eq!(ack_to_pb(&ack).shared, None);
-        assert_eq!(ack_from_pb(ack_to_pb(&ack)).unwrap(), ack);
+        assert_eq!(ack_from_pb(ack_to_pb(&ack)), ack);
+        // Malformed shared statistics are left out; the credit still arrives.
+        let mut bad = ack_to_pb(&ack);
+        bad.shared = Some(pb::NodeDeltas { key: vec![0; 5], ..Default::default() });
+        assert_eq!(ack_from_pb(bad), ack);
     }
 
     #[test]

@@ -460,7 +460,9 @@ fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u6
 /// their search statistics, so at a given second two actors' trees hold twice the
 /// episodes of one actor's, and each simulation there runs deeper before it reaches a new
 /// leaf: an episode costs more search steps. Over the same episodes both runs search trees
-/// of the same size, so it compares like with like; both figures are printed.
+/// of the same size; both figures are printed. (The two-actor run reaches the one-actor
+/// window's first episode about a second in, inside what the one-actor run skips as
+/// warm-up.)
 pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
@@ -507,6 +509,9 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
                 let (mut from, mut to, mut first, mut last) = (None, None, None, None);
                 let give_up = started + 10 * window;
                 while (to.is_none() || last.is_none()) && Instant::now() < give_up {
+                    if run.handle.status().state != ltlzero::transport::protocol::ExperimentState::Running {
+                        break;
+                    }
                     let mark = Mark::take(&run, &pids);
                     let elapsed = mark.at - started;
                     from = from.or((mark.episodes >= episodes.0).then_some(mark));
@@ -517,7 +522,12 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
                 }
                 run.finish(Duration::ZERO)?;
                 let (Some(from), Some(to), Some(first), Some(last)) = (from, to, first, last) else {
-                    anyhow::bail!("round {round}: two actors did not reach episode {} in {:?}", episodes.1, 10 * window);
+                    anyhow::bail!(
+                        "round {round}: two actors did not reach episode {} and {:?} (the run ended or took {:?})",
+                        episodes.1,
+                        window,
+                        10 * window
+                    );
                 };
                 let same_episodes = from.to(to, &metrics)?;
                 let same_seconds = first.to(last, &metrics)?;

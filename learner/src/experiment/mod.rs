@@ -17,7 +17,7 @@ use checkpoint::{Checkpoint, CheckpointState};
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
 use ltlzero::method::policy::PolicyTable;
-use ltlzero::method::search::{NodeDelta, SearchTree};
+use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree};
 use ltlzero::method::training::{Learning, StopReason};
 use ltlzero::product::Product;
 use ltlzero::transport::protocol::*;
@@ -165,6 +165,10 @@ struct SharedQueue {
     reports: std::collections::VecDeque<Arc<Vec<NodeDelta>>>,
     nodes: usize,
 }
+
+/// An actor not heard from for this long gets nothing forwarded: it may have died without
+/// its transport seeing the connection end.
+const SILENT_ACTOR: Duration = Duration::from_secs(30);
 
 /// Most node deltas waiting for one actor (about 16 MB on the wire).
 const SHARED_NODES: usize = 1 << 18;
@@ -398,7 +402,7 @@ impl Engine {
     fn evaluate(&mut self) -> anyhow::Result<Option<StopReason>> {
         let search = &self.spec.config.training.search;
         if search.backup == Backup::Bellman {
-            self.tree.sweep(search.success_reward, search.failure_value, 3);
+            self.tree.sweep(search.success_reward, search.failure_value, SWEEP_PASSES);
         }
         Ok(self.learning.evaluate(&self.product, &self.tree)?)
     }
@@ -445,10 +449,14 @@ impl Engine {
         if self.state != ExperimentState::Running {
             return Err(format!("experiment {} has ended ({})", self.id, self.state.name()));
         }
+        // A repeated join (the shared-memory handshake repeats until welcomed) keeps what
+        // waits to be forwarded; its old starts return to the pool.
+        let mut shared = SharedQueue::default();
         if let Some(old) = self.actors.remove(&request.actor_run_id) {
             for start in old.starts {
                 self.learning.release(start);
             }
+            shared = old.shared;
         }
         let starts: Vec<CellIndex> = (0..CREDITS).filter_map(|_| self.learning.next_start()).collect();
         tracing::info!(experiment = %self.id, actor = %request.actor_run_id, "actor joined");
@@ -462,7 +470,7 @@ impl Engine {
                 lag_max: 0,
                 last_seen: Instant::now(),
                 starts: starts.clone(),
-                shared: SharedQueue::default(),
+                shared,
                 left: false,
             },
         );
@@ -543,15 +551,20 @@ impl Engine {
         })
     }
 
-    /// Queues `statistics` from `from` for every other actor still connected
-    /// (`training.share_statistics`).
+    /// Queues `statistics` from `from` for every other actor that has not left and was
+    /// heard from lately (`training.share_statistics`); a silent actor's queue is freed.
     fn share(&mut self, from: &str, statistics: Vec<NodeDelta>) {
         if !self.spec.config.training.share_statistics || statistics.is_empty() {
             return;
         }
         let statistics = Arc::new(statistics);
         for (id, actor) in &mut self.actors {
-            if id != from && !actor.left && actor.shared.push(statistics.clone()) > 0 {
+            if id == from {
+                continue;
+            }
+            if actor.left || actor.last_seen.elapsed() > SILENT_ACTOR {
+                actor.shared = SharedQueue::default();
+            } else if actor.shared.push(statistics.clone()) > 0 {
                 tracing::debug!(experiment = %self.id, actor = %id, "the actor lags: old shared statistics dropped");
             }
         }
@@ -774,8 +787,8 @@ mod tests {
     }
 
     /// What one actor reports reaches every other connected actor once, with its next
-    /// acknowledgement, and never the actor that sent it; a departed actor gets nothing,
-    /// and with `share_statistics` off nobody does.
+    /// acknowledgement (also across a repeated join), and never the actor that sent it; a
+    /// departed actor gets nothing, and with `share_statistics` off nobody does.
     #[test]
     fn statistics_are_forwarded_to_the_other_actors() {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
@@ -788,6 +801,8 @@ mod tests {
                 let mut c = Actor::join(&link, "c").await;
                 assert!(a.play(&link, vec![delta(1), delta(2)]).await.shared.is_empty(), "nothing echoes back");
                 c.play(&link, vec![delta(3)]).await;
+                // A repeated join (the shared-memory handshake) keeps what waits for b.
+                b = Actor::join(&link, "b").await;
                 let forwarded = b.play(&link, Vec::new()).await.shared;
                 if share {
                     let keys: Vec<Vec<u64>> = forwarded.iter().map(|r| r.iter().map(|d| d.key).collect()).collect();
