@@ -206,6 +206,7 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
                 steps: vec![EpisodeStep { state, remaining: 5, policy }],
                 success: false,
                 search_steps: 1,
+                expansions: 1,
             },
             statistics: vec![],
         };

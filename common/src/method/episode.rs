@@ -33,6 +33,9 @@ pub struct Episode {
     pub success: bool,
     /// Search steps (simulated moves) spent on it.
     pub search_steps: u64,
+    /// Nodes its search expanded (leaf evaluations by the network).
+    #[serde(default)]
+    pub expansions: u64,
 }
 
 impl Episode {
@@ -229,7 +232,7 @@ impl<'a> EpisodeGenerator<'a> {
         if self.config.backup == Backup::Bellman && self.config.sweep {
             self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
         }
-        Ok(Episode { start, steps, success, search_steps: search.steps })
+        Ok(Episode { start, steps, success, search_steps: search.steps, expansions: search.expansions })
     }
 }
 

@@ -545,12 +545,15 @@ pub struct Search<'a> {
     pub seen_success: bool,
     /// Search steps taken (one per simulated move), for speed figures.
     pub steps: u64,
+    /// Nodes expanded, each with one leaf evaluation (a network forward pass in training):
+    /// where a shared tree saves work, and where two actors duplicate it.
+    pub expansions: u64,
 }
 
 impl<'a> Search<'a> {
     /// A search with the configured c, before any satisfying episode.
     pub fn new(product: &'a Product, semantics: Semantics, config: &'a SearchConfig) -> Search<'a> {
-        Search { product, semantics, config, c_puct: config.c_puct, seen_success: false, steps: 0 }
+        Search { product, semantics, config, c_puct: config.c_puct, seen_success: false, steps: 0, expansions: 0 }
     }
 
     /// Makes sure the node for `state` exists; returns its slot and, if it was new, the
@@ -567,6 +570,7 @@ impl<'a> Search<'a> {
             return Ok((slot, None));
         }
         let (prior, value) = evaluator.evaluate(state, remaining)?;
+        self.expansions += 1;
         let value = if self.seen_success { value } else { self.config.unknown_leaf_value };
         Ok((tree.insert(key, prior, value), Some(value)))
     }
@@ -921,6 +925,24 @@ mod tests {
             learner.sweep(1.0, 0.0, SWEEP_PASSES);
             assert_eq!(learner.snapshot(), mine.snapshot(), "time-aware {time_aware}: every backup counted once");
         }
+    }
+
+    /// Every node a search adds is one leaf evaluation, and a node already in the tree
+    /// (here, one another search expanded) costs none.
+    #[test]
+    fn expansions_count_the_nodes_a_search_adds() {
+        let p = corridor();
+        let config = SearchConfig { backup: Backup::Bellman, ..SearchConfig::default() };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+        let mut tree = SearchTree::new(&p, 10, true);
+        let mut first = Search::new(&p, Semantics::FirstAcceptance, &config);
+        first.policy(&mut tree, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        assert_eq!(first.expansions, tree.len() as u64);
+        let before = tree.len();
+        let mut second = Search::new(&p, Semantics::FirstAcceptance, &config);
+        second.policy(&mut tree, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        assert_eq!(second.expansions, (tree.len() - before) as u64);
+        assert!(second.expansions < first.expansions, "the second search reuses the first one's nodes");
     }
 
     #[test]

@@ -114,6 +114,9 @@ pub struct EpisodeRecord {
     pub success: bool,
     pub steps: usize,
     pub search_steps: u64,
+    /// Nodes the episode's search expanded (network evaluations); absent in older logs.
+    #[serde(default)]
+    pub expansions: u64,
     pub loss: Option<f32>,
     /// The extracted policy's exact success at the training horizon, when evaluated.
     pub success_exact: Option<f64>,
@@ -417,6 +420,7 @@ pub fn train(
             success: episode.success,
             steps: episode.steps.len(),
             search_steps: episode.search_steps,
+            expansions: episode.expansions,
             loss,
             success_exact: record_exact,
             seconds: started.elapsed().as_secs_f64(),

@@ -57,6 +57,7 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         step_policy: policy_bytes(&episode.steps),
         success: episode.success,
         search_steps: episode.search_steps,
+        expansions: episode.expansions,
         statistics: Some(deltas_to_pb(statistics.iter())),
     }
 }
@@ -139,6 +140,7 @@ pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, Wir
             steps,
             success: message.success,
             search_steps: message.search_steps,
+            expansions: message.expansions,
         },
         statistics,
     })
@@ -540,6 +542,7 @@ mod tests {
                 steps: vec![step(7, 4, [0.25; 4]), step(8, 3, [0.0, 1.0, 0.0, 0.0])],
                 success: true,
                 search_steps: 812,
+                expansions: 31,
             },
             statistics: vec![NodeDelta {
                 key: 12,

@@ -350,7 +350,7 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
                                 sequence,
                                 weights_version: 0,
                             },
-                            episode: Episode { start, steps: vec![step; 5], success: false, search_steps: 100 },
+                            episode: Episode { start, steps: vec![step; 5], success: false, search_steps: 100, expansions: 5 },
                             statistics: vec![delta; 5],
                         };
                         let (reply, answer) = tokio::sync::oneshot::channel();
@@ -389,6 +389,8 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
 struct Throughput {
     episodes: f64,
     steps: f64,
+    /// Nodes expanded (network evaluations) per episode that ended in the window.
+    expansions: f64,
     /// CPU seconds the actor processes used per second (Linux only).
     actor_cores: Option<f64>,
 }
@@ -412,10 +414,11 @@ impl Mark {
     /// The rates from `self` to `end`, the search steps read from the run's metrics log.
     fn to(self, end: Mark, metrics: &Path) -> anyhow::Result<Throughput> {
         let elapsed = (end.at - self.at).as_secs_f64().max(1e-9);
-        let steps = search_steps_between(metrics, self.seconds, end.seconds)?;
+        let ended = episodes_between(metrics, self.seconds, end.seconds)?;
         Ok(Throughput {
             episodes: (end.episodes - self.episodes) as f64 / elapsed,
-            steps: steps as f64 / elapsed,
+            steps: ended.iter().map(|r| r.search_steps).sum::<u64>() as f64 / elapsed,
+            expansions: ended.iter().map(|r| r.expansions).sum::<u64>() as f64 / ended.len().max(1) as f64,
             actor_cores: self.cpu.zip(end.cpu).map(|(a, b)| (b - a) / elapsed),
         })
     }
@@ -438,18 +441,22 @@ fn cpu_seconds(pids: &[u32]) -> Option<f64> {
     (ticks_per_second > 0.0).then_some(total)
 }
 
-/// The search steps of the episodes in a metrics log that ended between two experiment
-/// times (seconds).
-fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u64> {
+/// The records of the episodes in a metrics log that ended between two experiment times
+/// (seconds).
+fn episodes_between(
+    metrics: &Path,
+    from: f64,
+    to: f64,
+) -> anyhow::Result<Vec<ltlzero::method::training::EpisodeRecord>> {
     let text = std::fs::read_to_string(metrics).with_context(|| format!("{}: cannot read", metrics.display()))?;
-    let mut steps = 0;
+    let mut ended = Vec::new();
     for line in text.lines() {
         let record: ltlzero::method::training::EpisodeRecord = serde_json::from_str(line)?;
         if record.seconds > from && record.seconds <= to {
-            steps += record.search_steps;
+            ended.push(record);
         }
     }
-    Ok(steps)
+    Ok(ended)
 }
 
 /// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
@@ -460,7 +467,8 @@ fn search_steps_between(metrics: &Path, from: f64, to: f64) -> anyhow::Result<u6
 /// their search statistics, so at a given second two actors' trees hold twice the
 /// episodes of one actor's, and each simulation there runs deeper before it reaches a new
 /// leaf: an episode costs more search steps. Over the same episodes both runs search trees
-/// of the same size; both figures are printed. (The two-actor run reaches the one-actor
+/// of the same size; both figures are printed, with the expansions (network evaluations)
+/// per episode, which show the work two actors duplicate before their reports cross. (The two-actor run reaches the one-actor
 /// window's first episode about a second in, inside what the one-actor run skips as
 /// warm-up.)
 pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
@@ -564,6 +572,7 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
         };
         compare("episodes/s", 1.0, &|m| m.episodes);
         compare("M search steps/s", 1e6, &|m| m.steps);
+        compare("expansions per episode", 1.0, &|m| m.expansions);
         if measured[0].iter().chain(&measured[i]).all(|m| m.actor_cores.is_some()) {
             let cores = |i| of(i, &|m| m.actor_cores.unwrap_or(0.0));
             let per_core = |i| of(i, &|m| m.steps / m.actor_cores.unwrap_or(1.0).max(1e-9));
@@ -582,5 +591,10 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
 
 fn print_throughput(what: &str, m: &Throughput) {
     let cores = m.actor_cores.map_or(String::new(), |c| format!(", actors busy {c:.2} cores"));
-    println!("{what}: {:.1} episodes/s, {:.2} M search steps/s{cores}", m.episodes, m.steps / 1e6);
+    println!(
+        "{what}: {:.1} episodes/s, {:.2} M search steps/s, {:.0} expansions per episode{cores}",
+        m.episodes,
+        m.steps / 1e6,
+        m.expansions
+    );
 }

@@ -634,6 +634,7 @@ impl Engine {
             success: report.episode.success,
             steps: report.episode.steps.len(),
             search_steps: report.episode.search_steps,
+            expansions: report.episode.expansions,
             loss: self.last_loss.take(),
             success_exact: self.last_exact.take(),
             seconds: self.seconds(),
@@ -764,7 +765,7 @@ mod tests {
                     sequence: self.sequence,
                     weights_version: 0,
                 },
-                episode: Episode { start, steps: vec![step], success: false, search_steps: 10 },
+                episode: Episode { start, steps: vec![step], success: false, search_steps: 10, expansions: 1 },
                 statistics,
             };
             self.sequence += 1;
