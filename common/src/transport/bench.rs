@@ -111,7 +111,13 @@ fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
             sequence,
             weights_version: 0,
         },
-        episode: Episode { start: 0, steps: vec![step; (bytes / 28).max(1)], success: true, search_steps: stamp, expansions: 0 },
+        episode: Episode {
+            start: 0,
+            steps: vec![step; (bytes / 28).max(1)],
+            success: true,
+            search_steps: stamp,
+            expansions: 0,
+        },
         statistics: Vec::new(),
     }
 }

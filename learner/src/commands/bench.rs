@@ -350,7 +350,13 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
                                 sequence,
                                 weights_version: 0,
                             },
-                            episode: Episode { start, steps: vec![step; 5], success: false, search_steps: 100, expansions: 5 },
+                            episode: Episode {
+                                start,
+                                steps: vec![step; 5],
+                                success: false,
+                                search_steps: 100,
+                                expansions: 5,
+                            },
                             statistics: vec![delta; 5],
                         };
                         let (reply, answer) = tokio::sync::oneshot::channel();

@@ -101,7 +101,13 @@ mod tests {
         let step = EpisodeStep { state: ProductState { world: 2, dfa: 1 }, remaining: 3, policy: [0.25; 4] };
         EpisodeReport {
             origin: EpisodeOrigin { experiment_id: "e".into(), actor_run_id: "a".into(), sequence, weights_version: 1 },
-            episode: Episode { start: 4, steps: vec![step; 3], success: sequence % 2 == 0, search_steps: 9, expansions: 2 },
+            episode: Episode {
+                start: 4,
+                steps: vec![step; 3],
+                success: sequence % 2 == 0,
+                search_steps: 9,
+                expansions: 2,
+            },
             statistics: vec![],
         }
     }
