@@ -82,7 +82,7 @@ pub struct SearchTree {
     values: Vec<f32>,
     /// Per time slot (moves left, clamped), its nodes in slot order: the sweep's
     /// deepest-first order, kept as nodes are added instead of sorted at every sweep
-    /// (sorting was a tenth of an actor's time).
+    /// (the sort was 1–2% of an actor's time in a profile).
     by_time: Vec<Vec<u32>>,
     /// What was learned since the last [`SearchTree::take_deltas`], when tracked (actors
     /// report it to the learner, which merges every actor's statistics).
@@ -387,8 +387,7 @@ impl SearchTree {
                 deltas.iter().filter_map(|d| self.slot(d.key)).map(|s| (self.time_slot(s), s)).collect();
             touched.sort_unstable();
             touched.dedup();
-            let passes = if self.time_slots > 1 { 1 } else { SWEEP_PASSES };
-            for _ in 0..passes {
+            for _ in 0..self.passes(SWEEP_PASSES) {
                 for &(_, slot) in &touched {
                     self.recompute(slot, success, failure);
                 }
@@ -450,14 +449,19 @@ impl SearchTree {
     /// every ancestor, not only those on its path: dynamic programming on the empirical
     /// model. Without time-awareness the tree may have cycles; `passes` sweeps are made.
     pub fn sweep(&mut self, success: f32, failure: f32, passes: usize) {
-        let passes = if self.time_slots > 1 { 1 } else { passes.max(1) };
         let by_time = std::mem::take(&mut self.by_time);
-        for _ in 0..passes {
+        for _ in 0..self.passes(passes) {
             for &slot in by_time.iter().flatten() {
                 self.recompute(slot as usize, success, failure);
             }
         }
         self.by_time = by_time;
+    }
+
+    /// How many passes recomputing values takes: one when time slots order the nodes
+    /// (successors always have fewer moves left), else `passes` (the tree may have cycles).
+    fn passes(&self, passes: usize) -> usize {
+        if self.time_slots > 1 { 1 } else { passes.max(1) }
     }
 
     /// The time slot of the node at `slot` (0: no move left; always 0 without time-awareness).
