@@ -63,10 +63,12 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     let mut generator =
         EpisodeGenerator::new(&product, config.horizon, config.semantics, config.training.search.clone(), seed);
     generator.tree_mut().track_deltas();
-    let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed).map_err(fatal)?;
-    let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false, shared: Vec::new() };
     let search = &config.training.search;
     let bellman = (search.backup == Backup::Bellman).then_some((search.success_reward, search.failure_value));
+    // What the other actors found before this one joined.
+    absorb(&mut generator, &welcome.snapshot, bellman);
+    let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed).map_err(fatal)?;
+    let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false, shared: Vec::new() };
     state.load(&welcome.weights)?;
     let mut sequence = 0;
     let mut reports = StatisticsSchedule::new(&config.training);
@@ -75,12 +77,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             state.apply(message)?;
         }
         for report in state.shared.drain(..) {
-            // Shared statistics only speed the search up: a bad report is skipped, not fatal.
-            match generator.tree_mut().absorb(&report, bellman) {
-                Ok(0) => {}
-                Ok(skipped) => tracing::debug!(skipped, "shared statistics for nodes this actor never saw"),
-                Err(e) => tracing::warn!(error = %e, "left out shared statistics"),
-            }
+            absorb(&mut generator, &report, bellman);
         }
         if state.stop {
             tracing::info!(experiment = %spec.experiment_id, episodes = sequence, "the learner says stop");
@@ -111,6 +108,16 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         };
         link.send(EpisodeReport { origin, episode, statistics })?;
         sequence += 1;
+    }
+}
+
+/// Merges other actors' statistics into this actor's tree. They only speed the search up:
+/// a bad report is skipped, not fatal.
+fn absorb(generator: &mut EpisodeGenerator<'_>, report: &[NodeDelta], bellman: Option<(f32, f32)>) {
+    match generator.tree_mut().absorb(report, bellman) {
+        Ok(0) => {}
+        Ok(skipped) => tracing::debug!(skipped, "shared statistics for nodes this actor never saw"),
+        Err(e) => tracing::warn!(error = %e, "left out shared statistics"),
     }
 }
 

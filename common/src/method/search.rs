@@ -298,7 +298,12 @@ impl SearchTree {
 
     /// Everything the tree holds, as deltas that rebuild it when merged into an empty tree.
     pub fn snapshot(&self) -> Vec<NodeDelta> {
-        (0..self.nodes.len())
+        self.oldest(self.nodes.len())
+    }
+
+    /// The first `count` nodes the tree took (all of them if fewer), as in a snapshot.
+    pub fn oldest(&self, count: usize) -> Vec<NodeDelta> {
+        (0..self.nodes.len().min(count))
             .map(|slot| NodeDelta {
                 key: self.keys[slot],
                 expansion: Some(self.expansion(slot)),

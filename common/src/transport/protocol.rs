@@ -61,6 +61,11 @@ pub struct Welcome {
     pub weights: WeightsUpdate,
     /// The starts of the first episodes: one credit each.
     pub starts: Vec<CellIndex>,
+    /// The learner's merged search statistics at the join (`training.share_statistics`;
+    /// bounded, the oldest nodes first), so that a late or restarted actor searches with
+    /// what the others found, not from nothing. The acknowledgements then forward only
+    /// what is merged after it.
+    pub snapshot: Vec<NodeDelta>,
 }
 
 /// The learner has the episode durably.

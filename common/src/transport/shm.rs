@@ -54,12 +54,33 @@ fn service_name(experiment_id: &str, tail: &str) -> Result<ServiceName, ShmError
     ServiceName::new(&name).map_err(fail(name))
 }
 
+/// Where iceoryx2 keeps its node and service files when /dev/shm exists. Its default,
+/// /tmp/iceoryx2, may be on disk, where it syncs every file it writes: creating a node
+/// and its services then waits on the disk (most of a local actor's 13–20 ms start).
+const TMPFS_ROOT: &str = "/dev/shm/ltlzero-iceoryx2/";
+
+/// iceoryx2's global configuration, with its root in [`TMPFS_ROOT`] where /dev/shm
+/// exists. Every node of the learner and its actors must agree on it.
+fn config() -> &'static iceoryx2::config::Config {
+    static CONFIG: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(|| {
+        let mut config = iceoryx2::config::Config::global_config().clone();
+        if std::path::Path::new("/dev/shm").is_dir() {
+            if let Ok(root) = Path::new(TMPFS_ROOT.as_bytes()) {
+                config.global.set_root_path(&root);
+            }
+        }
+        config
+    })
+}
+
 fn node(name: &str) -> Result<Node<S>, ShmError> {
     // iceoryx2 logs to stdout by itself (e.g. that no config file exists): errors only.
     set_log_level_from_env_or(LogLevel::Error);
     let name = NodeName::new(name).map_err(fail(format!("node name {name}")))?;
     NodeBuilder::new()
         .name(&name)
+        .config(config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
         .map_err(fail("creating a node (is /dev/shm writable?)"))
@@ -240,7 +261,7 @@ pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError
 /// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).
 fn dead_actors(actors: &HashMap<String, (Sender, u64)>) -> Vec<String> {
     let mut dead = Vec::new();
-    let _ = Node::<S>::list(iceoryx2::config::Config::global_config(), |state| {
+    let _ = Node::<S>::list(config(), |state| {
         if let NodeState::Dead(view) = state {
             if let Some(name) = view.details().as_ref().map(|d| d.name().to_string()) {
                 if let Some(run) = name.strip_prefix("ltlzero-actor-") {

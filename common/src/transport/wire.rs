@@ -350,6 +350,7 @@ pub(super) fn welcome_to_pb(welcome: &Welcome) -> pb::JoinReply {
         spec: Some(spec_to_pb(&welcome.spec)),
         weights: Some(weights_to_pb(&welcome.weights)),
         starts: welcome.starts.iter().map(|&s| s as u32).collect(),
+        snapshot: (!welcome.snapshot.is_empty()).then(|| deltas_to_pb(welcome.snapshot.iter())),
     }
 }
 
@@ -359,6 +360,7 @@ pub(super) fn welcome_from_pb(message: pb::JoinReply) -> Result<Welcome, WireErr
         spec: spec_from_pb(message.spec.ok_or_else(|| missing("spec"))?)?,
         weights: weights_from_pb(message.weights.ok_or_else(|| missing("weights"))?)?,
         starts: message.starts.into_iter().map(|s| s as usize).collect(),
+        snapshot: shared_from_pb(message.snapshot, "welcome"),
     })
 }
 
@@ -374,17 +376,23 @@ pub(super) fn ack_to_pb(ack: &Ack) -> pb::Ack {
     }
 }
 
-/// A malformed `shared` list is logged and left out: it only speeds the actor's search
-/// up, while the rest of the acknowledgement (its credit, the stop flag) must arrive.
-pub(super) fn ack_from_pb(message: pb::Ack) -> Ack {
-    let shared = match message.shared.map(deltas_from_pb) {
-        Some(Ok(nodes)) => vec![Arc::new(nodes)],
+/// Statistics another actor found, decoded; a malformed list is logged and left out: it
+/// only speeds the actor's search up, while the rest of the message (a credit, the stop
+/// flag, the welcome) must arrive.
+fn shared_from_pb(message: Option<pb::NodeDeltas>, carrier: &str) -> Vec<NodeDelta> {
+    match message.map(deltas_from_pb) {
+        Some(Ok(nodes)) => nodes,
         Some(Err(e)) => {
-            tracing::warn!(error = %e, "left out malformed shared statistics from an acknowledgement");
+            tracing::warn!(error = %e, "left out malformed shared statistics from a {carrier}");
             Vec::new()
         }
         None => Vec::new(),
-    };
+    }
+}
+
+pub(super) fn ack_from_pb(message: pb::Ack) -> Ack {
+    let shared = shared_from_pb(message.shared, "acknowledgement");
+    let shared = if shared.is_empty() { Vec::new() } else { vec![Arc::new(shared)] };
     Ack {
         sequence: message.sequence,
         next_start: message.next_start.map(|s| s as usize),
@@ -588,6 +596,31 @@ mod tests {
         let mut bad = ack_to_pb(&ack);
         bad.shared = Some(pb::NodeDeltas { key: vec![0; 5], ..Default::default() });
         assert_eq!(ack_from_pb(bad), ack);
+    }
+
+    /// A welcome's snapshot arrives whole; a malformed one is left out while the welcome
+    /// (its spec, weights and credits) still arrives.
+    #[test]
+    fn welcomes_carry_the_snapshot() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
+        let case = crate::world::Case::load(&path).unwrap();
+        let welcome = Welcome {
+            spec: ExperimentSpec {
+                experiment_id: "e1".into(),
+                case_toml: case.source.clone(),
+                case_name: case.name.clone(),
+                config: RunConfig::build(&case, &[]).unwrap(),
+            },
+            weights: WeightsUpdate { version: 3, safetensors: Arc::new(vec![1, 2, 3]) },
+            starts: vec![4, 5],
+            snapshot: report().statistics,
+        };
+        let (_, decoded) =
+            decode_to_actor(&encode_to_actor("a-1", &ToActor::Welcome(Box::new(welcome.clone())))).unwrap();
+        assert_eq!(decoded, ToActor::Welcome(Box::new(welcome.clone())));
+        let mut bad = welcome_to_pb(&welcome);
+        bad.snapshot = Some(pb::NodeDeltas { key: vec![0; 5], ..Default::default() });
+        assert_eq!(welcome_from_pb(bad).unwrap(), Welcome { snapshot: Vec::new(), ..welcome });
     }
 
     #[test]

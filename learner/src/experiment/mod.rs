@@ -170,7 +170,8 @@ struct SharedQueue {
 /// its transport seeing the connection end.
 const SILENT_ACTOR: Duration = Duration::from_secs(30);
 
-/// Most node deltas waiting for one actor (about 16 MB on the wire).
+/// Most node deltas waiting for one actor, or in a welcome's snapshot (about 16 MB on
+/// the wire).
 const SHARED_NODES: usize = 1 << 18;
 
 impl SharedQueue {
@@ -449,14 +450,16 @@ impl Engine {
         if self.state != ExperimentState::Running {
             return Err(format!("experiment {} has ended ({})", self.id, self.state.name()));
         }
-        // A repeated join (the shared-memory handshake repeats until welcomed) keeps what
-        // waits to be forwarded; its old starts return to the pool.
-        let mut shared = SharedQueue::default();
-        if let Some(old) = self.actors.remove(&request.actor_run_id) {
-            for start in old.starts {
-                self.learning.release(start);
-            }
-            shared = old.shared;
+        let weights = self.weights().map_err(|e| e.to_string())?;
+        let snapshot = self.snapshot();
+        // A repeated join (the shared-memory handshake repeats until welcomed) gets the
+        // same starts: the actor plays those of whichever copy reached it. The snapshot is
+        // fresh and the queue starts over after it: if the actor took an earlier copy, it
+        // misses what was merged in between, but never absorbs anything twice.
+        if let Some(actor) = self.actors.get_mut(&request.actor_run_id).filter(|a| !a.left) {
+            actor.last_seen = Instant::now();
+            actor.shared = SharedQueue::default();
+            return Ok(Welcome { spec: self.spec.spec(), weights, starts: actor.starts.clone(), snapshot });
         }
         let starts: Vec<CellIndex> = (0..CREDITS).filter_map(|_| self.learning.next_start()).collect();
         tracing::info!(experiment = %self.id, actor = %request.actor_run_id, "actor joined");
@@ -470,12 +473,20 @@ impl Engine {
                 lag_max: 0,
                 last_seen: Instant::now(),
                 starts: starts.clone(),
-                shared,
+                shared: SharedQueue::default(),
                 left: false,
             },
         );
-        let weights = self.weights().map_err(|e| e.to_string())?;
-        Ok(Welcome { spec: self.spec.spec(), weights, starts })
+        Ok(Welcome { spec: self.spec.spec(), weights, starts, snapshot })
+    }
+
+    /// The merged statistics a joining actor starts from (`training.share_statistics`),
+    /// at most [`SHARED_NODES`] of them, the oldest first.
+    fn snapshot(&self) -> Vec<NodeDelta> {
+        if !self.spec.config.training.share_statistics {
+            return Vec::new();
+        }
+        self.tree.oldest(SHARED_NODES)
     }
 
     /// Whether an episode fits this experiment: its id, states, times and policy sizes.
@@ -740,6 +751,8 @@ mod tests {
     struct Actor {
         id: String,
         starts: Vec<CellIndex>,
+        /// The keys of its welcome's snapshot.
+        snapshot: Vec<u64>,
         sequence: u64,
     }
 
@@ -749,7 +762,8 @@ mod tests {
             let request = JoinRequest { experiment_id: None, actor_run_id: id.into() };
             link.inbound.send(Inbound::Join { request, reply }).await.unwrap();
             let welcome = answer.await.unwrap().unwrap();
-            Actor { id: id.into(), starts: welcome.starts, sequence: 0 }
+            let snapshot = welcome.snapshot.iter().map(|d| d.key).collect();
+            Actor { id: id.into(), starts: welcome.starts, snapshot, sequence: 0 }
         }
 
         /// Sends an episode with `statistics` and returns the acknowledgement.
@@ -787,35 +801,70 @@ mod tests {
         }
     }
 
-    /// What one actor reports reaches every other connected actor once, with its next
-    /// acknowledgement (also across a repeated join), and never the actor that sent it; a
-    /// departed actor gets nothing, and with `share_statistics` off nobody does.
+    /// The shared-memory handshake repeats a join until a welcome arrives, so a repeat
+    /// must hand out nothing new: the same starts (those the actor now holds), no second
+    /// actor record.
+    #[test]
+    fn a_repeated_join_is_answered_with_the_same_starts() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let (handle, dir) = experiment("rejoin", true);
+        let link = handle.link.clone();
+        runtime.block_on(async {
+            let mut a = Actor::join(&link, "a").await;
+            assert_eq!(a.starts.len(), CREDITS);
+            assert_eq!(Actor::join(&link, "a").await.starts, a.starts, "a repeat before any episode");
+            a.play(&link, Vec::new()).await;
+            let mut held = a.starts.clone();
+            let mut again = Actor::join(&link, "a").await.starts;
+            held.sort_unstable();
+            again.sort_unstable();
+            assert_eq!(again, held, "a repeat after an episode: the starts the actor holds");
+        });
+        std::thread::sleep(Duration::from_millis(50));
+        let status = handle.status();
+        assert_eq!((status.actor_details.len(), status.episodes), (1, 1), "one actor record, one episode");
+        handle.shutdown();
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// What one actor reports reaches every other connected actor once, in order, with its
+    /// next acknowledgement, and never the actor that sent it; a departed actor gets
+    /// nothing. A joining actor — a late one, or one repeating its join — gets everything
+    /// merged so far as its welcome's snapshot, and then only what is merged after it, so
+    /// nothing reaches it twice. With `share_statistics` off nobody gets anything.
     #[test]
     fn statistics_are_forwarded_to_the_other_actors() {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let keys = |reports: &[Arc<Vec<NodeDelta>>]| -> Vec<Vec<u64>> {
+            reports.iter().map(|r| r.iter().map(|d| d.key).collect()).collect()
+        };
         for share in [true, false] {
             let (handle, dir) = experiment(if share { "shared" } else { "alone" }, share);
             let link = handle.link.clone();
+            let expect = |keys: Vec<Vec<u64>>| if share { keys } else { Vec::new() };
             runtime.block_on(async {
                 let mut a = Actor::join(&link, "a").await;
                 let mut b = Actor::join(&link, "b").await;
                 let mut c = Actor::join(&link, "c").await;
+                assert!(a.snapshot.is_empty(), "nothing merged yet");
                 assert!(a.play(&link, vec![delta(1), delta(2)]).await.shared.is_empty(), "nothing echoes back");
                 c.play(&link, vec![delta(3)]).await;
-                // A repeated join (the shared-memory handshake) keeps what waits for b.
-                b = Actor::join(&link, "b").await;
-                let forwarded = b.play(&link, Vec::new()).await.shared;
-                if share {
-                    let keys: Vec<Vec<u64>> = forwarded.iter().map(|r| r.iter().map(|d| d.key).collect()).collect();
-                    assert_eq!(keys, vec![vec![1, 2], vec![3]], "both reports, in order");
-                } else {
-                    assert!(forwarded.is_empty());
-                }
+                assert_eq!(keys(&b.play(&link, Vec::new()).await.shared), expect(vec![vec![1, 2], vec![3]]));
                 assert!(b.play(&link, Vec::new()).await.shared.is_empty(), "each report once");
-                let a_gets = a.play(&link, Vec::new()).await.shared;
-                assert_eq!(a_gets.len(), usize::from(share), "a gets c's report");
-                link.inbound.send(Inbound::Left { actor_run_id: "b".into() }).await.unwrap();
+                assert_eq!(keys(&a.play(&link, Vec::new()).await.shared), expect(vec![vec![3]]), "a gets c's");
                 c.play(&link, vec![delta(4)]).await;
+                // A late joiner, and b repeating its join (the shared-memory handshake).
+                let mut d = Actor::join(&link, "d").await;
+                b = Actor::join(&link, "b").await;
+                for (name, actor) in [("d", &mut d), ("b", &mut b)] {
+                    assert_eq!(actor.snapshot, expect(vec![vec![1, 2, 3, 4]]).concat(), "{name}'s snapshot");
+                    let forwarded = actor.play(&link, Vec::new()).await.shared;
+                    assert!(forwarded.is_empty(), "{name}: what the snapshot holds is not forwarded again");
+                }
+                a.play(&link, vec![delta(5)]).await;
+                assert_eq!(keys(&d.play(&link, Vec::new()).await.shared), expect(vec![vec![5]]), "then what is new");
+                link.inbound.send(Inbound::Left { actor_run_id: "b".into() }).await.unwrap();
+                c.play(&link, vec![delta(6)]).await;
                 assert!(b.play(&link, Vec::new()).await.shared.is_empty(), "nothing queued for a departed actor");
             });
             handle.shutdown();
