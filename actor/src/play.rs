@@ -56,7 +56,8 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     let welcome = link.join(&JoinRequest { experiment_id: experiment, actor_run_id: run_id.to_string() })?;
     let spec = welcome.spec;
     let config = &spec.config;
-    tracing::info!(experiment = %spec.experiment_id, case = %spec.case_name, actor = run_id, "joined");
+    let snapshot = welcome.snapshot.len();
+    tracing::info!(experiment = %spec.experiment_id, case = %spec.case_name, actor = run_id, snapshot, "joined");
     let case = Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name).map_err(fatal)?;
     let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula).map_err(fatal)?;
     let seed = rand::random::<u64>();
