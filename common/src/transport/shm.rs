@@ -56,7 +56,8 @@ fn service_name(experiment_id: &str, tail: &str) -> Result<ServiceName, ShmError
 
 /// Where iceoryx2 keeps its node and service files when /dev/shm exists. Its default,
 /// /tmp/iceoryx2, may be on disk, where it syncs every file it writes: creating a node
-/// and its services then waits on the disk (most of a local actor's 13–20 ms start).
+/// and its services then waits on the disk (here, 7 ms of a local actor's ~20 ms from
+/// spawn to join).
 const TMPFS_ROOT: &str = "/dev/shm/ltlzero-iceoryx2/";
 
 /// iceoryx2's global configuration, with its root in [`TMPFS_ROOT`] where /dev/shm
@@ -258,6 +259,19 @@ pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError
     Ok(())
 }
 
+/// Whether a live learner on this machine serves `experiment_id` (its shared-memory node).
+fn learner_serves(experiment_id: &str) -> bool {
+    let name = format!("ltlzero-learner-{experiment_id}");
+    let mut found = false;
+    let _ = Node::<S>::list(config(), |state| {
+        if let NodeState::Alive(view) = state {
+            found |= view.details().as_ref().is_some_and(|d| d.name().to_string() == name);
+        }
+        if found { CallbackProgression::Stop } else { CallbackProgression::Continue }
+    });
+    found
+}
+
 /// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).
 fn dead_actors(actors: &HashMap<String, (Sender, u64)>) -> Vec<String> {
     let mut dead = Vec::new();
@@ -282,6 +296,7 @@ pub struct ShmActorLink {
     _node: Node<S>,
     outbox: Sender,
     inbox: Receiver,
+    experiment_id: String,
     actor_run_id: String,
 }
 
@@ -290,7 +305,38 @@ impl ShmActorLink {
         let node = node(&format!("ltlzero-actor-{actor_run_id}"))?;
         let inbox = Receiver::new(&node, experiment_id, &format!("actor/{actor_run_id}"), 1)?;
         let outbox = Sender::new(&node, experiment_id, "to-learner", MAX_LOCAL_ACTORS)?;
-        Ok(ShmActorLink { _node: node, outbox, inbox, actor_run_id: actor_run_id.to_string() })
+        Ok(ShmActorLink {
+            _node: node,
+            outbox,
+            inbox,
+            experiment_id: experiment_id.to_string(),
+            actor_run_id: actor_run_id.to_string(),
+        })
+    }
+
+    /// The join handshake: repeated until welcomed (the first messages may meet no
+    /// subscriber) or `patience` has passed. Then, with no learner serving the experiment
+    /// on this machine (a mistyped id, a learner not started yet), the link has no
+    /// experiment; with one, it is busy or stuck: a transient failure.
+    fn join_within(&mut self, request: &JoinRequest, patience: Duration) -> Result<Welcome, LinkError> {
+        let bytes = wire::encode_to_learner(&ToLearner::Join(request.clone()));
+        let deadline = Instant::now() + patience;
+        while Instant::now() < deadline {
+            self.outbox.send(&bytes)?;
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.next(left.min(Duration::from_millis(100)))? {
+                Some(ToActor::Welcome(welcome)) => return Ok(*welcome),
+                Some(ToActor::Refused(reason)) => return Err(LinkError::Refused(reason)),
+                _ => {}
+            }
+        }
+        if !learner_serves(&self.experiment_id) {
+            return Err(LinkError::NoExperiment(format!(
+                "no learner on this machine serves experiment `{}`",
+                self.experiment_id
+            )));
+        }
+        Err(LinkError::Transient(format!("the learner did not answer on shared memory within {patience:?}")))
     }
 
     fn next(&mut self, timeout: Duration) -> Result<Option<ToActor>, ShmError> {
@@ -320,18 +366,7 @@ impl From<ShmError> for LinkError {
 
 impl ActorLink for ShmActorLink {
     fn join(&mut self, request: &JoinRequest) -> Result<Welcome, LinkError> {
-        // The handshake: repeat until welcomed (the first messages may meet no subscriber).
-        let bytes = wire::encode_to_learner(&ToLearner::Join(request.clone()));
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while Instant::now() < deadline {
-            self.outbox.send(&bytes)?;
-            match self.next(Duration::from_millis(100))? {
-                Some(ToActor::Welcome(welcome)) => return Ok(*welcome),
-                Some(ToActor::Refused(reason)) => return Err(LinkError::Refused(reason)),
-                _ => {}
-            }
-        }
-        Err(LinkError::Transient("no learner answered on shared memory within 10 s".into()))
+        self.join_within(request, Duration::from_secs(10))
     }
 
     fn send(&mut self, report: EpisodeReport) -> Result<(), LinkError> {
@@ -406,6 +441,37 @@ impl BenchEnd {
                     return Ok(bytes);
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Nodes (and so services) live under the tmpfs root, where iceoryx2's file syncs cost
+    /// no disk wait.
+    #[test]
+    fn iceoryx2_keeps_its_files_on_tmpfs() {
+        if !std::path::Path::new("/dev/shm").is_dir() {
+            return;
+        }
+        let _node = node(&format!("ltlzero-test-{}", std::process::id())).unwrap();
+        assert_eq!(config().global.root_path().as_bytes(), TMPFS_ROOT.as_bytes());
+        let nodes = std::fs::read_dir(std::path::Path::new(TMPFS_ROOT).join("nodes")).unwrap();
+        assert!(nodes.count() > 0, "the node's files are under {TMPFS_ROOT}");
+    }
+
+    /// A local actor given an experiment no learner here serves (a typo) is told so,
+    /// instead of retrying as if the learner were busy.
+    #[test]
+    fn joining_an_experiment_no_learner_serves_says_so() {
+        let id = format!("absent-{}", std::process::id());
+        let mut link = ShmActorLink::open(&id, "a-1").unwrap();
+        let request = JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "a-1".into() };
+        match link.join_within(&request, Duration::from_millis(300)) {
+            Err(LinkError::NoExperiment(reason)) => assert!(reason.contains(&id), "{reason}"),
+            other => panic!("expected no experiment, got {other:?}"),
         }
     }
 }
