@@ -10,7 +10,7 @@ use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, To
 use ltlzero_tests::{Spawned, binary, case_path, command, free_port, scratch_dir, tls_material, wait_until};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Output, Stdio};
 use std::sync::Mutex;
 

@@ -257,7 +257,9 @@ pub fn write_baseline_run(
     Ok(summary)
 }
 
-/// A saved run's policy, ready to play.
+/// A saved run's policy, ready to play. One per loaded run, so the size of the network
+/// inline in `Ours` costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 pub enum SavedMethod {
     /// Ours: the extracted table with the network as fallback.
     Ours { table: PolicyTable, net: PolicyValueNet, encoder: Encoder, train_horizon: usize },

@@ -338,7 +338,7 @@ mod tests {
         let config = TrainingConfig::default();
         let changed = config.with("search.simulations", "400").unwrap();
         assert_eq!(changed.search.simulations, 400);
-        assert_eq!(config.with("search.time_aware", "true").unwrap().search.time_aware, true);
+        assert!(config.with("search.time_aware", "true").unwrap().search.time_aware);
         assert!(config.with("search.simulatons", "4").unwrap_err().contains("no such setting"));
         assert!(config.with("batch_size", "many").unwrap_err().contains("batch_size"));
         assert!(config.validate().is_ok());

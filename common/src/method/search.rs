@@ -717,8 +717,8 @@ pub fn visit_policy(stats: &NodeStats, temperature: f64) -> [f32; ACTIONS] {
         return [1.0 / ACTIONS as f32; ACTIONS];
     }
     // Scale by the maximum first so that N^(1/τ) cannot overflow.
-    for a in 0..ACTIONS {
-        policy[a] = (stats.visits[a] as f64 / max).powf(1.0 / temperature.max(1e-3)) as f32;
+    for (p, &n) in policy.iter_mut().zip(&stats.visits) {
+        *p = (n as f64 / max).powf(1.0 / temperature.max(1e-3)) as f32;
     }
     let sum: f32 = policy.iter().sum();
     policy.map(|p| p / sum)

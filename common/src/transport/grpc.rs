@@ -507,8 +507,11 @@ impl From<ClientError> for super::LinkError {
 pub struct GrpcActorLink {
     runtime: tokio::runtime::Runtime,
     client: LearnerClient,
-    stream: Option<(mpsc::Sender<EpisodeReport>, mpsc::Receiver<Result<ToActor, ClientError>>)>,
+    stream: Option<PlayStream>,
 }
+
+/// The open `Play` stream: episodes out, the learner's messages in.
+type PlayStream = (mpsc::Sender<EpisodeReport>, mpsc::Receiver<Result<ToActor, ClientError>>);
 
 impl GrpcActorLink {
     pub fn connect(options: &ClientOptions) -> Result<GrpcActorLink, super::LinkError> {

@@ -87,19 +87,19 @@ fn node(name: &str) -> Result<Node<S>, ShmError> {
         .map_err(fail("creating a node (is /dev/shm writable?)"))
 }
 
+/// The two services of a byte channel: its data and its wake-up events.
+type ChannelServices = (
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
+    iceoryx2::service::port_factory::event::PortFactory<S>,
+);
+
 /// A byte channel: publisher and notifier, or subscriber and listener.
 fn channel_service(
     node: &Node<S>,
     experiment_id: &str,
     tail: &str,
     publishers: usize,
-) -> Result<
-    (
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [u8], ()>,
-        iceoryx2::service::port_factory::event::PortFactory<S>,
-    ),
-    ShmError,
-> {
+) -> Result<ChannelServices, ShmError> {
     let data = node
         .service_builder(&service_name(experiment_id, tail)?)
         .publish_subscribe::<[u8]>()

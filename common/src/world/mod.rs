@@ -353,7 +353,7 @@ mod tests {
         let w = World::new(2, 2, cells, vec![], vec![], 0.8, vec![0]);
         // From (0,0) going right hits the wall; slips go up (border) or down.
         let mut t = w.transition(w.initial_state(0), Action::Right);
-        t.sort_by(|a, b| a.0.cmp(&b.0));
+        t.sort_by_key(|a| a.0);
         assert_eq!(t.len(), 2);
         assert_eq!(t[0].0, 0);
         assert!((t[0].1 - 0.9).abs() < 1e-12);
