@@ -40,13 +40,18 @@ fn serve_with(data_dir: &Path, port: u16, extra: &[&std::ffi::OsStr]) -> (Spawne
 }
 
 fn actor(port: u16) -> Spawned {
+    actor_logging(port, Stdio::null())
+}
+
+/// An actor whose log (stderr) goes to `log`.
+fn actor_logging(port: u16, log: impl Into<Stdio>) -> Spawned {
     Spawned::spawn(
         std::process::Command::new(binary("actor"))
             .args(["run", "--learner", &format!("http://127.0.0.1:{port}")])
             .env("LTLZERO_TOKEN", TOKEN)
             .env("RAYON_NUM_THREADS", "1")
             .stdout(Stdio::null())
-            .stderr(Stdio::null()),
+            .stderr(log),
     )
 }
 
@@ -139,12 +144,22 @@ fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
         .iter()
         .map(|a| a["actor_run_id"].as_str().unwrap().to_string())
         .collect();
-    let _third = actor(port);
+    let log = data.join("third-actor.log");
+    let _third = actor_logging(port, std::fs::File::create(&log).unwrap());
     wait_until(60.0, "a restarted actor to rejoin and play", || {
         status(port, &id)["actor_details"].as_array().unwrap().iter().any(|a| {
             !known.contains(&a["actor_run_id"].as_str().unwrap().to_string()) && a["episodes"].as_u64().unwrap() > 0
         })
     });
+    // It starts from the merged tree (its welcome's snapshot), not from nothing.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let joined = text.lines().find(|l| l.contains("joined")).unwrap_or_else(|| panic!("no join in {text}"));
+    let nodes: u64 = joined
+        .split("snapshot=")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no snapshot count in {joined}"));
+    assert!(nodes > 0, "{joined}");
     assert_eq!(status(port, &id)["state"], "running");
     assert!(ctl(port, &["stop", &id]).status.success());
     std::fs::remove_dir_all(&data).unwrap();
