@@ -102,7 +102,7 @@ impl Hub for AckingHub {
 }
 
 /// An episode whose encoding is about `bytes` long (each step is 28 bytes on the wire).
-fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
+pub(crate) fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
     let step = EpisodeStep { state: ProductState { world: 3, dfa: 1 }, remaining: 7, policy: [0.25; 4] };
     EpisodeReport {
         origin: EpisodeOrigin {

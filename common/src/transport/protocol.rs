@@ -200,6 +200,7 @@ pub struct ExperimentLink {
     pub experiment_id: String,
     /// Bounded: a busy learner slows its actors down.
     pub inbound: tokio::sync::mpsc::Sender<Inbound>,
-    /// The newest weights; every actor gets each version it has not seen.
+    /// The newest weights: every actor gets the newest version it has not seen (over
+    /// shared memory once it has loaded the one sent before).
     pub weights: tokio::sync::watch::Receiver<WeightsUpdate>,
 }

@@ -32,9 +32,40 @@ type Listener = iceoryx2::port::listener::Listener<S>;
 
 /// Most actors of one experiment on one machine.
 pub const MAX_LOCAL_ACTORS: usize = 64;
-/// Messages a subscriber buffers; above every actor's credits together.
-const BUFFER: usize = 1024;
 const INITIAL_SLICE: usize = 64 * 1024;
+
+// Buffers. A subscriber keeps one queue per publisher, and iceoryx2 gives every publisher
+// a segment of (subscribers × (buffer + borrowed) + loaned) samples of its largest
+// message so far, rounded up to a power of two. A buffer of 1024 made a 134 MB segment
+// per actor at 64 KiB and 4.3 GB (sparse) once weights of over 1 MiB went through it, and
+// creating the publisher that answers a join took 3–8 ms. So each channel's buffer is
+// the most messages one publisher can have waiting, with room to spare.
+
+/// How long a local actor repeats its join, and how often: after [`FIRST_JOIN_REPEAT`],
+/// then twice as long each time up to [`JOIN_REPEAT`]. A join sent before the learner's
+/// server has subscribed is lost, and an actor started with the learner can be that quick.
+const JOIN_PATIENCE: Duration = Duration::from_secs(10);
+const FIRST_JOIN_REPEAT: Duration = Duration::from_millis(5);
+const JOIN_REPEAT: Duration = Duration::from_millis(100);
+/// The most joins one actor session sends.
+const MOST_JOINS: u128 = {
+    let (mut joins, mut wait) =
+        (1 + JOIN_PATIENCE.as_millis() / JOIN_REPEAT.as_millis(), FIRST_JOIN_REPEAT.as_millis());
+    while wait < JOIN_REPEAT.as_millis() {
+        joins += 1;
+        wait *= 2;
+    }
+    joins
+};
+/// An actor's queue at the learner: its repeated joins and its episodes in flight (at
+/// most its credits, which are below [`TO_ACTOR_BUFFER`]).
+const TO_LEARNER_BUFFER: usize = 128;
+const _: () = assert!(MOST_JOINS + TO_ACTOR_BUFFER as u128 <= TO_LEARNER_BUFFER as u128);
+/// An actor's queue from the learner: its welcome (one per batch of joins), an
+/// acknowledgement per episode in flight, and one weights update (the next is sent once
+/// the actor's episodes show it has loaded the last). The learner's credits per actor
+/// must leave room for the other two.
+pub const TO_ACTOR_BUFFER: usize = 16;
 
 /// Why shared memory failed.
 #[derive(Debug, thiserror::Error)]
@@ -94,18 +125,14 @@ type ChannelServices = (
 );
 
 /// A byte channel: publisher and notifier, or subscriber and listener.
-fn channel_service(
-    node: &Node<S>,
-    experiment_id: &str,
-    tail: &str,
-    publishers: usize,
-) -> Result<ChannelServices, ShmError> {
+fn channel_service(node: &Node<S>, experiment_id: &str, ends: Ends) -> Result<ChannelServices, ShmError> {
+    let Ends { tail, publishers, buffer } = ends;
     let data = node
         .service_builder(&service_name(experiment_id, tail)?)
         .publish_subscribe::<[u8]>()
         .max_publishers(publishers)
         .max_subscribers(2)
-        .subscriber_max_buffer_size(BUFFER)
+        .subscriber_max_buffer_size(buffer)
         .enable_safe_overflow(false)
         .max_nodes(publishers + 2)
         .open_or_create()
@@ -121,14 +148,31 @@ fn channel_service(
     Ok((data, event))
 }
 
+/// A channel's name under the experiment, its most publishers and its buffer.
+#[derive(Clone, Copy)]
+struct Ends<'a> {
+    tail: &'a str,
+    publishers: usize,
+    buffer: usize,
+}
+
+/// Every actor publishes to the learner.
+const TO_LEARNER: Ends<'static> = Ends { tail: "to-learner", publishers: MAX_LOCAL_ACTORS, buffer: TO_LEARNER_BUFFER };
+
+/// The learner publishes to one actor.
+fn to_actor(tail: &str) -> Ends<'_> {
+    Ends { tail, publishers: 1, buffer: TO_ACTOR_BUFFER }
+}
+
 struct Sender {
     publisher: BytesPublisher,
     notifier: Notifier,
 }
 
 impl Sender {
-    fn new(node: &Node<S>, experiment_id: &str, tail: &str, publishers: usize) -> Result<Sender, ShmError> {
-        let (data, event) = channel_service(node, experiment_id, tail, publishers)?;
+    fn new(node: &Node<S>, experiment_id: &str, ends: Ends) -> Result<Sender, ShmError> {
+        let tail = ends.tail;
+        let (data, event) = channel_service(node, experiment_id, ends)?;
         let publisher = data
             .publisher_builder()
             .initial_max_slice_len(INITIAL_SLICE)
@@ -154,8 +198,9 @@ struct Receiver {
 }
 
 impl Receiver {
-    fn new(node: &Node<S>, experiment_id: &str, tail: &str, publishers: usize) -> Result<Receiver, ShmError> {
-        let (data, event) = channel_service(node, experiment_id, tail, publishers)?;
+    fn new(node: &Node<S>, experiment_id: &str, ends: Ends) -> Result<Receiver, ShmError> {
+        let tail = ends.tail;
+        let (data, event) = channel_service(node, experiment_id, ends)?;
         let subscriber = data.subscriber_builder().create().map_err(fail(format!("subscriber {tail}")))?;
         let listener = event.listener_builder().create().map_err(fail(format!("listener {tail}")))?;
         Ok(Receiver { subscriber, listener })
@@ -175,30 +220,50 @@ impl Receiver {
     }
 }
 
+/// What the server knows of one local actor.
+struct LocalActor {
+    sender: Sender,
+    /// The newest weights version sent to it (with its welcome or an update).
+    sent: u64,
+    /// The newest version its episodes were played with: it has loaded every update up
+    /// to that one.
+    loaded: u64,
+}
+
 /// Serves one experiment's local actors until `stop` is set: forwards their joins and
 /// episodes to the learner loop behind `link` and publishes its answers and weights.
+/// An actor gets one welcome per batch of its repeated joins, and a weights update only
+/// once it has loaded the last one sent: the newest version then, so that its queue stays
+/// within [`TO_ACTOR_BUFFER`] however long its episodes, and it never loads stale weights.
 pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError> {
     let id = link.experiment_id.clone();
     let node = node(&format!("ltlzero-learner-{id}"))?;
-    let inbox = Receiver::new(&node, &id, "to-learner", MAX_LOCAL_ACTORS)?;
-    let mut actors: HashMap<String, (Sender, u64)> = HashMap::new();
+    let inbox = Receiver::new(&node, &id, TO_LEARNER)?;
+    let mut actors: HashMap<String, LocalActor> = HashMap::new();
     let mut weights = link.weights.clone();
+    // The newest weights, encoded once for every actor.
+    let mut newest: Option<(u64, Vec<u8>)> = None;
     let mut last_liveness = Instant::now();
     let mut malformed = 0u64;
     while !stop.load(Ordering::Relaxed) {
         let mut answers: Vec<(String, oneshot::Receiver<Result<Ack, String>>)> = Vec::new();
+        let mut welcomed = std::collections::HashSet::new();
         let mut timeout = Duration::from_millis(50);
         while let Some(bytes) = inbox.receive(timeout)? {
             timeout = Duration::ZERO;
             match wire::decode_to_learner(&bytes) {
                 Ok(ToLearner::Join(request)) => {
                     let run = request.actor_run_id.clone();
+                    if !welcomed.insert(run.clone()) {
+                        continue;
+                    }
                     if !actors.contains_key(&run) {
                         if actors.len() >= MAX_LOCAL_ACTORS {
                             tracing::warn!(actor = %run, "refused: {MAX_LOCAL_ACTORS} local actors already");
                             continue;
                         }
-                        actors.insert(run.clone(), (Sender::new(&node, &id, &format!("actor/{run}"), 1)?, 0));
+                        let sender = Sender::new(&node, &id, to_actor(&format!("actor/{run}")))?;
+                        actors.insert(run.clone(), LocalActor { sender, sent: 0, loaded: 0 });
                     }
                     let (reply, answer) = oneshot::channel();
                     if link.inbound.blocking_send(Inbound::Join { request, reply }).is_err() {
@@ -206,16 +271,20 @@ pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError
                     }
                     let message = match answer.blocking_recv() {
                         Ok(Ok(welcome)) => {
-                            actors.get_mut(&run).expect("inserted").1 = welcome.weights.version;
+                            let actor = actors.get_mut(&run).expect("inserted");
+                            (actor.sent, actor.loaded) = (welcome.weights.version, welcome.weights.version);
                             ToActor::Welcome(Box::new(welcome))
                         }
                         Ok(Err(reason)) => ToActor::Refused(reason),
                         Err(_) => return Ok(()),
                     };
-                    actors[&run].0.send(&wire::encode_to_actor(&run, &message))?;
+                    actors[&run].sender.send(&wire::encode_to_actor(&run, &message))?;
                 }
                 Ok(ToLearner::Episode(report)) => {
                     let run = report.origin.actor_run_id.clone();
+                    if let Some(actor) = actors.get_mut(&run) {
+                        actor.loaded = actor.loaded.max(report.origin.weights_version);
+                    }
                     let (reply, answer) = oneshot::channel();
                     if link.inbound.blocking_send(Inbound::Episode { report, reply }).is_err() {
                         return Ok(());
@@ -234,16 +303,18 @@ pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError
                 Ok(Err(reason)) => ToActor::Refused(reason),
                 Err(_) => return Ok(()),
             };
-            if let Some((sender, _)) = actors.get(&run) {
-                sender.send(&wire::encode_to_actor(&run, &message))?;
+            if let Some(actor) = actors.get(&run) {
+                actor.sender.send(&wire::encode_to_actor(&run, &message))?;
             }
         }
         if weights.has_changed().unwrap_or(false) {
             let update = weights.borrow_and_update().clone();
-            let bytes = wire::encode_to_actor("", &ToActor::Weights(update.clone()));
-            for (sender, seen) in actors.values_mut().filter(|(_, seen)| *seen < update.version) {
-                sender.send(&bytes)?;
-                *seen = update.version;
+            newest = Some((update.version, wire::encode_to_actor("", &ToActor::Weights(update))));
+        }
+        if let Some((version, bytes)) = &newest {
+            for actor in actors.values_mut().filter(|a| a.sent < *version && a.loaded >= a.sent) {
+                actor.sender.send(bytes)?;
+                actor.sent = *version;
             }
         }
         if last_liveness.elapsed() >= Duration::from_secs(1) {
@@ -273,7 +344,7 @@ fn learner_serves(experiment_id: &str) -> bool {
 }
 
 /// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).
-fn dead_actors(actors: &HashMap<String, (Sender, u64)>) -> Vec<String> {
+fn dead_actors(actors: &HashMap<String, LocalActor>) -> Vec<String> {
     let mut dead = Vec::new();
     let _ = Node::<S>::list(config(), |state| {
         if let NodeState::Dead(view) = state {
@@ -303,8 +374,8 @@ pub struct ShmActorLink {
 impl ShmActorLink {
     pub fn open(experiment_id: &str, actor_run_id: &str) -> Result<ShmActorLink, ShmError> {
         let node = node(&format!("ltlzero-actor-{actor_run_id}"))?;
-        let inbox = Receiver::new(&node, experiment_id, &format!("actor/{actor_run_id}"), 1)?;
-        let outbox = Sender::new(&node, experiment_id, "to-learner", MAX_LOCAL_ACTORS)?;
+        let inbox = Receiver::new(&node, experiment_id, to_actor(&format!("actor/{actor_run_id}")))?;
+        let outbox = Sender::new(&node, experiment_id, TO_LEARNER)?;
         Ok(ShmActorLink {
             _node: node,
             outbox,
@@ -321,10 +392,13 @@ impl ShmActorLink {
     fn join_within(&mut self, request: &JoinRequest, patience: Duration) -> Result<Welcome, LinkError> {
         let bytes = wire::encode_to_learner(&ToLearner::Join(request.clone()));
         let deadline = Instant::now() + patience;
+        let mut wait = FIRST_JOIN_REPEAT;
         while Instant::now() < deadline {
             self.outbox.send(&bytes)?;
             let left = deadline.saturating_duration_since(Instant::now());
-            match self.next(left.min(Duration::from_millis(100)))? {
+            let answer = self.next(left.min(wait))?;
+            wait = (wait * 2).min(JOIN_REPEAT);
+            match answer {
                 Some(ToActor::Welcome(welcome)) => return Ok(*welcome),
                 Some(ToActor::Refused(reason)) => return Err(LinkError::Refused(reason)),
                 _ => {}
@@ -366,7 +440,7 @@ impl From<ShmError> for LinkError {
 
 impl ActorLink for ShmActorLink {
     fn join(&mut self, request: &JoinRequest) -> Result<Welcome, LinkError> {
-        self.join_within(request, Duration::from_secs(10))
+        self.join_within(request, JOIN_PATIENCE)
     }
 
     fn send(&mut self, report: EpisodeReport) -> Result<(), LinkError> {
@@ -377,6 +451,10 @@ impl ActorLink for ShmActorLink {
         Ok(self.next(timeout)?)
     }
 }
+
+/// The benchmark's channel and its way back, with the buffer of the episodes' channel.
+const BENCH: Ends<'static> = Ends { tail: "bench", publishers: 1, buffer: TO_LEARNER_BUFFER };
+const BENCH_BACK: Ends<'static> = Ends { tail: "bench-back", ..BENCH };
 
 /// One end of the benchmark's byte channel (`ltlzero/<name>/bench`), on the same
 /// primitives as the data plane.
@@ -390,15 +468,15 @@ pub struct BenchEnd {
 impl BenchEnd {
     pub fn sender(name: &str) -> Result<BenchEnd, ShmError> {
         let node = node(&format!("ltlzero-bench-tx-{name}"))?;
-        let sender = Sender::new(&node, name, "bench", 1)?;
-        let receiver = Receiver::new(&node, name, "bench-back", 1)?;
+        let sender = Sender::new(&node, name, BENCH)?;
+        let receiver = Receiver::new(&node, name, BENCH_BACK)?;
         Ok(BenchEnd { _node: node, sender, receiver, name: name.into() })
     }
 
     pub fn receiver(name: &str) -> Result<BenchEnd, ShmError> {
         let node = node(&format!("ltlzero-bench-rx-{name}"))?;
-        let receiver = Receiver::new(&node, name, "bench", 1)?;
-        let sender = Sender::new(&node, name, "bench-back", 1)?;
+        let receiver = Receiver::new(&node, name, BENCH)?;
+        let sender = Sender::new(&node, name, BENCH_BACK)?;
         Ok(BenchEnd { _node: node, sender, receiver, name: name.into() })
     }
 
@@ -460,6 +538,108 @@ mod tests {
         assert_eq!(config().global.root_path().as_bytes(), TMPFS_ROOT.as_bytes());
         let nodes = std::fs::read_dir(std::path::Path::new(TMPFS_ROOT).join("nodes")).unwrap();
         assert!(nodes.count() > 0, "the node's files are under {TMPFS_ROOT}");
+    }
+
+    /// A learner loop stand-in: welcomes every join (counting them) with the given
+    /// weights version and acknowledges every episode.
+    fn answering_loop(
+        id: &str,
+    ) -> (ExperimentLink, tokio::sync::watch::Sender<WeightsUpdate>, std::thread::JoinHandle<usize>) {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
+        let case = crate::world::Case::load(&path).unwrap();
+        let spec = ExperimentSpec {
+            experiment_id: id.into(),
+            case_toml: case.source.clone(),
+            case_name: case.name.clone(),
+            config: crate::method::config::RunConfig::build(&case, &[]).unwrap(),
+        };
+        let first = WeightsUpdate { version: 0, safetensors: Arc::new(vec![0; 8]) };
+        let (weights_tx, weights) = tokio::sync::watch::channel(first);
+        let (inbound, mut rx) = tokio::sync::mpsc::channel(16);
+        let current = weights_tx.subscribe();
+        let answering = std::thread::spawn(move || {
+            let mut joins = 0;
+            while let Some(message) = rx.blocking_recv() {
+                match message {
+                    Inbound::Join { reply, .. } => {
+                        joins += 1;
+                        // A slow first answer: the actor repeats its join meanwhile
+                        // (at 5, 15, 35, 75 and 155 ms; the next, at 255 ms, comes after
+                        // the welcome).
+                        std::thread::sleep(JOIN_REPEAT * 2);
+                        let weights = current.borrow().clone();
+                        let welcome = Welcome { spec: spec.clone(), weights, starts: vec![1], snapshot: Vec::new() };
+                        let _ = reply.send(Ok(welcome));
+                    }
+                    Inbound::Episode { report, reply } => {
+                        let ack = Ack {
+                            sequence: report.origin.sequence,
+                            next_start: Some(1),
+                            stop: false,
+                            weights_version: current.borrow().version,
+                            accepted: true,
+                            shared: Vec::new(),
+                        };
+                        let _ = reply.send(Ok(ack));
+                    }
+                    Inbound::Left { .. } => {}
+                }
+            }
+            joins
+        });
+        (ExperimentLink { experiment_id: id.into(), inbound, weights }, weights_tx, answering)
+    }
+
+    /// Every message waiting for the actor, until none comes for a while.
+    fn drain(link: &mut ShmActorLink) -> Vec<ToActor> {
+        std::iter::from_fn(|| link.next(Duration::from_millis(300)).unwrap()).collect()
+    }
+
+    /// An actor that plays a long episode is sent one weights update, not one per version
+    /// published meanwhile: its queue stays within [`TO_ACTOR_BUFFER`] (a full one would
+    /// hold up every actor), and it never loads stale weights. Joins repeated while the
+    /// learner was slow to answer get one welcome.
+    #[test]
+    fn a_busy_local_actor_gets_one_welcome_and_only_the_newest_weights() {
+        let id = format!("weights-{}", std::process::id());
+        let (link, weights_tx, answering) = answering_loop(&id);
+        let stop = Arc::new(AtomicBool::new(false));
+        let server = {
+            let stop = stop.clone();
+            std::thread::spawn(move || serve(link, stop))
+        };
+        let mut actor = ShmActorLink::open(&id, "a-1").unwrap();
+        let request = JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "a-1".into() };
+        let welcome = actor.join(&request).unwrap();
+        assert_eq!(welcome.weights.version, 0);
+        assert!(drain(&mut actor).is_empty(), "one welcome for the repeated joins");
+        // The learner publishes five versions while the actor plays with version 0.
+        for version in 1..=5 {
+            let update = WeightsUpdate { version, safetensors: Arc::new(vec![version as u8; 8]) };
+            weights_tx.send(update).unwrap();
+            std::thread::sleep(Duration::from_millis(60));
+        }
+        let versions = |messages: &[ToActor]| -> Vec<u64> {
+            messages.iter().filter_map(|m| if let ToActor::Weights(w) = m { Some(w.version) } else { None }).collect()
+        };
+        let episode = |weights_version| {
+            let mut report = crate::transport::bench::episode_of(100, 0, 0);
+            report.origin =
+                EpisodeOrigin { experiment_id: id.clone(), actor_run_id: "a-1".into(), sequence: 0, weights_version };
+            report
+        };
+        // Only the first of them was sent.
+        assert_eq!(versions(&drain(&mut actor)), vec![1]);
+        // An episode played before loading it does not bring the next one.
+        actor.send(episode(0)).unwrap();
+        let answer = drain(&mut actor);
+        assert!(matches!(answer.as_slice(), [ToActor::Ack(_)]), "{answer:?}");
+        // One played with it brings the newest.
+        actor.send(episode(1)).unwrap();
+        assert_eq!(versions(&drain(&mut actor)), vec![5]);
+        stop.store(true, Ordering::SeqCst);
+        server.join().unwrap().unwrap();
+        assert_eq!(answering.join().unwrap(), 1, "the loop saw one join");
     }
 
     /// A local actor given an experiment no learner here serves (a typo) is told so,

@@ -33,6 +33,8 @@ use tokio::sync::{mpsc, watch};
 
 /// Episodes an actor may have under way at once (the starts it holds).
 pub const CREDITS: usize = 4;
+// A local actor's queue holds its acknowledgements, a welcome and a weights update.
+const _: () = assert!(CREDITS + 2 <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
 
