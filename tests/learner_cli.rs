@@ -93,6 +93,17 @@ fn bad_flags_are_refused_before_any_work() {
     assert!(String::from_utf8(out.stderr).unwrap().contains("--slip 1.2: not a probability"));
     let out = learner(&["solve", "cases/office_world.toml", "--horizon", "0"]);
     assert!(String::from_utf8(out.stderr).unwrap().contains("at least 1"));
+    // Every `--set` (train, bench scaling, ctl start) is parsed alike.
+    for command in
+        [&["train", "cases/sequential_delivery_0.toml"][..], &["bench", "scaling"], &["ctl", "start", "x.toml"]]
+    {
+        let out = learner(&[command, &["--set", "simulations"]].concat());
+        assert_eq!(out.status.code(), Some(2), "{command:?}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(err.contains("'simulations' for '--set <KEY=VALUE>': expected KEY=VALUE"), "{command:?}: {err}");
+    }
+    let out = learner(&["bench", "scaling", "--set", "simulations=400"]);
+    assert!(String::from_utf8(out.stderr).unwrap().contains("invalid settings: `simulations`: no such setting"));
 }
 
 #[test]

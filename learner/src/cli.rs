@@ -333,8 +333,8 @@ pub enum CtlCommand {
         case: PathBuf,
         /// Override a setting: slip, horizon, semantics, preset, seed, or any name under
         /// `training` in a run's config.json (e.g. search.simulations=400); repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        settings: Vec<String>,
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+        settings: Vec<(String, String)>,
     },
     /// Stop an experiment (it checkpoints and writes its run files).
     Stop { id: String },
@@ -384,8 +384,8 @@ pub struct TrainArgs {
     pub online_runs: usize,
     /// Override one setting of the preset, by its name in config.json, e.g.
     /// `--set search.simulations=400`; repeatable.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub settings: Vec<String>,
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+    pub settings: Vec<(String, String)>,
     /// Print summary.json on stdout instead of a report.
     #[arg(long)]
     pub json: bool,
@@ -509,6 +509,9 @@ pub enum BenchCommand {
         /// Measurements per actor count (alternating 1 and 2).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
+        /// Override a setting, as in `train` (e.g. statistics_every=1); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+        settings: Vec<(String, String)>,
     },
     /// Time LTLf → minimal DFA translation for every case file's formula.
     ///
@@ -527,6 +530,12 @@ pub enum BenchCommand {
 pub enum PresetArg {
     Paper,
     Best,
+}
+
+/// A `--set KEY=VALUE` flag, trimmed.
+fn setting(flag: &str) -> Result<(String, String), String> {
+    let (key, value) = flag.split_once('=').ok_or("expected KEY=VALUE, e.g. search.simulations=400")?;
+    Ok((key.trim().to_string(), value.trim().to_string()))
 }
 
 /// The preset's name as settings spell it.

@@ -477,16 +477,17 @@ fn episodes_between(
 /// per episode, which show the work two actors duplicate before their reports cross. (The two-actor run reaches the one-actor
 /// window's first episode about a second in, inside what the one-actor run skips as
 /// warm-up.)
-pub fn scaling(case: &Path, seconds: f64, repeat: usize) -> anyhow::Result<()> {
+pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, String)]) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
     anyhow::ensure!(seconds > 3.0, "--seconds {seconds}: more than the 3 s warm-up, please");
     let case = load_case(case)?;
-    let settings: Vec<(String, String)> = [("slip", "0.8"), ("target_fraction", "1"), ("max_seconds", "100000")]
+    let mut settings: Vec<(String, String)> = [("slip", "0.8"), ("target_fraction", "1"), ("max_seconds", "100000")]
         .iter()
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
-    let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
+    settings.extend(overrides.iter().cloned());
+    let config = RunConfig::build(&case, &settings).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
     const WARM_UP: Duration = Duration::from_secs(3);
     let window = Duration::from_secs_f64(seconds);
     // One measurement per round: one actor, two over the same episodes, two over the same seconds.

@@ -22,13 +22,7 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<()> {
                     std::fs::read_to_string(case).with_context(|| format!("{}: cannot read", case.display()))?;
                 // Check the file here too, for errors that name the user's own path.
                 let parsed = ltlzero::world::Case::load(case)?;
-                let settings = settings
-                    .iter()
-                    .map(|s| {
-                        let (k, v) = s.split_once('=').with_context(|| format!("--set {s}: expected KEY=VALUE"))?;
-                        Ok((k.trim().to_string(), v.trim().to_string()))
-                    })
-                    .collect::<anyhow::Result<Vec<_>>>()?;
+                let settings = settings.clone();
                 let id = client.start(&StartRequest { case_toml, case_name: parsed.name, settings }).await?;
                 println!("{id}");
             }

@@ -72,12 +72,7 @@ impl TrainRequest {
             ("target_fraction", target.map(|v| v.to_string())),
         ];
         all.extend(flags.into_iter().filter_map(|(k, v)| Some((k.to_string(), v?))));
-        for setting in settings {
-            let (key, value) = setting
-                .split_once('=')
-                .with_context(|| format!("--set {setting}: expected KEY=VALUE, e.g. search.simulations=400"))?;
-            all.push((key.trim().to_string(), value.trim().to_string()));
-        }
+        all.extend(settings.iter().cloned());
         let config = RunConfig::build(&case, &all).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
         let out = out.clone().unwrap_or_else(|| {
             PathBuf::from("runs").join(format!(
