@@ -7,9 +7,10 @@ use ltlzero::method::policy::{evaluate_online, evaluate_sampled};
 use ltlzero::method::training::{StopReason, train};
 use ltlzero::product::Product;
 use ltlzero::world::Case;
-use ltlzero_tests::{case_path, command};
+use ltlzero_tests::{Spawned, case_path, command, wait_until};
 use rand::SeedableRng;
 use serde_json::Value;
+use std::process::Stdio;
 
 fn product(name: &str, slip: f64) -> (Case, Product) {
     let case = Case::load(case_path(name)).unwrap();
@@ -121,6 +122,54 @@ fn train_and_eval(actors: &str) {
     assert_eq!(results[0]["horizon"], 30);
     assert_eq!(results[0]["success_exact"], 1.0, "the saved policy reproduces the run's score");
     assert_eq!(results[1]["horizon"], 40);
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// The processes whose parent is `parent` (from /proc: field 4 of each stat file).
+fn children_of(parent: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else { return Vec::new() };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            // The command sits in parentheses and may hold spaces: count fields after it.
+            let after = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+            after.split_whitespace().nth(1).and_then(|p| p.parse::<u32>().ok()) == Some(parent)
+        })
+        .collect()
+}
+
+/// SIGTERM (what a service manager or Kubernetes sends) stops `learner train --actors 2`
+/// as Ctrl-C does: the run's files are written and no actor outlives it.
+#[test]
+fn sigterm_stops_a_local_run_and_its_actors() {
+    let out = std::env::temp_dir().join(format!("ltlzero-sigterm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mut train = Spawned::spawn(
+        command("learner")
+            .args(["train", "cases/office_world.toml", "--slip", "0.8", "--target", "1", "--max-seconds", "120"])
+            .args(["--actors", "2", "--json", "--out"])
+            .arg(&out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    );
+    let pid = train.0.id();
+    let metrics = out.join("metrics.jsonl");
+    wait_until(60.0, "episodes from two actors", || {
+        children_of(pid).len() == 2 && std::fs::read_to_string(&metrics).is_ok_and(|m| m.lines().count() >= 2)
+    });
+    let actors = children_of(pid);
+    // SAFETY: a plain signal to a child this test started and still holds.
+    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGTERM) }, 0);
+    wait_until(30.0, "learner train to exit", || train.0.try_wait().unwrap().is_some());
+    assert!(train.0.wait().unwrap().success());
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(train.0.stdout.as_mut().unwrap(), &mut stdout).unwrap();
+    let summary: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(summary["stop_reason"], "stopped", "{summary}");
+    for actor in actors {
+        assert!(!std::path::Path::new(&format!("/proc/{actor}")).exists(), "actor {actor} outlived the run");
+    }
     std::fs::remove_dir_all(&out).unwrap();
 }
 

@@ -391,7 +391,8 @@ pub struct TrainArgs {
     pub json: bool,
     /// Actor processes playing episodes over shared memory, with the learner loop in this
     /// process; 0 trains in this process alone (the same seed then gives the same run).
-    /// Default: the number of cores.
+    /// Default: the number of cores. On Ctrl-C or SIGTERM the run stops, writes its files
+    /// and ends its actors.
     #[arg(long)]
     pub actors: Option<usize>,
 }

@@ -81,6 +81,8 @@ pub enum StopReason {
     TimeBudget,
     /// No start can succeed at this horizon: there is nothing to learn.
     Impossible,
+    /// Someone stopped it (`learner ctl stop`, Ctrl-C or SIGTERM): the learner service only.
+    Stopped,
 }
 
 impl StopReason {
@@ -91,11 +93,12 @@ impl StopReason {
             StopReason::EpisodeBudget => "episode-budget",
             StopReason::TimeBudget => "time-budget",
             StopReason::Impossible => "impossible",
+            StopReason::Stopped => "stopped",
         }
     }
 
     pub fn from_name(name: &str) -> Option<StopReason> {
-        [Self::Solved, Self::TargetReached, Self::EpisodeBudget, Self::TimeBudget, Self::Impossible]
+        [Self::Solved, Self::TargetReached, Self::EpisodeBudget, Self::TimeBudget, Self::Impossible, Self::Stopped]
             .into_iter()
             .find(|r| r.name() == name)
     }

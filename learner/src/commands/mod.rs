@@ -16,6 +16,29 @@ use anyhow::Context;
 use ltlzero::world::Case;
 use std::path::Path;
 
+/// Resolves on Ctrl-C or SIGTERM (what a terminal, a service manager and Kubernetes send
+/// to stop a process).
+pub(crate) async fn stop_signal() {
+    let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+    let terminated = async {
+        match terminate.as_mut() {
+            Some(t) => {
+                t.recv().await;
+            }
+            None => std::future::pending().await,
+        }
+    };
+    let interrupted = async {
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await
+        }
+    };
+    tokio::select! {
+        _ = interrupted => {}
+        _ = terminated => {}
+    }
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Dfa { formula, format } => dfa::run(&formula, format),

@@ -40,11 +40,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         std::io::stdout().flush()?;
         tracing::info!(%address, tls = tls.is_some(), token = args.token.is_some(), data_dir = %args.data_dir.display(), "learner serving");
         let shutdown = async {
-            let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = async { match terminate.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
-            }
+            super::stop_signal().await;
             tracing::info!("shutting down: checkpointing every experiment");
         };
         let health = match &args.health_listen {

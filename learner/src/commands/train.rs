@@ -208,13 +208,12 @@ fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Child
     Ok(children)
 }
 
-/// Sets the flag on Ctrl-C.
+/// Sets the flag on Ctrl-C or SIGTERM.
 fn on_interrupt(flag: Arc<AtomicBool>) {
     std::thread::spawn(move || {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_io().build().expect("a runtime");
-        if runtime.block_on(tokio::signal::ctrl_c()).is_ok() {
-            flag.store(true, Ordering::SeqCst);
-        }
+        runtime.block_on(super::stop_signal());
+        flag.store(true, Ordering::SeqCst);
     });
 }
 

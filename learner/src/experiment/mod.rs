@@ -592,7 +592,7 @@ impl Engine {
         (self.state, self.reason) = match reason {
             Some(r) if r.met() => (ExperimentState::Solved, r.name().to_string()),
             Some(r) => (ExperimentState::Stopped, r.name().to_string()),
-            None => (ExperimentState::Stopped, "stopped".to_string()),
+            None => (ExperimentState::Stopped, StopReason::Stopped.name().to_string()),
         };
         tracing::info!(
             experiment = %self.id,
@@ -619,7 +619,7 @@ impl Engine {
             seconds_episodes: self.seconds(),
             seconds_training: 0.0,
             seconds_evaluation: 0.0,
-            stop_reason: StopReason::from_name(&self.reason).unwrap_or(StopReason::TimeBudget),
+            stop_reason: StopReason::from_name(&self.reason).unwrap_or(StopReason::Stopped),
             success_exact: s.success_exact,
             optimum: self.learning.optimum(),
             valid_starts: self.learning.valid_starts().to_vec(),
