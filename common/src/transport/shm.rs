@@ -540,8 +540,8 @@ mod tests {
         assert!(nodes.count() > 0, "the node's files are under {TMPFS_ROOT}");
     }
 
-    /// A learner loop stand-in: welcomes every join (counting them) with the given
-    /// weights version and acknowledges every episode.
+    /// A learner loop stand-in: welcomes every join (counting them) with the current
+    /// weights, slowly, and acknowledges every episode.
     fn answering_loop(
         id: &str,
     ) -> (ExperimentLink, tokio::sync::watch::Sender<WeightsUpdate>, std::thread::JoinHandle<usize>) {
