@@ -19,13 +19,12 @@ use std::path::Path;
 /// Resolves on Ctrl-C or SIGTERM (what a terminal, a service manager and Kubernetes send
 /// to stop a process).
 pub(crate) async fn stop_signal() {
-    let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
     let terminated = async {
-        match terminate.as_mut() {
-            Some(t) => {
-                t.recv().await;
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut terminate) => {
+                terminate.recv().await;
             }
-            None => std::future::pending().await,
+            Err(_) => std::future::pending().await,
         }
     };
     let interrupted = async {
