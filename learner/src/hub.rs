@@ -100,14 +100,13 @@ impl Hub for LearnerHub {
     async fn stop(&self, experiment_id: &str) -> Result<ExperimentStatus, HubError> {
         let handle = self.get(experiment_id)?;
         handle.request_stop();
-        for _ in 0..600 {
-            let status = handle.status();
-            if status.state != ExperimentState::Running {
-                return Ok(status);
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
+        let status = tokio::task::spawn_blocking(move || handle.status_within(Duration::from_secs(30)))
+            .await
+            .map_err(|e| HubError::Internal(e.to_string()))?;
+        if status.state == ExperimentState::Running {
+            return Err(HubError::Internal(format!("experiment `{experiment_id}` did not stop within 30 s")));
         }
-        Err(HubError::Internal(format!("experiment `{experiment_id}` did not stop within 30 s")))
+        Ok(status)
     }
 
     fn status(&self, experiment_id: Option<&str>) -> Result<Vec<ExperimentStatus>, HubError> {

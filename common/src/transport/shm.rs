@@ -2,7 +2,8 @@
 //!
 //! Services, all named under `ltlzero/<experiment>/` (so experiments never mix):
 //! - `to-learner`: every actor publishes [`ToLearner`] envelopes; the learner subscribes.
-//! - `to-learner-event`: actors notify after publishing; the learner's thread sleeps on it.
+//! - `to-learner/event`: actors notify after publishing; the learner's thread sleeps on it
+//!   (and a [`ServeStop`] wakes it).
 //! - `actor/<run id>` and `actor/<run id>/event`: the learner publishes one actor's
 //!   welcome, acknowledgements and weights, and wakes it.
 //!
@@ -137,15 +138,24 @@ fn channel_service(node: &Node<S>, experiment_id: &str, ends: Ends) -> Result<Ch
         .max_nodes(publishers + 2)
         .open_or_create()
         .map_err(fail(format!("service {tail}")))?;
-    let event = node
-        .service_builder(&service_name(experiment_id, &format!("{tail}/event"))?)
+    Ok((data, event_service(node, experiment_id, ends)?))
+}
+
+/// A channel's wake-up events. Beside its publishers' notifiers there is room for one more
+/// (and its node): a [`ServeStop`]'s.
+fn event_service(
+    node: &Node<S>,
+    experiment_id: &str,
+    ends: Ends,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, ShmError> {
+    let Ends { tail, publishers, .. } = ends;
+    node.service_builder(&service_name(experiment_id, &format!("{tail}/event"))?)
         .event()
         .max_notifiers(publishers + 1)
         .max_listeners(2)
         .max_nodes(publishers + 2)
         .open_or_create()
-        .map_err(fail(format!("event {tail}")))?;
-    Ok((data, event))
+        .map_err(fail(format!("event {tail}")))
 }
 
 /// A channel's name under the experiment, its most publishers and its buffer.
@@ -159,9 +169,14 @@ struct Ends<'a> {
 /// Every actor publishes to the learner.
 const TO_LEARNER: Ends<'static> = Ends { tail: "to-learner", publishers: MAX_LOCAL_ACTORS, buffer: TO_LEARNER_BUFFER };
 
-/// The learner publishes to one actor.
+/// The learner publishes to one actor: `tail` is [`actor_channel`]'s name for it.
 fn to_actor(tail: &str) -> Ends<'_> {
     Ends { tail, publishers: 1, buffer: TO_ACTOR_BUFFER }
+}
+
+/// The name of the channel to one actor run.
+fn actor_channel(actor_run_id: &str) -> String {
+    format!("actor/{actor_run_id}")
 }
 
 struct Sender {
@@ -230,12 +245,47 @@ struct LocalActor {
     loaded: u64,
 }
 
-/// Serves one experiment's local actors until `stop` is set: forwards their joins and
+/// Ends a [`serve`] loop: sets its flag and wakes it, so that it ends at once rather than
+/// at its next timed wake-up (up to [`IDLE_WAKE`] later).
+#[derive(Clone)]
+pub struct ServeStop {
+    flag: Arc<AtomicBool>,
+    experiment_id: String,
+}
+
+/// How long the server waits for an actor's message before it looks at its weights and flag.
+const IDLE_WAKE: Duration = Duration::from_millis(50);
+
+impl ServeStop {
+    pub fn new(experiment_id: &str) -> ServeStop {
+        ServeStop { flag: Arc::new(AtomicBool::new(false)), experiment_id: experiment_id.to_string() }
+    }
+
+    pub fn request(&self) {
+        self.flag.store(true, Ordering::SeqCst);
+        // Ports stay on the thread that made them: a node and a notifier of its own.
+        let wake = || -> Result<(), ShmError> {
+            let node = node(&format!("ltlzero-stop-{}", self.experiment_id))?;
+            let event = event_service(&node, &self.experiment_id, TO_LEARNER)?;
+            event.notifier_builder().create().map_err(fail("stop notifier"))?.notify().map_err(fail("notify"))?;
+            Ok(())
+        };
+        if let Err(e) = wake() {
+            tracing::debug!(error = %e, "the shared-memory server ends at its next wake-up instead");
+        }
+    }
+
+    fn requested(&self) -> bool {
+        self.flag.load(Ordering::SeqCst)
+    }
+}
+
+/// Serves one experiment's local actors until `stop` is requested: forwards their joins and
 /// episodes to the learner loop behind `link` and publishes its answers and weights.
 /// An actor gets one welcome per batch of its repeated joins, and a weights update only
 /// once it has loaded the last one sent: the newest version then, so that its queue stays
 /// within [`TO_ACTOR_BUFFER`] however long its episodes, and it never loads stale weights.
-pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError> {
+pub fn serve(link: ExperimentLink, stop: ServeStop) -> Result<(), ShmError> {
     let id = link.experiment_id.clone();
     let node = node(&format!("ltlzero-learner-{id}"))?;
     let inbox = Receiver::new(&node, &id, TO_LEARNER)?;
@@ -245,10 +295,10 @@ pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError
     let mut newest: Option<(u64, Vec<u8>)> = None;
     let mut last_liveness = Instant::now();
     let mut malformed = 0u64;
-    while !stop.load(Ordering::Relaxed) {
+    while !stop.requested() {
         let mut answers: Vec<(String, oneshot::Receiver<Result<Ack, String>>)> = Vec::new();
         let mut welcomed = std::collections::HashSet::new();
-        let mut timeout = Duration::from_millis(50);
+        let mut timeout = IDLE_WAKE;
         while let Some(bytes) = inbox.receive(timeout)? {
             timeout = Duration::ZERO;
             match wire::decode_to_learner(&bytes) {
@@ -262,7 +312,7 @@ pub fn serve(link: ExperimentLink, stop: Arc<AtomicBool>) -> Result<(), ShmError
                             tracing::warn!(actor = %run, "refused: {MAX_LOCAL_ACTORS} local actors already");
                             continue;
                         }
-                        let sender = Sender::new(&node, &id, to_actor(&format!("actor/{run}")))?;
+                        let sender = Sender::new(&node, &id, to_actor(&actor_channel(&run)))?;
                         actors.insert(run.clone(), LocalActor { sender, sent: 0, loaded: 0 });
                     }
                     let (reply, answer) = oneshot::channel();
@@ -374,7 +424,7 @@ pub struct ShmActorLink {
 impl ShmActorLink {
     pub fn open(experiment_id: &str, actor_run_id: &str) -> Result<ShmActorLink, ShmError> {
         let node = node(&format!("ltlzero-actor-{actor_run_id}"))?;
-        let inbox = Receiver::new(&node, experiment_id, to_actor(&format!("actor/{actor_run_id}")))?;
+        let inbox = Receiver::new(&node, experiment_id, to_actor(&actor_channel(actor_run_id)))?;
         let outbox = Sender::new(&node, experiment_id, TO_LEARNER)?;
         Ok(ShmActorLink {
             _node: node,
@@ -603,7 +653,7 @@ mod tests {
     fn a_busy_local_actor_gets_one_welcome_and_only_the_newest_weights() {
         let id = format!("weights-{}", std::process::id());
         let (link, weights_tx, answering) = answering_loop(&id);
-        let stop = Arc::new(AtomicBool::new(false));
+        let stop = ServeStop::new(&id);
         let server = {
             let stop = stop.clone();
             std::thread::spawn(move || serve(link, stop))
@@ -637,9 +687,24 @@ mod tests {
         // One played with it brings the newest.
         actor.send(episode(1)).unwrap();
         assert_eq!(versions(&drain(&mut actor)), vec![5]);
-        stop.store(true, Ordering::SeqCst);
+        stop.request();
         server.join().unwrap().unwrap();
         assert_eq!(answering.join().unwrap(), 1, "the loop saw one join");
+    }
+
+    /// A stop request wakes the server's wait on its inbox: it need not wait out its idle
+    /// wake-up (which made every local run end up to 50 ms late).
+    #[test]
+    fn a_stop_request_wakes_the_server() {
+        let id = format!("stop-{}", std::process::id());
+        let node = node(&format!("ltlzero-learner-{id}")).unwrap();
+        let inbox = Receiver::new(&node, &id, TO_LEARNER).unwrap();
+        let stop = ServeStop::new(&id);
+        stop.request();
+        let mut events = 0;
+        inbox.listener.timed_wait(|_| events += 1, Duration::from_secs(10)).unwrap();
+        assert_eq!(events, 1);
+        assert!(stop.requested());
     }
 
     /// A local actor given an experiment no learner here serves (a typo) is told so,

@@ -222,7 +222,7 @@ fn on_interrupt(flag: Arc<AtomicBool>) {
 pub(crate) struct LocalRun {
     pub(crate) handle: experiment::ExperimentHandle,
     pub(crate) children: Children,
-    shm_stop: Arc<AtomicBool>,
+    shm_stop: ltlzero::transport::shm::ServeStop,
     shm: std::thread::JoinHandle<Result<(), ltlzero::transport::shm::ShmError>>,
 }
 
@@ -231,7 +231,7 @@ impl LocalRun {
     pub(crate) fn start(dir: &std::path::Path, spec: SpecFile, actors: usize) -> anyhow::Result<LocalRun> {
         let id = spec.experiment_id.clone();
         let handle = experiment::launch(dir, spec, LoopOptions::default())?;
-        let shm_stop = Arc::new(AtomicBool::new(false));
+        let shm_stop = ltlzero::transport::shm::ServeStop::new(&id);
         let shm = {
             let (link, stop) = (handle.link.clone(), shm_stop.clone());
             std::thread::Builder::new().name("shm".into()).spawn(move || ltlzero::transport::shm::serve(link, stop))?
@@ -246,10 +246,10 @@ impl LocalRun {
     pub(crate) fn finish(mut self, grace: Duration) -> anyhow::Result<()> {
         let deadline = Instant::now() + grace;
         while Instant::now() < deadline && self.children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
-            std::thread::sleep(Duration::from_millis(10));
+            std::thread::sleep(Duration::from_millis(2));
         }
         drop(self.children);
-        self.shm_stop.store(true, Ordering::SeqCst);
+        self.shm_stop.request();
         self.handle.request_stop();
         self.handle.shutdown();
         self.shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
@@ -283,8 +283,7 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     let mut progress = Progress::new(config.training.max_episodes, *quiet);
     let started = Instant::now();
     let result = loop {
-        std::thread::sleep(Duration::from_millis(20));
-        let status = handle.status();
+        let status = handle.status_within(Duration::from_millis(20));
         progress.show(status.episodes, status.successful_episodes, Some(status.success_exact), status.seconds);
         if status.state != ExperimentState::Running {
             break Ok(status);

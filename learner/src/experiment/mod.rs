@@ -75,6 +75,7 @@ impl SpecFile {
 #[derive(Default)]
 struct Shutdown {
     flag: AtomicBool,
+    /// Also a stop request's wake-up.
     wake: tokio::sync::Notify,
 }
 
@@ -90,10 +91,26 @@ impl Shutdown {
     }
 }
 
+/// The loop's latest status, and a wake-up for whoever waits for the experiment to end.
+struct StatusBoard {
+    status: Mutex<ExperimentStatus>,
+    ended: std::sync::Condvar,
+}
+
+impl StatusBoard {
+    fn post(&self, status: ExperimentStatus) {
+        let ended = status.state != ExperimentState::Running;
+        *self.status.lock().expect("status lock") = status;
+        if ended {
+            self.ended.notify_all();
+        }
+    }
+}
+
 /// A running (or ended) experiment, as the hub holds it.
 pub struct ExperimentHandle {
     pub link: ExperimentLink,
-    status: Arc<Mutex<ExperimentStatus>>,
+    status: Arc<StatusBoard>,
     stop: Arc<AtomicBool>,
     shutdown: Arc<Shutdown>,
     thread: Mutex<Option<std::thread::JoinHandle<()>>>,
@@ -101,7 +118,7 @@ pub struct ExperimentHandle {
 
 impl ExperimentHandle {
     pub fn status(&self) -> ExperimentStatus {
-        let mut status = self.status.lock().expect("status lock").clone();
+        let mut status = self.status.status.lock().expect("status lock").clone();
         let ended = self.thread.lock().expect("thread lock").as_ref().is_none_or(|t| t.is_finished());
         if ended && status.state == ExperimentState::Running && !self.shutdown.requested() {
             status.state = ExperimentState::Failed;
@@ -110,9 +127,18 @@ impl ExperimentHandle {
         status
     }
 
-    /// Asks the loop to end the experiment (state `stopped`).
+    /// The status as soon as the experiment has ended, or after `timeout` while it runs.
+    pub fn status_within(&self, timeout: Duration) -> ExperimentStatus {
+        let running = self.status.status.lock().expect("status lock");
+        let waited = self.status.ended.wait_timeout_while(running, timeout, |s| s.state == ExperimentState::Running);
+        drop(waited.expect("status lock"));
+        self.status()
+    }
+
+    /// Asks the loop to end the experiment (state `stopped`), waking it if it waits.
     pub fn request_stop(&self) {
         self.stop.store(true, Ordering::SeqCst);
+        self.shutdown.wake.notify_one();
     }
 
     /// Checkpoints and ends the loop without ending the experiment (it resumes when the
@@ -131,7 +157,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     let mut engine = Engine::open(dir, spec, options)?;
     let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
     engine.weights_tx = Some(weights_tx);
-    let status = Arc::new(Mutex::new(engine.status()));
+    let status = Arc::new(StatusBoard { status: Mutex::new(engine.status()), ended: std::sync::Condvar::new() });
     let stop = Arc::new(AtomicBool::new(false));
     let shutdown = Arc::new(Shutdown::default());
     let link = ExperimentLink { experiment_id: engine.id.clone(), inbound: inbound_tx, weights: weights_rx };
@@ -312,7 +338,7 @@ impl Engine {
     fn run(
         mut self,
         mut inbound: mpsc::Receiver<Inbound>,
-        status: &Mutex<ExperimentStatus>,
+        status: &StatusBoard,
         stop: &AtomicBool,
         shutdown: &Shutdown,
     ) {
@@ -350,7 +376,7 @@ impl Engine {
                 self.state = ExperimentState::Failed;
                 self.reason = format!("{e:#}");
             }
-            *status.lock().expect("status lock") = self.status();
+            status.post(self.status());
         }
         if let Err(e) = self.checkpoint() {
             tracing::error!(experiment = %self.id, error = format!("{e:#}"), "cannot write the final checkpoint");
