@@ -186,3 +186,32 @@ fn bad_settings_are_refused_with_their_name() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// `bench train --actors 0,2 --fresh` trains the same case both ways, each run a fresh
+/// `learner train` process, and compares them: a row per actor count and their ratio.
+#[test]
+fn bench_train_compares_actor_counts_seed_by_seed() {
+    let dir = std::env::temp_dir().join(format!("ltlzero-bench-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(case_path("sequential_delivery_1"), dir.join("sequential_delivery_1.toml")).unwrap();
+    let out = command("learner")
+        .args(["bench", "train", "--seeds", "2", "--actors", "0,2", "--fresh", "--cases"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("sequential_delivery_1"))
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    for (row, actors) in rows.iter().zip(["0", "2"]) {
+        assert_eq!((row[2], row[4]), (actors, "100.00%"), "every run solves it: {text}");
+        assert!(row[7].parse::<f64>().unwrap() > 0.0, "{text}");
+    }
+    assert!(text.contains("median s with 2 actors / with 0:"), "{text}");
+    assert_eq!(text.lines().filter(|l| l.starts_with("all cases, actors")).count(), 2, "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

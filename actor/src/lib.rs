@@ -69,7 +69,16 @@ pub fn settle_thread_count(threads: Option<usize>) {
         let threads = threads.unwrap_or_else(ltlzero::network::cpu_threads);
         // SAFETY: called first in `main`, while the process has a single thread.
         unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+        THREADS_CHOSEN_HERE.store(true, std::sync::atomic::Ordering::Relaxed);
     }
+}
+
+static THREADS_CHOSEN_HERE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether `RAYON_NUM_THREADS` is [`settle_thread_count`]'s choice rather than the
+/// user's: a child process should then make its own.
+pub fn thread_count_chosen_here() -> bool {
+    THREADS_CHOSEN_HERE.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Logs to stderr (coloured only on a terminal) at RUST_LOG's level, `default_level` without it:

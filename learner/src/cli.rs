@@ -404,7 +404,6 @@ impl Command {
         match self {
             Command::Train(args) => args.actors != Some(0),
             Command::Bench(BenchCommand::Scaling { .. }) => true,
-            Command::Bench(BenchCommand::Train { actors, .. }) => *actors > 0,
             _ => false,
         }
     }
@@ -452,8 +451,14 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 60.0)]
         max_seconds: f64,
         /// Local actor processes per run (0: the single-process trainer, in this process).
-        #[arg(long, default_value_t = 0)]
-        actors: usize,
+        /// A list (--actors 0,2) trains with each in turn at every seed and compares them.
+        #[arg(long, value_delimiter = ',', default_value = "0")]
+        actors: Vec<usize>,
+        /// Run each training as its own `learner train` process, as a person runs it, also
+        /// with --actors 0: a fresh process each time, not this one warmed by the runs
+        /// before. (Runs with actors always are.) For comparing --actors 0 with others.
+        #[arg(long)]
+        fresh: bool,
     },
     /// Network forward latency at batch 1 and 64, and one training step at batch 32.
     ///

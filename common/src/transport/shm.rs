@@ -285,10 +285,18 @@ impl ServeStop {
 /// An actor gets one welcome per batch of its repeated joins, and a weights update only
 /// once it has loaded the last one sent: the newest version then, so that its queue stays
 /// within [`TO_ACTOR_BUFFER`] however long its episodes, and it never loads stale weights.
-pub fn serve(link: ExperimentLink, stop: ServeStop) -> Result<(), ShmError> {
-    let id = link.experiment_id.clone();
+///
+/// It subscribes first and then waits for the loop's link (none: it ends), so that actors
+/// started while the loop opens are heard: their joins wait in its inbox, not lost.
+pub fn serve(
+    experiment_id: &str,
+    link: std::sync::mpsc::Receiver<ExperimentLink>,
+    stop: ServeStop,
+) -> Result<(), ShmError> {
+    let id = experiment_id.to_string();
     let node = node(&format!("ltlzero-learner-{id}"))?;
     let inbox = Receiver::new(&node, &id, TO_LEARNER)?;
+    let Ok(link) = link.recv() else { return Ok(()) };
     let mut actors: HashMap<String, LocalActor> = HashMap::new();
     let mut weights = link.weights.clone();
     // The newest weights, encoded once for every actor.
@@ -654,9 +662,11 @@ mod tests {
         let id = format!("weights-{}", std::process::id());
         let (link, weights_tx, answering) = answering_loop(&id);
         let stop = ServeStop::new(&id);
+        let (link_tx, link_rx) = std::sync::mpsc::channel();
+        link_tx.send(link).unwrap();
         let server = {
-            let stop = stop.clone();
-            std::thread::spawn(move || serve(link, stop))
+            let (id, stop) = (id.clone(), stop.clone());
+            std::thread::spawn(move || serve(&id, link_rx, stop))
         };
         let mut actor = ShmActorLink::open(&id, "a-1").unwrap();
         let request = JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "a-1".into() };

@@ -138,6 +138,44 @@ pub fn network(case: &Path, repeat: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Where `bench train` trains.
+#[derive(Clone, Copy)]
+pub enum Trainer {
+    /// The single-process trainer, in this process.
+    Here,
+    /// Each run as its own `learner train --actors N` process.
+    OwnProcess { actors: usize },
+}
+
+impl Trainer {
+    fn label(self) -> String {
+        match self {
+            Trainer::Here => "0 here".into(),
+            Trainer::OwnProcess { actors } => actors.to_string(),
+        }
+    }
+}
+
+/// What one trainer's runs of one case gave.
+#[derive(Default)]
+struct CaseRuns {
+    seconds: Vec<f64>,
+    episodes: Vec<usize>,
+    optimum: f64,
+    min_exact: f64,
+    min_ratio: f64,
+}
+
+impl CaseRuns {
+    fn median_seconds(&self) -> f64 {
+        let mut seconds = self.seconds.clone();
+        seconds.sort_by(f64::total_cmp);
+        seconds[seconds.len() / 2]
+    }
+}
+
+/// Trains every case from scratch with each trainer, seeds 0..N, the trainers taking
+/// turns at every seed (so that a slow spell of the machine hits them alike).
 pub fn train(
     dir: &Path,
     slip: f64,
@@ -145,67 +183,93 @@ pub fn train(
     preset: PresetArg,
     seeds: u64,
     max_seconds: f64,
-    actors: usize,
+    trainers: &[Trainer],
 ) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&slip), "--slip {slip}: not a probability in [0, 1]");
     anyhow::ensure!(
         horizon.is_none_or(|t| t >= 1),
         "--horizon: a horizon counts the states of a trajectory and is at least 1"
     );
+    anyhow::ensure!(!trainers.is_empty(), "--actors: give at least one count");
     let preset = Preset::from(preset);
     let cases = load_case_dir(dir)?;
     println!(
-        "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, {actors} actors, RAYON_NUM_THREADS={}",
+        "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, RAYON_NUM_THREADS={}; \
+         actors per run: {} (\"0 here\": the single-process trainer in this process; else a `learner train` process per run)",
         preset.name(),
-        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into())
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into()),
+        trainers.iter().map(|t| t.label()).collect::<Vec<_>>().join(", ")
     );
     println!(
-        "{:<24} {:>4} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9}",
-        "case", "T", "optimum", "min exact", "min ratio", "episodes", "median s", "max s"
+        "{:<24} {:>4} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9}",
+        "case", "T", "actors", "optimum", "min exact", "min ratio", "episodes", "median s", "max s"
     );
+    let mut sums = vec![0.0; trainers.len()];
     for case in &cases {
         let horizon =
             horizon.or(if slip >= 1.0 { case.paper.deterministic_horizon } else { None }).unwrap_or(case.horizon);
         let product = Product::new(case.world.clone().with_slip(slip), &case.formula)?;
-        let mut seconds = Vec::new();
-        let mut episodes = Vec::new();
-        let (mut min_exact, mut min_ratio, mut optimum) = (f64::INFINITY, f64::INFINITY, 0.0);
+        let mut all: Vec<CaseRuns> = trainers
+            .iter()
+            .map(|_| CaseRuns { min_exact: f64::INFINITY, min_ratio: f64::INFINITY, ..Default::default() })
+            .collect();
         for seed in 0..seeds.max(1) {
-            let mut config = preset.config(slip);
-            config.seed = seed;
-            config.max_seconds = max_seconds;
-            let (train_seconds, run_episodes, run_optimum, exact) = if actors == 0 {
-                let (_, outcome) = training::train(&product, horizon, case.semantics, &config, &mut |_| {})?;
-                (outcome.train_seconds, outcome.episodes, outcome.optimum, outcome.success_exact)
-            } else {
-                let summary = train_with_actors(case, preset, slip, horizon, seed, max_seconds, actors)?;
-                (summary.train_seconds, summary.episodes, summary.optimum, summary.success_exact)
-            };
-            seconds.push(train_seconds);
-            episodes.push(run_episodes);
-            optimum = run_optimum;
-            min_exact = min_exact.min(exact);
-            min_ratio = min_ratio.min(if run_optimum > 0.0 { exact / run_optimum } else { 0.0 });
+            for (trainer, runs) in trainers.iter().zip(&mut all) {
+                let (train_seconds, episodes, optimum, exact) = match *trainer {
+                    Trainer::Here => {
+                        let mut config = preset.config(slip);
+                        config.seed = seed;
+                        config.max_seconds = max_seconds;
+                        let (_, outcome) = training::train(&product, horizon, case.semantics, &config, &mut |_| {})?;
+                        (outcome.train_seconds, outcome.episodes, outcome.optimum, outcome.success_exact)
+                    }
+                    Trainer::OwnProcess { actors } => {
+                        let summary = train_in_own_process(case, preset, slip, horizon, seed, max_seconds, actors)?;
+                        (summary.train_seconds, summary.episodes, summary.optimum, summary.success_exact)
+                    }
+                };
+                runs.seconds.push(train_seconds);
+                runs.episodes.push(episodes);
+                runs.optimum = optimum;
+                runs.min_exact = runs.min_exact.min(exact);
+                runs.min_ratio = runs.min_ratio.min(if optimum > 0.0 { exact / optimum } else { 0.0 });
+            }
         }
-        seconds.sort_by(f64::total_cmp);
-        episodes.sort_unstable();
-        println!(
-            "{:<24} {:>4} {:>8.2}% {:>8.2}% {:>9.3} {:>8} {:>8.2} {:>9.2}",
-            case.name,
-            horizon,
-            100.0 * optimum,
-            100.0 * min_exact,
-            min_ratio,
-            episodes[episodes.len() / 2],
-            seconds[seconds.len() / 2],
-            seconds[seconds.len() - 1]
-        );
+        for ((trainer, runs), sum) in trainers.iter().zip(&mut all).zip(&mut sums) {
+            runs.episodes.sort_unstable();
+            let median = runs.median_seconds();
+            *sum += median;
+            println!(
+                "{:<24} {:>4} {:>7} {:>8.2}% {:>8.2}% {:>9.3} {:>8} {:>8.3} {:>9.3}",
+                case.name,
+                horizon,
+                trainer.label(),
+                100.0 * runs.optimum,
+                100.0 * runs.min_exact,
+                runs.min_ratio,
+                runs.episodes[runs.episodes.len() / 2],
+                median,
+                runs.seconds.iter().copied().fold(0.0, f64::max)
+            );
+        }
+        for (trainer, runs) in trainers.iter().zip(&all).skip(1) {
+            println!(
+                "{:<24} median s with {} actors / with {}: {:.2}",
+                "",
+                trainer.label(),
+                trainers[0].label(),
+                runs.median_seconds() / all[0].median_seconds().max(1e-9)
+            );
+        }
+    }
+    for (trainer, sum) in trainers.iter().zip(&sums) {
+        println!("all cases, actors {}: {sum:.3} s (the sum of the medians)", trainer.label());
     }
     Ok(())
 }
 
 /// One `learner train --actors N` run of this executable, its summary.
-fn train_with_actors(
+fn train_in_own_process(
     case: &ltlzero::world::Case,
     preset: Preset,
     slip: f64,
@@ -217,7 +281,12 @@ fn train_with_actors(
     let out = std::env::temp_dir().join(format!("ltlzero-bench-{}-{}-{seed}", std::process::id(), case.name));
     let file = out.with_extension("toml");
     std::fs::write(&file, &case.source)?;
-    let run = std::process::Command::new(std::env::current_exe()?)
+    let mut command = std::process::Command::new(std::env::current_exe()?);
+    if actor::thread_count_chosen_here() {
+        // The run picks its threads as a person's run would, not as this process did.
+        command.env_remove("RAYON_NUM_THREADS");
+    }
+    let run = command
         .arg("train")
         .arg(&file)
         .args(["--preset", preset.name(), "--slip", &slip.to_string(), "--horizon", &horizon.to_string()])
@@ -226,7 +295,7 @@ fn train_with_actors(
         .arg(&out)
         .stderr(std::process::Stdio::null())
         .output()?;
-    anyhow::ensure!(run.status.success(), "{}: training with actors failed", case.name);
+    anyhow::ensure!(run.status.success(), "{}: `learner train --actors {actors}` failed", case.name);
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_file(&file);
     Ok(serde_json::from_slice(&run.stdout)?)

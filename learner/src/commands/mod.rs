@@ -64,8 +64,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(&args),
         Command::Actor(args) => actor::run(&args),
         Command::Ctl(args) => ctl::run(&args),
-        Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds, actors }) => {
-            bench::train(&cases, slip, horizon, preset, seeds, max_seconds, actors)
+        Command::Bench(BenchCommand::Train { cases, slip, horizon, preset, seeds, max_seconds, actors, fresh }) => {
+            let trainers: Vec<bench::Trainer> = actors
+                .iter()
+                .map(|&actors| match actors {
+                    0 if !fresh => bench::Trainer::Here,
+                    _ => bench::Trainer::OwnProcess { actors },
+                })
+                .collect();
+            bench::train(&cases, slip, horizon, preset, seeds, max_seconds, &trainers)
         }
     }
 }

@@ -230,13 +230,18 @@ impl LocalRun {
     /// Launches the experiment in `dir`, its shared-memory server and `actors` actors.
     pub(crate) fn start(dir: &std::path::Path, spec: SpecFile, actors: usize) -> anyhow::Result<LocalRun> {
         let id = spec.experiment_id.clone();
-        let handle = experiment::launch(dir, spec, LoopOptions::default())?;
+        // The server subscribes and the actors start while the loop opens.
         let shm_stop = ltlzero::transport::shm::ServeStop::new(&id);
+        let (link_tx, link_rx) = std::sync::mpsc::channel();
         let shm = {
-            let (link, stop) = (handle.link.clone(), shm_stop.clone());
-            std::thread::Builder::new().name("shm".into()).spawn(move || ltlzero::transport::shm::serve(link, stop))?
+            let (id, stop) = (id.clone(), shm_stop.clone());
+            std::thread::Builder::new()
+                .name("shm".into())
+                .spawn(move || ltlzero::transport::shm::serve(&id, link_rx, stop))?
         };
         let children = spawn_local_actors(&id, actors)?;
+        let handle = experiment::launch(dir, spec, LoopOptions::default())?;
+        let _ = link_tx.send(handle.link.clone());
         Ok(LocalRun { handle, children, shm_stop, shm })
     }
 
