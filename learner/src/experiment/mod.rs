@@ -128,11 +128,21 @@ impl ExperimentHandle {
     }
 
     /// The status as soon as the experiment has ended, or after `timeout` while it runs.
+    /// The loop signals its end; a loop that died without ending the experiment is seen
+    /// within a tenth of a second.
     pub fn status_within(&self, timeout: Duration) -> ExperimentStatus {
-        let running = self.status.status.lock().expect("status lock");
-        let waited = self.status.ended.wait_timeout_while(running, timeout, |s| s.state == ExperimentState::Running);
-        drop(waited.expect("status lock"));
-        self.status()
+        let deadline = Instant::now() + timeout;
+        loop {
+            let status = self.status();
+            let left = deadline.saturating_duration_since(Instant::now());
+            if status.state != ExperimentState::Running || left.is_zero() {
+                return status;
+            }
+            let running = self.status.status.lock().expect("status lock");
+            let slice = left.min(Duration::from_millis(100));
+            let waited = self.status.ended.wait_timeout_while(running, slice, |s| s.state == ExperimentState::Running);
+            drop(waited.expect("status lock"));
+        }
     }
 
     /// Asks the loop to end the experiment (state `stopped`), waking it if it waits.
