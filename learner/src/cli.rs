@@ -433,6 +433,8 @@ pub enum BenchCommand {
     /// Set RAYON_NUM_THREADS=1 for one core.
     ///
     /// Example: RAYON_NUM_THREADS=1 learner bench train --slip 1 --preset best --seeds 3
+    ///
+    /// One process against two actors, run by run: learner bench train --seeds 3 --actors 0,2 --fresh
     Train {
         /// Directory of case files.
         #[arg(long, default_value = "cases")]
