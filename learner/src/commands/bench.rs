@@ -150,7 +150,7 @@ pub enum Trainer {
 impl Trainer {
     fn label(self) -> String {
         match self {
-            Trainer::Here => "0 here".into(),
+            Trainer::Here => "0-here".into(),
             Trainer::OwnProcess { actors } => actors.to_string(),
         }
     }
@@ -195,7 +195,7 @@ pub fn train(
     let cases = load_case_dir(dir)?;
     println!(
         "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, RAYON_NUM_THREADS={}; \
-         actors per run: {} (\"0 here\": the single-process trainer in this process; else a `learner train` process per run)",
+         actors per run: {} (\"0-here\": the single-process trainer in this process; else a `learner train` process per run)",
         preset.name(),
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into()),
         trainers.iter().map(|t| t.label()).collect::<Vec<_>>().join(", ")
