@@ -235,9 +235,9 @@ pub fn train(
                 runs.min_ratio = runs.min_ratio.min(if optimum > 0.0 { exact / optimum } else { 0.0 });
             }
         }
-        for ((trainer, runs), sum) in trainers.iter().zip(&mut all).zip(&mut sums) {
+        let medians: Vec<f64> = all.iter().map(CaseRuns::median_seconds).collect();
+        for (((trainer, runs), &median), sum) in trainers.iter().zip(&mut all).zip(&medians).zip(&mut sums) {
             runs.episodes.sort_unstable();
-            let median = runs.median_seconds();
             *sum += median;
             println!(
                 "{:<24} {:>4} {:>7} {:>8.2}% {:>8.2}% {:>9.3} {:>8} {:>8.3} {:>9.3}",
@@ -252,13 +252,13 @@ pub fn train(
                 runs.seconds.iter().copied().fold(0.0, f64::max)
             );
         }
-        for (trainer, runs) in trainers.iter().zip(&all).skip(1) {
+        for (trainer, median) in trainers.iter().zip(&medians).skip(1) {
             println!(
                 "{:<24} median s with {} actors / with {}: {:.2}",
                 "",
                 trainer.label(),
                 trainers[0].label(),
-                runs.median_seconds() / all[0].median_seconds().max(1e-9)
+                median / medians[0].max(1e-9)
             );
         }
     }
