@@ -193,6 +193,11 @@ impl State {
                 self.shared.extend(ack.shared);
                 Ok(())
             }
+            // The end travels with the final weights: nothing left to play them in.
+            ToActor::Weights(update) if update.last => {
+                self.stop = true;
+                Ok(())
+            }
             ToActor::Weights(update) => self.load(&update),
             ToActor::Refused(reason) => Err(LinkError::Refused(reason)),
             ToActor::Welcome(_) => Ok(()),

@@ -128,7 +128,7 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
     let runtime = tokio::runtime::Runtime::new()?;
     runtime.block_on(async move {
         let (inbound, mut inbox) = mpsc::channel::<Inbound>(1024);
-        let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()) };
+        let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()), last: false };
         let (_weights_tx, weights_rx) = watch::channel(weights);
         let link = ExperimentLink { experiment_id: "bench".into(), inbound, weights: weights_rx };
         let epoch = Instant::now();

@@ -23,11 +23,16 @@ pub struct ExperimentSpec {
 pub struct WeightsUpdate {
     pub version: u64,
     pub safetensors: Arc<Vec<u8>>,
+    /// The experiment has ended: these are its final weights, and actors play no more.
+    /// The end travels with the weights broadcast, so that an actor hears it at once
+    /// instead of with the acknowledgement of its next episode.
+    pub last: bool,
 }
 
 impl std::fmt::Debug for WeightsUpdate {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "WeightsUpdate {{ version: {}, {} bytes }}", self.version, self.safetensors.len())
+        let last = if self.last { ", the last" } else { "" };
+        write!(f, "WeightsUpdate {{ version: {}, {} bytes{last} }}", self.version, self.safetensors.len())
     }
 }
 

@@ -63,9 +63,9 @@ const MOST_JOINS: u128 = {
 const TO_LEARNER_BUFFER: usize = 128;
 const _: () = assert!(MOST_JOINS + TO_ACTOR_BUFFER as u128 <= TO_LEARNER_BUFFER as u128);
 /// An actor's queue from the learner: its welcome (one per batch of joins), an
-/// acknowledgement per episode in flight, and one weights update (the next is sent once
-/// the actor's episodes show it has loaded the last). The learner's credits per actor
-/// must leave room for the other two.
+/// acknowledgement per episode in flight, one weights update (the next is sent once the
+/// actor's episodes show it has loaded the last) and the experiment's last weights. The
+/// learner's credits per actor must leave room for the other three.
 pub const TO_ACTOR_BUFFER: usize = 16;
 
 /// Why shared memory failed.
@@ -285,6 +285,7 @@ impl ServeStop {
 /// An actor gets one welcome per batch of its repeated joins, and a weights update only
 /// once it has loaded the last one sent: the newest version then, so that its queue stays
 /// within [`TO_ACTOR_BUFFER`] however long its episodes, and it never loads stale weights.
+/// The experiment's last weights go to every actor at once: they end its session.
 ///
 /// It subscribes first and then waits for the loop's link (none: it ends), so that actors
 /// started while the loop opens are heard: their joins wait in its inbox, not lost.
@@ -299,8 +300,8 @@ pub fn serve(
     let Ok(link) = link.recv() else { return Ok(()) };
     let mut actors: HashMap<String, LocalActor> = HashMap::new();
     let mut weights = link.weights.clone();
-    // The newest weights, encoded once for every actor.
-    let mut newest: Option<(u64, Vec<u8>)> = None;
+    // The newest weights (version, whether the last), encoded once for every actor.
+    let mut newest: Option<(u64, bool, Vec<u8>)> = None;
     let mut last_liveness = Instant::now();
     let mut malformed = 0u64;
     while !stop.requested() {
@@ -367,10 +368,10 @@ pub fn serve(
         }
         if weights.has_changed().unwrap_or(false) {
             let update = weights.borrow_and_update().clone();
-            newest = Some((update.version, wire::encode_to_actor("", &ToActor::Weights(update))));
+            newest = Some((update.version, update.last, wire::encode_to_actor("", &ToActor::Weights(update))));
         }
-        if let Some((version, bytes)) = &newest {
-            for actor in actors.values_mut().filter(|a| a.sent < *version && a.loaded >= a.sent) {
+        if let Some((version, last, bytes)) = &newest {
+            for actor in actors.values_mut().filter(|a| a.sent < *version && (*last || a.loaded >= a.sent)) {
                 actor.sender.send(bytes)?;
                 actor.sent = *version;
             }
@@ -611,7 +612,7 @@ mod tests {
             case_name: case.name.clone(),
             config: crate::method::config::RunConfig::build(&case, &[]).unwrap(),
         };
-        let first = WeightsUpdate { version: 0, safetensors: Arc::new(vec![0; 8]) };
+        let first = WeightsUpdate { version: 0, safetensors: Arc::new(vec![0; 8]), last: false };
         let (weights_tx, weights) = tokio::sync::watch::channel(first);
         let (inbound, mut rx) = tokio::sync::mpsc::channel(16);
         let current = weights_tx.subscribe();
@@ -653,53 +654,101 @@ mod tests {
         std::iter::from_fn(|| link.next(Duration::from_millis(300)).unwrap()).collect()
     }
 
+    /// A server in front of an [`answering_loop`], and an actor it has welcomed.
+    struct Served {
+        id: String,
+        actor: ShmActorLink,
+        weights_tx: tokio::sync::watch::Sender<WeightsUpdate>,
+        stop: ServeStop,
+        server: std::thread::JoinHandle<Result<(), ShmError>>,
+        answering: std::thread::JoinHandle<usize>,
+    }
+
+    impl Served {
+        fn start(id: &str) -> Served {
+            let (link, weights_tx, answering) = answering_loop(id);
+            let stop = ServeStop::new(id);
+            let (link_tx, link_rx) = std::sync::mpsc::channel();
+            link_tx.send(link).unwrap();
+            let server = {
+                let (id, stop) = (id.to_string(), stop.clone());
+                std::thread::spawn(move || serve(&id, link_rx, stop))
+            };
+            let mut actor = ShmActorLink::open(id, "a-1").unwrap();
+            let request = JoinRequest { experiment_id: Some(id.into()), actor_run_id: "a-1".into() };
+            let welcome = actor.join(&request).unwrap();
+            assert_eq!(welcome.weights.version, 0);
+            Served { id: id.into(), actor, weights_tx, stop, server, answering }
+        }
+
+        fn publish(&self, version: u64, last: bool) {
+            self.weights_tx
+                .send(WeightsUpdate { version, safetensors: Arc::new(vec![version as u8; 8]), last })
+                .unwrap();
+        }
+
+        /// Stops the server; the joins the loop saw.
+        fn end(self) -> usize {
+            self.stop.request();
+            self.server.join().unwrap().unwrap();
+            self.answering.join().unwrap()
+        }
+    }
+
+    /// The weights versions among `messages`, with whether each is the last.
+    fn versions(messages: &[ToActor]) -> Vec<(u64, bool)> {
+        messages
+            .iter()
+            .filter_map(|m| if let ToActor::Weights(w) = m { Some((w.version, w.last)) } else { None })
+            .collect()
+    }
+
     /// An actor that plays a long episode is sent one weights update, not one per version
     /// published meanwhile: its queue stays within [`TO_ACTOR_BUFFER`] (a full one would
     /// hold up every actor), and it never loads stale weights. Joins repeated while the
     /// learner was slow to answer get one welcome.
     #[test]
     fn a_busy_local_actor_gets_one_welcome_and_only_the_newest_weights() {
-        let id = format!("weights-{}", std::process::id());
-        let (link, weights_tx, answering) = answering_loop(&id);
-        let stop = ServeStop::new(&id);
-        let (link_tx, link_rx) = std::sync::mpsc::channel();
-        link_tx.send(link).unwrap();
-        let server = {
-            let (id, stop) = (id.clone(), stop.clone());
-            std::thread::spawn(move || serve(&id, link_rx, stop))
-        };
-        let mut actor = ShmActorLink::open(&id, "a-1").unwrap();
-        let request = JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "a-1".into() };
-        let welcome = actor.join(&request).unwrap();
-        assert_eq!(welcome.weights.version, 0);
-        assert!(drain(&mut actor).is_empty(), "one welcome for the repeated joins");
+        let mut served = Served::start(&format!("weights-{}", std::process::id()));
+        assert!(drain(&mut served.actor).is_empty(), "one welcome for the repeated joins");
         // The learner publishes five versions while the actor plays with version 0.
         for version in 1..=5 {
-            let update = WeightsUpdate { version, safetensors: Arc::new(vec![version as u8; 8]) };
-            weights_tx.send(update).unwrap();
+            served.publish(version, false);
             std::thread::sleep(Duration::from_millis(60));
         }
-        let versions = |messages: &[ToActor]| -> Vec<u64> {
-            messages.iter().filter_map(|m| if let ToActor::Weights(w) = m { Some(w.version) } else { None }).collect()
-        };
         let episode = |weights_version| {
             let mut report = crate::transport::bench::episode_of(100, 0, 0);
-            report.origin =
-                EpisodeOrigin { experiment_id: id.clone(), actor_run_id: "a-1".into(), sequence: 0, weights_version };
+            report.origin = EpisodeOrigin {
+                experiment_id: served.id.clone(),
+                actor_run_id: "a-1".into(),
+                sequence: 0,
+                weights_version,
+            };
             report
         };
+        let (played_with_0, played_with_1) = (episode(0), episode(1));
         // Only the first of them was sent.
-        assert_eq!(versions(&drain(&mut actor)), vec![1]);
+        assert_eq!(versions(&drain(&mut served.actor)), vec![(1, false)]);
         // An episode played before loading it does not bring the next one.
-        actor.send(episode(0)).unwrap();
-        let answer = drain(&mut actor);
+        served.actor.send(played_with_0).unwrap();
+        let answer = drain(&mut served.actor);
         assert!(matches!(answer.as_slice(), [ToActor::Ack(_)]), "{answer:?}");
         // One played with it brings the newest.
-        actor.send(episode(1)).unwrap();
-        assert_eq!(versions(&drain(&mut actor)), vec![5]);
-        stop.request();
-        server.join().unwrap().unwrap();
-        assert_eq!(answering.join().unwrap(), 1, "the loop saw one join");
+        served.actor.send(played_with_1).unwrap();
+        assert_eq!(versions(&drain(&mut served.actor)), vec![(5, false)]);
+        assert_eq!(served.end(), 1, "the loop saw one join");
+    }
+
+    /// The experiment's last weights reach an actor at once, even one that has not loaded
+    /// the update before them: they end its session, which should not wait for an episode.
+    #[test]
+    fn the_last_weights_reach_a_busy_actor_at_once() {
+        let mut served = Served::start(&format!("last-{}", std::process::id()));
+        served.publish(1, false);
+        assert_eq!(versions(&drain(&mut served.actor)), vec![(1, false)]);
+        served.publish(2, true);
+        assert_eq!(versions(&drain(&mut served.actor)), vec![(2, true)]);
+        served.end();
     }
 
     /// A stop request wakes the server's wait on its inbox: it need not wait out its idle

@@ -316,6 +316,7 @@ pub(super) fn weights_to_pb(weights: &WeightsUpdate) -> pb::Weights {
         version: weights.version,
         safetensors: weights.safetensors.to_vec(),
         sha256: Sha256::digest(weights.safetensors.as_slice()).to_vec(),
+        last: weights.last,
     }
 }
 
@@ -323,7 +324,7 @@ pub(super) fn weights_from_pb(message: pb::Weights) -> Result<WeightsUpdate, Wir
     if Sha256::digest(&message.safetensors).as_slice() != message.sha256.as_slice() {
         return Err(WireError::Checksum { version: message.version });
     }
-    Ok(WeightsUpdate { version: message.version, safetensors: Arc::new(message.safetensors) })
+    Ok(WeightsUpdate { version: message.version, safetensors: Arc::new(message.safetensors), last: message.last })
 }
 
 pub(super) fn spec_to_pb(spec: &ExperimentSpec) -> pb::ExperimentSpec {
@@ -611,7 +612,7 @@ mod tests {
                 case_name: case.name.clone(),
                 config: RunConfig::build(&case, &[]).unwrap(),
             },
-            weights: WeightsUpdate { version: 3, safetensors: Arc::new(vec![1, 2, 3]) },
+            weights: WeightsUpdate { version: 3, safetensors: Arc::new(vec![1, 2, 3]), last: false },
             starts: vec![4, 5],
             snapshot: report().statistics,
         };
@@ -695,7 +696,8 @@ mod tests {
 
     #[test]
     fn weights_round_trip_and_corruption_is_caught() {
-        let weights = WeightsUpdate { version: 5, safetensors: Arc::new(b"safetensors bytes".to_vec()) };
+        // The last weights: the experiment's end travels with them.
+        let weights = WeightsUpdate { version: 5, safetensors: Arc::new(b"safetensors bytes".to_vec()), last: true };
         let bytes = encode_to_actor("", &ToActor::Weights(weights.clone()));
         assert_eq!(decode_to_actor(&bytes).unwrap(), (String::new(), ToActor::Weights(weights.clone())));
         let mut tampered = weights_to_pb(&weights);

@@ -33,8 +33,8 @@ use tokio::sync::{mpsc, watch};
 
 /// Episodes an actor may have under way at once (the starts it holds).
 pub const CREDITS: usize = 4;
-// A local actor's queue holds its acknowledgements, a welcome and a weights update.
-const _: () = assert!(CREDITS + 2 <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
+// A local actor's queue holds its acknowledgements, a welcome, a weights update and the last weights.
+const _: () = assert!(CREDITS + 3 <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
 
@@ -259,6 +259,8 @@ struct Engine {
     seconds_before: f64,
     started: Instant,
     last_checkpoint: Instant,
+    /// The episode log's length the last checkpoint covers.
+    checkpointed_log: Option<u64>,
     last_publish: Instant,
     trained_since_publish: bool,
     /// Episode and search-step counts a few seconds ago, for rates.
@@ -327,6 +329,7 @@ impl Engine {
             seconds_before,
             started: now,
             last_checkpoint: now,
+            checkpointed_log: None,
             last_publish: now,
             trained_since_publish: false,
             rate_mark: (now, 0, 0),
@@ -342,6 +345,7 @@ impl Engine {
         Ok(WeightsUpdate {
             version: self.weights_version,
             safetensors: Arc::new(self.learning.trainer.net.to_bytes()?),
+            last: self.state != ExperimentState::Running,
         })
     }
 
@@ -388,7 +392,10 @@ impl Engine {
             }
             status.post(self.status());
         }
-        if let Err(e) = self.checkpoint() {
+        // An ended experiment was checkpointed as it ended: nothing has changed since,
+        // unless episodes were logged after the end.
+        let unchanged = self.state != ExperimentState::Running && self.checkpointed_log == Some(self.log.len());
+        if let Err(e) = if unchanged { Ok(()) } else { self.checkpoint() } {
             tracing::error!(experiment = %self.id, error = format!("{e:#}"), "cannot write the final checkpoint");
         }
         tracing::info!(experiment = %self.id, "experiment loop ended");
@@ -475,8 +482,11 @@ impl Engine {
         if episodes.is_empty() {
             return Ok(());
         }
-        // Durable first, then acknowledged.
-        self.log.append(&episodes.iter().map(|(r, _)| r.as_ref()).collect::<Vec<_>>())?;
+        // Durable first, then acknowledged. After the end an episode counts for nothing (its
+        // acknowledgement says stop), so it is not logged: a resume would count it.
+        if self.state == ExperimentState::Running {
+            self.log.append(&episodes.iter().map(|(r, _)| r.as_ref()).collect::<Vec<_>>())?;
+        }
         for (mut report, reply) in episodes {
             let ack = self.ingest(&mut report)?;
             let _ = reply.send(Ok(ack));
@@ -713,6 +723,7 @@ impl Engine {
         };
         checkpoint.write(&self.dir).with_context(|| format!("experiment {}: checkpoint", self.id))?;
         self.last_checkpoint = Instant::now();
+        self.checkpointed_log = Some(self.log.len());
         Ok(())
     }
 
@@ -908,5 +919,29 @@ mod tests {
             handle.shutdown();
             let _ = std::fs::remove_dir_all(dir);
         }
+    }
+
+    /// The end is broadcast with the last weights, so that actors hear it at once rather
+    /// than with the acknowledgement of their next episode; an episode that arrives after
+    /// it is told to stop and not logged (a resume would count it).
+    #[test]
+    fn the_end_travels_with_the_last_weights_and_later_episodes_are_not_logged() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let (handle, dir) = experiment("last-weights", true);
+        let link = handle.link.clone();
+        let log = || std::fs::metadata(dir.join("episodes.log")).unwrap().len();
+        let mut a = runtime.block_on(Actor::join(&link, "a"));
+        assert!(!runtime.block_on(a.play(&link, Vec::new())).stop);
+        assert!(!link.weights.borrow().last, "running: not the last weights");
+        let logged = log();
+        assert!(logged > 0);
+        handle.request_stop();
+        assert_eq!(handle.status_within(Duration::from_secs(10)).state, ExperimentState::Stopped);
+        assert!(link.weights.borrow().last, "the end is broadcast");
+        assert!(runtime.block_on(a.play(&link, Vec::new())).stop);
+        assert_eq!(log(), logged, "an episode after the end is not logged");
+        assert_eq!(handle.status().episodes, 1);
+        handle.shutdown();
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
