@@ -98,7 +98,33 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             }
             continue;
         };
-        let episode = generator.run(start, &state.net).map_err(fatal)?;
+        // What arrives mid-episode waits for its end, unless it ends the session.
+        let (mut arrived, mut failed) = (Vec::new(), None);
+        let played = generator
+            .run_unless(start, &state.net, &mut || loop {
+                match link.recv(Duration::ZERO) {
+                    Ok(Some(message)) => {
+                        let ends = ends_session(&message);
+                        arrived.push(message);
+                        if ends {
+                            return true;
+                        }
+                    }
+                    Ok(None) => return false,
+                    Err(e) => {
+                        failed = Some(e);
+                        return true;
+                    }
+                }
+            })
+            .map_err(fatal)?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        for message in arrived {
+            state.apply(message)?;
+        }
+        let Some(episode) = played else { continue };
         generator.grow_exploration();
         let statistics = if reports.due() { generator.tree_mut().take_deltas() } else { Vec::new() };
         let origin = EpisodeOrigin {
@@ -109,6 +135,16 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         };
         link.send(EpisodeReport { origin, episode, statistics })?;
         sequence += 1;
+    }
+}
+
+/// Whether a message ends the session: the experiment's end, or a refusal.
+fn ends_session(message: &ToActor) -> bool {
+    match message {
+        ToActor::Ack(ack) => ack.stop,
+        ToActor::Weights(update) => update.last,
+        ToActor::Refused(_) => true,
+        ToActor::Welcome(_) => false,
     }
 }
 

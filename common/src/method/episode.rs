@@ -195,6 +195,18 @@ impl<'a> EpisodeGenerator<'a> {
 
     /// Plays one episode from `start` with `net` guiding the search.
     pub fn run(&mut self, start: CellIndex, net: &PolicyValueNet) -> Result<Episode, NetworkError> {
+        let played = self.run_unless(start, net, &mut || false)?;
+        Ok(played.expect("an episode nothing abandons ends"))
+    }
+
+    /// [`run`](Self::run), abandoned (`None`) before the first move for which `abandon`
+    /// says so: an actor told mid-episode that its experiment has ended plays no further.
+    pub fn run_unless(
+        &mut self,
+        start: CellIndex,
+        net: &PolicyValueNet,
+        abandon: &mut dyn FnMut() -> bool,
+    ) -> Result<Option<Episode>, NetworkError> {
         let mut leaf = NetworkLeaf::new(net, &self.encoder, self.product, self.horizon);
         let mut search = Search {
             c_puct: self.c_puct,
@@ -212,6 +224,9 @@ impl<'a> EpisodeGenerator<'a> {
                     break self.product.succeeds_at_horizon(state);
                 }
                 Status::Running => {}
+            }
+            if abandon() {
+                return Ok(None);
             }
             let remaining = self.horizon - 1 - t;
             let key = self.tree.key(self.product, state, remaining);
@@ -232,7 +247,7 @@ impl<'a> EpisodeGenerator<'a> {
         if self.config.backup == Backup::Bellman && self.config.sweep {
             self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
         }
-        Ok(Episode { start, steps, success, search_steps: search.steps, expansions: search.expansions })
+        Ok(Some(Episode { start, steps, success, search_steps: search.steps, expansions: search.expansions }))
     }
 }
 
@@ -248,4 +263,38 @@ fn sample(policy: &[f32; ACTIONS], rng: &mut impl Rng) -> Action {
     }
     let last = (0..ACTIONS).rev().find(|&a| policy[a] > 0.0).unwrap_or(0);
     Action::ALL[last]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::network::NetworkConfig;
+    use crate::world::Case;
+
+    /// An episode is abandoned before the first move its hook refuses, and the hook is
+    /// asked before every move; one it never refuses is the episode `run` plays.
+    #[test]
+    fn an_episode_stops_at_the_first_move_its_hook_refuses() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
+        let case = Case::load(&path).unwrap();
+        let product = Product::new(case.world.clone(), &case.formula).unwrap();
+        let generator = || EpisodeGenerator::new(&product, 30, Semantics::default(), SearchConfig::default(), 5);
+        let net = PolicyValueNet::new(generator().encoder().shape(), &NetworkConfig::default(), 5).unwrap();
+        let whole = generator().run(0, &net).unwrap();
+        assert!(whole.steps.len() > 3, "a start some moves from the goal");
+        let mut asked = 0;
+        let played = generator().run_unless(0, &net, &mut || {
+            asked += 1;
+            false
+        });
+        assert_eq!(played.unwrap(), Some(whole.clone()));
+        assert_eq!(asked, whole.steps.len(), "asked before every move");
+        let mut asked = 0;
+        let abandoned = generator().run_unless(0, &net, &mut || {
+            asked += 1;
+            asked == 3
+        });
+        assert_eq!(abandoned.unwrap(), None);
+        assert_eq!(asked, 3, "not asked again once refused");
+    }
 }

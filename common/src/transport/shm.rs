@@ -316,17 +316,18 @@ pub fn serve(
                     if !welcomed.insert(run.clone()) {
                         continue;
                     }
-                    if !actors.contains_key(&run) {
-                        if actors.len() >= MAX_LOCAL_ACTORS {
-                            tracing::warn!(actor = %run, "refused: {MAX_LOCAL_ACTORS} local actors already");
-                            continue;
-                        }
-                        let sender = Sender::new(&node, &id, to_actor(&actor_channel(&run)))?;
-                        actors.insert(run.clone(), LocalActor { sender, sent: 0, loaded: 0 });
+                    if !actors.contains_key(&run) && actors.len() >= MAX_LOCAL_ACTORS {
+                        tracing::warn!(actor = %run, "refused: {MAX_LOCAL_ACTORS} local actors already");
+                        continue;
                     }
                     let (reply, answer) = oneshot::channel();
                     if link.inbound.blocking_send(Inbound::Join { request, reply }).is_err() {
                         return Ok(());
+                    }
+                    // The actor's channel opens while the loop prepares the welcome.
+                    if !actors.contains_key(&run) {
+                        let sender = Sender::new(&node, &id, to_actor(&actor_channel(&run)))?;
+                        actors.insert(run.clone(), LocalActor { sender, sent: 0, loaded: 0 });
                     }
                     let message = match answer.blocking_recv() {
                         Ok(Ok(welcome)) => {

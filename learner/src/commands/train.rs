@@ -177,6 +177,22 @@ fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
     write_run(out, &parts, *online_runs)
 }
 
+/// What a local run concludes once every actor process has exited. Actors leave as soon
+/// as the end is broadcast, which is before the loop has written the run files and posted
+/// the end, so it gets `grace` to post it; an experiment still running then has lost its
+/// actors.
+fn once_actors_left(
+    handle: &experiment::ExperimentHandle,
+    grace: Duration,
+) -> anyhow::Result<ltlzero::transport::protocol::ExperimentStatus> {
+    let status = handle.status_within(grace);
+    if status.state != ExperimentState::Running {
+        return Ok(status);
+    }
+    handle.request_stop();
+    Err(anyhow::anyhow!("every actor exited before training ended (run with LTLZERO_ACTOR_LOG=info)"))
+}
+
 /// Child processes that are killed when dropped (also when training fails).
 pub(crate) struct Children(pub(crate) Vec<Child>);
 
@@ -299,8 +315,7 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
         }
         let exited = run.children.0.iter_mut().filter_map(|c| c.try_wait().ok().flatten()).count();
         if exited == run.children.0.len() && started.elapsed() > Duration::from_secs(1) {
-            handle.request_stop();
-            break Err(anyhow::anyhow!("every actor exited before training ended (run with LTLZERO_ACTOR_LOG=info)"));
+            break once_actors_left(handle, Duration::from_secs(5));
         }
     };
     progress.bar.finish_and_clear();
@@ -335,4 +350,35 @@ fn report(request: &TrainRequest, summary: &Summary) -> anyhow::Result<()> {
     }
     println!("  run saved in {}", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::tests::experiment;
+
+    /// Actors leave as soon as the end is broadcast, before the loop has posted it: a run
+    /// whose actors have all gone succeeds once the end arrives (it used to fail at once),
+    /// and fails only if the experiment goes on without them.
+    #[test]
+    fn a_run_whose_actors_left_before_the_end_was_posted_succeeds() {
+        let (handle, dir) = experiment("left-at-the-end", true);
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                std::thread::sleep(Duration::from_millis(200));
+                handle.request_stop();
+            });
+            let status = once_actors_left(&handle, Duration::from_secs(10)).unwrap();
+            assert_eq!(status.state, ExperimentState::Stopped);
+        });
+        handle.shutdown();
+        let (handle, other) = experiment("left-while-running", true);
+        let error = once_actors_left(&handle, Duration::from_millis(100)).unwrap_err();
+        assert!(error.to_string().contains("every actor exited"), "{error}");
+        assert_eq!(handle.status_within(Duration::from_secs(10)).state, ExperimentState::Stopped, "and it is stopped");
+        handle.shutdown();
+        for dir in [dir, other] {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
 }

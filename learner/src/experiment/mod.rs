@@ -261,6 +261,8 @@ struct Engine {
     last_checkpoint: Instant,
     /// The episode log's length the last checkpoint covers.
     checkpointed_log: Option<u64>,
+    /// The experiment has ended; its checkpoint and run files are still to be written.
+    end_unwritten: bool,
     last_publish: Instant,
     trained_since_publish: bool,
     /// Episode and search-step counts a few seconds ago, for rates.
@@ -330,6 +332,7 @@ impl Engine {
             started: now,
             last_checkpoint: now,
             checkpointed_log: None,
+            end_unwritten: false,
             last_publish: now,
             trained_since_publish: false,
             rate_mark: (now, 0, 0),
@@ -385,7 +388,11 @@ impl Engine {
                     Err(_) => break,
                 }
             }
-            if let Err(e) = self.step(batch, stop.load(Ordering::SeqCst)) {
+            let mut done = self.step(batch, stop.load(Ordering::SeqCst));
+            if done.is_ok() && self.end_unwritten {
+                done = self.write_end(&mut inbound);
+            }
+            if let Err(e) = done {
                 tracing::error!(experiment = %self.id, error = format!("{e:#}"), "the experiment failed");
                 self.state = ExperimentState::Failed;
                 self.reason = format!("{e:#}");
@@ -649,6 +656,17 @@ impl Engine {
             "experiment ended"
         );
         self.publish()?;
+        self.end_unwritten = true;
+        Ok(())
+    }
+
+    /// After the end: answers what waits for the loop first, so that the transports pass
+    /// the end on at once (the shared-memory server forwards the last weights only once
+    /// its episodes are answered), then writes the final checkpoint and the run files,
+    /// which takes a while on a large tree (about 0.2 s on the office world).
+    fn write_end(&mut self, inbound: &mut mpsc::Receiver<Inbound>) -> anyhow::Result<()> {
+        self.end_unwritten = false;
+        self.handle(std::iter::from_fn(|| inbound.try_recv().ok()).collect())?;
         self.checkpoint()?;
         self.write_run()
     }
@@ -772,14 +790,14 @@ impl Engine {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use ltlzero::method::episode::{Episode, EpisodeStep};
     use ltlzero::method::search::Expansion;
 
     /// An experiment on sequential delivery 0 in a fresh directory, with statistics
-    /// sharing on or off.
-    fn experiment(name: &str, share: bool) -> (ExperimentHandle, PathBuf) {
+    /// sharing on or off: no training steps, no evaluations, so it runs until stopped.
+    pub(crate) fn experiment(name: &str, share: bool) -> (ExperimentHandle, PathBuf) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
         let case = Case::load(&path).unwrap();
         let settings = [("train_steps_per_episode", "0"), ("evaluate_every", "1000000000")]
