@@ -5,7 +5,7 @@
 use anyhow::Context;
 use ltlzero::method::config::Backup;
 use ltlzero::method::episode::EpisodeGenerator;
-use ltlzero::method::search::NodeDelta;
+use ltlzero::method::search::{NodeDelta, SearchTree};
 use ltlzero::network::PolicyValueNet;
 use ltlzero::product::Product;
 use ltlzero::transport::grpc::{ClientOptions, GrpcActorLink};
@@ -67,7 +67,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     let search = &config.training.search;
     let bellman = (search.backup == Backup::Bellman).then_some((search.success_reward, search.failure_value));
     // What the other actors found before this one joined.
-    absorb(&mut generator, &welcome.snapshot, bellman);
+    absorb(generator.tree_mut(), &welcome.snapshot, bellman);
     let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed).map_err(fatal)?;
     let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false, shared: Vec::new() };
     state.load(&welcome.weights)?;
@@ -78,7 +78,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             state.apply(message)?;
         }
         for report in state.shared.drain(..) {
-            absorb(&mut generator, &report, bellman);
+            absorb(generator.tree_mut(), &report, bellman);
         }
         if state.stop {
             tracing::info!(experiment = %spec.experiment_id, episodes = sequence, "the learner says stop");
@@ -98,12 +98,18 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             }
             continue;
         };
-        // What arrives mid-episode waits for its end, unless it ends the session.
+        // What arrives mid-episode: other actors' statistics join the search at once, the
+        // rest waits for the episode's end, unless it ends the session.
         let (mut arrived, mut failed) = (Vec::new(), None);
         let played = generator
-            .run_unless(start, &state.net, &mut || loop {
+            .run_unless(start, &state.net, &mut |tree| loop {
                 match link.recv(Duration::ZERO) {
-                    Ok(Some(message)) => {
+                    Ok(Some(mut message)) => {
+                        if let ToActor::Ack(ack) = &mut message {
+                            for report in std::mem::take(&mut ack.shared) {
+                                absorb(tree, &report, bellman);
+                            }
+                        }
                         let ends = ends_session(&message);
                         arrived.push(message);
                         if ends {
@@ -150,8 +156,8 @@ fn ends_session(message: &ToActor) -> bool {
 
 /// Merges other actors' statistics into this actor's tree. They only speed the search up:
 /// a bad report is skipped, not fatal.
-fn absorb(generator: &mut EpisodeGenerator<'_>, report: &[NodeDelta], bellman: Option<(f32, f32)>) {
-    match generator.tree_mut().absorb(report, bellman) {
+fn absorb(tree: &mut SearchTree, report: &[NodeDelta], bellman: Option<(f32, f32)>) {
+    match tree.absorb(report, bellman) {
         Ok(0) => {}
         Ok(skipped) => tracing::debug!(skipped, "shared statistics for nodes this actor never saw"),
         Err(e) => tracing::warn!(error = %e, "left out shared statistics"),

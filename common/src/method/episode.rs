@@ -195,17 +195,19 @@ impl<'a> EpisodeGenerator<'a> {
 
     /// Plays one episode from `start` with `net` guiding the search.
     pub fn run(&mut self, start: CellIndex, net: &PolicyValueNet) -> Result<Episode, NetworkError> {
-        let played = self.run_unless(start, net, &mut || false)?;
+        let played = self.run_unless(start, net, &mut |_| false)?;
         Ok(played.expect("an episode nothing abandons ends"))
     }
 
-    /// [`run`](Self::run), abandoned (`None`) before the first move for which `abandon`
-    /// says so: an actor told mid-episode that its experiment has ended plays no further.
+    /// [`run`](Self::run) with `between_moves` called before every move: it may merge
+    /// other statistics into the tree (an actor absorbs what other actors found as soon
+    /// as it arrives, not after the episode), and the episode is abandoned (`None`) at the
+    /// first move for which it says so (an actor told its experiment has ended).
     pub fn run_unless(
         &mut self,
         start: CellIndex,
         net: &PolicyValueNet,
-        abandon: &mut dyn FnMut() -> bool,
+        between_moves: &mut dyn FnMut(&mut SearchTree) -> bool,
     ) -> Result<Option<Episode>, NetworkError> {
         let mut leaf = NetworkLeaf::new(net, &self.encoder, self.product, self.horizon);
         let mut search = Search {
@@ -225,7 +227,7 @@ impl<'a> EpisodeGenerator<'a> {
                 }
                 Status::Running => {}
             }
-            if abandon() {
+            if between_moves(&mut self.tree) {
                 return Ok(None);
             }
             let remaining = self.horizon - 1 - t;
@@ -271,8 +273,9 @@ mod tests {
     use crate::network::NetworkConfig;
     use crate::world::Case;
 
-    /// An episode is abandoned before the first move its hook refuses, and the hook is
-    /// asked before every move; one it never refuses is the episode `run` plays.
+    /// The hook is asked before every move, with the live tree (which an actor merges
+    /// other actors' statistics into); one that never refuses leaves the episode `run`
+    /// plays, and the episode is abandoned at the first move it refuses.
     #[test]
     fn an_episode_stops_at_the_first_move_its_hook_refuses() {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
@@ -282,15 +285,16 @@ mod tests {
         let net = PolicyValueNet::new(generator().encoder().shape(), &NetworkConfig::default(), 5).unwrap();
         let whole = generator().run(0, &net).unwrap();
         assert!(whole.steps.len() > 3, "a start some moves from the goal");
-        let mut asked = 0;
-        let played = generator().run_unless(0, &net, &mut || {
-            asked += 1;
+        let mut sizes = Vec::new();
+        let played = generator().run_unless(0, &net, &mut |tree| {
+            sizes.push(tree.len());
             false
         });
         assert_eq!(played.unwrap(), Some(whole.clone()));
-        assert_eq!(asked, whole.steps.len(), "asked before every move");
+        assert_eq!(sizes.len(), whole.steps.len(), "asked before every move");
+        assert!(sizes[0] == 0 && sizes.windows(2).all(|w| w[0] <= w[1]) && sizes[1] > 0, "the live tree: {sizes:?}");
         let mut asked = 0;
-        let abandoned = generator().run_unless(0, &net, &mut || {
+        let abandoned = generator().run_unless(0, &net, &mut |_| {
             asked += 1;
             asked == 3
         });
