@@ -28,6 +28,13 @@ fn time_us(repeat: usize, mut f: impl FnMut()) -> (f64, f64) {
     (at(0.5), at(0.9))
 }
 
+/// The median of `values` (the upper one of an even count).
+fn median(values: &[f64]) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted[sorted.len() / 2]
+}
+
 pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {
     let cases = load_case_dir(dir)?;
     println!("LTLf → minimal DFA, {repeat} runs each; times in µs (median / p90)");
@@ -52,11 +59,10 @@ pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {
             product_p90
         );
     }
-    medians.sort_by(f64::total_cmp);
     println!(
         "slowest formula median: {:.1} µs; median of medians: {:.1} µs",
-        medians.last().copied().unwrap_or(0.0),
-        medians[medians.len() / 2]
+        medians.iter().copied().fold(0.0, f64::max),
+        median(&medians)
     );
     Ok(())
 }
@@ -94,8 +100,7 @@ pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<(
         all.push(median);
         println!("{:<24} {:>5} {:>14.2} {:>7.2}–{:.2}", case.name, horizon, median, rates[0], rates[rates.len() - 1]);
     }
-    all.sort_by(f64::total_cmp);
-    println!("median over cases: {:.2} M steps/s", all[all.len() / 2]);
+    println!("median over cases: {:.2} M steps/s", median(&all));
     Ok(())
 }
 
@@ -168,9 +173,7 @@ struct CaseRuns {
 
 impl CaseRuns {
     fn median_seconds(&self) -> f64 {
-        let mut seconds = self.seconds.clone();
-        seconds.sort_by(f64::total_cmp);
-        seconds[seconds.len() / 2]
+        median(&self.seconds)
     }
 }
 
@@ -320,16 +323,12 @@ pub fn transport(repeat: usize, json: bool) -> anyhow::Result<()> {
             };
             all.push(figures);
         }
-        let median = |f: fn(&Figures) -> f64| {
-            let mut v: Vec<f64> = all.iter().map(f).collect();
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
+        let of = |f: fn(&Figures) -> f64| median(&all.iter().map(f).collect::<Vec<_>>());
         let m = Figures {
-            messages_per_second: median(|f| f.messages_per_second),
-            megabytes_per_second: median(|f| f.megabytes_per_second),
-            latency_p50_us: median(|f| f.latency_p50_us),
-            latency_p99_us: median(|f| f.latency_p99_us),
+            messages_per_second: of(|f| f.messages_per_second),
+            megabytes_per_second: of(|f| f.megabytes_per_second),
+            latency_p50_us: of(|f| f.latency_p50_us),
+            latency_p99_us: of(|f| f.latency_p99_us),
             ..all[0].clone()
         };
         if json {
@@ -452,10 +451,9 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
         println!("round {round}: {done} episodes in {seconds:.2} s: {rate:.0} episodes/s");
         rates.push(rate);
     }
-    rates.sort_by(f64::total_cmp);
     println!(
         "ingest: median {:.0} episodes/s ({actors} simulated actors, 5-step episodes with 5 statistics nodes, log synced per batch)",
-        rates[rates.len() / 2]
+        median(&rates)
     );
     Ok(())
 }
@@ -626,13 +624,11 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, S
             let _ = std::fs::remove_dir_all(&dir);
         }
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let of = |i: usize, pick: &dyn Fn(&Throughput) -> f64| median(measured[i].iter().map(pick).collect());
+    let of = |i: usize, pick: &dyn Fn(&Throughput) -> f64| median(&measured[i].iter().map(pick).collect::<Vec<_>>());
     let paired = |i: usize, pick: &dyn Fn(&Throughput) -> f64| {
-        median(measured[i].iter().zip(&measured[0]).map(|(two, one)| pick(two) / pick(one).max(1e-9)).collect())
+        median(
+            &measured[i].iter().zip(&measured[0]).map(|(two, one)| pick(two) / pick(one).max(1e-9)).collect::<Vec<_>>(),
+        )
     };
     for (i, over) in [(1, "the same episodes"), (2, "the same seconds")] {
         let compare = |what: &str, unit: f64, pick: &dyn Fn(&Throughput) -> f64| {
