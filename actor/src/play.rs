@@ -98,17 +98,16 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             }
             continue;
         };
-        // What arrives mid-episode: other actors' statistics join the search at once, the
-        // rest waits for the episode's end, unless it ends the session.
+        // What arrives mid-episode: other actors' statistics (pushed, or with an
+        // acknowledgement) join the search at once, the rest waits for the episode's end,
+        // unless it ends the session.
         let (mut arrived, mut failed) = (Vec::new(), None);
         let played = generator
             .run_unless(start, &state.net, &mut |tree| loop {
                 match link.recv(Duration::ZERO) {
                     Ok(Some(mut message)) => {
-                        if let ToActor::Ack(ack) = &mut message {
-                            for report in std::mem::take(&mut ack.shared) {
-                                absorb(tree, &report, bellman);
-                            }
+                        for report in take_shared(&mut message) {
+                            absorb(tree, &report, bellman);
                         }
                         let ends = ends_session(&message);
                         arrived.push(message);
@@ -144,13 +143,22 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     }
 }
 
+/// The other actors' statistics a message carries, taken out of it.
+fn take_shared(message: &mut ToActor) -> Vec<Arc<Vec<NodeDelta>>> {
+    match message {
+        ToActor::Ack(ack) => std::mem::take(&mut ack.shared),
+        ToActor::Shared(reports) => std::mem::take(reports),
+        _ => Vec::new(),
+    }
+}
+
 /// Whether a message ends the session: the experiment's end, or a refusal.
 fn ends_session(message: &ToActor) -> bool {
     match message {
         ToActor::Ack(ack) => ack.stop,
         ToActor::Weights(update) => update.last,
         ToActor::Refused(_) => true,
-        ToActor::Welcome(_) => false,
+        ToActor::Welcome(_) | ToActor::Shared(_) => false,
     }
 }
 
@@ -241,6 +249,10 @@ impl State {
                 Ok(())
             }
             ToActor::Weights(update) => self.load(&update),
+            ToActor::Shared(reports) => {
+                self.shared.extend(reports);
+                Ok(())
+            }
             ToActor::Refused(reason) => Err(LinkError::Refused(reason)),
             ToActor::Welcome(_) => Ok(()),
         }

@@ -82,8 +82,8 @@ pub fn shm(bytes: usize, count: usize, probes: usize) -> Result<Figures, ShmErro
 }
 
 /// A hub that acknowledges every episode at once, and notes when each arrived.
-struct AckingHub {
-    link: ExperimentLink,
+pub(crate) struct AckingHub {
+    pub(crate) link: ExperimentLink,
 }
 
 impl Hub for AckingHub {
@@ -130,7 +130,12 @@ pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dy
         let (inbound, mut inbox) = mpsc::channel::<Inbound>(1024);
         let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()), last: false };
         let (_weights_tx, weights_rx) = watch::channel(weights);
-        let link = ExperimentLink { experiment_id: "bench".into(), inbound, weights: weights_rx };
+        let link = ExperimentLink {
+            experiment_id: "bench".into(),
+            inbound,
+            weights: weights_rx,
+            mailboxes: Default::default(),
+        };
         let epoch = Instant::now();
         let (latency_tx, mut latency_rx) = mpsc::unbounded_channel::<f64>();
         tokio::spawn(async move {

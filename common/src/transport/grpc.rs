@@ -121,6 +121,9 @@ impl<H: Hub> Learner for Service<H> {
         let first = checked(wire::episode_from_pb(first), "episode")?;
         let link = self.hub.route(Some(&first.origin.experiment_id)).map_err(hub_error)?;
         let actor = first.origin.actor_run_id.clone();
+        // An actor that never joined in this process (the learner restarted) is told so by
+        // its acknowledgements; nothing is posted for it meanwhile.
+        let mailbox = link.mailboxes.get(&actor).unwrap_or_default();
         let (out, out_rx) = mpsc::channel::<Result<pb::LearnerMessage, Status>>(STREAM_PIPELINE + 4);
         // Replies come back in order: a bounded queue of pending acknowledgements.
         let (pending, mut pending_rx) = mpsc::channel::<oneshot::Receiver<Result<Ack, String>>>(STREAM_PIPELINE);
@@ -172,22 +175,28 @@ impl<H: Hub> Learner for Service<H> {
         tokio::spawn(async move {
             weights.mark_changed();
             loop {
-                tokio::select! {
+                let kind = tokio::select! {
                     changed = weights.changed() => {
                         if changed.is_err() {
                             break;
                         }
-                        let update = weights.borrow_and_update().clone();
-                        let kind = pb::learner_message::Kind::Weights(wire::weights_to_pb(&update));
-                        if out.send(Ok(pb::LearnerMessage { kind: Some(kind) })).await.is_err() {
-                            break;
+                        pb::learner_message::Kind::Weights(wire::weights_to_pb(&weights.borrow_and_update()))
+                    }
+                    () = mailbox.posted() => {
+                        let reports = mailbox.take();
+                        if reports.is_empty() {
+                            continue;
                         }
+                        pb::learner_message::Kind::Shared(wire::shared_to_pb(&reports))
                     }
                     _ = out.closed() => break,
                     _ = async { closing.wait_for(|closing| *closing).await.is_ok() } => {
                         let _ = out.send(Err(Status::unavailable("the learner is shutting down"))).await;
                         break;
                     }
+                };
+                if out.send(Ok(pb::LearnerMessage { kind: Some(kind) })).await.is_err() {
+                    break;
                 }
             }
         });
@@ -409,8 +418,8 @@ impl LearnerClient {
         Ok(wire::welcome_from_pb(reply.into_inner())?)
     }
 
-    /// Opens the episode stream: send reports into the returned sender; acknowledgements
-    /// and weights arrive on the receiver (an error ends it).
+    /// Opens the episode stream: send reports into the returned sender; acknowledgements,
+    /// weights and other actors' statistics arrive on the receiver (an error ends it).
     pub async fn play(
         &mut self,
         first: EpisodeReport,
@@ -428,6 +437,9 @@ impl LearnerClient {
                         Some(pb::learner_message::Kind::Ack(ack)) => Ok(ToActor::Ack(wire::ack_from_pb(ack))),
                         Some(pb::learner_message::Kind::Weights(w)) => {
                             wire::weights_from_pb(w).map(ToActor::Weights).map_err(ClientError::from)
+                        }
+                        Some(pb::learner_message::Kind::Shared(shared)) => {
+                            Ok(ToActor::Shared(wire::shared_from_pb(shared)))
                         }
                         None => continue,
                     },
@@ -553,5 +565,83 @@ impl super::ActorLink for GrpcActorLink {
             Ok(Some(Err(e))) => Err(e.into()),
             Ok(None) => Err(super::LinkError::Transient("the learner closed the episode stream".into())),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transport::bench::{AckingHub, episode_of};
+    use crate::transport::mailbox::Mailboxes;
+    use std::sync::Arc;
+
+    /// Other actors' statistics reach an actor on its episode stream as soon as they are
+    /// posted to its mailbox, not with the acknowledgement of its next episode.
+    #[test]
+    fn shared_statistics_reach_a_streaming_actor_at_once() {
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        runtime.block_on(async {
+            let (inbound, mut inbox) = mpsc::channel::<Inbound>(16);
+            let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()), last: false };
+            let (_weights_tx, weights_rx) = tokio::sync::watch::channel(weights);
+            let mailboxes = Mailboxes::default();
+            let mailbox = mailboxes.open("bench");
+            let link = ExperimentLink { experiment_id: "bench".into(), inbound, weights: weights_rx, mailboxes };
+            tokio::spawn(async move {
+                while let Some(message) = inbox.recv().await {
+                    if let Inbound::Episode { report, reply } = message {
+                        let ack = Ack {
+                            sequence: report.origin.sequence,
+                            next_start: Some(0),
+                            stop: false,
+                            weights_version: 0,
+                            accepted: true,
+                            shared: Vec::new(),
+                        };
+                        let _ = reply.send(Ok(ack));
+                    }
+                }
+            });
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let url = format!("http://{}", listener.local_addr().unwrap());
+            let (stop_tx, stop_rx) = oneshot::channel::<()>();
+            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, ServerOptions::default(), async {
+                let _ = stop_rx.await;
+            }));
+            let mut client = LearnerClient::connect(&ClientOptions::new(url)).await.unwrap();
+            let (tx, mut rx) = client.play(episode_of(100, 0, 0)).await.unwrap();
+            let mut seen = Vec::new();
+            while !seen.iter().any(|m| matches!(m, ToActor::Ack(_))) {
+                seen.push(
+                    tokio::time::timeout(Duration::from_secs(10), rx.recv())
+                        .await
+                        .expect("an answer")
+                        .expect("open")
+                        .unwrap(),
+                );
+            }
+            let delta = |key| crate::method::search::NodeDelta {
+                key,
+                expansion: None,
+                visits: [1; crate::network::ACTIONS],
+                value_sum: [0.0; crate::network::ACTIONS],
+                successors: Vec::new(),
+            };
+            mailbox.post(Arc::new(vec![delta(4), delta(9)]));
+            let shared = loop {
+                let message = tokio::time::timeout(Duration::from_secs(10), rx.recv()).await;
+                match message.expect("the statistics, without another episode").expect("open").unwrap() {
+                    ToActor::Shared(reports) => break reports,
+                    ToActor::Weights(_) => continue,
+                    other => panic!("{other:?}"),
+                }
+            };
+            let keys: Vec<u64> = shared.iter().flat_map(|r| r.iter()).map(|d| d.key).collect();
+            assert_eq!(keys, vec![4, 9]);
+            assert!(mailbox.is_empty(), "taken once");
+            drop((tx, client));
+            let _ = stop_tx.send(());
+            let _ = server.await;
+        });
     }
 }

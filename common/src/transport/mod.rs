@@ -3,6 +3,8 @@
 //!
 //! - [`protocol`]: the messages, as plain Rust types.
 //! - [`wire`]: the messages to and from protobuf, with every check a receiver must make.
+//! - [`mailbox`]: other actors' statistics waiting for one actor, which its transport
+//!   delivers mid-episode.
 //! - [`grpc`]: the `Learner` gRPC service (data and control plane) across machines: a
 //!   server over any [`grpc::Hub`], and clients for actors and `learner ctl`.
 //! - [`shm`]: the same data plane over iceoryx2 shared memory on one machine.
@@ -10,6 +12,7 @@
 
 pub mod bench;
 pub mod grpc;
+pub mod mailbox;
 pub mod protocol;
 pub mod shm;
 pub mod wire;
@@ -35,6 +38,6 @@ pub enum LinkError {
 pub trait ActorLink {
     fn join(&mut self, request: &JoinRequest) -> Result<Welcome, LinkError>;
     fn send(&mut self, report: EpisodeReport) -> Result<(), LinkError>;
-    /// The next acknowledgement or weights, waiting up to `timeout`.
+    /// The next message from the learner, waiting up to `timeout`.
     fn recv(&mut self, timeout: Duration) -> Result<Option<ToActor>, LinkError>;
 }

@@ -83,9 +83,9 @@ pub struct Ack {
     pub weights_version: u64,
     /// False when the episode's weights were too old to train on.
     pub accepted: bool,
-    /// The statistics other actors reported since this actor's previous acknowledgement
-    /// (`training.share_statistics`): merged into its tree, so that every actor searches
-    /// with what all of them found. Shared, not copied, between the acknowledgements.
+    /// What other actors reported (`training.share_statistics`) and the transport has not
+    /// yet delivered in a [`ToActor::Shared`]: merged into the actor's tree, so that every
+    /// actor searches with what all of them found. Shared, not copied, between actors.
     pub shared: Vec<Arc<Vec<NodeDelta>>>,
 }
 
@@ -102,6 +102,9 @@ pub enum ToActor {
     Welcome(Box<Welcome>),
     Ack(Ack),
     Weights(WeightsUpdate),
+    /// Other actors' statistics, delivered as soon as they are merged rather than with
+    /// this actor's next acknowledgement: an actor absorbs them between two moves.
+    Shared(Vec<Arc<Vec<NodeDelta>>>),
     /// The learner refused a request; the reason.
     Refused(String),
 }
@@ -208,4 +211,6 @@ pub struct ExperimentLink {
     /// The newest weights: every actor gets the newest version it has not seen (over
     /// shared memory once it has loaded the one sent before).
     pub weights: tokio::sync::watch::Receiver<WeightsUpdate>,
+    /// Each joined actor's statistics from the others.
+    pub mailboxes: super::mailbox::Mailboxes,
 }

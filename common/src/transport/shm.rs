@@ -5,7 +5,7 @@
 //! - `to-learner/event`: actors notify after publishing; the learner's thread sleeps on it
 //!   (and a [`ServeStop`] wakes it).
 //! - `actor/<run id>` and `actor/<run id>/event`: the learner publishes one actor's
-//!   welcome, acknowledgements and weights, and wakes it.
+//!   welcome, acknowledgements, weights and the other actors' statistics, and wakes it.
 //!
 //! iceoryx2 drops samples silently until a subscriber has attached to a new publisher;
 //! the join is a handshake (the actor repeats it until it is welcomed), and after it the
@@ -13,6 +13,7 @@
 //! events (a socket), never spinning. Ports are not `Send`: each side keeps them on one
 //! thread. Nodes are created with signal handling off, so Ctrl-C stays the process's.
 
+use super::mailbox::Mailbox;
 use super::protocol::*;
 use super::wire;
 use super::{ActorLink, LinkError};
@@ -64,9 +65,16 @@ const TO_LEARNER_BUFFER: usize = 128;
 const _: () = assert!(MOST_JOINS + TO_ACTOR_BUFFER as u128 <= TO_LEARNER_BUFFER as u128);
 /// An actor's queue from the learner: its welcome (one per batch of joins), an
 /// acknowledgement per episode in flight, one weights update (the next is sent once the
-/// actor's episodes show it has loaded the last) and the experiment's last weights. The
-/// learner's credits per actor must leave room for the other three.
+/// actor's episodes show it has loaded the last), the experiment's last weights, and
+/// other actors' statistics: [`SHARED_PER_EPISODE`] messages between two of its episodes,
+/// so at most twice that unread (it reads its queue before every move and every
+/// episode). The learner's credits per actor must leave room for the rest.
 pub const TO_ACTOR_BUFFER: usize = 16;
+/// Messages of other actors' statistics sent to an actor between two of its episodes;
+/// what is posted beyond them waits for its next acknowledgement or episode.
+pub const SHARED_PER_EPISODE: usize = 2;
+/// What an actor's queue holds besides its acknowledgements.
+pub const TO_ACTOR_BESIDES_ACKS: usize = 3 + 2 * SHARED_PER_EPISODE;
 
 /// Why shared memory failed.
 #[derive(Debug, thiserror::Error)]
@@ -243,6 +251,10 @@ struct LocalActor {
     /// The newest version its episodes were played with: it has loaded every update up
     /// to that one.
     loaded: u64,
+    /// Other actors' statistics for it (once welcomed).
+    mailbox: Option<Arc<Mailbox>>,
+    /// [`ToActor::Shared`] messages sent since its last episode arrived.
+    shared_sent: usize,
 }
 
 /// Ends a [`serve`] loop: sets its flag and wakes it, so that it ends at once rather than
@@ -285,7 +297,11 @@ impl ServeStop {
 /// An actor gets one welcome per batch of its repeated joins, and a weights update only
 /// once it has loaded the last one sent: the newest version then, so that its queue stays
 /// within [`TO_ACTOR_BUFFER`] however long its episodes, and it never loads stale weights.
-/// The experiment's last weights go to every actor at once: they end its session.
+/// The experiment's last weights go to every actor at once: they end its session. What
+/// waits in an actor's mailbox goes to it after every round of answers, up to
+/// [`SHARED_PER_EPISODE`] messages between two of its episodes: other actors' statistics
+/// are posted while the loop handles the episode that brought them, so they leave with
+/// its acknowledgement's round, mid-way through the receiver's episode.
 ///
 /// It subscribes first and then waits for the loop's link (none: it ends), so that actors
 /// started while the loop opens are heard: their joins wait in its inbox, not lost.
@@ -327,12 +343,16 @@ pub fn serve(
                     // The actor's channel opens while the loop prepares the welcome.
                     if !actors.contains_key(&run) {
                         let sender = Sender::new(&node, &id, to_actor(&actor_channel(&run)))?;
-                        actors.insert(run.clone(), LocalActor { sender, sent: 0, loaded: 0 });
+                        actors.insert(
+                            run.clone(),
+                            LocalActor { sender, sent: 0, loaded: 0, mailbox: None, shared_sent: 0 },
+                        );
                     }
                     let message = match answer.blocking_recv() {
                         Ok(Ok(welcome)) => {
                             let actor = actors.get_mut(&run).expect("inserted");
                             (actor.sent, actor.loaded) = (welcome.weights.version, welcome.weights.version);
+                            actor.mailbox = link.mailboxes.get(&run);
                             ToActor::Welcome(Box::new(welcome))
                         }
                         Ok(Err(reason)) => ToActor::Refused(reason),
@@ -344,6 +364,7 @@ pub fn serve(
                     let run = report.origin.actor_run_id.clone();
                     if let Some(actor) = actors.get_mut(&run) {
                         actor.loaded = actor.loaded.max(report.origin.weights_version);
+                        actor.shared_sent = 0;
                     }
                     let (reply, answer) = oneshot::channel();
                     if link.inbound.blocking_send(Inbound::Episode { report, reply }).is_err() {
@@ -375,6 +396,13 @@ pub fn serve(
             for actor in actors.values_mut().filter(|a| a.sent < *version && (*last || a.loaded >= a.sent)) {
                 actor.sender.send(bytes)?;
                 actor.sent = *version;
+            }
+        }
+        for (run, actor) in &mut actors {
+            let Some(mailbox) = actor.mailbox.as_ref().filter(|m| !m.is_empty()) else { continue };
+            if actor.shared_sent < SHARED_PER_EPISODE {
+                actor.sender.send(&wire::encode_to_actor(run, &ToActor::Shared(mailbox.take())))?;
+                actor.shared_sent += 1;
             }
         }
         if last_liveness.elapsed() >= Duration::from_secs(1) {
@@ -617,12 +645,15 @@ mod tests {
         let (weights_tx, weights) = tokio::sync::watch::channel(first);
         let (inbound, mut rx) = tokio::sync::mpsc::channel(16);
         let current = weights_tx.subscribe();
+        let mailboxes = super::super::mailbox::Mailboxes::default();
+        let opening = mailboxes.clone();
         let answering = std::thread::spawn(move || {
             let mut joins = 0;
             while let Some(message) = rx.blocking_recv() {
                 match message {
-                    Inbound::Join { reply, .. } => {
+                    Inbound::Join { reply, request } => {
                         joins += 1;
+                        opening.open(&request.actor_run_id);
                         // A slow first answer: the actor repeats its join meanwhile
                         // (at 5, 15, 35, 75 and 155 ms; the next, at 255 ms, comes after
                         // the welcome).
@@ -647,7 +678,7 @@ mod tests {
             }
             joins
         });
-        (ExperimentLink { experiment_id: id.into(), inbound, weights }, weights_tx, answering)
+        (ExperimentLink { experiment_id: id.into(), inbound, weights, mailboxes }, weights_tx, answering)
     }
 
     /// Every message waiting for the actor, until none comes for a while.
@@ -663,11 +694,13 @@ mod tests {
         stop: ServeStop,
         server: std::thread::JoinHandle<Result<(), ShmError>>,
         answering: std::thread::JoinHandle<usize>,
+        mailboxes: super::super::mailbox::Mailboxes,
     }
 
     impl Served {
         fn start(id: &str) -> Served {
             let (link, weights_tx, answering) = answering_loop(id);
+            let mailboxes = link.mailboxes.clone();
             let stop = ServeStop::new(id);
             let (link_tx, link_rx) = std::sync::mpsc::channel();
             link_tx.send(link).unwrap();
@@ -679,13 +712,25 @@ mod tests {
             let request = JoinRequest { experiment_id: Some(id.into()), actor_run_id: "a-1".into() };
             let welcome = actor.join(&request).unwrap();
             assert_eq!(welcome.weights.version, 0);
-            Served { id: id.into(), actor, weights_tx, stop, server, answering }
+            Served { id: id.into(), actor, weights_tx, stop, server, answering, mailboxes }
         }
 
         fn publish(&self, version: u64, last: bool) {
             self.weights_tx
                 .send(WeightsUpdate { version, safetensors: Arc::new(vec![version as u8; 8]), last })
                 .unwrap();
+        }
+
+        /// An episode of the welcomed actor, played with `weights_version`.
+        fn episode(&self, weights_version: u64) -> EpisodeReport {
+            let mut report = crate::transport::bench::episode_of(100, 0, 0);
+            report.origin = EpisodeOrigin {
+                experiment_id: self.id.clone(),
+                actor_run_id: "a-1".into(),
+                sequence: 0,
+                weights_version,
+            };
+            report
         }
 
         /// Stops the server; the joins the loop saw.
@@ -717,17 +762,7 @@ mod tests {
             served.publish(version, false);
             std::thread::sleep(Duration::from_millis(60));
         }
-        let episode = |weights_version| {
-            let mut report = crate::transport::bench::episode_of(100, 0, 0);
-            report.origin = EpisodeOrigin {
-                experiment_id: served.id.clone(),
-                actor_run_id: "a-1".into(),
-                sequence: 0,
-                weights_version,
-            };
-            report
-        };
-        let (played_with_0, played_with_1) = (episode(0), episode(1));
+        let (played_with_0, played_with_1) = (served.episode(0), served.episode(1));
         // Only the first of them was sent.
         assert_eq!(versions(&drain(&mut served.actor)), vec![(1, false)]);
         // An episode played before loading it does not bring the next one.
@@ -749,6 +784,49 @@ mod tests {
         assert_eq!(versions(&drain(&mut served.actor)), vec![(1, false)]);
         served.publish(2, true);
         assert_eq!(versions(&drain(&mut served.actor)), vec![(2, true)]);
+        served.end();
+    }
+
+    /// Other actors' statistics reach an actor in the middle of an episode, not with its
+    /// next acknowledgement, [`SHARED_PER_EPISODE`] messages at most between two of its
+    /// episodes (its queue must keep room for its acknowledgements); the rest waits.
+    #[test]
+    fn shared_statistics_reach_a_busy_actor_before_its_next_episode() {
+        let mut served = Served::start(&format!("shared-{}", std::process::id()));
+        let mailbox = served.mailboxes.get("a-1").expect("opened at the join");
+        let report = |key| {
+            let delta = crate::method::search::NodeDelta {
+                key,
+                expansion: None,
+                visits: [1; crate::network::ACTIONS],
+                value_sum: [0.0; crate::network::ACTIONS],
+                successors: Vec::new(),
+            };
+            Arc::new(vec![delta])
+        };
+        let keys = |messages: &[ToActor]| -> Vec<Vec<u64>> {
+            messages
+                .iter()
+                .filter_map(|m| {
+                    if let ToActor::Shared(r) = m {
+                        Some(r.iter().flat_map(|r| r.iter()).map(|d| d.key).collect())
+                    } else {
+                        None
+                    }
+                })
+                .collect()
+        };
+        for key in 1..=SHARED_PER_EPISODE as u64 {
+            mailbox.post(report(key));
+            assert_eq!(keys(&drain(&mut served.actor)), vec![vec![key]], "delivered while it plays");
+        }
+        mailbox.post(report(10));
+        mailbox.post(report(11));
+        assert!(drain(&mut served.actor).is_empty(), "no more until its next episode");
+        served.actor.send(served.episode(0)).unwrap();
+        let answer = drain(&mut served.actor);
+        assert!(matches!(answer.first(), Some(ToActor::Ack(_))), "{answer:?}");
+        assert_eq!(keys(&answer), vec![vec![10, 11]], "then what waited, in one message");
         served.end();
     }
 

@@ -361,26 +361,44 @@ pub(super) fn welcome_from_pb(message: pb::JoinReply) -> Result<Welcome, WireErr
         spec: spec_from_pb(message.spec.ok_or_else(|| missing("spec"))?)?,
         weights: weights_from_pb(message.weights.ok_or_else(|| missing("weights"))?)?,
         starts: message.starts.into_iter().map(|s| s as usize).collect(),
-        snapshot: shared_from_pb(message.snapshot, "welcome"),
+        snapshot: statistics_from_pb(message.snapshot, "welcome"),
     })
 }
 
 pub(super) fn ack_to_pb(ack: &Ack) -> pb::Ack {
-    let shared = ack.shared.iter().flat_map(|report| report.iter());
     pb::Ack {
         sequence: ack.sequence,
         next_start: ack.next_start.map(|s| s as u32),
         stop: ack.stop,
         weights_version: ack.weights_version,
         accepted: ack.accepted,
-        shared: (!ack.shared.is_empty()).then(|| deltas_to_pb(shared)),
+        shared: reports_to_pb(&ack.shared),
     }
+}
+
+/// Other actors' reports as one list (none for no reports).
+fn reports_to_pb(reports: &[Arc<Vec<NodeDelta>>]) -> Option<pb::NodeDeltas> {
+    (!reports.is_empty()).then(|| deltas_to_pb(reports.iter().flat_map(|report| report.iter())))
+}
+
+/// [`reports_to_pb`] undone, as one report (none for an empty or malformed list).
+fn reports_from_pb(message: Option<pb::NodeDeltas>, carrier: &str) -> Vec<Arc<Vec<NodeDelta>>> {
+    let nodes = statistics_from_pb(message, carrier);
+    if nodes.is_empty() { Vec::new() } else { vec![Arc::new(nodes)] }
+}
+
+pub(super) fn shared_to_pb(reports: &[Arc<Vec<NodeDelta>>]) -> pb::Shared {
+    pb::Shared { statistics: reports_to_pb(reports) }
+}
+
+pub(super) fn shared_from_pb(message: pb::Shared) -> Vec<Arc<Vec<NodeDelta>>> {
+    reports_from_pb(message.statistics, "shared statistics message")
 }
 
 /// Statistics another actor found, decoded; a malformed list is logged and left out: it
 /// only speeds the actor's search up, while the rest of the message (a credit, the stop
 /// flag, the welcome) must arrive.
-fn shared_from_pb(message: Option<pb::NodeDeltas>, carrier: &str) -> Vec<NodeDelta> {
+fn statistics_from_pb(message: Option<pb::NodeDeltas>, carrier: &str) -> Vec<NodeDelta> {
     match message.map(deltas_from_pb) {
         Some(Ok(nodes)) => nodes,
         Some(Err(e)) => {
@@ -392,8 +410,7 @@ fn shared_from_pb(message: Option<pb::NodeDeltas>, carrier: &str) -> Vec<NodeDel
 }
 
 pub(super) fn ack_from_pb(message: pb::Ack) -> Ack {
-    let shared = shared_from_pb(message.shared, "acknowledgement");
-    let shared = if shared.is_empty() { Vec::new() } else { vec![Arc::new(shared)] };
+    let shared = reports_from_pb(message.shared, "acknowledgement");
     Ack {
         sequence: message.sequence,
         next_start: message.next_start.map(|s| s as usize),
@@ -444,6 +461,7 @@ pub fn encode_to_actor(actor_run_id: &str, message: &ToActor) -> Vec<u8> {
         ToActor::Welcome(welcome) => Kind::Welcome(welcome_to_pb(welcome)),
         ToActor::Ack(ack) => Kind::Ack(ack_to_pb(ack)),
         ToActor::Weights(weights) => Kind::Weights(weights_to_pb(weights)),
+        ToActor::Shared(reports) => Kind::Shared(shared_to_pb(reports)),
         ToActor::Refused(reason) => Kind::Refused(reason.clone()),
     };
     pb::LearnerEnvelope { actor_run_id: actor_run_id.to_string(), kind: Some(kind) }.encode_to_vec()
@@ -458,6 +476,7 @@ pub fn decode_to_actor(bytes: &[u8]) -> Result<(String, ToActor), WireError> {
         Kind::Welcome(welcome) => ToActor::Welcome(Box::new(welcome_from_pb(welcome)?)),
         Kind::Ack(ack) => ToActor::Ack(ack_from_pb(ack)),
         Kind::Weights(weights) => ToActor::Weights(weights_from_pb(weights)?),
+        Kind::Shared(shared) => ToActor::Shared(shared_from_pb(shared)),
         Kind::Refused(reason) => ToActor::Refused(reason),
     };
     Ok((message.actor_run_id, decoded))
@@ -597,6 +616,21 @@ mod tests {
         let mut bad = ack_to_pb(&ack);
         bad.shared = Some(pb::NodeDeltas { key: vec![0; 5], ..Default::default() });
         assert_eq!(ack_from_pb(bad), ack);
+    }
+
+    /// Statistics pushed on their own arrive like an acknowledgement's: one list, in order;
+    /// a malformed list arrives as nothing to absorb.
+    #[test]
+    fn shared_statistics_travel_on_their_own() {
+        let mut other = report().statistics;
+        other[0].key = 13;
+        let reports = vec![Arc::new(report().statistics), Arc::new(other.clone())];
+        let (to, decoded) = decode_to_actor(&encode_to_actor("a-1", &ToActor::Shared(reports))).unwrap();
+        assert_eq!(to, "a-1");
+        let expected: Vec<NodeDelta> = report().statistics.into_iter().chain(other).collect();
+        assert_eq!(decoded, ToActor::Shared(vec![Arc::new(expected)]));
+        let bad = pb::Shared { statistics: Some(pb::NodeDeltas { key: vec![0; 5], ..Default::default() }) };
+        assert!(shared_from_pb(bad).is_empty());
     }
 
     /// A welcome's snapshot arrives whole; a malformed one is left out while the welcome

@@ -20,6 +20,7 @@ use ltlzero::method::policy::PolicyTable;
 use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree};
 use ltlzero::method::training::{Learning, StopReason};
 use ltlzero::product::Product;
+use ltlzero::transport::mailbox::{Mailbox, Mailboxes, SHARED_NODES};
 use ltlzero::transport::protocol::*;
 use ltlzero::world::{Case, CellIndex};
 use rand::SeedableRng;
@@ -33,8 +34,9 @@ use tokio::sync::{mpsc, watch};
 
 /// Episodes an actor may have under way at once (the starts it holds).
 pub const CREDITS: usize = 4;
-// A local actor's queue holds its acknowledgements, a welcome, a weights update and the last weights.
-const _: () = assert!(CREDITS + 3 <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
+// A local actor's queue holds its acknowledgements and the rest (welcome, weights, shared statistics).
+const _: () =
+    assert!(CREDITS + ltlzero::transport::shm::TO_ACTOR_BESIDES_ACKS <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
 
@@ -170,7 +172,12 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     let status = Arc::new(StatusBoard { status: Mutex::new(engine.status()), ended: std::sync::Condvar::new() });
     let stop = Arc::new(AtomicBool::new(false));
     let shutdown = Arc::new(Shutdown::default());
-    let link = ExperimentLink { experiment_id: engine.id.clone(), inbound: inbound_tx, weights: weights_rx };
+    let link = ExperimentLink {
+        experiment_id: engine.id.clone(),
+        inbound: inbound_tx,
+        weights: weights_rx,
+        mailboxes: engine.mailboxes.clone(),
+    };
     let thread = {
         let (status, stop, shutdown) = (status.clone(), stop.clone(), shutdown.clone());
         std::thread::Builder::new()
@@ -189,48 +196,15 @@ struct ActorRecord {
     last_seen: Instant,
     /// Starts handed out and not yet played back.
     starts: Vec<CellIndex>,
-    /// Other actors' statistics to forward with this actor's next acknowledgement.
-    shared: SharedQueue,
+    /// Other actors' statistics, delivered by its transport or its next acknowledgement.
+    shared: Arc<Mailbox>,
     /// Its connection ended: nothing more is forwarded to it.
     left: bool,
-}
-
-/// Node deltas waiting to be forwarded to one actor, bounded: beyond [`SHARED_NODES`]
-/// the oldest reports are dropped (they only speed that actor's search up; the learner's
-/// merged tree has them).
-#[derive(Default)]
-struct SharedQueue {
-    reports: std::collections::VecDeque<Arc<Vec<NodeDelta>>>,
-    nodes: usize,
 }
 
 /// An actor not heard from for this long gets nothing forwarded: it may have died without
 /// its transport seeing the connection end.
 const SILENT_ACTOR: Duration = Duration::from_secs(30);
-
-/// Most node deltas waiting for one actor, or in a welcome's snapshot (about 16 MB on
-/// the wire).
-const SHARED_NODES: usize = 1 << 18;
-
-impl SharedQueue {
-    /// Queues a report; how many old ones were dropped to make room.
-    fn push(&mut self, report: Arc<Vec<NodeDelta>>) -> usize {
-        self.nodes += report.len();
-        self.reports.push_back(report);
-        let mut dropped = 0;
-        while self.nodes > SHARED_NODES && self.reports.len() > 1 {
-            let oldest = self.reports.pop_front().expect("more than one");
-            self.nodes -= oldest.len();
-            dropped += 1;
-        }
-        dropped
-    }
-
-    fn take(&mut self) -> Vec<Arc<Vec<NodeDelta>>> {
-        self.nodes = 0;
-        self.reports.drain(..).collect()
-    }
-}
 
 struct Engine {
     id: String,
@@ -249,6 +223,8 @@ struct Engine {
     options: LoopOptions,
     weights_version: u64,
     weights_tx: Option<watch::Sender<WeightsUpdate>>,
+    /// Every joined actor's statistics from the others, which the transports deliver.
+    mailboxes: Mailboxes,
     actors: HashMap<String, ActorRecord>,
     /// Actor runs that joined in this process.
     joined: usize,
@@ -323,6 +299,7 @@ impl Engine {
             options,
             weights_version,
             weights_tx: None,
+            mailboxes: Mailboxes::default(),
             actors: HashMap::new(),
             joined: 0,
             dropped,
@@ -481,7 +458,7 @@ impl Engine {
                             self.learning.release(start);
                         }
                         actor.left = true;
-                        actor.shared = SharedQueue::default();
+                        self.mailboxes.close(&actor_run_id);
                     }
                 }
             }
@@ -509,11 +486,11 @@ impl Engine {
         let snapshot = self.snapshot();
         // A repeated join (the shared-memory handshake repeats until welcomed) gets the
         // same starts: the actor plays those of whichever copy reached it. The snapshot is
-        // fresh and the queue starts over after it: if the actor took an earlier copy, it
+        // fresh and the mailbox starts over after it: if the actor took an earlier copy, it
         // misses what was merged in between, but never absorbs anything twice.
         if let Some(actor) = self.actors.get_mut(&request.actor_run_id).filter(|a| !a.left) {
             actor.last_seen = Instant::now();
-            actor.shared = SharedQueue::default();
+            actor.shared = self.mailboxes.open(&request.actor_run_id);
             return Ok(Welcome { spec: self.spec.spec(), weights, starts: actor.starts.clone(), snapshot });
         }
         let starts: Vec<CellIndex> = (0..CREDITS).filter_map(|_| self.learning.next_start()).collect();
@@ -528,7 +505,7 @@ impl Engine {
                 lag_max: 0,
                 last_seen: Instant::now(),
                 starts: starts.clone(),
-                shared: SharedQueue::default(),
+                shared: self.mailboxes.open(&request.actor_run_id),
                 left: false,
             },
         );
@@ -617,8 +594,8 @@ impl Engine {
         })
     }
 
-    /// Queues `statistics` from `from` for every other actor that has not left and was
-    /// heard from lately (`training.share_statistics`); a silent actor's queue is freed.
+    /// Posts `statistics` from `from` to every other actor that has not left and was heard
+    /// from lately (`training.share_statistics`); a silent actor's mailbox is emptied.
     fn share(&mut self, from: &str, statistics: Vec<NodeDelta>) {
         if !self.spec.config.training.share_statistics || statistics.is_empty() {
             return;
@@ -629,8 +606,8 @@ impl Engine {
                 continue;
             }
             if actor.left || actor.last_seen.elapsed() > SILENT_ACTOR {
-                actor.shared = SharedQueue::default();
-            } else if actor.shared.push(statistics.clone()) > 0 {
+                actor.shared.take();
+            } else if actor.shared.post(statistics.clone()) > 0 {
                 tracing::debug!(experiment = %self.id, actor = %id, "the actor lags: old shared statistics dropped");
             }
         }
@@ -894,9 +871,9 @@ pub(crate) mod tests {
         let _ = std::fs::remove_dir_all(dir);
     }
 
-    /// What one actor reports reaches every other connected actor once, in order, with its
-    /// next acknowledgement, and never the actor that sent it; a departed actor gets
-    /// nothing. A joining actor — a late one, or one repeating its join — gets everything
+    /// What one actor reports reaches every other connected actor once, in order — taken
+    /// from its mailbox by its transport, or with its next acknowledgement — and never the
+    /// actor that sent it; a departed actor gets nothing. A joining actor — a late one, or one repeating its join — gets everything
     /// merged so far as its welcome's snapshot, and then only what is merged after it, so
     /// nothing reaches it twice. With `share_statistics` off nobody gets anything.
     #[test]
@@ -916,15 +893,19 @@ pub(crate) mod tests {
                 assert!(a.snapshot.is_empty(), "nothing merged yet");
                 assert!(a.play(&link, vec![delta(1), delta(2)]).await.shared.is_empty(), "nothing echoes back");
                 c.play(&link, vec![delta(3)]).await;
-                assert_eq!(keys(&b.play(&link, Vec::new()).await.shared), expect(vec![vec![1, 2], vec![3]]));
+                let pushed = link.mailboxes.get("b").unwrap().take();
+                assert_eq!(keys(&pushed), expect(vec![vec![1, 2], vec![3]]), "a transport takes them as merged");
                 assert!(b.play(&link, Vec::new()).await.shared.is_empty(), "each report once");
                 assert_eq!(keys(&a.play(&link, Vec::new()).await.shared), expect(vec![vec![3]]), "a gets c's");
+                a.play(&link, vec![delta(7)]).await;
+                assert_eq!(keys(&b.play(&link, Vec::new()).await.shared), expect(vec![vec![7]]), "or the ack");
+                assert!(link.mailboxes.get("b").unwrap().is_empty(), "and not both");
                 c.play(&link, vec![delta(4)]).await;
                 // A late joiner, and b repeating its join (the shared-memory handshake).
                 let mut d = Actor::join(&link, "d").await;
                 b = Actor::join(&link, "b").await;
                 for (name, actor) in [("d", &mut d), ("b", &mut b)] {
-                    assert_eq!(actor.snapshot, expect(vec![vec![1, 2, 3, 4]]).concat(), "{name}'s snapshot");
+                    assert_eq!(actor.snapshot, expect(vec![vec![1, 2, 3, 7, 4]]).concat(), "{name}'s snapshot");
                     let forwarded = actor.play(&link, Vec::new()).await.shared;
                     assert!(forwarded.is_empty(), "{name}: what the snapshot holds is not forwarded again");
                 }
