@@ -128,7 +128,8 @@ pub struct TrainingConfig {
     pub share_statistics: bool,
     /// Evaluate the extracted policy (exactly) at least this many episodes apart, and a
     /// tenth of the episodes so far apart; in deterministic worlds also whenever every
-    /// smart start's last episode succeeded.
+    /// smart start's last episode succeeded. The learner service also evaluates in its
+    /// spare time. 0: none of these (only at the end).
     pub evaluate_every: usize,
     pub search: SearchConfig,
     pub network: NetworkConfig,

@@ -330,6 +330,12 @@ impl Learning {
         since > 0 && (all_solved || periodic)
     }
 
+    /// Whether an evaluation beyond the schedule could tell something new: episodes have
+    /// come in since the last one, and evaluations are on (`evaluate_every` > 0).
+    pub fn unevaluated(&self) -> bool {
+        self.config.evaluate_every > 0 && self.state.episodes > self.state.last_evaluation
+    }
+
     /// Evaluates the policy extracted from `tree` exactly; returns why to stop, if the
     /// goal is met.
     pub fn evaluate(&mut self, product: &Product, tree: &SearchTree) -> Result<Option<StopReason>, NetworkError> {

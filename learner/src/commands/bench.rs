@@ -359,7 +359,7 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
         ("slip", "0.8"),
         ("horizon", "100"),
         ("train_steps_per_episode", "0"),
-        ("evaluate_every", "1000000000"),
+        ("evaluate_every", "0"),
         ("max_episodes", "1000000000"),
         ("max_seconds", "1000000"),
     ]

@@ -37,6 +37,8 @@ pub const CREDITS: usize = 4;
 // A local actor's queue holds its acknowledgements and the rest (welcome, weights, shared statistics).
 const _: () =
     assert!(CREDITS + ltlzero::transport::shm::TO_ACTOR_BESIDES_ACKS <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
+/// Evaluations beyond the schedule take at most this share's inverse of the loop's time.
+const SPARE_EVALUATION_SHARE: u32 = 20;
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
 
@@ -241,6 +243,8 @@ struct Engine {
     end_unwritten: bool,
     last_publish: Instant,
     trained_since_publish: bool,
+    /// When the last evaluation ended, and how long it took.
+    last_evaluation: Option<(Instant, Duration)>,
     /// Episode and search-step counts a few seconds ago, for rates.
     rate_mark: (Instant, u64, u64),
     rates: (f64, f64),
@@ -312,6 +316,7 @@ impl Engine {
             end_unwritten: false,
             last_publish: now,
             trained_since_publish: false,
+            last_evaluation: None,
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
         })
@@ -365,7 +370,8 @@ impl Engine {
                     Err(_) => break,
                 }
             }
-            let mut done = self.step(batch, stop.load(Ordering::SeqCst));
+            let idle = inbound.is_empty();
+            let mut done = self.step(batch, stop.load(Ordering::SeqCst), idle);
             if done.is_ok() && self.end_unwritten {
                 done = self.write_end(&mut inbound);
             }
@@ -387,7 +393,7 @@ impl Engine {
 
     /// Handles a batch, then does one unit of work: a training step, an evaluation, a
     /// weights broadcast, a checkpoint, as they are due.
-    fn step(&mut self, batch: Vec<Inbound>, stop_requested: bool) -> anyhow::Result<()> {
+    fn step(&mut self, batch: Vec<Inbound>, stop_requested: bool, idle: bool) -> anyhow::Result<()> {
         self.handle(batch)?;
         if self.state != ExperimentState::Running {
             return Ok(());
@@ -405,8 +411,10 @@ impl Engine {
         if self.trained_since_publish && self.last_publish.elapsed() >= self.options.publish_every {
             self.publish()?;
         }
-        if self.learning.evaluation_due() {
+        if self.learning.evaluation_due() || (idle && self.spare_evaluation_due()) {
+            let started = Instant::now();
             let done = self.evaluate()?;
+            self.last_evaluation = Some((Instant::now(), started.elapsed()));
             self.last_exact = Some(self.learning.state.success_exact);
             if let Some(reason) = done {
                 return self.finish(Some(reason));
@@ -416,6 +424,15 @@ impl Engine {
             self.checkpoint()?;
         }
         Ok(())
+    }
+
+    /// Whether the loop, with nothing waiting, should evaluate before the schedule (which
+    /// counts episodes, as the single-process trainer's does): the actors play meanwhile,
+    /// so an earlier evaluation notices a solved task sooner at no cost to them, as long
+    /// as evaluations take at most a [`SPARE_EVALUATION_SHARE`]th of the loop's time.
+    fn spare_evaluation_due(&self) -> bool {
+        self.learning.unevaluated()
+            && self.last_evaluation.is_none_or(|(ended, took)| ended.elapsed() >= took * SPARE_EVALUATION_SHARE)
     }
 
     fn publish(&mut self) -> anyhow::Result<()> {
@@ -775,11 +792,16 @@ pub(crate) mod tests {
     /// An experiment on sequential delivery 0 in a fresh directory, with statistics
     /// sharing on or off: no training steps, no evaluations, so it runs until stopped.
     pub(crate) fn experiment(name: &str, share: bool) -> (ExperimentHandle, PathBuf) {
+        experiment_with(name, &[("evaluate_every", "0"), ("share_statistics", if share { "true" } else { "false" })])
+    }
+
+    /// The same with `settings` (after no training steps).
+    fn experiment_with(name: &str, settings: &[(&str, &str)]) -> (ExperimentHandle, PathBuf) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
         let case = Case::load(&path).unwrap();
-        let settings = [("train_steps_per_episode", "0"), ("evaluate_every", "1000000000")]
-            .into_iter()
-            .chain([("share_statistics", if share { "true" } else { "false" })])
+        let settings = [("train_steps_per_episode", "0")]
+            .iter()
+            .chain(settings)
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect::<Vec<_>>();
         let config = RunConfig::build(&case, &settings).unwrap();
@@ -942,5 +964,38 @@ pub(crate) mod tests {
         assert_eq!(handle.status().episodes, 1);
         handle.shutdown();
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// A loop with nothing waiting evaluates before its schedule (here a thousand episodes
+    /// apart), so that a solved task is noticed while the actors play on; with
+    /// `evaluate_every = 0` it never does.
+    #[test]
+    fn an_idle_loop_evaluates_before_its_schedule() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        for (every, spare) in [("1000", true), ("0", false)] {
+            let (handle, dir) = experiment_with(&format!("spare-{every}"), &[("evaluate_every", every)]);
+            let link = handle.link.clone();
+            runtime.block_on(async {
+                let mut actor = Actor::join(&link, "a").await;
+                for key in 0..3 {
+                    actor.play(&link, vec![delta(key)]).await;
+                    // Far more than twenty times an evaluation here.
+                    tokio::time::sleep(Duration::from_millis(400)).await;
+                }
+            });
+            handle.shutdown();
+            let metrics = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+            let evaluated = metrics
+                .lines()
+                .filter(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["success_exact"].is_number())
+                .count();
+            assert_eq!(metrics.lines().count(), 3);
+            if spare {
+                assert_eq!(evaluated, 2, "after the first and second episodes: {metrics}");
+            } else {
+                assert_eq!(evaluated, 0, "{metrics}");
+            }
+            let _ = std::fs::remove_dir_all(dir);
+        }
     }
 }
