@@ -120,8 +120,8 @@ pub struct TrainingConfig {
     /// evaluations early in a run are only a few episodes apart. Learner service only.
     pub statistics_every: usize,
     pub statistics_max_seconds: f64,
-    /// The learner forwards each actor's statistics to the other actors with their next
-    /// acknowledgement, so that every actor's tree holds what all of them found (as one
+    /// The learner forwards each actor's statistics to the other actors as soon as it has
+    /// merged them, so that every actor's tree holds what all of them found (as one
     /// process's tree does) instead of searching alone. Each actor then receives every
     /// report: turn it off when hundreds of actors make that traffic too much. Learner
     /// service only.
