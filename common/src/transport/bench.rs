@@ -101,6 +101,34 @@ impl Hub for AckingHub {
     }
 }
 
+/// A link to a stand-in for the learner loop (a task on the current runtime) that accepts
+/// every episode, after showing it to `seen`; and the sender of its weights.
+pub(crate) fn acking_link(
+    mailboxes: super::mailbox::Mailboxes,
+    mut seen: impl FnMut(&EpisodeReport) + Send + 'static,
+) -> (ExperimentLink, watch::Sender<WeightsUpdate>) {
+    let (inbound, mut inbox) = mpsc::channel::<Inbound>(1024);
+    let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()), last: false };
+    let (weights_tx, weights_rx) = watch::channel(weights);
+    tokio::spawn(async move {
+        while let Some(message) = inbox.recv().await {
+            if let Inbound::Episode { report, reply } = message {
+                seen(&report);
+                let ack = Ack {
+                    sequence: report.origin.sequence,
+                    next_start: Some(0),
+                    stop: false,
+                    weights_version: 0,
+                    accepted: true,
+                    shared: Vec::new(),
+                };
+                let _ = reply.send(Ok(ack));
+            }
+        }
+    });
+    (ExperimentLink { experiment_id: "bench".into(), inbound, weights: weights_rx, mailboxes }, weights_tx)
+}
+
 /// An episode whose encoding is about `bytes` long (each step is 28 bytes on the wire).
 pub(crate) fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeReport {
     let step = EpisodeStep { state: ProductState { world: 3, dfa: 1 }, remaining: 7, policy: [0.25; 4] };
@@ -127,34 +155,12 @@ pub(crate) fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeRepo
 pub fn grpc(bytes: usize, count: usize, probes: usize) -> Result<Figures, Box<dyn std::error::Error>> {
     let runtime = tokio::runtime::Runtime::new()?;
     runtime.block_on(async move {
-        let (inbound, mut inbox) = mpsc::channel::<Inbound>(1024);
-        let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()), last: false };
-        let (_weights_tx, weights_rx) = watch::channel(weights);
-        let link = ExperimentLink {
-            experiment_id: "bench".into(),
-            inbound,
-            weights: weights_rx,
-            mailboxes: Default::default(),
-        };
         let epoch = Instant::now();
         let (latency_tx, mut latency_rx) = mpsc::unbounded_channel::<f64>();
-        tokio::spawn(async move {
-            while let Some(message) = inbox.recv().await {
-                if let Inbound::Episode { report, reply } = message {
-                    let sent = report.episode.search_steps;
-                    if sent > 0 {
-                        let _ = latency_tx.send((epoch.elapsed().as_nanos() as u64).saturating_sub(sent) as f64 / 1e3);
-                    }
-                    let ack = Ack {
-                        sequence: report.origin.sequence,
-                        next_start: Some(0),
-                        stop: false,
-                        weights_version: 0,
-                        accepted: true,
-                        shared: Vec::new(),
-                    };
-                    let _ = reply.send(Ok(ack));
-                }
+        let (link, _weights_tx) = acking_link(Default::default(), move |report| {
+            let sent = report.episode.search_steps;
+            if sent > 0 {
+                let _ = latency_tx.send((epoch.elapsed().as_nanos() as u64).saturating_sub(sent) as f64 / 1e3);
             }
         });
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;

@@ -571,7 +571,7 @@ impl super::ActorLink for GrpcActorLink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::transport::bench::{AckingHub, episode_of};
+    use crate::transport::bench::{AckingHub, acking_link, episode_of};
     use crate::transport::mailbox::Mailboxes;
     use std::sync::Arc;
 
@@ -581,27 +581,9 @@ mod tests {
     fn shared_statistics_reach_a_streaming_actor_at_once() {
         let runtime = tokio::runtime::Runtime::new().unwrap();
         runtime.block_on(async {
-            let (inbound, mut inbox) = mpsc::channel::<Inbound>(16);
-            let weights = WeightsUpdate { version: 0, safetensors: Arc::new(Vec::new()), last: false };
-            let (_weights_tx, weights_rx) = tokio::sync::watch::channel(weights);
             let mailboxes = Mailboxes::default();
             let mailbox = mailboxes.open("bench");
-            let link = ExperimentLink { experiment_id: "bench".into(), inbound, weights: weights_rx, mailboxes };
-            tokio::spawn(async move {
-                while let Some(message) = inbox.recv().await {
-                    if let Inbound::Episode { report, reply } = message {
-                        let ack = Ack {
-                            sequence: report.origin.sequence,
-                            next_start: Some(0),
-                            stop: false,
-                            weights_version: 0,
-                            accepted: true,
-                            shared: Vec::new(),
-                        };
-                        let _ = reply.send(Ok(ack));
-                    }
-                }
-            });
+            let (link, _weights_tx) = acking_link(mailboxes, |_| {});
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let url = format!("http://{}", listener.local_addr().unwrap());
             let (stop_tx, stop_rx) = oneshot::channel::<()>();
