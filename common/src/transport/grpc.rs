@@ -180,7 +180,9 @@ impl<H: Hub> Learner for Service<H> {
                         if changed.is_err() {
                             break;
                         }
-                        pb::learner_message::Kind::Weights(wire::weights_to_pb(&weights.borrow_and_update()))
+                        // Cloned (an Arc) so that the encoding does not hold the loop's writer up.
+                        let update = weights.borrow_and_update().clone();
+                        pb::learner_message::Kind::Weights(wire::weights_to_pb(&update))
                     }
                     () = mailbox.posted() => {
                         let reports = mailbox.take();

@@ -37,7 +37,7 @@ pub const CREDITS: usize = 4;
 // A local actor's queue holds its acknowledgements and the rest (welcome, weights, shared statistics).
 const _: () =
     assert!(CREDITS + ltlzero::transport::shm::TO_ACTOR_BESIDES_ACKS <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
-/// Evaluations beyond the schedule take at most this share's inverse of the loop's time.
+/// Evaluations beyond the schedule take at most 1/this of the loop's time.
 const SPARE_EVALUATION_SHARE: u32 = 20;
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
@@ -244,7 +244,7 @@ struct Engine {
     last_publish: Instant,
     trained_since_publish: bool,
     /// When the last evaluation ended, and how long it took.
-    last_evaluation: Option<(Instant, Duration)>,
+    evaluation_timing: Option<(Instant, Duration)>,
     /// Episode and search-step counts a few seconds ago, for rates.
     rate_mark: (Instant, u64, u64),
     rates: (f64, f64),
@@ -316,7 +316,7 @@ impl Engine {
             end_unwritten: false,
             last_publish: now,
             trained_since_publish: false,
-            last_evaluation: None,
+            evaluation_timing: None,
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
         })
@@ -414,7 +414,7 @@ impl Engine {
         if self.learning.evaluation_due() || (idle && self.spare_evaluation_due()) {
             let started = Instant::now();
             let done = self.evaluate()?;
-            self.last_evaluation = Some((Instant::now(), started.elapsed()));
+            self.evaluation_timing = Some((Instant::now(), started.elapsed()));
             self.last_exact = Some(self.learning.state.success_exact);
             if let Some(reason) = done {
                 return self.finish(Some(reason));
@@ -428,11 +428,11 @@ impl Engine {
 
     /// Whether the loop, with nothing waiting, should evaluate before the schedule (which
     /// counts episodes, as the single-process trainer's does): the actors play meanwhile,
-    /// so an earlier evaluation notices a solved task sooner at no cost to them, as long
-    /// as evaluations take at most a [`SPARE_EVALUATION_SHARE`]th of the loop's time.
+    /// so an earlier evaluation notices a solved task sooner, and costs them little as
+    /// long as evaluations take at most 1/[`SPARE_EVALUATION_SHARE`] of the loop's time.
     fn spare_evaluation_due(&self) -> bool {
         self.learning.unevaluated()
-            && self.last_evaluation.is_none_or(|(ended, took)| ended.elapsed() >= took * SPARE_EVALUATION_SHARE)
+            && self.evaluation_timing.is_none_or(|(ended, took)| ended.elapsed() >= took * SPARE_EVALUATION_SHARE)
     }
 
     fn publish(&mut self) -> anyhow::Result<()> {
