@@ -574,7 +574,7 @@ impl super::ActorLink for GrpcActorLink {
 mod tests {
     use super::*;
     use crate::transport::bench::{AckingHub, acking_link, episode_of};
-    use crate::transport::mailbox::Mailboxes;
+    use crate::transport::mailbox::{Mailboxes, keys_of, report_of};
     use std::sync::Arc;
 
     /// Other actors' statistics reach an actor on its episode stream as soon as they are
@@ -604,14 +604,7 @@ mod tests {
                         .unwrap(),
                 );
             }
-            let delta = |key| crate::method::search::NodeDelta {
-                key,
-                expansion: None,
-                visits: [1; crate::network::ACTIONS],
-                value_sum: [0.0; crate::network::ACTIONS],
-                successors: Vec::new(),
-            };
-            mailbox.post(Arc::new(vec![delta(4), delta(9)]));
+            mailbox.post(report_of([4, 9]));
             let shared = loop {
                 let message = tokio::time::timeout(Duration::from_secs(10), rx.recv()).await;
                 match message.expect("the statistics, without another episode").expect("open").unwrap() {
@@ -620,8 +613,7 @@ mod tests {
                     other => panic!("{other:?}"),
                 }
             };
-            let keys: Vec<u64> = shared.iter().flat_map(|r| r.iter()).map(|d| d.key).collect();
-            assert_eq!(keys, vec![4, 9]);
+            assert_eq!(keys_of(&shared), vec![4, 9]);
             assert!(mailbox.is_empty(), "taken once");
             drop((tx, client));
             let _ = stop_tx.send(());

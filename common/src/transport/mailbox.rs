@@ -92,20 +92,32 @@ impl Mailboxes {
     }
 }
 
+/// A report of one visited node per key, for tests.
+#[cfg(test)]
+pub(crate) fn report_of(keys: impl IntoIterator<Item = u64>) -> Arc<Vec<NodeDelta>> {
+    use crate::network::ACTIONS;
+    let delta = |key| NodeDelta {
+        key,
+        expansion: None,
+        visits: [1; ACTIONS],
+        value_sum: [0.0; ACTIONS],
+        successors: Vec::new(),
+    };
+    Arc::new(keys.into_iter().map(delta).collect())
+}
+
+/// The node keys of `reports`, in order, for tests.
+#[cfg(test)]
+pub(crate) fn keys_of(reports: &[Arc<Vec<NodeDelta>>]) -> Vec<u64> {
+    reports.iter().flat_map(|report| report.iter()).map(|d| d.key).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::network::ACTIONS;
 
     fn report(nodes: usize) -> Arc<Vec<NodeDelta>> {
-        let delta = NodeDelta {
-            key: 0,
-            expansion: None,
-            visits: [0; ACTIONS],
-            value_sum: [0.0; ACTIONS],
-            successors: Vec::new(),
-        };
-        Arc::new(vec![delta; nodes])
+        report_of(std::iter::repeat_n(0, nodes))
     }
 
     /// A mailbox holds at most [`SHARED_NODES`] deltas, dropping the oldest reports (never

@@ -792,29 +792,12 @@ mod tests {
     /// episodes (its queue must keep room for its acknowledgements); the rest waits.
     #[test]
     fn shared_statistics_reach_a_busy_actor_before_its_next_episode() {
+        use crate::transport::mailbox::{keys_of, report_of};
         let mut served = Served::start(&format!("shared-{}", std::process::id()));
         let mailbox = served.mailboxes.get("a-1").expect("opened at the join");
-        let report = |key| {
-            let delta = crate::method::search::NodeDelta {
-                key,
-                expansion: None,
-                visits: [1; crate::network::ACTIONS],
-                value_sum: [0.0; crate::network::ACTIONS],
-                successors: Vec::new(),
-            };
-            Arc::new(vec![delta])
-        };
+        let report = |key| report_of([key]);
         let keys = |messages: &[ToActor]| -> Vec<Vec<u64>> {
-            messages
-                .iter()
-                .filter_map(|m| {
-                    if let ToActor::Shared(r) = m {
-                        Some(r.iter().flat_map(|r| r.iter()).map(|d| d.key).collect())
-                    } else {
-                        None
-                    }
-                })
-                .collect()
+            messages.iter().filter_map(|m| if let ToActor::Shared(r) = m { Some(keys_of(r)) } else { None }).collect()
         };
         for key in 1..=SHARED_PER_EPISODE as u64 {
             mailbox.post(report(key));
