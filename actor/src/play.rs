@@ -235,12 +235,12 @@ impl State {
         Ok(())
     }
 
-    fn apply(&mut self, message: ToActor) -> Result<(), LinkError> {
+    fn apply(&mut self, mut message: ToActor) -> Result<(), LinkError> {
+        self.shared.extend(take_shared(&mut message));
         match message {
             ToActor::Ack(ack) => {
                 self.starts.extend(ack.next_start);
                 self.stop |= ack.stop;
-                self.shared.extend(ack.shared);
                 Ok(())
             }
             // The end travels with the final weights: nothing left to play them in.
@@ -249,12 +249,8 @@ impl State {
                 Ok(())
             }
             ToActor::Weights(update) => self.load(&update),
-            ToActor::Shared(reports) => {
-                self.shared.extend(reports);
-                Ok(())
-            }
             ToActor::Refused(reason) => Err(LinkError::Refused(reason)),
-            ToActor::Welcome(_) => Ok(()),
+            ToActor::Shared(_) | ToActor::Welcome(_) => Ok(()),
         }
     }
 }
