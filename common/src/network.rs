@@ -130,13 +130,8 @@ impl PolicyValueNet {
 
     /// Policy logits `[B, 4]` and value logits `[B]` for inputs `[B, C, H, W]`.
     fn forward(&self, input: &Tensor) -> Result<(Tensor, Tensor), NetworkError> {
-        let EncodingShape { height, width, .. } = self.shape;
-        // Padding 1 and keeping the last H×W outputs is TensorFlow's "same" for a 2×2 kernel.
-        let same = |conv: &Conv2d, x: &Tensor| -> candle_core::Result<Tensor> {
-            conv.forward(x)?.narrow(2, 1, height)?.narrow(3, 1, width)?.relu()
-        };
-        let x = same(&self.conv[0], input)?;
-        let x = same(&self.conv[1], &x)?;
+        let x = same_conv(&self.conv[0], input)?.relu()?;
+        let x = same_conv(&self.conv[1], &x)?.relu()?;
         let x = x.flatten_from(1)?;
         let x = self.dense[0].forward(&x)?.relu()?;
         let x = self.dense[1].forward(&x)?.relu()?;
@@ -275,6 +270,30 @@ impl PolicyValueNet {
     }
 }
 
+/// TensorFlow's "same" 2×2 convolution, `[B, C, H, W]` → `[B, O, H, W]`: output (y, x) sees
+/// inputs (y..y+2, x..x+2), zero past the bottom and right edges. Computed as one matrix
+/// product of the kernel with the four shifted copies of the input, which is several
+/// times faster than candle's CPU conv2d on these small maps (`learner bench network`)
+/// and differentiable like it. The kernel keeps `Conv2d`'s layout `[O, C, 2, 2]`.
+fn same_conv(conv: &Conv2d, x: &Tensor) -> candle_core::Result<Tensor> {
+    let (batch, channels, height, width) = x.dims4()?;
+    let padded = x.pad_with_zeros(2, 0, 1)?.pad_with_zeros(3, 0, 1)?;
+    let shifted = [(0, 0), (0, 1), (1, 0), (1, 1)]
+        .into_iter()
+        .map(|(dy, dx)| padded.narrow(2, dy, height)?.narrow(3, dx, width))
+        .collect::<candle_core::Result<Vec<_>>>()?;
+    // [B, C, 4, H, W]: patch row c·4 + 2·dy + dx, the kernel's own order.
+    let patches = Tensor::stack(&shifted, 2)?.reshape((batch, channels * 4, height * width))?;
+    let kernel = conv.weight();
+    let filters = kernel.dim(0)?;
+    let out = kernel.reshape((filters, channels * 4))?.broadcast_matmul(&patches)?;
+    let out = match conv.bias() {
+        Some(bias) => out.broadcast_add(&bias.reshape((1, filters, 1))?)?,
+        None => out,
+    };
+    out.reshape((batch, filters, height, width))
+}
+
 /// Re-draws every variable from a seeded generator: weights uniform in ±sqrt(6/fan_in)
 /// (He), biases zero.
 fn reinitialise(varmap: &VarMap, seed: u64) -> Result<(), NetworkError> {
@@ -334,6 +353,26 @@ mod tests {
 
     fn shape() -> EncodingShape {
         EncodingShape { channels: 3, height: 4, width: 5 }
+    }
+
+    /// Guards the hand-arranged convolution against candle's own: padding 1 and keeping
+    /// the last H×W outputs is the same "same" 2×2 convolution.
+    #[test]
+    fn same_conv_matches_candles_conv2d() {
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+        let config = Conv2dConfig { padding: 1, ..Conv2dConfig::default() };
+        let conv = candle_nn::conv2d(3, 6, 2, config, vb.pp("c")).unwrap();
+        reinitialise(&varmap, 5).unwrap();
+        let bias = Tensor::arange(0f32, 6.0, &Device::Cpu).unwrap();
+        varmap.data().lock().unwrap()["c.bias"].set(&bias).unwrap();
+        let input: Vec<f32> = (0..2 * 3 * 4 * 5).map(|i| ((i * 37 % 11) as f32 - 5.0) / 3.0).collect();
+        let x = Tensor::from_vec(input, (2, 3, 4, 5), &Device::Cpu).unwrap();
+        let theirs = conv.forward(&x).unwrap().narrow(2, 1, 4).unwrap().narrow(3, 1, 5).unwrap();
+        let ours = same_conv(&conv, &x).unwrap();
+        assert_eq!(ours.dims(), theirs.dims());
+        let gap = (ours - theirs).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(gap < 1e-5, "largest difference {gap}");
     }
 
     #[test]

@@ -8,7 +8,6 @@
 
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, CellIndex, WorldState};
-use std::collections::HashMap;
 
 const NO_ACTION: u8 = u8::MAX;
 
@@ -65,7 +64,7 @@ pub fn evaluate(
     policy: &mut dyn FnMut(usize, ProductState) -> Action,
 ) -> StartValues {
     assert!(horizon >= 1, "a trajectory has at least one state");
-    let mut memo: HashMap<(usize, usize), f64> = HashMap::new();
+    let mut memo = vec![f64::NAN; horizon * product.states()];
     let values = starts
         .iter()
         .map(|&cell| (cell, reachable_value(product, horizon, semantics, 0, product.start(cell), policy, &mut memo)))
@@ -80,7 +79,7 @@ fn reachable_value(
     t: usize,
     state: ProductState,
     policy: &mut dyn FnMut(usize, ProductState) -> Action,
-    memo: &mut HashMap<(usize, usize), f64>,
+    memo: &mut [f64],
 ) -> f64 {
     if t == horizon - 1 {
         return f64::from(u8::from(product.succeeds_at_horizon(state)));
@@ -90,9 +89,11 @@ fn reachable_value(
         Status::Failed => return 0.0,
         Status::Running => {}
     }
-    let key = (t, product.index(state));
-    if let Some(&v) = memo.get(&key) {
-        return v;
+    // `[t * states + index]`, NaN until computed: the learner evaluates often, and a dense
+    // table is several times cheaper than hashing every (t, state).
+    let key = t * product.states() + product.index(state);
+    if !memo[key].is_nan() {
+        return memo[key];
     }
     let action = policy(t, state);
     let value = product
@@ -101,7 +102,7 @@ fn reachable_value(
         .into_iter()
         .map(|(w, p)| p * reachable_value(product, horizon, semantics, t + 1, product.advance(state, w), policy, memo))
         .sum();
-    memo.insert(key, value);
+    memo[key] = value;
     value
 }
 

@@ -28,11 +28,13 @@ fn time_us(repeat: usize, mut f: impl FnMut()) -> (f64, f64) {
     (at(0.5), at(0.9))
 }
 
-/// The median of `values` (the upper one of an even count).
+/// The median of `values`: of an even count, the mean of the middle two (taking the
+/// upper one would report the better of two rounds as their median).
 fn median(values: &[f64]) -> f64 {
     let mut sorted = values.to_vec();
     sorted.sort_by(f64::total_cmp);
-    sorted[sorted.len() / 2]
+    let middle = sorted.len() / 2;
+    if sorted.len() % 2 == 0 { (sorted[middle - 1] + sorted[middle]) / 2.0 } else { sorted[middle] }
 }
 
 pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {
@@ -96,9 +98,9 @@ pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<(
             rates.push(search.steps as f64 / started.elapsed().as_secs_f64() / 1e6);
         }
         rates.sort_by(f64::total_cmp);
-        let median = rates[rates.len() / 2];
-        all.push(median);
-        println!("{:<24} {:>5} {:>14.2} {:>7.2}–{:.2}", case.name, horizon, median, rates[0], rates[rates.len() - 1]);
+        let middle = median(&rates);
+        all.push(middle);
+        println!("{:<24} {:>5} {:>14.2} {:>7.2}–{:.2}", case.name, horizon, middle, rates[0], rates[rates.len() - 1]);
     }
     println!("median over cases: {:.2} M steps/s", median(&all));
     Ok(())
@@ -669,4 +671,16 @@ fn print_throughput(what: &str, m: &Throughput) {
         m.steps / 1e6,
         m.expansions
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median;
+
+    #[test]
+    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
+        assert_eq!(median(&[1.61, 1.85]), 1.73);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+    }
 }
