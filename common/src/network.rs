@@ -90,7 +90,8 @@ impl PolicyValueNet {
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let conv_config = Conv2dConfig { padding: 1, ..Conv2dConfig::default() };
+        // Only the kernels and biases of these layers are used: `same_conv` applies them.
+        let conv_config = Conv2dConfig::default();
         let [f1, f2] = config.conv_filters;
         let [d1, d2] = config.dense;
         let conv = [

@@ -16,8 +16,7 @@ use crate::solver;
 use crate::world::{Action, CellIndex};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-// Integer keys: Fx hashing is several times cheaper than SipHash in the learner loop's
-// evaluations.
+// Integer keys: Fx hashing is several times cheaper than SipHash.
 use rustc_hash::FxHashMap as HashMap;
 
 /// The chosen action (argmax N, or argmax Q) for every node the search visited. In time-aware tables a state
@@ -25,9 +24,11 @@ use rustc_hash::FxHashMap as HashMap;
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolicyTable {
     time_slots: usize,
-    actions: HashMap<NodeKey, Action>,
-    /// Product-state index → the slots it has actions for, sorted.
-    slots: HashMap<usize, Vec<usize>>,
+    /// By node key (product-state index × time slots + slot), as the search tree's index:
+    /// the learner evaluates a table at every evaluation, and a dense row per state is
+    /// several times cheaper to build and to read than a hash map.
+    actions: Vec<Option<Action>>,
+    len: usize,
 }
 
 /// One row of a saved policy table, readable without the code.
@@ -51,52 +52,38 @@ impl PolicyTable {
             Extraction::Visits => stats.most_visited(),
             Extraction::Value => stats.best_valued(),
         };
-        let actions = tree.nodes().filter_map(|(key, stats)| Some((key, pick(stats)?))).collect();
-        PolicyTable::new(tree.time_slots(), actions)
+        let actions = tree.nodes().filter_map(|(key, stats)| Some((key, pick(stats)?)));
+        PolicyTable::new(tree.key_space(), tree.time_slots(), actions)
     }
 
-    fn new(time_slots: usize, actions: HashMap<NodeKey, Action>) -> PolicyTable {
-        let mut slots: HashMap<usize, Vec<usize>> = HashMap::default();
-        for &key in actions.keys() {
-            let key = key as usize;
-            slots.entry(key / time_slots).or_default().push(key % time_slots);
+    /// A table over `key_space` node keys (product states × time slots).
+    fn new(key_space: usize, time_slots: usize, entries: impl IntoIterator<Item = (NodeKey, Action)>) -> PolicyTable {
+        let mut actions = vec![None; key_space];
+        for (key, action) in entries {
+            actions[key as usize] = Some(action);
         }
-        slots.values_mut().for_each(|s| s.sort_unstable());
-        PolicyTable { time_slots, actions, slots }
+        let len = actions.iter().filter(|a| a.is_some()).count();
+        PolicyTable { time_slots, actions, len }
     }
 
     /// The action for `state` with `remaining` moves left: the exact node's, else (time-aware)
     /// the nearest time the state was seen with, preferring more time left on ties.
     pub fn get(&self, product: &Product, state: ProductState, remaining: usize) -> Option<Action> {
-        let key = node_key(product, state, remaining, self.time_slots);
-        if let Some(&action) = self.actions.get(&key) {
+        let key = node_key(product, state, remaining, self.time_slots) as usize;
+        if let Some(action) = self.actions[key] {
             return Some(action);
         }
-        let slot = key as usize % self.time_slots;
-        let seen = self.slots.get(&product.index(state))?;
-        let at = seen.partition_point(|&s| s < slot);
-        let below = at.checked_sub(1).map(|i| seen[i]);
-        let above = seen.get(at).copied();
-        let nearest = match (below, above) {
-            (Some(b), Some(a)) => {
-                if slot - b < a - slot {
-                    b
-                } else {
-                    a
-                }
-            }
-            (Some(b), None) => b,
-            (None, a) => a?,
-        };
-        self.actions.get(&((product.index(state) * self.time_slots + nearest) as NodeKey)).copied()
+        let slot = key % self.time_slots;
+        let row = &self.actions[key - slot..key - slot + self.time_slots];
+        (1..self.time_slots).find_map(|d| row.get(slot + d).copied().flatten().or_else(|| row[slot.checked_sub(d)?]))
     }
 
     pub fn len(&self) -> usize {
-        self.actions.len()
+        self.len
     }
 
     pub fn is_empty(&self) -> bool {
-        self.actions.is_empty()
+        self.len == 0
     }
 
     pub fn time_slots(&self) -> usize {
@@ -105,39 +92,42 @@ impl PolicyTable {
 
     /// The table as readable rows, sorted by key.
     pub fn entries(&self, product: &Product) -> Vec<PolicyEntry> {
-        let mut keys: Vec<&NodeKey> = self.actions.keys().collect();
-        keys.sort();
-        keys.into_iter()
-            .map(|&key| {
-                let slots = self.time_slots as u64;
-                let state = product.state_at((key / slots) as usize);
-                let world = product.world();
+        let slots = self.time_slots;
+        let world = product.world();
+        (self.actions.iter().enumerate())
+            .filter_map(|(key, action)| Some((key, (*action)?)))
+            .map(|(key, action)| {
+                let state = product.state_at(key / slots);
                 let position = world.position(world.cell_of(state.world));
                 PolicyEntry {
                     row: position.row,
                     col: position.col,
                     progress: world.progress_of(state.world),
                     dfa: state.dfa,
-                    remaining: (slots > 1).then_some((key % slots) as usize),
-                    action: self.actions[&key],
+                    remaining: (slots > 1).then_some(key % slots),
+                    action,
                 }
             })
             .collect()
     }
 
-    /// Rebuilds a table from its rows; `None` if a row names no state of `product`.
+    /// Rebuilds a table from its rows; `None` if a row names no state of `product` (or
+    /// there are no time slots).
     pub fn from_entries(product: &Product, time_slots: usize, entries: &[PolicyEntry]) -> Option<PolicyTable> {
+        if time_slots == 0 {
+            return None;
+        }
         let world = product.world();
-        let mut actions = HashMap::default();
+        let mut actions = Vec::with_capacity(entries.len());
         for e in entries {
             let cell = world.cell_at(crate::world::Position { row: e.row, col: e.col })?;
             if e.progress >= world.progress_states() || e.dfa as usize >= product.dfa().states() {
                 return None;
             }
             let state = ProductState { world: cell as u32 * world.progress_states() + e.progress, dfa: e.dfa };
-            actions.insert(node_key(product, state, e.remaining.unwrap_or(0), time_slots), e.action);
+            actions.push((node_key(product, state, e.remaining.unwrap_or(0), time_slots), e.action));
         }
-        Some(PolicyTable::new(time_slots, actions))
+        Some(PolicyTable::new(product.states() * time_slots, time_slots, actions))
     }
 }
 
@@ -181,9 +171,8 @@ impl<'a> StationaryPolicy<'a> {
                 let state = self.product.state_at(i);
                 !world.is_wall(world.cell_of(state.world)) && self.product.status(state, semantics) == Status::Running
             })
-            .map(|i| (i as NodeKey, self.actions[i]))
-            .collect();
-        PolicyTable::new(1, actions)
+            .map(|i| (i as NodeKey, self.actions[i]));
+        PolicyTable::new(self.product.states(), 1, actions)
     }
 }
 
@@ -378,10 +367,8 @@ mod tests {
     fn table_round_trips_through_entries_and_answers_for_the_nearest_time() {
         let p = corridor();
         let state = p.start(0);
-        let mut actions = HashMap::default();
-        actions.insert(node_key(&p, state, 2, 10), Action::Right);
-        actions.insert(node_key(&p, state, 7, 10), Action::Left);
-        let table = PolicyTable::new(10, actions);
+        let actions = [(node_key(&p, state, 2, 10), Action::Right), (node_key(&p, state, 7, 10), Action::Left)];
+        let table = PolicyTable::new(p.states() * 10, 10, actions);
         assert_eq!(table.get(&p, state, 2), Some(Action::Right));
         assert_eq!(table.get(&p, state, 4), Some(Action::Right), "2 is nearer than 7");
         assert_eq!(table.get(&p, state, 6), Some(Action::Left));
@@ -393,5 +380,10 @@ mod tests {
         assert_eq!(PolicyTable::from_entries(&p, 10, &rows), Some(table));
         let bad = PolicyEntry { row: 5, ..rows[0].clone() };
         assert_eq!(PolicyTable::from_entries(&p, 10, &[bad]), None);
+        assert_eq!(PolicyTable::from_entries(&p, 0, &rows), None, "no time slots");
+        let tie = [(node_key(&p, state, 2, 10), Action::Right), (node_key(&p, state, 6, 10), Action::Down)];
+        let tie = PolicyTable::new(p.states() * 10, 10, tie);
+        assert_eq!(tie.get(&p, state, 4), Some(Action::Down), "a tie goes to more time left");
+        assert_eq!(tie.get(&p, state, 0), Some(Action::Right));
     }
 }

@@ -412,6 +412,11 @@ impl SearchTree {
         self.time_slots
     }
 
+    /// How many node keys there can be: product states × time slots.
+    pub fn key_space(&self) -> usize {
+        self.index.len()
+    }
+
     #[inline]
     pub fn get(&self, key: NodeKey) -> Option<&NodeStats> {
         let i = *self.index.get(key as usize)?;
