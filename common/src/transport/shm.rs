@@ -231,15 +231,21 @@ impl Receiver {
 
     /// The next message's bytes, waiting on the event up to `timeout`.
     fn receive(&self, timeout: Duration) -> Result<Option<Vec<u8>>, ShmError> {
+        self.receive_with(timeout, <[u8]>::to_vec)
+    }
+
+    /// The next message, read by `read` straight from shared memory (reports run to
+    /// hundreds of KB: decoding them in place saves the server a copy of each).
+    fn receive_with<T>(&self, timeout: Duration, read: impl FnOnce(&[u8]) -> T) -> Result<Option<T>, ShmError> {
         if let Some(sample) = self.subscriber.receive().map_err(fail("receive"))? {
-            return Ok(Some(sample.payload().to_vec()));
+            return Ok(Some(read(sample.payload())));
         }
         // A zero timeout must not reach timed_wait: a socket timeout of 0 blocks forever.
         if !timeout.is_zero() {
             self.listener.timed_wait(|_| {}, timeout).map_err(fail("wait"))?;
         }
         let _ = self.listener.try_wait(|_| {});
-        Ok(self.subscriber.receive().map_err(fail("receive"))?.map(|s| s.payload().to_vec()))
+        Ok(self.subscriber.receive().map_err(fail("receive"))?.map(|s| read(s.payload())))
     }
 }
 
@@ -324,9 +330,9 @@ pub fn serve(
         let mut answers: Vec<(String, oneshot::Receiver<Result<Ack, String>>)> = Vec::new();
         let mut welcomed = std::collections::HashSet::new();
         let mut timeout = IDLE_WAKE;
-        while let Some(bytes) = inbox.receive(timeout)? {
+        while let Some(message) = inbox.receive_with(timeout, wire::decode_to_learner)? {
             timeout = Duration::ZERO;
-            match wire::decode_to_learner(&bytes) {
+            match message {
                 Ok(ToLearner::Join(request)) => {
                     let run = request.actor_run_id.clone();
                     if !welcomed.insert(run.clone()) {
@@ -505,13 +511,13 @@ impl ShmActorLink {
         let deadline = Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            let Some(bytes) = self.inbox.receive(left)? else {
+            let Some(message) = self.inbox.receive_with(left, wire::decode_to_actor)? else {
                 if left.is_zero() {
                     return Ok(None);
                 }
                 continue;
             };
-            match wire::decode_to_actor(&bytes) {
+            match message {
                 Ok((to, message)) if to.is_empty() || to == self.actor_run_id => return Ok(Some(message)),
                 Ok(_) => {}
                 Err(e) => tracing::warn!(error = %e, "refused a malformed message from the learner"),
