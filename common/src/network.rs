@@ -273,9 +273,9 @@ impl PolicyValueNet {
 
 /// TensorFlow's "same" 2×2 convolution, `[B, C, H, W]` → `[B, O, H, W]`: output (y, x) sees
 /// inputs (y..y+2, x..x+2), zero past the bottom and right edges. Computed as one matrix
-/// product of the kernel with the four shifted copies of the input, which is several
-/// times faster than candle's CPU conv2d on these small maps (`learner bench network`)
-/// and differentiable like it. The kernel keeps `Conv2d`'s layout `[O, C, 2, 2]`.
+/// product of the kernel with the four shifted copies of the input: on these small maps
+/// twice as fast as candle's CPU conv2d at batch 1, and a training step 2.6 times
+/// (`learner bench network`), and differentiable like it. The kernel keeps `Conv2d`'s layout `[O, C, 2, 2]`.
 fn same_conv(conv: &Conv2d, x: &Tensor) -> candle_core::Result<Tensor> {
     let (batch, channels, height, width) = x.dims4()?;
     let padded = x.pad_with_zeros(2, 0, 1)?.pad_with_zeros(3, 0, 1)?;

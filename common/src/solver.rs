@@ -90,7 +90,7 @@ fn reachable_value(
         Status::Running => {}
     }
     // `[t * states + index]`, NaN until computed: the learner evaluates often, and a dense
-    // table is several times cheaper than hashing every (t, state).
+    // table is cheaper than hashing every (t, state), which took a fifth of an evaluation.
     let key = t * product.states() + product.index(state);
     if !memo[key].is_nan() {
         return memo[key];

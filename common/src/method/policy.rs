@@ -70,12 +70,13 @@ impl PolicyTable {
     /// the nearest time the state was seen with, preferring more time left on ties.
     pub fn get(&self, product: &Product, state: ProductState, remaining: usize) -> Option<Action> {
         let key = node_key(product, state, remaining, self.time_slots) as usize;
-        if let Some(action) = self.actions[key] {
-            return Some(action);
-        }
         let slot = key % self.time_slots;
-        let row = &self.actions[key - slot..key - slot + self.time_slots];
-        (1..self.time_slots).find_map(|d| row.get(slot + d).copied().flatten().or_else(|| row[slot.checked_sub(d)?]))
+        // None for a state beyond the table (another product's), as for one never seen.
+        let row = self.actions.get(key - slot..key - slot + self.time_slots)?;
+        row[slot].or_else(|| {
+            (1..self.time_slots)
+                .find_map(|d| row.get(slot + d).copied().flatten().or_else(|| row[slot.checked_sub(d)?]))
+        })
     }
 
     pub fn len(&self) -> usize {
