@@ -28,7 +28,6 @@ pub struct PolicyTable {
     /// the learner evaluates a table at every evaluation, and a dense row per state is
     /// several times cheaper to build and to read than a hash map.
     actions: Vec<Option<Action>>,
-    len: usize,
 }
 
 /// One row of a saved policy table, readable without the code.
@@ -62,8 +61,7 @@ impl PolicyTable {
         for (key, action) in entries {
             actions[key as usize] = Some(action);
         }
-        let len = actions.iter().filter(|a| a.is_some()).count();
-        PolicyTable { time_slots, actions, len }
+        PolicyTable { time_slots, actions }
     }
 
     /// The action for `state` with `remaining` moves left: the exact node's, else (time-aware)
@@ -79,12 +77,13 @@ impl PolicyTable {
         })
     }
 
+    /// How many nodes have an action (counted: only saving a run asks).
     pub fn len(&self) -> usize {
-        self.len
+        self.actions.iter().filter(|a| a.is_some()).count()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.actions.iter().all(Option::is_none)
     }
 
     pub fn time_slots(&self) -> usize {
