@@ -63,7 +63,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     let seed = rand::random::<u64>();
     let mut generator =
         EpisodeGenerator::new(&product, config.horizon, config.semantics, config.training.search.clone(), seed);
-    generator.tree_mut().track_deltas();
+    generator.tree_mut().track_deltas(config.training.search.backup);
     let search = &config.training.search;
     let bellman = (search.backup == Backup::Bellman).then_some((search.success_reward, search.failure_value));
     // What the other actors found before this one joined.

@@ -521,6 +521,29 @@ pub enum BenchCommand {
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
         settings: Vec<(String, String)>,
     },
+    /// An actor's episodes per second on fixed work, alone and several at once: the search
+    /// as `actor run` plays it (the run's settings, a fixed network, its statistics taken
+    /// as reports), one generator, then --parallel generators on their own threads. The
+    /// same seeds give the same episodes, so builds compare on identical work; the ratio
+    /// is what the cores lose to each other, with no learner.
+    ///
+    /// Example: RAYON_NUM_THREADS=1 learner bench episodes --episodes 100 --parallel 2
+    Episodes {
+        #[arg(long, default_value = "cases/office_world.toml")]
+        case: PathBuf,
+        /// Episodes per generator and run.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Generators at once in the second half of a run.
+        #[arg(long, default_value_t = 2)]
+        parallel: usize,
+        /// Timed runs.
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Override a setting, as in `train` (default slip=0.8); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+        settings: Vec<(String, String)>,
+    },
     /// Time LTLf → minimal DFA translation for every case file's formula.
     ///
     /// Example: learner bench translate --cases cases --repeat 200

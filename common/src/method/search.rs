@@ -84,9 +84,9 @@ pub struct SearchTree {
     /// deepest-first order, kept as nodes are added instead of sorted at every sweep
     /// (the sort was 1–2% of an actor's time in a profile).
     by_time: Vec<Vec<u32>>,
-    /// What was learned since the last [`SearchTree::take_deltas`], when tracked (actors
-    /// report it to the learner, which merges every actor's statistics).
-    pending: Option<Pending>,
+    /// What the last [`SearchTree::take_deltas`] reported, when tracked (actors report
+    /// their gains to the learner, which merges every actor's statistics).
+    reported: Option<Reported>,
 }
 
 /// The successors seen after one action and how often. A move has at most three
@@ -105,23 +105,68 @@ fn see(seen: &mut Seen, target: Target, count: u32) {
     }
 }
 
-/// Statistics gained since the last report: per touched node, its increments.
-#[derive(Clone, Debug, Default)]
-struct Pending {
-    /// Node slot → index into `deltas`, `u32::MAX` for untouched.
-    position: Vec<u32>,
-    deltas: Vec<PendingNode>,
+/// What a tracked tree held at its last report, with what it absorbed since (not its own
+/// to report): a report is the difference. A backup only sets the node's bit, so the
+/// search touches one small bitset instead of a per-node record of increments (keeping
+/// those was 8% of an actor's time on the office world, most of it cache misses).
+#[derive(Clone, Debug)]
+struct Reported {
+    /// Mean backups report their value-sum increments; Bellman backups recompute Q from
+    /// the successors, so their reports carry none.
+    value_sums: bool,
+    /// Per node slot, one bit: backed up or expanded here since the last report.
+    touched: Bitset,
+    /// Per node slot, one bit: expanded here since the last report (its prior and leaf
+    /// value go with it).
+    expanded: Bitset,
+    /// Per node slot, as of the last report plus what was absorbed since; grown as
+    /// reports and absorptions reach new slots.
+    visits: Vec<[u32; ACTIONS]>,
+    value_sum: Vec<[f32; ACTIONS]>,
+    successors: Vec<[Seen; ACTIONS]>,
 }
 
-/// One touched node's increments since the last report.
-#[derive(Clone, Debug)]
-struct PendingNode {
-    slot: u32,
-    /// Expanded since the last report: its prior and leaf value go with it.
-    expanded: bool,
-    visits: [u32; ACTIONS],
-    value_sum: [f32; ACTIONS],
-    successors: [Seen; ACTIONS],
+/// One bit per node slot, grown on demand.
+#[derive(Clone, Debug, Default)]
+struct Bitset(Vec<u64>);
+
+impl Bitset {
+    #[inline]
+    fn set(&mut self, slot: usize) {
+        let word = slot / 64;
+        if word >= self.0.len() {
+            self.0.resize(word + 1, 0);
+        }
+        self.0[word] |= 1 << (slot % 64);
+    }
+
+    fn contains(&self, slot: usize) -> bool {
+        self.0.get(slot / 64).is_some_and(|w| w & (1 << (slot % 64)) != 0)
+    }
+
+    /// The set slots in increasing order; the set is empty afterwards.
+    fn drain(&mut self) -> Vec<usize> {
+        let mut slots = Vec::new();
+        for (i, word) in self.0.iter_mut().enumerate() {
+            let mut w = std::mem::take(word);
+            while w != 0 {
+                slots.push(i * 64 + w.trailing_zeros() as usize);
+                w &= w - 1;
+            }
+        }
+        slots
+    }
+}
+
+impl Reported {
+    /// Makes room for `slot` in the per-node columns.
+    fn reach(&mut self, slot: usize) {
+        if self.visits.len() <= slot {
+            self.visits.resize(slot + 1, [0; ACTIONS]);
+            self.value_sum.resize(slot + 1, [0.0; ACTIONS]);
+            self.successors.resize(slot + 1, Default::default());
+        }
+    }
 }
 
 /// Where a simulated move led, in a form that is the same in every tree: a node key or
@@ -217,42 +262,43 @@ impl SearchTree {
             leaf_values: Vec::new(),
             values: Vec::new(),
             by_time: vec![Vec::new(); time_slots],
-            pending: None,
+            reported: None,
         }
     }
 
-    /// Starts recording what is learned, for [`SearchTree::take_deltas`].
-    pub fn track_deltas(&mut self) {
-        self.pending.get_or_insert_with(Pending::default);
+    /// Starts recording what is learned, for [`SearchTree::take_deltas`], with the
+    /// search's `backup` (which says whether reports carry value sums). What the tree
+    /// already holds counts as reported.
+    pub fn track_deltas(&mut self, backup: Backup) {
+        if self.reported.is_none() {
+            let mut reported = Reported {
+                value_sums: backup == Backup::Mean,
+                touched: Bitset::default(),
+                expanded: Bitset::default(),
+                visits: Vec::new(),
+                value_sum: Vec::new(),
+                successors: Vec::new(),
+            };
+            for slot in 0..self.nodes.len() {
+                self.mark_reported(&mut reported, slot);
+            }
+            self.reported = Some(reported);
+        }
     }
 
-    /// The pending entry of `slot`, made on first touch; `None` when not tracked.
-    fn pending_node(&mut self, slot: usize) -> Option<&mut PendingNode> {
-        let pending = self.pending.as_mut()?;
-        if pending.position.len() <= slot {
-            pending.position.resize(slot + 1, u32::MAX);
-        }
-        if pending.position[slot] == u32::MAX {
-            pending.position[slot] = pending.deltas.len() as u32;
-            pending.deltas.push(PendingNode {
-                slot: slot as u32,
-                expanded: false,
-                visits: [0; ACTIONS],
-                value_sum: [0.0; ACTIONS],
-                successors: Default::default(),
-            });
-        }
-        let position = pending.position[slot] as usize;
-        Some(&mut pending.deltas[position])
+    /// Records in `reported` that `slot`'s statistics, as they are now, were reported.
+    fn mark_reported(&self, reported: &mut Reported, slot: usize) {
+        reported.reach(slot);
+        reported.visits[slot] = self.nodes[slot].visits;
+        reported.value_sum[slot] = self.nodes[slot].value_sum;
+        reported.successors[slot].clone_from(&self.successors[slot]);
     }
 
-    /// Records one backup into the pending report, when tracked.
-    fn note(&mut self, slot: usize, action: usize, value: f32, target: Option<Target>) {
-        let Some(delta) = self.pending_node(slot) else { return };
-        delta.visits[action] += 1;
-        delta.value_sum[action] += value;
-        if let Some(target) = target {
-            see(&mut delta.successors[action], target, 1);
+    /// Marks `slot` as backed up since the last report, when tracked.
+    #[inline]
+    fn note(&mut self, slot: usize) {
+        if let Some(reported) = &mut self.reported {
+            reported.touched.set(slot);
         }
     }
 
@@ -269,26 +315,41 @@ impl SearchTree {
         (0..ACTIONS).flat_map(|a| seen[a].iter().map(move |&(t, n)| (a, self.successor(t), n))).collect()
     }
 
-    /// What was learned since the previous call (empty when not tracked).
+    /// What was learned since the previous call, node by node in slot order (empty when
+    /// not tracked).
     pub fn take_deltas(&mut self) -> Vec<NodeDelta> {
-        let Some(pending) = self.pending.take() else { return Vec::new() };
-        let deltas = pending
-            .deltas
-            .iter()
-            .map(|d| {
-                let slot = d.slot as usize;
-                NodeDelta {
+        let Some(mut reported) = self.reported.take() else { return Vec::new() };
+        let touched = reported.touched.drain();
+        let deltas = touched
+            .into_iter()
+            .map(|slot| {
+                reported.reach(slot);
+                let (now, then) = (&self.nodes[slot], &reported);
+                let mut delta = NodeDelta {
                     key: self.keys[slot],
-                    expansion: d.expanded.then(|| self.expansion(slot)),
-                    visits: d.visits,
-                    value_sum: d.value_sum,
-                    successors: self.successor_list(&d.successors),
+                    expansion: then.expanded.contains(slot).then(|| self.expansion(slot)),
+                    visits: std::array::from_fn(|a| now.visits[a] - then.visits[slot][a]),
+                    value_sum: [0.0; ACTIONS],
+                    successors: Vec::new(),
+                };
+                if then.value_sums {
+                    delta.value_sum = std::array::from_fn(|a| now.value_sum[a] - then.value_sum[slot][a]);
                 }
+                for (action, seen) in self.successors[slot].iter().enumerate() {
+                    for &(target, count) in seen {
+                        let before =
+                            then.successors[slot][action].iter().find(|(t, _)| *t == target).map_or(0, |s| s.1);
+                        if count > before {
+                            delta.successors.push((action, self.successor(target), count - before));
+                        }
+                    }
+                }
+                self.mark_reported(&mut reported, slot);
+                delta
             })
             .collect();
-        let mut position = pending.position;
-        position.fill(u32::MAX);
-        self.pending = Some(Pending { position, deltas: Vec::new() });
+        reported.expanded.drain();
+        self.reported = Some(reported);
         deltas
     }
 
@@ -382,10 +443,33 @@ impl SearchTree {
     /// touched nodes are recomputed in [`SWEEP_PASSES`] passes, as a sweep would.
     /// Returns what [`SearchTree::merge`] skipped.
     pub fn absorb(&mut self, deltas: &[NodeDelta], bellman: Option<(f32, f32)>) -> Result<usize, MergeError> {
-        let own = self.pending.take();
+        let own = self.reported.take();
         let merged = self.merge(deltas);
-        self.pending = own;
+        self.reported = own;
         let skipped = merged?;
+        if let Some(mut reported) = self.reported.take() {
+            // What arrived counts as reported: the difference stays this tree's own.
+            for d in deltas {
+                let Some(slot) = self.slot(d.key) else { continue };
+                reported.reach(slot);
+                for a in 0..ACTIONS {
+                    reported.visits[slot][a] += d.visits[a];
+                    reported.value_sum[slot][a] += d.value_sum[a];
+                }
+                for &(action, successor, count) in &d.successors {
+                    let target = match successor {
+                        Successor::Node(key) => match self.slot(key) {
+                            Some(s) => Target::node(s),
+                            None => continue,
+                        },
+                        Successor::Success => Target::SUCCESS,
+                        Successor::Failure => Target::FAILURE,
+                    };
+                    see(&mut reported.successors[slot][action], target, count);
+                }
+            }
+            self.reported = Some(reported);
+        }
         if let Some((success, failure)) = bellman {
             // Deepest first: (time slot, node slot), each node once.
             let mut touched: Vec<(usize, usize)> =
@@ -439,8 +523,9 @@ impl SearchTree {
         self.values.push(leaf_value);
         let time = self.time_slot(i);
         self.by_time[time].push(i as u32);
-        if let Some(pending) = self.pending_node(i) {
-            pending.expanded = true;
+        if let Some(reported) = &mut self.reported {
+            reported.touched.set(i);
+            reported.expanded.set(i);
         }
         i
     }
@@ -680,11 +765,11 @@ impl<'a> Search<'a> {
                 Backup::Mean => {
                     tree.nodes[slot].visits[action] += 1;
                     tree.nodes[slot].value_sum[action] += value;
-                    tree.note(slot, action, value, None);
+                    tree.note(slot);
                 }
                 Backup::Bellman => {
                     tree.back_up(slot, action, target, success, failure);
-                    tree.note(slot, action, 0.0, Some(target));
+                    tree.note(slot);
                 }
             }
         }
@@ -844,7 +929,7 @@ mod tests {
             let mut parts = Vec::new();
             for start in [1, 2] {
                 let mut tree = SearchTree::new(&p, 10, true);
-                tree.track_deltas();
+                tree.track_deltas(backup);
                 search.policy(&mut tree, p.start(start), 6, 40, &mut UniformLeaf(0.0), &mut rng).unwrap();
                 let deltas = tree.take_deltas();
                 assert_eq!(deltas.len(), tree.len(), "every node was touched");
@@ -886,7 +971,7 @@ mod tests {
         let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
         let mut rng = rand::rngs::StdRng::seed_from_u64(6);
         let mut actor = SearchTree::new(&p, 10, true);
-        actor.track_deltas();
+        actor.track_deltas(Backup::Bellman);
         let mut learner = SearchTree::new(&p, 10, true);
         for (round, start) in [1, 2, 1, 0].into_iter().enumerate() {
             search.policy(&mut actor, p.start(start), 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
@@ -911,6 +996,34 @@ mod tests {
         assert!(fresh.is_empty());
     }
 
+    /// Mean backups report their value sums, round after round, and a tree that starts
+    /// tracking counts what it already holds as reported.
+    #[test]
+    fn mean_backup_reports_carry_value_sums_and_tracking_starts_from_what_is_held() {
+        let p = corridor();
+        let config = SearchConfig { backup: Backup::Mean, ..SearchConfig::default() };
+        let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+        let mut actor = SearchTree::new(&p, 10, true);
+        search.policy(&mut actor, p.start(1), 6, 10, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        let mut learner = SearchTree::new(&p, 10, true);
+        learner.merge(&actor.snapshot()).unwrap();
+        actor.track_deltas(Backup::Mean);
+        assert!(actor.take_deltas().is_empty(), "what the tree held before tracking is not reported");
+        for (round, start) in [2, 1, 0].into_iter().enumerate() {
+            search.policy(&mut actor, p.start(start), 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            learner.merge(&actor.take_deltas()).unwrap();
+        }
+        assert_eq!(learner.len(), actor.len());
+        for (key, stats) in actor.nodes() {
+            let merged = learner.get(key).unwrap();
+            assert_eq!(merged.visits, stats.visits, "key {key}");
+            for a in 0..ACTIONS {
+                assert!((merged.value_sum[a] - stats.value_sum[a]).abs() < 1e-4, "key {key} action {a}");
+            }
+        }
+    }
+
     /// An actor that absorbs another actor's reports holds what the learner's merged tree
     /// holds, and its own next report carries only its own gains (nothing echoes back).
     #[test]
@@ -922,8 +1035,8 @@ mod tests {
         for time_aware in [true, false] {
             let tree = || SearchTree::new(&p, 10, time_aware);
             let (mut mine, mut theirs, mut learner) = (tree(), tree(), tree());
-            mine.track_deltas();
-            theirs.track_deltas();
+            mine.track_deltas(Backup::Bellman);
+            theirs.track_deltas(Backup::Bellman);
             search.policy(&mut theirs, p.start(2), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
             let forwarded = theirs.take_deltas();
             learner.merge(&forwarded).unwrap();

@@ -663,6 +663,85 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, S
     Ok(())
 }
 
+/// An actor's speed on identical work: `episodes` episodes of `case` as `actor run` plays
+/// them (the run's search settings, a fixed network's priors, the tree's own gains taken
+/// every `statistics_every`-th episode), by one generator alone, then by `parallel`
+/// generators at once, each on its own thread with the same seed. The work is the same
+/// from build to build, so two builds compare on it; the parallel ratio is what the cores
+/// lose to each other (memory, caches) with no learner and no sharing.
+pub fn episodes(
+    case: &Path,
+    episodes: usize,
+    parallel: usize,
+    repeat: usize,
+    overrides: &[(String, String)],
+) -> anyhow::Result<()> {
+    use ltlzero::method::config::RunConfig;
+    use ltlzero::method::episode::EpisodeGenerator;
+    let case = load_case(case)?;
+    let mut settings = vec![("slip".to_string(), "0.8".to_string())];
+    settings.extend(overrides.iter().cloned());
+    let config = RunConfig::build(&case, &settings).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
+    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+    let starts = product.world().starts().to_vec();
+    anyhow::ensure!(!starts.is_empty() && config.horizon >= 2, "{}: no start or no move to search", case.name);
+    let report_every = config.training.statistics_every.max(1);
+    // Seconds and search steps of one generator's `episodes` episodes.
+    let play = |seed: u64| -> anyhow::Result<(f64, u64)> {
+        let search = config.training.search.clone();
+        let backup = search.backup;
+        let mut generator = EpisodeGenerator::new(&product, config.horizon, config.semantics, search, seed);
+        generator.tree_mut().track_deltas(backup);
+        let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed)?;
+        let started = Instant::now();
+        let mut steps = 0;
+        for i in 0..episodes {
+            steps += generator.run(starts[i % starts.len()], &net)?.search_steps;
+            if (i + 1) % report_every == 0 {
+                std::hint::black_box(generator.tree_mut().take_deltas());
+            }
+        }
+        Ok((started.elapsed().as_secs_f64(), steps))
+    };
+    let parallel = parallel.max(1);
+    println!(
+        "{}, slip {}: {episodes} episodes as an actor plays them, alone and {parallel} at once, {} runs",
+        case.name,
+        config.slip,
+        repeat.max(1)
+    );
+    let (mut alone, mut together, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for run in 0..repeat.max(1) {
+        let seed = run as u64;
+        let (seconds, steps) = play(seed)?;
+        let started = Instant::now();
+        let runs: Vec<anyhow::Result<(f64, u64)>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..parallel).map(|_| scope.spawn(|| play(seed))).collect();
+            handles.into_iter().map(|h| h.join().expect("a generator thread panicked")).collect()
+        });
+        let wall = started.elapsed().as_secs_f64();
+        for r in runs {
+            r?;
+        }
+        let (one, many) = (episodes as f64 / seconds, (parallel * episodes) as f64 / wall);
+        println!(
+            "run {run}: {one:.1} episodes/s ({:.2} M search steps/s) alone, {many:.1} episodes/s with {parallel} at once: {:.2}×",
+            steps as f64 / seconds / 1e6,
+            many / one
+        );
+        alone.push(one);
+        together.push(many);
+        ratios.push(many / one);
+    }
+    println!(
+        "median: {:.1} episodes/s alone, {:.1} with {parallel} at once; median ratio {:.2}×",
+        median(&alone),
+        median(&together),
+        median(&ratios)
+    );
+    Ok(())
+}
+
 fn print_throughput(what: &str, m: &Throughput) {
     let cores = m.actor_cores.map_or(String::new(), |c| format!(", actors busy {c:.2} cores"));
     println!(

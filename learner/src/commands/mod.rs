@@ -51,6 +51,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Baseline(args) => baseline::run(&baseline::BaselineRequest::new(&args)?),
         Command::Playback(args) => playback::run(&args),
         Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::run(&args),
+        Command::Bench(BenchCommand::Episodes { case, episodes, parallel, repeat, settings }) => {
+            bench::episodes(&case, episodes, parallel, repeat, &settings)
+        }
         Command::Bench(BenchCommand::Translate { cases, repeat }) => bench::translate(&cases, repeat),
         Command::Bench(BenchCommand::Search { cases, simulations, repeat }) => {
             bench::search(&cases, simulations, repeat)
