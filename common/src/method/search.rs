@@ -105,10 +105,11 @@ fn see(seen: &mut Seen, target: Target, count: u32) {
     }
 }
 
-/// What a tracked tree held at its last report, with what it absorbed since (not its own
-/// to report): a report is the difference. A backup only sets the node's bit, so the
-/// search touches one small bitset instead of a per-node record of increments (keeping
-/// those was 8% of an actor's time on the office world, most of it cache misses).
+/// What a tracked tree's nodes held at its last report: a report is the difference. A
+/// node untouched since holds just that, so only a node's first backup after a report
+/// copies its statistics here (and sets its bit); later backups find the bit set and
+/// touch nothing else. (A record of increments per node, updated at every backup, was 8%
+/// of an actor's time on the office world, most of it cache misses.)
 #[derive(Clone, Debug)]
 struct Reported {
     /// Mean backups report their value-sum increments; Bellman backups recompute Q from
@@ -119,8 +120,8 @@ struct Reported {
     /// Per node slot, one bit: expanded here since the last report (its prior and leaf
     /// value go with it).
     expanded: Bitset,
-    /// Per node slot, as of the last report plus what was absorbed since; grown as
-    /// reports and absorptions reach new slots.
+    /// Per touched node slot, what it held at the last report plus what was absorbed
+    /// since (not this tree's to report); meaningless for untouched slots.
     visits: Vec<[u32; ACTIONS]>,
     value_sum: Vec<[f32; ACTIONS]>,
     successors: Vec<[Seen; ACTIONS]>,
@@ -270,35 +271,27 @@ impl SearchTree {
     /// search's `backup` (which says whether reports carry value sums). What the tree
     /// already holds counts as reported.
     pub fn track_deltas(&mut self, backup: Backup) {
-        if self.reported.is_none() {
-            let mut reported = Reported {
-                value_sums: backup == Backup::Mean,
-                touched: Bitset::default(),
-                expanded: Bitset::default(),
-                visits: Vec::new(),
-                value_sum: Vec::new(),
-                successors: Vec::new(),
-            };
-            for slot in 0..self.nodes.len() {
-                self.mark_reported(&mut reported, slot);
-            }
-            self.reported = Some(reported);
-        }
+        self.reported.get_or_insert_with(|| Reported {
+            value_sums: backup == Backup::Mean,
+            touched: Bitset::default(),
+            expanded: Bitset::default(),
+            visits: Vec::new(),
+            value_sum: Vec::new(),
+            successors: Vec::new(),
+        });
     }
 
-    /// Records in `reported` that `slot`'s statistics, as they are now, were reported.
-    fn mark_reported(&self, reported: &mut Reported, slot: usize) {
-        reported.reach(slot);
-        reported.visits[slot] = self.nodes[slot].visits;
-        reported.value_sum[slot] = self.nodes[slot].value_sum;
-        reported.successors[slot].clone_from(&self.successors[slot]);
-    }
-
-    /// Marks `slot` as backed up since the last report, when tracked.
+    /// Called before a backup changes `slot`, when tracked: the first since the last
+    /// report keeps what the node held, which that report covered.
     #[inline]
     fn note(&mut self, slot: usize) {
-        if let Some(reported) = &mut self.reported {
+        let Some(reported) = &mut self.reported else { return };
+        if !reported.touched.contains(slot) {
             reported.touched.set(slot);
+            reported.reach(slot);
+            reported.visits[slot] = self.nodes[slot].visits;
+            reported.value_sum[slot] = self.nodes[slot].value_sum;
+            reported.successors[slot].clone_from(&self.successors[slot]);
         }
     }
 
@@ -323,7 +316,6 @@ impl SearchTree {
         let deltas = touched
             .into_iter()
             .map(|slot| {
-                reported.reach(slot);
                 let (now, then) = (&self.nodes[slot], &reported);
                 let mut delta = NodeDelta {
                     key: self.keys[slot],
@@ -344,7 +336,6 @@ impl SearchTree {
                         }
                     }
                 }
-                self.mark_reported(&mut reported, slot);
                 delta
             })
             .collect();
@@ -448,10 +439,10 @@ impl SearchTree {
         self.reported = own;
         let skipped = merged?;
         if let Some(mut reported) = self.reported.take() {
-            // What arrived counts as reported: the difference stays this tree's own.
+            // What arrived counts as reported, so the difference stays this tree's own; an
+            // untouched node's record is the node itself, which the merge has already grown.
             for d in deltas {
-                let Some(slot) = self.slot(d.key) else { continue };
-                reported.reach(slot);
+                let Some(slot) = self.slot(d.key).filter(|&s| reported.touched.contains(s)) else { continue };
                 for a in 0..ACTIONS {
                     reported.visits[slot][a] += d.visits[a];
                     reported.value_sum[slot][a] += d.value_sum[a];
@@ -524,8 +515,13 @@ impl SearchTree {
         let time = self.time_slot(i);
         self.by_time[time].push(i as u32);
         if let Some(reported) = &mut self.reported {
+            // Nothing of it was reported: its record is empty.
             reported.touched.set(i);
             reported.expanded.set(i);
+            reported.reach(i);
+            reported.visits[i] = [0; ACTIONS];
+            reported.value_sum[i] = [0.0; ACTIONS];
+            reported.successors[i] = Default::default();
         }
         i
     }
@@ -763,13 +759,13 @@ impl<'a> Search<'a> {
         for (slot, action, target) in path.into_iter().rev() {
             match self.config.backup {
                 Backup::Mean => {
+                    tree.note(slot);
                     tree.nodes[slot].visits[action] += 1;
                     tree.nodes[slot].value_sum[action] += value;
-                    tree.note(slot);
                 }
                 Backup::Bellman => {
-                    tree.back_up(slot, action, target, success, failure);
                     tree.note(slot);
+                    tree.back_up(slot, action, target, success, failure);
                 }
             }
         }
@@ -1045,12 +1041,25 @@ mod tests {
             theirs.sweep(1.0, 0.0, SWEEP_PASSES);
             assert_eq!(mine.snapshot(), theirs.snapshot(), "time-aware {time_aware}: Q recomputed as a sweep would");
             search.policy(&mut mine, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            // More of theirs arrives while this actor's own gains wait for its report,
+            // on nodes both have touched.
+            search.policy(&mut theirs, p.start(1), 5, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            let forwarded = theirs.take_deltas();
+            learner.merge(&forwarded).unwrap();
+            assert_eq!(mine.absorb(&forwarded, Some((1.0, 0.0))), Ok(0));
             let own = mine.take_deltas();
             assert!(!own.is_empty());
             learner.merge(&own).unwrap();
             mine.sweep(1.0, 0.0, SWEEP_PASSES);
             learner.sweep(1.0, 0.0, SWEEP_PASSES);
-            assert_eq!(learner.snapshot(), mine.snapshot(), "time-aware {time_aware}: every backup counted once");
+            // The two took the same nodes in different orders: compare them node by node.
+            let by_key = |tree: &SearchTree| {
+                let mut nodes = tree.snapshot();
+                nodes.iter_mut().for_each(|d| d.successors.sort_by_key(|&(a, s, _)| (a, format!("{s:?}"))));
+                nodes.sort_by_key(|d| d.key);
+                nodes
+            };
+            assert_eq!(by_key(&learner), by_key(&mine), "time-aware {time_aware}: every backup counted once");
         }
     }
 
