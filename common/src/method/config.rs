@@ -227,10 +227,10 @@ pub enum Preset {
     /// Ours: the paper's constants, without the growth of c; time-aware nodes (a finite
     /// horizon makes the best move depend on the time left); one simulation per confident
     /// step in deterministic worlds, as the paper's code does; a network training step every
-    /// 32nd episode (a step costs 30–40 ms on a CPU core, while the search statistics carry
-    /// most of the learning). In stochastic worlds, Bellman backups over the observed
-    /// successors with failure worth 0 (values are then success probabilities, the
-    /// network's scale), a sweep of those backups over the whole tree after every
+    /// 32nd episode (a step at batch 32 costs about 20 ms on a CPU core, while the search
+    /// statistics carry most of the learning). In stochastic worlds, Bellman backups over
+    /// the observed successors with failure worth 0 (values are then success probabilities,
+    /// the network's scale), a sweep of those backups over the whole tree after every
     /// episode, the policy read off by value, and more exploration: c = 2 on Q values
     /// rescaled to [0, 1] per node.
     Best,
