@@ -957,6 +957,27 @@ mod tests {
         assert!(tree.is_empty(), "a refused batch changes nothing");
     }
 
+    /// Searches from each of `starts` in turn, one round each, and merges the actor's report
+    /// of every round into the learner's tree, which must take each new node once and skip
+    /// nothing.
+    fn report_rounds(
+        search: &mut Search,
+        actor: &mut SearchTree,
+        learner: &mut SearchTree,
+        starts: &[usize],
+        seed: u64,
+    ) {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        for (round, &start) in starts.iter().enumerate() {
+            let root = search.product.start(start);
+            search.policy(actor, root, 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            let deltas = actor.take_deltas();
+            let expanded = deltas.iter().filter(|d| d.expansion.is_some()).count();
+            assert_eq!(learner.len() + expanded, actor.len(), "round {round}: each new node once");
+            assert_eq!(learner.merge(&deltas), Ok(0), "round {round}: nothing is skipped");
+        }
+    }
+
     /// What an actor reports, round after round, rebuilds its tree exactly in the learner's:
     /// every expanded node arrives once with its expansion (leaves included, so that the
     /// edges to them are kept), and visits and successors add up.
@@ -965,17 +986,10 @@ mod tests {
         let p = corridor();
         let config = SearchConfig { backup: Backup::Bellman, ..SearchConfig::default() };
         let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(6);
         let mut actor = SearchTree::new(&p, 10, true);
         actor.track_deltas(Backup::Bellman);
         let mut learner = SearchTree::new(&p, 10, true);
-        for (round, start) in [1, 2, 1, 0].into_iter().enumerate() {
-            search.policy(&mut actor, p.start(start), 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
-            let deltas = actor.take_deltas();
-            let expanded = deltas.iter().filter(|d| d.expansion.is_some()).count();
-            assert_eq!(learner.len() + expanded, actor.len(), "round {round}: each new node once");
-            assert_eq!(learner.merge(&deltas), Ok(0), "round {round}: nothing is skipped");
-        }
+        report_rounds(&mut search, &mut actor, &mut learner, &[1, 2, 1, 0], 6);
         actor.sweep(1.0, 0.0, 1);
         learner.sweep(1.0, 0.0, 1);
         assert_eq!(learner.snapshot(), actor.snapshot());
@@ -999,18 +1013,14 @@ mod tests {
         let p = corridor();
         let config = SearchConfig { backup: Backup::Mean, ..SearchConfig::default() };
         let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
         let mut actor = SearchTree::new(&p, 10, true);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
         search.policy(&mut actor, p.start(1), 6, 10, &mut UniformLeaf(0.3), &mut rng).unwrap();
         let mut learner = SearchTree::new(&p, 10, true);
         learner.merge(&actor.snapshot()).unwrap();
         actor.track_deltas(Backup::Mean);
         assert!(actor.take_deltas().is_empty(), "what the tree held before tracking is not reported");
-        for (round, start) in [2, 1, 0].into_iter().enumerate() {
-            search.policy(&mut actor, p.start(start), 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
-            learner.merge(&actor.take_deltas()).unwrap();
-        }
-        assert_eq!(learner.len(), actor.len());
+        report_rounds(&mut search, &mut actor, &mut learner, &[2, 1, 0], 10);
         for (key, stats) in actor.nodes() {
             let merged = learner.get(key).unwrap();
             assert_eq!(merged.visits, stats.visits, "key {key}");
