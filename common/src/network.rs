@@ -52,7 +52,7 @@ pub enum NetworkError {
     Candle(#[from] candle_core::Error),
     #[error("weights do not fit this network: {0}")]
     Incompatible(String),
-    #[error("{0}")]
+    #[error(transparent)]
     Io(#[from] std::io::Error),
 }
 

@@ -340,8 +340,15 @@ pub enum ClientError {
     Connect { url: String, reason: String },
     #[error("the learner refused: {}: {}", .0.code(), .0.message())]
     Refused(Status),
+    /// Not the error's source: the message already says it, and a chain would repeat it.
     #[error("the learner sent a malformed reply: {0}")]
-    Wire(#[from] wire::WireError),
+    Wire(wire::WireError),
+}
+
+impl From<wire::WireError> for ClientError {
+    fn from(error: wire::WireError) -> Self {
+        ClientError::Wire(error)
+    }
 }
 
 impl ClientError {

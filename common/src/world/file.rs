@@ -67,8 +67,8 @@ pub struct PaperReference {
 /// A case file that cannot be used, located as precisely as the problem allows.
 #[derive(Debug, thiserror::Error)]
 pub enum CaseError {
-    #[error("{path}: cannot read: {source}")]
-    Read { path: String, source: std::io::Error },
+    #[error("{path}: cannot read: {reason}")]
+    Read { path: String, reason: std::io::Error },
     /// `path:line:column: message`; line and column are 1-based.
     #[error("{path}:{line}:{column}: {message}")]
     Invalid { path: String, line: usize, column: usize, message: String },
@@ -207,7 +207,7 @@ impl Case {
     pub fn load(path: impl AsRef<Path>) -> Result<Case, CaseError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path)
-            .map_err(|source| CaseError::Read { path: path.display().to_string(), source })?;
+            .map_err(|reason| CaseError::Read { path: path.display().to_string(), reason })?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         Case::parse(&text, &path.display().to_string(), &stem)
     }
@@ -479,6 +479,21 @@ d = { labels = ["d"], trap = true }
 
     fn error(text: &str) -> String {
         Case::parse(text, "w.toml", "w").unwrap_err().to_string()
+    }
+
+    /// The reason a file cannot be read is printed once, also in an error chain (`{:#}`).
+    #[test]
+    fn an_unreadable_file_names_itself_and_the_reason_once() {
+        let error = Case::load("no/such/case.toml").unwrap_err();
+        // What `anyhow`'s `{:#}` prints, as the binaries do: the message, then its sources.
+        let mut message = error.to_string();
+        let mut source = std::error::Error::source(&error);
+        while let Some(cause) = source {
+            message += &format!(": {cause}");
+            source = cause.source();
+        }
+        assert!(message.starts_with("no/such/case.toml: cannot read: "), "{message}");
+        assert_eq!(message.matches("os error").count(), 1, "{message}");
     }
 
     #[test]

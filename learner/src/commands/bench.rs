@@ -678,6 +678,7 @@ pub fn episodes(
 ) -> anyhow::Result<()> {
     use ltlzero::method::config::RunConfig;
     use ltlzero::method::episode::EpisodeGenerator;
+    anyhow::ensure!(episodes > 0, "--episodes 0: no episode to time");
     let case = load_case(case)?;
     let mut settings = vec![("slip".to_string(), "0.8".to_string())];
     settings.extend(overrides.iter().cloned());
