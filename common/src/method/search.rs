@@ -303,6 +303,15 @@ impl SearchTree {
         }
     }
 
+    /// Where `successor` is in this tree; `None` for a node it does not hold.
+    fn target(&self, successor: Successor) -> Option<Target> {
+        match successor {
+            Successor::Node(key) => self.slot(key).map(Target::node),
+            Successor::Success => Some(Target::SUCCESS),
+            Successor::Failure => Some(Target::FAILURE),
+        }
+    }
+
     /// The (action, successor, count) list of per-action successor lists.
     fn successor_list(&self, seen: &[Seen; ACTIONS]) -> Vec<(usize, Successor, u32)> {
         (0..ACTIONS).flat_map(|a| seen[a].iter().map(move |&(t, n)| (a, self.successor(t), n))).collect()
@@ -408,16 +417,9 @@ impl SearchTree {
             }
             self.refresh(slot);
             for &(action, successor, count) in &d.successors {
-                let target = match successor {
-                    Successor::Node(key) => match self.slot(key) {
-                        Some(s) => Target::node(s),
-                        None => {
-                            skipped += 1;
-                            continue;
-                        }
-                    },
-                    Successor::Success => Target::SUCCESS,
-                    Successor::Failure => Target::FAILURE,
+                let Some(target) = self.target(successor) else {
+                    skipped += 1;
+                    continue;
                 };
                 see(&mut self.successors[slot][action], target, count);
             }
@@ -448,14 +450,7 @@ impl SearchTree {
                     reported.value_sum[slot][a] += d.value_sum[a];
                 }
                 for &(action, successor, count) in &d.successors {
-                    let target = match successor {
-                        Successor::Node(key) => match self.slot(key) {
-                            Some(s) => Target::node(s),
-                            None => continue,
-                        },
-                        Successor::Success => Target::SUCCESS,
-                        Successor::Failure => Target::FAILURE,
-                    };
+                    let Some(target) = self.target(successor) else { continue };
                     see(&mut reported.successors[slot][action], target, count);
                 }
             }
