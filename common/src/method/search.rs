@@ -509,14 +509,10 @@ impl SearchTree {
         self.values.push(leaf_value);
         let time = self.time_slot(i);
         self.by_time[time].push(i as u32);
+        // A new node holds nothing yet, so its record (what was reported) is empty.
+        self.note(i);
         if let Some(reported) = &mut self.reported {
-            // Nothing of it was reported: its record is empty.
-            reported.touched.set(i);
             reported.expanded.set(i);
-            reported.reach(i);
-            reported.visits[i] = [0; ACTIONS];
-            reported.value_sum[i] = [0.0; ACTIONS];
-            reported.successors[i] = Default::default();
         }
         i
     }
