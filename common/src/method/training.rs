@@ -189,19 +189,26 @@ pub struct Learning {
     deterministic: bool,
     /// Per valid start, episodes handed out and not yet back (several actors at once).
     in_flight: Vec<u32>,
+    /// The seed of the one-process trainer's search (see [`Learning::new`]).
+    search_seed: u64,
     pub trainer: Trainer,
     pub state: LearningState,
 }
 
 impl Learning {
     /// Solves the task for its valid starts and optimum, and builds a fresh network.
+    ///
+    /// Every seed of a run is drawn here from `config.seed`, in one order, so that a run
+    /// with actors starts from the same network and hands out the same starts as the
+    /// one-process trainer with that seed: the two compare run by run.
     pub fn new(
         product: &Product,
         horizon: usize,
         semantics: Semantics,
         config: &TrainingConfig,
-        seeds: &mut ChaCha8Rng,
     ) -> Result<Learning, NetworkError> {
+        let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
+        let search_seed = seeds.random();
         let optimum = solver::solve(product, horizon, semantics).start_values(product);
         let valid = optimum.valid();
         let encoder = Encoder::new(product, config.search.time_aware);
@@ -225,12 +232,18 @@ impl Learning {
             config: config.clone(),
             encoder,
             in_flight: vec![0; valid.len()],
+            search_seed,
             optimum: optimum.mean_over_valid(),
             deterministic: product.world().slip() >= 1.0,
             valid,
             trainer,
             state,
         })
+    }
+
+    /// The seed of the one-process trainer's search; actors seed their own.
+    pub fn search_seed(&self) -> u64 {
+        self.search_seed
     }
 
     pub fn valid_starts(&self) -> &[CellIndex] {
@@ -395,9 +408,9 @@ pub fn train(
     observe: &mut dyn FnMut(&EpisodeRecord),
 ) -> Result<(TrainedModel, TrainingOutcome), NetworkError> {
     let started = Instant::now();
-    let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut generator = EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), seeds.random());
-    let mut learning = Learning::new(product, horizon, semantics, config, &mut seeds)?;
+    let mut learning = Learning::new(product, horizon, semantics, config)?;
+    let mut generator =
+        EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), learning.search_seed());
     let (mut seconds_episodes, mut seconds_training, mut seconds_evaluation) = (0.0, 0.0, 0.0);
     let mut evaluated_last = false;
     let stop_reason = loop {

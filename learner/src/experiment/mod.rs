@@ -23,7 +23,6 @@ use ltlzero::product::Product;
 use ltlzero::transport::mailbox::{Mailbox, Mailboxes, SHARED_NODES};
 use ltlzero::transport::protocol::*;
 use ltlzero::world::{Case, CellIndex};
-use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -259,8 +258,7 @@ impl Engine {
         let case = parse_case(&spec)?;
         let config = &spec.config;
         let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
-        let mut seeds = rand_chacha::ChaCha8Rng::seed_from_u64(config.training.seed);
-        let mut learning = Learning::new(&product, config.horizon, config.semantics, &config.training, &mut seeds)?;
+        let mut learning = Learning::new(&product, config.horizon, config.semantics, &config.training)?;
         let mut tree = SearchTree::new(&product, config.horizon, config.training.search.time_aware);
         let checkpoint = Checkpoint::read(dir)?;
         let mut engine_state = (0u64, 0.0, 0u64, ExperimentState::Running, String::new(), 0u64);
@@ -797,6 +795,15 @@ pub(crate) mod tests {
 
     /// The same with `settings` (after no training steps).
     fn experiment_with(name: &str, settings: &[(&str, &str)]) -> (ExperimentHandle, PathBuf) {
+        let (spec, _) = spec_with(name, settings);
+        let dir = std::env::temp_dir().join(format!("ltlzero-share-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        (launch(&dir, spec, LoopOptions::default()).unwrap(), dir)
+    }
+
+    /// The spec of such an experiment, and its product.
+    fn spec_with(name: &str, settings: &[(&str, &str)]) -> (SpecFile, Product) {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
         let case = Case::load(&path).unwrap();
         let settings = [("train_steps_per_episode", "0")]
@@ -805,12 +812,10 @@ pub(crate) mod tests {
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect::<Vec<_>>();
         let config = RunConfig::build(&case, &settings).unwrap();
-        let dir = std::env::temp_dir().join(format!("ltlzero-share-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula).unwrap();
         let spec =
             SpecFile { experiment_id: name.into(), case_name: case.name.clone(), case_toml: case.source, config };
-        (launch(&dir, spec, LoopOptions::default()).unwrap(), dir)
+        (spec, product)
     }
 
     /// A simulated actor: joins, then plays one-step episodes from its credits.
@@ -865,6 +870,38 @@ pub(crate) mod tests {
             value_sum: [0.5, 0.0, 0.0, 0.0],
             successors: Vec::new(),
         }
+    }
+
+    /// `learner train --actors N` and `--actors 0` with one seed start from the same
+    /// network, and the first actor's first episode from the one process's first start, so
+    /// that the two compare run by run. (The service drew its seeds in another order, so
+    /// that every seed compared two different initial networks.)
+    #[test]
+    fn a_service_run_starts_from_the_network_and_first_start_of_the_one_process_run() {
+        let settings = [("seed", "11"), ("max_episodes", "1")];
+        let (spec, product) = spec_with("same-seed", &settings);
+        let config = &spec.config;
+        let mut first_start = None;
+        let (model, _) = ltlzero::method::training::train(
+            &product,
+            config.horizon,
+            config.semantics,
+            &config.training,
+            &mut |record| {
+                first_start.get_or_insert(record.start);
+            },
+        )
+        .unwrap();
+        let (handle, dir) = experiment_with("same-seed", &settings);
+        let link = handle.link.clone();
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let actor = runtime.block_on(Actor::join(&link, "a"));
+        let weights = link.weights.borrow().clone();
+        assert_eq!(weights.version, 0);
+        assert!(*weights.safetensors == model.net.to_bytes().unwrap(), "the initial network differs");
+        assert_eq!(actor.starts.first().copied(), first_start);
+        handle.shutdown();
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     /// The shared-memory handshake repeats a join until a welcome arrives, so a repeat
