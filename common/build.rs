@@ -7,6 +7,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let descriptors = protox::compile(["ltlzero.proto"], ["../proto"])?;
     let out = std::path::PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out.join("ltlzero_descriptor.bin"), prost::Message::encode_to_vec(&descriptors))?;
-    tonic_prost_build::configure().compile_fds(descriptors)?;
+    // An episode's step columns as `Bytes`: decoded as a view of the received buffer, not
+    // copied out of it (10 KB a message on the gRPC data plane).
+    tonic_prost_build::configure()
+        .bytes(".ltlzero.v1.Episode.step_states")
+        .bytes(".ltlzero.v1.Episode.step_policy")
+        .compile_fds(descriptors)?;
     Ok(())
 }

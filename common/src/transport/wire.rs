@@ -53,8 +53,8 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         sequence: origin.sequence,
         weights_version: origin.weights_version,
         start: episode.start as u32,
-        step_states: state_bytes(&episode.steps),
-        step_policy: policy_bytes(&episode.steps),
+        step_states: state_bytes(&episode.steps).into(),
+        step_policy: policy_bytes(&episode.steps).into(),
         success: episode.success,
         search_steps: episode.search_steps,
         expansions: episode.expansions,
@@ -67,27 +67,43 @@ const STATE_BYTES: usize = 12;
 /// Bytes per step of `step_policy`.
 const POLICY_BYTES: usize = ACTIONS * 4;
 
-/// The steps' states as little-endian u32 triples.
+/// The steps' states as little-endian u32 triples. Written into a zeroed buffer, a step
+/// to a chunk, not pushed: pushes check the capacity at every word, and encoding and
+/// decoding the steps were a quarter of the gRPC data plane's time.
 fn state_bytes(steps: &[EpisodeStep]) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(steps.len() * STATE_BYTES);
-    for step in steps {
-        for v in [step.state.world, step.state.dfa, step.remaining] {
-            bytes.extend_from_slice(&v.to_le_bytes());
-        }
+    let mut bytes = vec![0; steps.len() * STATE_BYTES];
+    for (chunk, step) in bytes.chunks_exact_mut(STATE_BYTES).zip(steps) {
+        write_words(chunk, [step.state.world, step.state.dfa, step.remaining]);
     }
     bytes
 }
 
-/// The steps' policies as little-endian f32s, four per step (a flat_map collect would push
-/// byte by byte: a fifth of the gRPC data plane's time).
+/// The steps' policies as little-endian f32s, four per step.
 fn policy_bytes(steps: &[EpisodeStep]) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(steps.len() * POLICY_BYTES);
-    for step in steps {
-        for p in step.policy {
-            bytes.extend_from_slice(&p.to_le_bytes());
-        }
+    let mut bytes = vec![0; steps.len() * POLICY_BYTES];
+    for (chunk, step) in bytes.chunks_exact_mut(POLICY_BYTES).zip(steps) {
+        write_words(chunk, step.policy.map(f32::to_bits));
     }
     bytes
+}
+
+/// `words` as little-endian bytes into `chunk`, which holds exactly them.
+fn write_words<const N: usize>(chunk: &mut [u8], words: [u32; N]) {
+    for (bytes, word) in chunk.chunks_exact_mut(4).zip(words) {
+        bytes.copy_from_slice(&word.to_le_bytes());
+    }
+}
+
+/// The little-endian words of `chunk`, which holds exactly N of them.
+fn read_words<const N: usize>(chunk: &[u8]) -> [u32; N] {
+    std::array::from_fn(|i| u32::from_le_bytes(chunk[4 * i..4 * i + 4].try_into().expect("4 bytes")))
+}
+
+/// Whether `policy` is four finite, non-negative probabilities summing to 1 (within
+/// 1e-3). Without short cuts, so that a step's test is a few vector instructions.
+fn is_distribution(policy: &[f32; ACTIONS]) -> bool {
+    let in_range = policy.iter().fold(true, |ok, p| ok & p.is_finite() & (*p >= 0.0));
+    in_range & ((policy.iter().sum::<f32>() - 1.0).abs() <= 1e-3)
 }
 
 /// Each step must have a state and a policy of four finite, non-negative probabilities
@@ -111,22 +127,27 @@ pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, Wir
             ),
         });
     }
-    let u32_at = |bytes: &[u8], i: usize| u32::from_le_bytes(bytes[4 * i..4 * i + 4].try_into().expect("4 bytes"));
-    let mut decoded = Vec::with_capacity(steps);
     let columns = message.step_states.chunks_exact(STATE_BYTES).zip(message.step_policy.chunks_exact(POLICY_BYTES));
-    for (i, (state, policy)) in columns.enumerate() {
-        let bad = |reason: String| WireError::BadStep { step: i, reason };
-        let policy: [f32; ACTIONS] = std::array::from_fn(|a| f32::from_bits(u32_at(policy, a)));
-        if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
-            return Err(bad(format!("policy {policy:?} is not a distribution")));
-        }
-        if (policy.iter().sum::<f32>() - 1.0).abs() > 1e-3 {
-            return Err(bad(format!("policy {policy:?} does not sum to 1")));
-        }
-        let state_of = ProductState { world: u32_at(state, 0), dfa: u32_at(state, 1) };
-        decoded.push(EpisodeStep { state: state_of, remaining: u32_at(state, 2), policy });
+    let steps: Vec<EpisodeStep> = columns
+        .map(|(state, policy)| {
+            let [world, dfa, remaining] = read_words(state);
+            EpisodeStep {
+                state: ProductState { world, dfa },
+                remaining,
+                policy: read_words(policy).map(f32::from_bits),
+            }
+        })
+        .collect();
+    // Checked once decoded: a tight loop of its own, which a valid episode runs through.
+    if let Some(i) = steps.iter().position(|step| !is_distribution(&step.policy)) {
+        let policy = steps[i].policy;
+        let reason = if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
+            format!("policy {policy:?} is not a distribution")
+        } else {
+            format!("policy {policy:?} does not sum to 1")
+        };
+        return Err(WireError::BadStep { step: i, reason });
     }
-    let steps = decoded;
     let statistics = deltas_from_pb(message.statistics.unwrap_or_default())?;
     Ok(EpisodeReport {
         origin: EpisodeOrigin {
@@ -670,13 +691,14 @@ mod tests {
         assert!(matches!(e, WireError::Decode { message: "Episode", .. }), "{e}");
         // Columns of the wrong lengths, written with the raw message type.
         let short = pb::Episode {
-            step_states: vec![0; STATE_BYTES],
-            step_policy: 1.0f32.to_le_bytes().to_vec(),
+            step_states: vec![0; STATE_BYTES].into(),
+            step_policy: 1.0f32.to_le_bytes().to_vec().into(),
             ..Default::default()
         };
         let e = decode_episode(&short.encode_to_vec()).unwrap_err().to_string();
         assert!(e.contains("4 policy bytes for 1 steps, expected 16 per step"), "{e}");
-        let ragged = pb::Episode { step_states: vec![0; STATE_BYTES + 5], step_policy: vec![0; 16], ..short };
+        let ragged =
+            pb::Episode { step_states: vec![0; STATE_BYTES + 5].into(), step_policy: vec![0; 16].into(), ..short };
         assert!(decode_episode(&ragged.encode_to_vec()).unwrap_err().to_string().contains("17 state bytes"));
         // Statistics columns that do not line up.
         let mut columns = deltas_to_pb(report().statistics.iter());
