@@ -102,8 +102,12 @@ fn read_words<const N: usize>(chunk: &[u8]) -> [u32; N] {
 /// Whether `policy` is four finite, non-negative probabilities summing to 1 (within
 /// 1e-3). Without short cuts, so that a step's test is a few vector instructions.
 fn is_distribution(policy: &[f32; ACTIONS]) -> bool {
-    let in_range = policy.iter().fold(true, |ok, p| ok & p.is_finite() & (*p >= 0.0));
-    in_range & ((policy.iter().sum::<f32>() - 1.0).abs() <= 1e-3)
+    in_range(policy) & ((policy.iter().sum::<f32>() - 1.0).abs() <= 1e-3)
+}
+
+/// Whether every entry of `policy` is finite and non-negative.
+fn in_range(policy: &[f32; ACTIONS]) -> bool {
+    policy.iter().fold(true, |ok, p| ok & p.is_finite() & (*p >= 0.0))
 }
 
 /// Each step must have a state and a policy of four finite, non-negative probabilities
@@ -141,7 +145,7 @@ pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, Wir
     // Checked once decoded: a tight loop of its own, which a valid episode runs through.
     if let Some(i) = steps.iter().position(|step| !is_distribution(&step.policy)) {
         let policy = steps[i].policy;
-        let reason = if policy.iter().any(|p| !p.is_finite() || *p < 0.0) {
+        let reason = if !in_range(&policy) {
             format!("policy {policy:?} is not a distribution")
         } else {
             format!("policy {policy:?} does not sum to 1")
@@ -687,6 +691,10 @@ mod tests {
         assert!(matches!(e, WireError::BadStep { step: 1, .. }), "{e}");
         bad.episode.steps[1].policy = [0.5, 0.6, 0.0, 0.0];
         assert!(decode_episode(&encode_episode(&bad)).unwrap_err().to_string().contains("sum to 1"));
+        // Summing to 1 does not make a negative entry a probability.
+        bad.episode.steps[1].policy = [-0.5, 1.5, 0.0, 0.0];
+        let e = decode_episode(&encode_episode(&bad)).unwrap_err().to_string();
+        assert!(e.contains("not a distribution"), "{e}");
         let e = decode_episode(&[0xff, 0xff, 0xff]).unwrap_err();
         assert!(matches!(e, WireError::Decode { message: "Episode", .. }), "{e}");
         // Columns of the wrong lengths, written with the raw message type.
