@@ -71,6 +71,8 @@ pub struct Summary {
     pub ratio: f64,
     pub episodes: usize,
     pub successful_episodes: usize,
+    /// From the learning's setup (network, optimum) to the end, the final evaluation
+    /// included and writing the run files not, with or without actors: the time to solve.
     pub train_seconds: f64,
     pub search_steps: u64,
     pub search_steps_per_second: f64,

@@ -179,6 +179,7 @@ pub struct ExperimentStatus {
     pub buffer_fill: u64,
     pub buffer_capacity: u64,
     pub training_steps: u64,
+    /// Training seconds so far; once ended, until the end (the time to solve).
     pub seconds: f64,
     pub actor_details: Vec<ActorStatus>,
 }

@@ -234,7 +234,13 @@ struct Engine {
     reason: String,
     /// Training seconds before this process (from the checkpoint).
     seconds_before: f64,
+    /// When this process began to set the learning up (after the product): that setup
+    /// counts, as the single-process trainer's does.
     started: Instant,
+    /// The training seconds at the end, once it has ended: the time to solve, which
+    /// excludes writing the final checkpoint and run files (as the single-process
+    /// trainer's excludes writing its files).
+    ended_seconds: Option<f64>,
     last_checkpoint: Instant,
     /// The episode log's length the last checkpoint covers.
     checkpointed_log: Option<u64>,
@@ -258,6 +264,7 @@ impl Engine {
         let case = parse_case(&spec)?;
         let config = &spec.config;
         let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+        let started = Instant::now();
         let mut learning = Learning::new(&product, config.horizon, config.semantics, &config.training)?;
         let mut tree = SearchTree::new(&product, config.horizon, config.training.search.time_aware);
         let checkpoint = Checkpoint::read(dir)?;
@@ -308,7 +315,8 @@ impl Engine {
             state,
             reason,
             seconds_before,
-            started: now,
+            started,
+            ended_seconds: (state != ExperimentState::Running).then_some(seconds_before),
             last_checkpoint: now,
             checkpointed_log: None,
             end_unwritten: false,
@@ -321,7 +329,7 @@ impl Engine {
     }
 
     fn seconds(&self) -> f64 {
-        self.seconds_before + self.started.elapsed().as_secs_f64()
+        self.ended_seconds.unwrap_or_else(|| self.seconds_before + self.started.elapsed().as_secs_f64())
     }
 
     fn weights(&self) -> anyhow::Result<WeightsUpdate> {
@@ -634,6 +642,7 @@ impl Engine {
         {
             self.evaluate()?;
         }
+        self.ended_seconds = Some(self.seconds());
         (self.state, self.reason) = match reason {
             Some(r) if r.met() => (ExperimentState::Solved, r.name().to_string()),
             Some(r) => (ExperimentState::Stopped, r.name().to_string()),
@@ -1000,6 +1009,37 @@ pub(crate) mod tests {
         assert_eq!(log(), logged, "an episode after the end is not logged");
         assert_eq!(handle.status().episodes, 1);
         handle.shutdown();
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// An ended experiment's seconds are its time to solve, as the single-process
+    /// trainer's are: they stop at the end, not after the final checkpoint and run files
+    /// (a few ms, a tenth of a short run), and stay so in status, summary.json and a resume.
+    #[test]
+    fn an_ended_experiment_keeps_its_time_to_solve() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let (handle, dir) = experiment("ended-clock", true);
+        let link = handle.link.clone();
+        let mut a = runtime.block_on(Actor::join(&link, "a"));
+        runtime.block_on(a.play(&link, Vec::new()));
+        handle.request_stop();
+        let ended = handle.status_within(Duration::from_secs(10));
+        assert_eq!(ended.state, ExperimentState::Stopped);
+        // The run files are written after the end: wait for them.
+        let summary = dir.join("summary.json");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !summary.exists() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        assert_eq!(handle.status().seconds, ended.seconds, "the clock stopped at the end");
+        let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        assert_eq!(written["train_seconds"].as_f64(), Some(ended.seconds));
+        handle.shutdown();
+        let reopened = launch(&dir, spec_with("ended-clock", &[]).0, LoopOptions::default()).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        assert_eq!(reopened.status().seconds, ended.seconds, "a resumed ended experiment keeps its time");
+        reopened.shutdown();
         let _ = std::fs::remove_dir_all(dir);
     }
 
