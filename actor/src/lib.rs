@@ -11,7 +11,7 @@ mod play;
 /// The allocator of both binaries (the learner links this library, and runs its local
 /// actors as copies of itself). candle allocates and frees a buffer for every tensor
 /// operation: in a profile of a single-process training run on a craft world, glibc's
-/// malloc and free took 13% of the time, and with mimalloc the craft cases train in 17%
+/// malloc and free took 13% of the time, and with mimalloc the craft cases train in 9–17%
 /// less time (README, "Raw speed").
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;

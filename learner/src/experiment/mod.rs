@@ -1023,20 +1023,17 @@ pub(crate) mod tests {
         let mut a = runtime.block_on(Actor::join(&link, "a"));
         runtime.block_on(a.play(&link, Vec::new()));
         handle.request_stop();
+        // The end is posted once the final checkpoint and the run files are written.
         let ended = handle.status_within(Duration::from_secs(10));
         assert_eq!(ended.state, ExperimentState::Stopped);
-        // The run files are written after the end: wait for them.
-        let summary = dir.join("summary.json");
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while !summary.exists() && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(10));
-        }
         std::thread::sleep(Duration::from_millis(50));
         assert_eq!(handle.status().seconds, ended.seconds, "the clock stopped at the end");
-        let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+        let written: serde_json::Value = serde_json::from_str(&summary).unwrap();
         assert_eq!(written["train_seconds"].as_f64(), Some(ended.seconds));
         handle.shutdown();
-        let reopened = launch(&dir, spec_with("ended-clock", &[]).0, LoopOptions::default()).unwrap();
+        let settings = [("evaluate_every", "0"), ("share_statistics", "true")];
+        let reopened = launch(&dir, spec_with("ended-clock", &settings).0, LoopOptions::default()).unwrap();
         std::thread::sleep(Duration::from_millis(50));
         assert_eq!(reopened.status().seconds, ended.seconds, "a resumed ended experiment keeps its time");
         reopened.shutdown();
