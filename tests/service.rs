@@ -4,6 +4,7 @@
 //! also when an assertion fails. The tests run one at a time (they share two cores).
 
 use ltlzero::method::episode::{Episode, EpisodeStep};
+use ltlzero::method::search::NodeDelta;
 use ltlzero::product::ProductState;
 use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
 use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor};
@@ -227,9 +228,30 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
         };
         let outside = ProductState { world: 1 << 30, dfa: 0 };
         let not_a_distribution = ProductState { world: 0, dfa: 0 };
+        let with_statistics =
+            |delta: NodeDelta| EpisodeReport { statistics: vec![delta], ..report(not_a_distribution, [0.25; 4]) };
+        let delta = NodeDelta {
+            key: 0,
+            expansion: None,
+            visits: [1, 0, 0, 0],
+            value_sum: [0.5, 0.0, 0.0, 0.0],
+            successors: vec![],
+        };
+        let elsewhere = EpisodeReport {
+            origin: EpisodeOrigin { experiment_id: "e-none".into(), ..report(not_a_distribution, [0.25; 4]).origin },
+            ..report(not_a_distribution, [0.25; 4])
+        };
         for (bad, expected) in [
             (report(outside, [0.25; 4]), "outside the product"),
             (report(not_a_distribution, [f32::NAN, 0.5, 0.25, 0.25]), "not a distribution"),
+            // Statistics that would not merge, or would grow a value sum without bound: refused
+            // before they are logged, so that a resume can always replay the log.
+            (with_statistics(NodeDelta { key: u64::MAX >> 1, ..delta.clone() }), "outside this product"),
+            (
+                with_statistics(NodeDelta { value_sum: [1e30, 0.0, 0.0, 0.0], ..delta.clone() }),
+                "a value sum is outside",
+            ),
+            (elsewhere, "no experiment `e-none`"),
         ] {
             // Refused either when the stream opens (the first episode is checked there)
             // or on the stream.
@@ -266,6 +288,11 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
         }
     });
     assert_eq!(status(port, &id)["episodes"], 1, "the refused episodes were not counted");
+    // A horizon whose tables would not fit in memory is refused by name, not allocated.
+    let huge = ctl(port, &["start", case_path("office_world").to_str().unwrap(), "--set", "horizon=100000000"]);
+    assert!(!huge.status.success());
+    assert!(String::from_utf8_lossy(&huge.stderr).contains("lower `horizon`"), "{huge:?}");
+    assert_eq!(status(port, &id)["state"], "running", "the learner kept serving");
     std::fs::remove_dir_all(&data).unwrap();
 }
 

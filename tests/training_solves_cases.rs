@@ -96,7 +96,7 @@ fn learner_train_writes_a_run_that_eval_reads() {
 fn train_and_eval(actors: &str) {
     let out = std::env::temp_dir().join(format!("ltlzero-train-{}-{actors}", std::process::id()));
     let status = command("learner")
-        .args(["train", "cases/sequential_delivery_1.toml", "--slip", "1", "--horizon", "30", "--json", "--out"])
+        .args(["train", "cases/craft_world_1.toml", "--slip", "1", "--horizon", "40", "--json", "--out"])
         .arg(&out)
         .args(["--actors", actors])
         .output()
@@ -107,21 +107,22 @@ fn train_and_eval(actors: &str) {
         assert!(summary[key].is_number(), "summary.json lacks {key}: {summary}");
     }
     assert_eq!(summary["success_exact"], 1.0);
-    // Actor processes that joined (a fast solve may end before the second joins).
+    // Actor processes that joined: both (this case takes 70-80 episodes, a few tenths of a
+    // second, where an actor is ready 10-20 ms after it is spawned).
     let joined = summary["actors"].as_u64().unwrap();
-    assert!(if actors == "0" { joined == 0 } else { (1..=2).contains(&joined) }, "{summary}");
+    assert_eq!(joined, if actors == "0" { 0 } else { 2 }, "{summary}");
     for file in ["config.json", "case.toml", "network.safetensors", "policy.json", "metrics.jsonl", "summary.json"] {
         assert!(out.join(file).is_file(), "{file} missing");
     }
     let lines = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
     assert_eq!(lines.lines().count() as u64, summary["episodes"].as_u64().unwrap());
 
-    let eval = command("learner").arg("eval").arg(&out).args(["--horizon", "30,40", "--json"]).output().unwrap();
+    let eval = command("learner").arg("eval").arg(&out).args(["--horizon", "40,50", "--json"]).output().unwrap();
     assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
     let results: Value = serde_json::from_slice(&eval.stdout).unwrap();
-    assert_eq!(results[0]["horizon"], 30);
+    assert_eq!(results[0]["horizon"], 40);
     assert_eq!(results[0]["success_exact"], 1.0, "the saved policy reproduces the run's score");
-    assert_eq!(results[1]["horizon"], 40);
+    assert_eq!(results[1]["horizon"], 50);
     std::fs::remove_dir_all(&out).unwrap();
 }
 
@@ -139,17 +140,16 @@ fn children_of(parent: u32) -> Vec<u32> {
         .collect()
 }
 
-/// SIGTERM (what a service manager or Kubernetes sends) stops `learner train --actors 2`
-/// as Ctrl-C does: the run's files are written and no actor outlives it.
-#[test]
-fn sigterm_stops_a_local_run_and_its_actors() {
-    let out = std::env::temp_dir().join(format!("ltlzero-sigterm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let mut train = Spawned::spawn(
+/// `learner train --actors 2` on a case that runs for a while, once both actors have sent
+/// episodes: the run and its actors' ids. The actors die with the learner (parent-death
+/// signal), so the guard's kill ends them too when a test fails.
+fn local_run_with_two_actors(out: &std::path::Path) -> (Spawned, Vec<u32>) {
+    let _ = std::fs::remove_dir_all(out);
+    let train = Spawned::spawn(
         command("learner")
             .args(["train", "cases/office_world.toml", "--slip", "0.8", "--target", "1", "--max-seconds", "120"])
             .args(["--actors", "2", "--json", "--out"])
-            .arg(&out)
+            .arg(out)
             .stdout(Stdio::piped())
             .stderr(Stdio::null()),
     );
@@ -159,8 +159,25 @@ fn sigterm_stops_a_local_run_and_its_actors() {
         children_of(pid).len() == 2 && std::fs::read_to_string(&metrics).is_ok_and(|m| m.lines().count() >= 2)
     });
     let actors = children_of(pid);
+    (train, actors)
+}
+
+/// Whether `pid` is alive: it exists and is not a zombie (an orphan waits for whichever
+/// process adopts it to reap it, which in a container may be never).
+fn is_running(pid: u32) -> bool {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let state = stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().next());
+    state.is_some_and(|s| s != "Z" && s != "X")
+}
+
+/// SIGTERM (what a service manager or Kubernetes sends) stops `learner train --actors 2`
+/// as Ctrl-C does: the run's files are written and no actor outlives it.
+#[test]
+fn sigterm_stops_a_local_run_and_its_actors() {
+    let out = std::env::temp_dir().join(format!("ltlzero-sigterm-{}", std::process::id()));
+    let (mut train, actors) = local_run_with_two_actors(&out);
     // SAFETY: a plain signal to a child this test started and still holds.
-    assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGTERM) }, 0);
+    assert_eq!(unsafe { libc::kill(train.0.id() as i32, libc::SIGTERM) }, 0);
     wait_until(30.0, "learner train to exit", || train.0.try_wait().unwrap().is_some());
     assert!(train.0.wait().unwrap().success());
     let mut stdout = String::new();
@@ -168,8 +185,19 @@ fn sigterm_stops_a_local_run_and_its_actors() {
     let summary: Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(summary["stop_reason"], "stopped", "{summary}");
     for actor in actors {
-        assert!(!std::path::Path::new(&format!("/proc/{actor}")).exists(), "actor {actor} outlived the run");
+        assert!(!is_running(actor), "actor {actor} outlived the run");
     }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// A SIGKILLed `learner train` cannot stop its actors itself: they die with it, rather than
+/// retrying a link to a learner that is gone.
+#[test]
+fn a_killed_local_run_takes_its_actors_with_it() {
+    let out = std::env::temp_dir().join(format!("ltlzero-sigkill-{}", std::process::id()));
+    let (mut train, actors) = local_run_with_two_actors(&out);
+    train.kill();
+    wait_until(10.0, "the actors to die with the learner", || !actors.iter().any(|&a| is_running(a)));
     std::fs::remove_dir_all(&out).unwrap();
 }
 

@@ -106,13 +106,21 @@ pub fn init_logging(default_level: &str) {
 /// Plays episodes until the experiment ends (with --exit-when-done or --experiment) or forever.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let target = play::Target::from_args(args)?;
-    let mut backoff = Duration::from_millis(200);
+    const FIRST_BACKOFF: Duration = Duration::from_millis(200);
+    const MAX_BACKOFF: Duration = Duration::from_secs(10);
+    let mut backoff = FIRST_BACKOFF;
     loop {
         let run_id = format!("a{:016x}", rand::random::<u64>());
-        match play::session(&target, &run_id) {
+        let began = std::time::Instant::now();
+        let ended = play::session(&target, &run_id);
+        // A session that lasted had reached the learner: the next failure starts afresh.
+        if began.elapsed() > MAX_BACKOFF {
+            backoff = FIRST_BACKOFF;
+        }
+        match ended {
             Ok(()) if args.exit_when_done || args.experiment.is_some() => return Ok(()),
             Ok(()) => {
-                backoff = Duration::from_millis(200);
+                backoff = FIRST_BACKOFF;
                 tracing::info!("the experiment ended; waiting for the next one");
                 std::thread::sleep(Duration::from_secs(1));
             }
@@ -127,7 +135,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 let pause = backoff.mul_f64(0.5 + rand::random::<f64>());
                 tracing::warn!(error = %e, retry_in = format!("{:.1} s", pause.as_secs_f64()), "learner unavailable");
                 std::thread::sleep(pause);
-                backoff = (backoff * 2).min(Duration::from_secs(10));
+                backoff = (backoff * 2).min(MAX_BACKOFF);
             }
         }
     }

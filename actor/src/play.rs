@@ -7,7 +7,6 @@ use ltlzero::method::config::Backup;
 use ltlzero::method::episode::EpisodeGenerator;
 use ltlzero::method::search::{NodeDelta, SearchTree};
 use ltlzero::network::PolicyValueNet;
-use ltlzero::product::Product;
 use ltlzero::transport::grpc::{ClientOptions, GrpcActorLink};
 use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor, WeightsUpdate};
 use ltlzero::transport::shm::ShmActorLink;
@@ -59,7 +58,7 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     let snapshot = welcome.snapshot.len();
     tracing::info!(experiment = %spec.experiment_id, case = %spec.case_name, actor = run_id, snapshot, "joined");
     let case = Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name).map_err(fatal)?;
-    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula).map_err(fatal)?;
+    let product = config.product(&case).map_err(fatal)?;
     let seed = rand::random::<u64>();
     let mut generator =
         EpisodeGenerator::new(&product, config.horizon, config.semantics, config.training.search.clone(), seed);

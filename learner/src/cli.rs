@@ -403,6 +403,7 @@ impl Command {
     pub fn runs_beside_local_actors(&self) -> bool {
         match self {
             Command::Train(args) => args.actors != Some(0),
+            Command::Experiment(ExperimentCommand::Paper(args)) => args.actors != Some(0),
             Command::Bench(BenchCommand::Scaling { .. }) => true,
             _ => false,
         }

@@ -31,13 +31,22 @@ impl LearnerHub {
         let mut dirs: Vec<PathBuf> = std::fs::read_dir(&root)?.filter_map(|e| e.ok().map(|e| e.path())).collect();
         dirs.sort();
         for dir in dirs.into_iter().filter(|d| d.join("spec.json").exists()) {
-            let spec: SpecFile = read_json(&dir, "spec.json")?;
-            let id = spec.experiment_id.clone();
-            let handle = experiment::launch(&dir, spec, options.clone())
-                .with_context(|| format!("{}: cannot resume the experiment", dir.display()))?;
-            let status = handle.status();
-            tracing::info!(experiment = %id, state = status.state.name(), episodes = status.episodes, "resumed");
-            experiments.insert(id, Arc::new(handle));
+            // One experiment that cannot resume must not keep the others down: it is left
+            // on disk as it is, for a person to look at, and the learner serves the rest.
+            let resumed = read_json::<SpecFile>(&dir, "spec.json").and_then(|spec| {
+                let id = spec.experiment_id.clone();
+                Ok((id, experiment::launch(&dir, spec, options.clone())?))
+            });
+            match resumed {
+                Ok((id, handle)) => {
+                    let status = handle.status();
+                    tracing::info!(experiment = %id, state = status.state.name(), episodes = status.episodes, "resumed");
+                    experiments.insert(id, Arc::new(handle));
+                }
+                Err(e) => {
+                    tracing::error!(dir = %dir.display(), error = format!("{e:#}"), "cannot resume the experiment; left as it is")
+                }
+            }
         }
         Ok(LearnerHub { root, options, experiments: Mutex::new(experiments) })
     }
@@ -85,13 +94,19 @@ impl Hub for LearnerHub {
         let case = Case::parse(&request.case_toml, &format!("{name}.toml"), &name)
             .map_err(|e| HubError::InvalidArgument(e.to_string()))?;
         let config = RunConfig::build(&case, &request.settings).map_err(HubError::InvalidArgument)?;
+        config.product(&case).map_err(|e| HubError::InvalidArgument(format!("{}: {e}", case.name)))?;
         let id = new_id();
         let dir = self.root.join(&id);
         let spec = SpecFile { experiment_id: id.clone(), case_name: case.name.clone(), case_toml: case.source, config };
         let internal = |e: anyhow::Error| HubError::Internal(format!("{e:#}"));
         std::fs::create_dir_all(&dir).map_err(|e| internal(e.into()))?;
-        write_json(&dir, "spec.json", &spec).map_err(internal)?;
-        let handle = experiment::launch(&dir, spec, self.options.clone()).map_err(internal)?;
+        let launched =
+            write_json(&dir, "spec.json", &spec).and_then(|()| experiment::launch(&dir, spec, self.options.clone()));
+        let handle = launched.map_err(|e| {
+            // Nothing was acknowledged yet: leave no directory that a restart would resume.
+            let _ = std::fs::remove_dir_all(&dir);
+            internal(e)
+        })?;
         tracing::info!(experiment = %id, case = %case.name, "experiment started");
         self.experiments.lock().expect("experiments lock").insert(id.clone(), Arc::new(handle));
         Ok(id)

@@ -77,6 +77,8 @@ pub struct Summary {
     pub search_steps: u64,
     pub search_steps_per_second: f64,
     /// Seconds spent generating episodes, training the network, and evaluating the policy.
+    /// With actors, `seconds_episodes` is the whole run (the actors play throughout, so
+    /// `search_steps_per_second` is theirs together) and the other two are the learner loop's.
     pub seconds_episodes: f64,
     pub seconds_training: f64,
     pub seconds_evaluation: f64,

@@ -3,7 +3,9 @@
 //! `paper` is the published method as faithfully as its text and code allow; `best` is
 //! ours. The differences, and why, are listed on [`Preset::Best`].
 
+use crate::dfa::TranslateError;
 use crate::network::NetworkConfig;
+use crate::product::Product;
 use serde::{Deserialize, Serialize};
 
 /// MCTS constants (paper Sec. 4.2–4.4 and its code).
@@ -215,6 +217,33 @@ impl RunConfig {
         training.validate()?;
         Ok(RunConfig { case: case.name.clone(), slip, horizon, semantics, preset, training })
     }
+
+    /// The product this run searches: the case's world at this slip, with its formula; refused
+    /// when the run's tables (a value per product state and time) would not fit in memory.
+    pub fn product(&self, case: &crate::world::Case) -> Result<Product, ProductBuildError> {
+        let product = Product::new(case.world.clone().with_slip(self.slip), &case.formula)?;
+        let states = product.states();
+        match states.checked_mul(self.horizon) {
+            Some(entries) if entries <= MAX_TABLE_ENTRIES => Ok(product),
+            _ => Err(ProductBuildError::TooLarge { horizon: self.horizon, states }),
+        }
+    }
+}
+
+/// The most (product state, time) entries a run's tables may hold: the exact solver and a
+/// time-aware search tree allocate about 13 bytes for each, so this is under a gigabyte.
+pub const MAX_TABLE_ENTRIES: usize = 1 << 26;
+
+/// Why a run's product cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ProductBuildError {
+    #[error(transparent)]
+    Formula(#[from] TranslateError),
+    #[error(
+        "horizon {horizon} × {states} product states needs more than {MAX_TABLE_ENTRIES} table entries \
+         (a value per state and time): lower `horizon`"
+    )]
+    TooLarge { horizon: usize, states: usize },
 }
 
 /// Named configurations.
@@ -320,7 +349,8 @@ impl TrainingConfig {
     pub fn with(&self, path: &str, value: &str) -> Result<TrainingConfig, String> {
         let mut tree = serde_json::to_value(self).map_err(|e| e.to_string())?;
         let mut slot = &mut tree;
-        for part in path.split('.') {
+        // config.json nests these under `training`: its full names are taken too.
+        for part in path.strip_prefix("training.").unwrap_or(path).split('.') {
             slot = slot.as_object_mut().and_then(|o| o.get_mut(part)).ok_or_else(|| {
                 format!("`{path}`: no such setting (the names are those under `training` in a run's config.json)")
             })?;
@@ -340,6 +370,7 @@ mod tests {
         let changed = config.with("search.simulations", "400").unwrap();
         assert_eq!(changed.search.simulations, 400);
         assert!(config.with("search.time_aware", "true").unwrap().search.time_aware);
+        assert_eq!(config.with("training.search.simulations", "400").unwrap(), changed, "config.json's full name");
         assert!(config.with("search.simulatons", "4").unwrap_err().contains("no such setting"));
         assert!(config.with("batch_size", "many").unwrap_err().contains("batch_size"));
         assert!(config.validate().is_ok());

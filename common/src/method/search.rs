@@ -212,6 +212,33 @@ pub enum MergeError {
     BadAction { key: NodeKey, action: usize },
     #[error("node key {key}: a prior or value is not finite")]
     NotFinite { key: NodeKey },
+    #[error(
+        "node key {key}: {what} is outside what a search can back up (|value| <= {bound} per visit, priors in [0, 1])"
+    )]
+    OutOfRange { key: NodeKey, what: &'static str, bound: f32 },
+}
+
+/// Whether the values of `deltas` are ones a search could have backed up, each value at
+/// most `bound` in magnitude (the largest of the search's rewards and leaf values): sums
+/// of such values stay finite, so a merged tree and its checkpoints do too.
+pub fn check_value_ranges(deltas: &[NodeDelta], bound: f32) -> Result<(), MergeError> {
+    // Sums of up to 2^32 values of float rounding: a relative slack.
+    let slack = |visits: u32| visits as f32 * bound * 1.001 + 1e-3;
+    for d in deltas {
+        let out = |what| Err(MergeError::OutOfRange { key: d.key, what, bound });
+        if let Some(e) = &d.expansion {
+            if !e.prior.iter().all(|p| (0.0..=1.0).contains(p)) {
+                return out("a prior");
+            }
+            if e.leaf_value.abs() > bound {
+                return out("the leaf value");
+            }
+        }
+        if d.value_sum.iter().zip(&d.visits).any(|(w, &n)| w.abs() > slack(n)) {
+            return out("a value sum");
+        }
+    }
+    Ok(())
 }
 
 /// Where a simulated move led inside one tree: a node's slot, or one of the run's two
@@ -375,18 +402,14 @@ impl SearchTree {
             .collect()
     }
 
-    /// Adds another tree's deltas to this one: visits, mean-backup values and observed
-    /// successors add up; a node new here takes the reported expansion. The deltas are
-    /// checked first, so that a refused batch changes nothing. Bellman values are stale
-    /// until the next [`SearchTree::sweep`]. Returns how many node deltas and successors
-    /// were skipped because their node's expansion never arrived (its report was lost).
-    pub fn merge(&mut self, deltas: &[NodeDelta]) -> Result<usize, MergeError> {
+    /// Whether `deltas` fit this tree: keys inside the product, actions that exist, finite
+    /// priors and values. [`SearchTree::merge`] refuses what this refuses.
+    pub fn check(&self, deltas: &[NodeDelta]) -> Result<(), MergeError> {
+        let nodes = self.index.len();
+        let in_range =
+            |key: NodeKey| if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) };
         for d in deltas {
-            let nodes = self.index.len();
-            let check = |key: NodeKey| {
-                if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) }
-            };
-            check(d.key)?;
+            in_range(d.key)?;
             let expansion = d.expansion.iter().flat_map(|e| e.prior.iter().chain([&e.leaf_value]));
             if !expansion.chain(&d.value_sum).all(|v| v.is_finite()) {
                 return Err(MergeError::NotFinite { key: d.key });
@@ -396,10 +419,20 @@ impl SearchTree {
                     return Err(MergeError::BadAction { key: d.key, action });
                 }
                 if let Successor::Node(key) = successor {
-                    check(key)?;
+                    in_range(key)?;
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Adds another tree's deltas to this one: visits, mean-backup values and observed
+    /// successors add up; a node new here takes the reported expansion. The deltas are
+    /// checked first, so that a refused batch changes nothing. Bellman values are stale
+    /// until the next [`SearchTree::sweep`]. Returns how many node deltas and successors
+    /// were skipped because their node's expansion never arrived (its report was lost).
+    pub fn merge(&mut self, deltas: &[NodeDelta]) -> Result<usize, MergeError> {
+        self.check(deltas)?;
         for d in deltas {
             if let (None, Some(e)) = (self.slot(d.key), d.expansion) {
                 self.insert(d.key, e.prior, e.leaf_value);
@@ -412,7 +445,7 @@ impl SearchTree {
                 continue;
             };
             for a in 0..ACTIONS {
-                self.nodes[slot].visits[a] += d.visits[a];
+                self.nodes[slot].visits[a] = self.nodes[slot].visits[a].saturating_add(d.visits[a]);
                 self.nodes[slot].value_sum[a] += d.value_sum[a];
             }
             self.refresh(slot);

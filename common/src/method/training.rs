@@ -175,6 +175,11 @@ pub struct LearningState {
     training_credit: f64,
     starts_rng: ChaCha8Rng,
     buffer_rng: ChaCha8Rng,
+    /// Seconds spent in training steps and in evaluations (the learner loop's, with actors).
+    #[serde(default)]
+    pub seconds_training: f64,
+    #[serde(default)]
+    pub seconds_evaluation: f64,
 }
 
 /// The learner's side of training: which start to play next, what to train on, when to
@@ -225,6 +230,8 @@ impl Learning {
             training_credit: 0.0,
             starts_rng: ChaCha8Rng::seed_from_u64(seeds.random()),
             buffer_rng: ChaCha8Rng::seed_from_u64(seeds.random()),
+            seconds_training: 0.0,
+            seconds_evaluation: 0.0,
         };
         Ok(Learning {
             horizon,
@@ -312,6 +319,10 @@ impl Learning {
     /// Runs the training steps due (see [`TrainingConfig::train_steps_per_episode`] and
     /// `samples_per_insert`), at most `limit`; returns the last loss.
     pub fn train_due(&mut self, product: &Product, limit: usize) -> Result<Option<f32>, NetworkError> {
+        if self.state.training_credit < 1.0 {
+            return Ok(None);
+        }
+        let clock = Instant::now();
         let mut loss = None;
         let mut done = 0;
         while self.state.training_credit >= 1.0 && done < limit {
@@ -322,12 +333,18 @@ impl Learning {
                 self.state.training_steps += 1;
             }
         }
+        self.state.seconds_training += clock.elapsed().as_secs_f64();
         Ok(loss)
     }
 
     /// Whether training steps are due.
     pub fn training_due(&self) -> bool {
         self.state.training_credit >= 1.0
+    }
+
+    /// Training steps due and not yet run.
+    pub fn training_backlog(&self) -> f64 {
+        self.state.training_credit
     }
 
     /// Whether to evaluate now. Evaluating costs a pass over every start: periodic
@@ -352,11 +369,13 @@ impl Learning {
     /// Evaluates the policy extracted from `tree` exactly; returns why to stop, if the
     /// goal is met.
     pub fn evaluate(&mut self, product: &Product, tree: &SearchTree) -> Result<Option<StopReason>, NetworkError> {
+        let clock = Instant::now();
         self.state.last_evaluation = self.state.episodes;
         let table = PolicyTable::from_tree(tree, self.config.search.extraction);
         let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
         let values = evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid)?;
         self.state.success_exact = values.mean_over(&self.valid);
+        self.state.seconds_evaluation += clock.elapsed().as_secs_f64();
         Ok(if self.deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
             Some(StopReason::Solved)
         } else if !self.deterministic && self.state.success_exact >= self.config.target_fraction * self.optimum {
@@ -411,7 +430,7 @@ pub fn train(
     let mut learning = Learning::new(product, horizon, semantics, config)?;
     let mut generator =
         EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), learning.search_seed());
-    let (mut seconds_episodes, mut seconds_training, mut seconds_evaluation) = (0.0, 0.0, 0.0);
+    let mut seconds_episodes = 0.0;
     let mut evaluated_last = false;
     let stop_reason = loop {
         if let Some(reason) = learning.exhausted(started.elapsed().as_secs_f64()) {
@@ -423,18 +442,14 @@ pub fn train(
         seconds_episodes += clock.elapsed().as_secs_f64();
         generator.grow_exploration();
         learning.record(&episode, true);
-        let clock = Instant::now();
         let loss = learning.train_due(product, usize::MAX)?;
-        seconds_training += clock.elapsed().as_secs_f64();
 
         let mut record_exact = None;
         let mut done = None;
         evaluated_last = learning.evaluation_due();
         if evaluated_last {
-            let clock = Instant::now();
             done = learning.evaluate(product, generator.tree())?;
             record_exact = Some(learning.state.success_exact);
-            seconds_evaluation += clock.elapsed().as_secs_f64();
         }
         observe(&EpisodeRecord {
             episode: learning.state.episodes,
@@ -461,8 +476,8 @@ pub fn train(
         train_seconds: started.elapsed().as_secs_f64(),
         search_steps: s.search_steps,
         seconds_episodes,
-        seconds_training,
-        seconds_evaluation,
+        seconds_training: s.seconds_training,
+        seconds_evaluation: s.seconds_evaluation,
         stop_reason,
         success_exact: s.success_exact,
         optimum: learning.optimum(),

@@ -10,10 +10,12 @@ use pb::learner_server::{Learner, LearnerServer};
 use std::future::Future;
 use std::pin::Pin;
 use std::time::Duration;
+use subtle::ConstantTimeEq;
 use tokio::sync::{mpsc, oneshot};
 use tokio_stream::{Stream, StreamExt};
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity, Server, ServerTlsConfig};
-use tonic::{Request, Response, Status, Streaming};
+use tonic::{Code, Request, Response, Status, Streaming};
 
 /// Largest message either side accepts (weights are megabytes; tonic's default is 4 MiB).
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;
@@ -119,7 +121,10 @@ impl<H: Hub> Learner for Service<H> {
             None => return Err(Status::invalid_argument("an empty episode stream")),
         };
         let first = checked(wire::episode_from_pb(first), "episode")?;
-        let link = self.hub.route(Some(&first.origin.experiment_id)).map_err(hub_error)?;
+        let link = self.hub.route(Some(&first.origin.experiment_id)).map_err(|e| {
+            tracing::warn!(error = %e, actor = %first.origin.actor_run_id, "refused an episode stream");
+            Status::from(e)
+        })?;
         let actor = first.origin.actor_run_id.clone();
         // An actor that never joined in this process (the learner restarted) is told so by
         // its acknowledgements; nothing is posted for it meanwhile.
@@ -142,7 +147,18 @@ impl<H: Hub> Learner for Service<H> {
                                 break;
                             }
                         },
-                        Ok(None) | Err(_) => break,
+                        Ok(None) => break,
+                        Err(status) => {
+                            // A broken connection (an actor killed) is only worth a note; a
+                            // message too large or undecodable is refused, to the actor too.
+                            if matches!(status.code(), Code::Cancelled | Code::Unknown | Code::Unavailable) {
+                                tracing::info!(actor = %actor, error = %status, "episode stream broken");
+                            } else {
+                                tracing::warn!(actor = %actor, error = %status, "refused an episode stream");
+                                let _ = out_reader.send(Err(status)).await;
+                            }
+                            break;
+                        }
                     },
                 };
                 let (reply, answer) = oneshot::channel();
@@ -249,7 +265,8 @@ pub async fn serve<H: Hub>(
     let authorise = move |request: Request<()>| -> Result<Request<()>, Status> {
         let Some(expected) = &token else { return Ok(request) };
         match request.metadata().get("authorization").map(|v| v.as_bytes()) {
-            Some(given) if given == expected.as_bytes() => Ok(request),
+            // In constant time: how long a guess matched must not show in the answer's time.
+            Some(given) if bool::from(given.ct_eq(expected.as_bytes())) => Ok(request),
             Some(_) => {
                 tracing::warn!("refused a call with a wrong token");
                 Err(Status::unauthenticated("wrong bearer token"))
@@ -269,7 +286,9 @@ pub async fn serve<H: Hub>(
     let learner = LearnerServer::new(Service { hub, closing })
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
-    let learner = tonic::service::interceptor::InterceptedService::new(learner, authorise);
+    // Every service on this port needs the token; only the probe listener below answers
+    // health checks without one (it serves nothing else).
+    let learner = InterceptedService::new(learner, authorise.clone());
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<LearnerServer<Service<H>>>().await;
     if let Some(listener) = options.health {
@@ -301,8 +320,8 @@ pub async fn serve<H: Hub>(
         server = server.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(tls.cert_pem, tls.key_pem)))?;
     }
     server
-        .add_service(health_service)
-        .add_service(reflection)
+        .add_service(InterceptedService::new(health_service, authorise.clone()))
+        .add_service(InterceptedService::new(reflection, authorise))
         .add_service(learner)
         .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
         .await
@@ -411,7 +430,7 @@ impl LearnerClient {
             }
             endpoint = endpoint.tls_config(tls).map_err(|e| connect_error(e.to_string()))?;
         }
-        let channel = endpoint.connect().await.map_err(|e| connect_error(format!("{e}: {}", source_chain(&e))))?;
+        let channel = endpoint.connect().await.map_err(|e| connect_error(message_chain(&e)))?;
         let token = match &options.token {
             Some(t) => Some(format!("Bearer {t}").parse().map_err(|_| connect_error("the token is not ASCII".into()))?),
             None => None,
@@ -497,13 +516,16 @@ impl LearnerClient {
 }
 
 /// The causes behind a transport error (tonic's own message is often only "transport error").
-fn source_chain(e: &dyn std::error::Error) -> String {
-    let mut parts = Vec::new();
+/// An error and its sources, each said once (hyper's and tonic's layers repeat
+/// their sources' messages).
+fn message_chain(e: &dyn std::error::Error) -> String {
+    let mut parts = vec![e.to_string()];
     let mut source = e.source();
     while let Some(s) = source {
         parts.push(s.to_string());
         source = s.source();
     }
+    parts.dedup();
     parts.join(": ")
 }
 
@@ -583,6 +605,41 @@ mod tests {
     use crate::transport::bench::{AckingHub, acking_link, episode_of};
     use crate::transport::mailbox::{Mailboxes, keys_of, report_of};
     use std::sync::Arc;
+
+    /// With a token, the health and reflection services on the learner's port need it too;
+    /// the probe listener answers health checks without one.
+    #[test]
+    fn a_token_guards_every_service_on_the_port_but_not_the_probe_listener() {
+        use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        runtime.block_on(async {
+            let (link, _weights_tx) = acking_link(Mailboxes::default(), |_| {});
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let probes = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let urls = [listener.local_addr().unwrap(), probes.local_addr().unwrap()].map(|a| format!("http://{a}"));
+            let options = ServerOptions { token: Some("secret".into()), tls: None, health: Some(probes) };
+            let (stop_tx, stop_rx) = oneshot::channel::<()>();
+            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, options, async {
+                let _ = stop_rx.await;
+            }));
+            let check = |url: String, token: Option<&'static str>| async move {
+                let channel = Endpoint::from_shared(url).unwrap().connect().await.unwrap();
+                let mut client = HealthClient::with_interceptor(channel, move |mut request: Request<()>| {
+                    if let Some(token) = token {
+                        request.metadata_mut().insert("authorization", format!("Bearer {token}").parse().unwrap());
+                    }
+                    Ok(request)
+                });
+                client.check(HealthCheckRequest { service: String::new() }).await.map(|_| ()).map_err(|s| s.code())
+            };
+            assert_eq!(check(urls[0].clone(), None).await, Err(Code::Unauthenticated));
+            assert_eq!(check(urls[0].clone(), Some("wrong")).await, Err(Code::Unauthenticated));
+            assert_eq!(check(urls[0].clone(), Some("secret")).await, Ok(()));
+            assert_eq!(check(urls[1].clone(), None).await, Ok(()), "probes need no token");
+            let _ = stop_tx.send(());
+            let _ = server.await;
+        });
+    }
 
     /// Other actors' statistics reach an actor on its episode stream as soon as they are
     /// posted to its mailbox, not with the acknowledgement of its next episode.

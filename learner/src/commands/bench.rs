@@ -369,7 +369,7 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
     .map(|(k, v)| (k.to_string(), v.to_string()))
     .collect();
     let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
-    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+    let product = config.product(&case)?;
     let mut rates = Vec::new();
     for round in 0..repeat.max(1) {
         let dir = std::env::temp_dir().join(format!("ltlzero-ingest-{}-{round}", std::process::id()));
@@ -683,7 +683,7 @@ pub fn episodes(
     let mut settings = vec![("slip".to_string(), "0.8".to_string())];
     settings.extend(overrides.iter().cloned());
     let config = RunConfig::build(&case, &settings).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
-    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+    let product = config.product(&case)?;
     let starts = product.world().starts().to_vec();
     anyhow::ensure!(!starts.is_empty() && config.horizon >= 2, "{}: no start or no move to search", case.name);
     let report_every = config.training.statistics_every.max(1);

@@ -13,17 +13,23 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<()> {
     if let Some(ca) = &args.tls_ca {
         options.tls_ca_pem = Some(std::fs::read(ca).with_context(|| format!("{}: cannot read", ca.display()))?);
     }
+    // The case file is read and checked before the learner is called: its errors name the
+    // user's own path, and a missing file is not reported as an unreachable learner.
+    let start = match &args.command {
+        CtlCommand::Start { case, settings } => {
+            let case_toml =
+                std::fs::read_to_string(case).with_context(|| format!("{}: cannot read", case.display()))?;
+            let parsed = ltlzero::world::Case::load(case)?;
+            Some(StartRequest { case_toml, case_name: parsed.name, settings: settings.clone() })
+        }
+        _ => None,
+    };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(async {
         let mut client = LearnerClient::connect(&options).await?;
         match &args.command {
-            CtlCommand::Start { case, settings } => {
-                let case_toml =
-                    std::fs::read_to_string(case).with_context(|| format!("{}: cannot read", case.display()))?;
-                // Check the file here too, for errors that name the user's own path.
-                let parsed = ltlzero::world::Case::load(case)?;
-                let settings = settings.clone();
-                let id = client.start(&StartRequest { case_toml, case_name: parsed.name, settings }).await?;
+            CtlCommand::Start { .. } => {
+                let id = client.start(start.as_ref().expect("read above")).await?;
                 println!("{id}");
             }
             CtlCommand::Stop { id } => print(&[client.stop(id).await?], false),
@@ -49,12 +55,24 @@ fn print(all: &[ExperimentStatus], json: bool) {
         return;
     }
     println!(
-        "{:<22} {:<22} {:<8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>9} {:>8}",
-        "experiment", "case", "state", "episodes", "success", "optimum", "weights", "actors", "episodes/s", "dropped"
+        "{:<22} {:<22} {:<8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>10} {:>9} {:>8} {:>8}",
+        "experiment",
+        "case",
+        "state",
+        "episodes",
+        "success",
+        "optimum",
+        "weights",
+        "actors",
+        "episodes/s",
+        "M steps/s",
+        "buffer",
+        "dropped"
     );
     for s in all {
+        let buffer = 100.0 * s.buffer_fill as f64 / s.buffer_capacity.max(1) as f64;
         println!(
-            "{:<22} {:<22} {:<8} {:>8} {:>7.2}% {:>7.2}% {:>8} {:>6} {:>9.1} {:>8}{}",
+            "{:<22} {:<22} {:<8} {:>8} {:>7.2}% {:>7.2}% {:>8} {:>6} {:>10.1} {:>9.2} {:>7.0}% {:>8}{}",
             s.experiment_id,
             s.case_name,
             s.state.name(),
@@ -64,6 +82,8 @@ fn print(all: &[ExperimentStatus], json: bool) {
             s.weights_version,
             s.actors,
             s.episodes_per_second,
+            s.search_steps_per_second / 1e6,
+            buffer,
             s.dropped_episodes,
             if s.reason.is_empty() { String::new() } else { format!("  ({})", s.reason) }
         );

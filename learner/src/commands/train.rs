@@ -8,7 +8,6 @@ use crate::run_dir::{RunConfig, RunParts, Summary, read_json, success_line, writ
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use ltlzero::method::training::{EpisodeRecord, train};
-use ltlzero::product::Product;
 use ltlzero::transport::protocol::ExperimentState;
 use ltlzero::world::Case;
 use std::io::{IsTerminal, Write};
@@ -53,12 +52,9 @@ impl TrainRequest {
         if let Some(f) = target {
             ensure!(*f > 0.0 && *f <= 1.0, "--target {f}: a fraction of the optimum in (0, 1]");
         }
-        let actors = actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        ensure!(
-            actors <= ltlzero::transport::shm::MAX_LOCAL_ACTORS,
-            "--actors {actors}: at most {} local actors",
-            ltlzero::transport::shm::MAX_LOCAL_ACTORS
-        );
+        let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
+        let actors = actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
+        ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
         ensure!(actors == 0 || *online_runs == 0, "--online-runs needs the single-process trainer (--actors 0)");
         let case = load_case(case)?;
         // The flags are settings too, applied before --set.
@@ -139,7 +135,7 @@ pub(crate) fn train_and_save(request: &TrainRequest) -> anyhow::Result<Summary> 
 
 fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
     let TrainRequest { case, config, out, online_runs, quiet, .. } = request;
-    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+    let product = config.product(case)?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     let mut metrics = std::io::BufWriter::new(
         std::fs::File::create(out.join("metrics.jsonl")).with_context(|| format!("{}: cannot write", out.display()))?,
@@ -211,17 +207,41 @@ fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Child
     let binary = std::env::current_exe().context("cannot find this executable to start actors")?;
     let mut children = Children(Vec::new());
     for _ in 0..count {
-        let child = Command::new(&binary)
+        let mut command = Command::new(&binary);
+        command
             .args(["actor", "--local", "--experiment", experiment_id, "--exit-when-done"])
             .env("RAYON_NUM_THREADS", "1")
             .env("RUST_LOG", std::env::var("LTLZERO_ACTOR_LOG").unwrap_or_else(|_| "warn".into()))
             .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-            .with_context(|| format!("cannot start an actor ({})", binary.display()))?;
+            .stdout(Stdio::null());
+        die_with_this_process(&mut command);
+        let child = command.spawn().with_context(|| format!("cannot start an actor ({})", binary.display()))?;
         children.0.push(child);
     }
     Ok(children)
+}
+
+/// Makes the child die with this process, even when this one is SIGKILLed and cannot end
+/// it: a local actor serves only this run, and would otherwise retry its link for good.
+/// The signal follows the thread that spawns the child, so children are spawned from the
+/// thread that runs the whole command.
+fn die_with_this_process(command: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    let parent = std::process::id();
+    // SAFETY: between fork and exec the closure calls only prctl and getppid, which are
+    // async-signal-safe, and allocates nothing.
+    unsafe {
+        command.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The parent may have died before the call above took effect.
+            if libc::getppid() as u32 != parent {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
 }
 
 /// Sets the flag on Ctrl-C or SIGTERM.

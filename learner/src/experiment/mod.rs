@@ -17,7 +17,7 @@ use checkpoint::{Checkpoint, CheckpointState};
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
 use ltlzero::method::policy::PolicyTable;
-use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree};
+use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree, check_value_ranges};
 use ltlzero::method::training::{Learning, StopReason};
 use ltlzero::product::Product;
 use ltlzero::transport::mailbox::{Mailbox, Mailboxes, SHARED_NODES};
@@ -40,6 +40,10 @@ const _: () =
 const SPARE_EVALUATION_SHARE: u32 = 20;
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
+/// Training steps the loop may owe before it takes no more episodes until it has caught
+/// up: the samples-per-insert ratio holds, and actors, whose acknowledgements wait, slow
+/// down to the learner's pace.
+const MAX_TRAINING_BACKLOG: f64 = 8.0;
 
 /// How often the loop checkpoints and publishes weights.
 #[derive(Clone, Debug)]
@@ -206,6 +210,10 @@ struct ActorRecord {
 /// An actor not heard from for this long gets nothing forwarded: it may have died without
 /// its transport seeing the connection end.
 const SILENT_ACTOR: Duration = Duration::from_secs(30);
+/// An actor not heard from for this long is forgotten and its starts handed out again: a run
+/// killed between its join and its episode stream sends no `Left`, and every reconnect is a
+/// new run, so records would otherwise pile up (and every status lists them).
+const FORGOTTEN_ACTOR: Duration = Duration::from_secs(600);
 
 struct Engine {
     id: String,
@@ -263,7 +271,7 @@ impl Engine {
     fn open(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Result<Engine> {
         let case = parse_case(&spec)?;
         let config = &spec.config;
-        let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+        let product = config.product(&case)?;
         let started = Instant::now();
         let mut learning = Learning::new(&product, config.horizon, config.semantics, &config.training)?;
         let mut tree = SearchTree::new(&product, config.horizon, config.training.search.time_aware);
@@ -282,10 +290,6 @@ impl Engine {
         if !replay.is_empty() {
             tracing::info!(experiment = %spec.experiment_id, episodes = replay.len(), "replaying the log after the checkpoint");
         }
-        for report in &replay {
-            learning.record(&report.episode, true);
-            tree.merge(&report.statistics).map_err(|e| anyhow::anyhow!("episode log: {e}"))?;
-        }
         let metrics_path = dir.join("metrics.jsonl");
         let metrics = std::fs::OpenOptions::new()
             .create(true)
@@ -293,7 +297,7 @@ impl Engine {
             .open(&metrics_path)
             .with_context(|| format!("{}: cannot open", metrics_path.display()))?;
         let now = Instant::now();
-        Ok(Engine {
+        let mut engine = Engine {
             metrics: std::io::BufWriter::new(metrics),
             last_loss: None,
             last_exact: None,
@@ -325,7 +329,14 @@ impl Engine {
             evaluation_timing: None,
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
-        })
+        };
+        for (report, accepted) in &replay {
+            engine.count(report, *accepted, &report.statistics).context("episode log")?;
+        }
+        // Rates count from here: the restored counts are not this process's work.
+        let s = &engine.learning.state;
+        engine.rate_mark = (Instant::now(), s.episodes as u64, s.search_steps);
+        Ok(engine)
     }
 
     fn seconds(&self) -> f64 {
@@ -350,9 +361,12 @@ impl Engine {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_time().build().expect("a runtime");
         tracing::info!(experiment = %self.id, case = %self.spec.case_name, "experiment loop started");
         while !shutdown.requested() {
-            let busy = self.state == ExperimentState::Running && self.learning.training_due();
+            let running = self.state == ExperimentState::Running;
+            let busy = running && self.learning.training_due();
             let mut batch = Vec::new();
-            if busy {
+            if running && self.learning.training_backlog() >= MAX_TRAINING_BACKLOG {
+                // Train first (in `step`); what waits stays in the bounded channel.
+            } else if busy {
                 if let Ok(message) = inbound.try_recv() {
                     batch.push(message);
                 }
@@ -370,7 +384,7 @@ impl Engine {
                     None => {}
                 }
             }
-            while batch.len() < 256 {
+            while !batch.is_empty() && batch.len() < 256 {
                 match inbound.try_recv() {
                     Ok(message) => batch.push(message),
                     Err(_) => break,
@@ -401,6 +415,7 @@ impl Engine {
     /// weights broadcast, a checkpoint, as they are due.
     fn step(&mut self, batch: Vec<Inbound>, stop_requested: bool, idle: bool) -> anyhow::Result<()> {
         self.handle(batch)?;
+        self.forget_silent_actors(Instant::now());
         if self.state != ExperimentState::Running {
             return Ok(());
         }
@@ -432,6 +447,20 @@ impl Engine {
         Ok(())
     }
 
+    /// Forgets the actors not heard from in [`FORGOTTEN_ACTOR`] by `now`, releasing their starts.
+    fn forget_silent_actors(&mut self, now: Instant) {
+        let (learning, mailboxes, id) = (&mut self.learning, &self.mailboxes, &self.id);
+        self.actors.retain(|run, actor| {
+            let heard = now.saturating_duration_since(actor.last_seen) < FORGOTTEN_ACTOR;
+            if !heard {
+                tracing::info!(experiment = %id, actor = %run, starts = actor.starts.len(), "forgot a silent actor");
+                actor.starts.drain(..).for_each(|start| learning.release(start));
+                mailboxes.close(run);
+            }
+            heard
+        });
+    }
+
     /// Whether the loop, with nothing waiting, should evaluate before the schedule (which
     /// counts episodes, as the single-process trainer's does): the actors play meanwhile,
     /// so an earlier evaluation notices a solved task sooner, and costs them little as
@@ -455,7 +484,9 @@ impl Engine {
     fn evaluate(&mut self) -> anyhow::Result<Option<StopReason>> {
         let search = &self.spec.config.training.search;
         if search.backup == Backup::Bellman {
+            let clock = Instant::now();
             self.tree.sweep(search.success_reward, search.failure_value, SWEEP_PASSES);
+            self.learning.state.seconds_evaluation += clock.elapsed().as_secs_f64();
         }
         Ok(self.learning.evaluate(&self.product, &self.tree)?)
     }
@@ -492,7 +523,8 @@ impl Engine {
         // Durable first, then acknowledged. After the end an episode counts for nothing (its
         // acknowledgement says stop), so it is not logged: a resume would count it.
         if self.state == ExperimentState::Running {
-            self.log.append(&episodes.iter().map(|(r, _)| r.as_ref()).collect::<Vec<_>>())?;
+            let records: Vec<_> = episodes.iter().map(|(r, _)| (r.as_ref(), self.accepts(r))).collect();
+            self.log.append(&records)?;
         }
         for (mut report, reply) in episodes {
             let ack = self.ingest(&mut report)?;
@@ -565,6 +597,33 @@ impl Engine {
         if report.episode.steps.len() >= horizon {
             return Err(format!("{} steps at horizon {horizon}", report.episode.steps.len()));
         }
+        // Checked before the episode is logged: a logged episode always merges, so a resume
+        // replays it as it was taken.
+        let search = &self.spec.config.training.search;
+        let bound = [1.0, search.success_reward, search.failure_value, search.unknown_leaf_value]
+            .into_iter()
+            .fold(0.0f32, |m, v| m.max(v.abs()));
+        self.tree
+            .check(&report.statistics)
+            .and_then(|()| check_value_ranges(&report.statistics, bound))
+            .map_err(|e| format!("statistics: {e}"))
+    }
+
+    /// Whether an episode is trained on: its weights are at most
+    /// `training.max_policy_lag` versions old. Either way it counts as played and its
+    /// statistics are merged (they are what the search found, whatever guided it).
+    fn accepts(&self, report: &EpisodeReport) -> bool {
+        self.weights_version.saturating_sub(report.origin.weights_version) <= self.spec.config.training.max_policy_lag
+    }
+
+    /// Counts an episode, live or replayed from the log, and merges its statistics
+    /// (checked before it was logged).
+    fn count(&mut self, report: &EpisodeReport, accepted: bool, statistics: &[NodeDelta]) -> anyhow::Result<()> {
+        if !accepted {
+            self.dropped += 1;
+        }
+        self.learning.record(&report.episode, accepted);
+        self.tree.merge(statistics).map_err(|e| anyhow::anyhow!("checked statistics did not merge: {e}"))?;
         Ok(())
     }
 
@@ -574,18 +633,10 @@ impl Engine {
         let statistics = std::mem::take(&mut report.statistics);
         let origin = &report.origin;
         let lag = self.weights_version.saturating_sub(origin.weights_version);
-        let accepted = self.state == ExperimentState::Running && lag <= self.spec.config.training.max_policy_lag;
+        let accepted = self.state == ExperimentState::Running && self.accepts(report);
         if self.state == ExperimentState::Running {
-            if !accepted {
-                self.dropped += 1;
-            }
-            self.learning.record(&report.episode, accepted);
-            match self.tree.merge(&statistics) {
-                Ok(_) => self.share(&origin.actor_run_id, statistics),
-                Err(e) => {
-                    tracing::warn!(experiment = %self.id, actor = %origin.actor_run_id, error = %e, "statistics not merged")
-                }
-            }
+            self.count(report, accepted, &statistics)?;
+            self.share(&origin.actor_run_id, statistics);
             self.write_metrics_line(report)?;
         }
         let running = self.state == ExperimentState::Running;
@@ -681,9 +732,10 @@ impl Engine {
             successful_episodes: s.successful_episodes,
             train_seconds: self.seconds(),
             search_steps: s.search_steps,
+            // The actors play throughout: their episodes take the whole run.
             seconds_episodes: self.seconds(),
-            seconds_training: 0.0,
-            seconds_evaluation: 0.0,
+            seconds_training: s.seconds_training,
+            seconds_evaluation: s.seconds_evaluation,
             stop_reason: StopReason::from_name(&self.reason).unwrap_or(StopReason::Stopped),
             success_exact: s.success_exact,
             optimum: self.learning.optimum(),
@@ -821,10 +873,85 @@ pub(crate) mod tests {
             .map(|(k, v)| (k.to_string(), v.to_string()))
             .collect::<Vec<_>>();
         let config = RunConfig::build(&case, &settings).unwrap();
-        let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula).unwrap();
+        let product = config.product(&case).unwrap();
         let spec =
             SpecFile { experiment_id: name.into(), case_name: case.name.clone(), case_toml: case.source, config };
         (spec, product)
+    }
+
+    /// A run killed between its join and its episode stream sends no `Left`: once silent
+    /// for [`FORGOTTEN_ACTOR`] it is forgotten, its starts handed out again, its mailbox closed.
+    #[test]
+    fn a_silent_actor_is_forgotten_and_its_starts_handed_out_again() {
+        let (spec, _) = spec_with("forget", &[]);
+        let dir = std::env::temp_dir().join(format!("ltlzero-forget-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut engine = Engine::open(&dir, spec, LoopOptions::default()).unwrap();
+        let join = |engine: &mut Engine, run: &str| {
+            engine.join(&JoinRequest { experiment_id: None, actor_run_id: run.into() }).unwrap().starts
+        };
+        let held = join(&mut engine, "gone");
+        assert!(!held.is_empty());
+        join(&mut engine, "alive");
+        let now = Instant::now();
+        engine.forget_silent_actors(now);
+        assert_eq!(engine.actors.len(), 2, "both were heard from lately");
+        // Later, only "alive" has been heard from since.
+        let later = engine.actors["gone"].last_seen + FORGOTTEN_ACTOR;
+        engine.actors.get_mut("alive").unwrap().last_seen = later;
+        engine.forget_silent_actors(later);
+        assert!(!engine.actors.contains_key("gone"), "forgotten");
+        assert!(engine.mailboxes.get("gone").is_none(), "its mailbox is closed");
+        assert!(engine.actors.contains_key("alive"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// An episode dropped for its policy lag is counted as dropped and not trained on, live
+    /// and again when a resume replays it from the log.
+    #[test]
+    fn a_dropped_episode_stays_dropped_after_a_resume() {
+        let (spec, _) = spec_with("dropped", &[("train_steps_per_episode", "0"), ("max_policy_lag", "2")]);
+        let dir = std::env::temp_dir().join(format!("ltlzero-dropped-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut engine = Engine::open(&dir, spec.clone(), LoopOptions::default()).unwrap();
+        let starts = engine.join(&JoinRequest { experiment_id: None, actor_run_id: "a".into() }).unwrap().starts;
+        let step =
+            EpisodeStep { state: ltlzero::product::ProductState { world: 0, dfa: 0 }, remaining: 3, policy: [0.25; 4] };
+        let report = |sequence: u64, weights_version: u64| EpisodeReport {
+            origin: EpisodeOrigin {
+                experiment_id: "dropped".into(),
+                actor_run_id: "a".into(),
+                sequence,
+                weights_version,
+            },
+            episode: Episode {
+                start: starts[sequence as usize],
+                steps: vec![step.clone(); 2],
+                success: false,
+                search_steps: 4,
+                expansions: 1,
+            },
+            statistics: vec![],
+        };
+        engine.weights_version = 5;
+        let mut answers = Vec::new();
+        let batch = [report(0, 0), report(1, 4)].into_iter().map(|r| {
+            let (reply, answer) = tokio::sync::oneshot::channel();
+            answers.push(answer);
+            Inbound::Episode { report: Box::new(r), reply }
+        });
+        engine.handle(batch.collect()).unwrap();
+        let accepted: Vec<bool> = answers.into_iter().map(|a| a.blocking_recv().unwrap().unwrap().accepted).collect();
+        assert_eq!(accepted, [false, true], "5 versions behind is dropped, 1 behind is not");
+        let live = (engine.dropped, engine.learning.state.episodes, engine.learning.trainer.fill().0);
+        assert_eq!(live, (1, 2, 2), "both counted, only the accepted one's two samples trained on");
+        drop(engine);
+        let resumed = Engine::open(&dir, spec, LoopOptions::default()).unwrap();
+        let replayed = (resumed.dropped, resumed.learning.state.episodes, resumed.learning.trainer.fill().0);
+        assert_eq!(replayed, live, "the log says which episode was dropped");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// A simulated actor: joins, then plays one-step episodes from its credits.
@@ -935,6 +1062,26 @@ pub(crate) mod tests {
         std::thread::sleep(Duration::from_millis(50));
         let status = handle.status();
         assert_eq!((status.actor_details.len(), status.episodes), (1, 1), "one actor record, one episode");
+        handle.shutdown();
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// Training is part of the backpressure: once the loop owes [`MAX_TRAINING_BACKLOG`]
+    /// steps, it takes no episode until it has run them, so the ratio of training to
+    /// episodes holds and the actor waits for its acknowledgement.
+    #[test]
+    fn the_loop_trains_its_backlog_before_taking_more_episodes() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let settings = [("train_steps_per_episode", "40"), ("batch_size", "1"), ("evaluate_every", "0")];
+        let (handle, dir) = experiment_with("backlog", &settings);
+        let link = handle.link.clone();
+        runtime.block_on(async {
+            let mut a = Actor::join(&link, "a").await;
+            a.play(&link, Vec::new()).await; // the loop now owes 40 steps
+            a.play(&link, Vec::new()).await; // taken only once fewer than 8 are owed
+        });
+        let steps = handle.status().training_steps;
+        assert!(steps >= 40 - MAX_TRAINING_BACKLOG as u64, "{steps} training steps when the second episode was taken");
         handle.shutdown();
         let _ = std::fs::remove_dir_all(dir);
     }
