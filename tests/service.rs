@@ -124,6 +124,33 @@ fn two_grpc_actors_solve_a_deterministic_case_and_ctl_round_trips() {
     std::fs::remove_dir_all(&data).unwrap();
 }
 
+/// `actor run --local` on the learner's machine, with no experiment named: both actors
+/// find the running experiment over shared memory and solve it together.
+#[test]
+fn two_local_actors_find_and_solve_a_served_case_over_shared_memory() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = scratch_dir("shm-solve");
+    let (_learner, port) = serve(&data, 0);
+    let id = start(port, "craft_world_3", &["slip=1", "horizon=40"]);
+    let local = || {
+        Spawned::spawn(
+            std::process::Command::new(binary("actor"))
+                .args(["run", "--local", "--exit-when-done"])
+                .env("RAYON_NUM_THREADS", "1")
+                .stdout(Stdio::null())
+                .stderr(Stdio::null()),
+        )
+    };
+    let _actors = [local(), local()];
+    wait_until(90.0, "the experiment to be solved", || status(port, &id)["state"] == "solved");
+    let s = status(port, &id);
+    assert_eq!(s["success_exact"], 1.0, "{s}");
+    let joined = s["actor_details"].as_array().unwrap();
+    assert_eq!(joined.len(), 2, "both actors played: {s}");
+    assert!(joined.iter().all(|a| a["episodes"].as_u64().unwrap() > 0), "{s}");
+    std::fs::remove_dir_all(&data).unwrap();
+}
+
 #[test]
 fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());

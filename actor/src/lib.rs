@@ -36,8 +36,9 @@ pub enum Command {
     /// Join a learner's experiment and play episodes until told to stop.
     ///
     /// Over gRPC (another machine, or this one) with --learner, or over shared memory
-    /// with --local (the learner's machine; needs --experiment). Without --experiment the
-    /// actor joins any running experiment, and after it ends waits for the next one.
+    /// with --local (the machine of a `learner serve` or `learner train`). Without
+    /// --experiment the actor joins any running experiment (over shared memory the newest
+    /// it finds), and after it ends waits for the next one.
     ///
     /// Example: LTLZERO_TOKEN=$(cat token) actor run --learner https://learner:50051 --tls-ca ca.pem
     Run(RunArgs),
@@ -49,7 +50,7 @@ pub struct RunArgs {
     #[arg(long, conflicts_with = "local", required_unless_present = "local")]
     pub learner: Option<String>,
     /// Talk to a learner on this machine over shared memory.
-    #[arg(long, requires = "experiment")]
+    #[arg(long)]
     pub local: bool,
     /// The experiment to join (default: any running one).
     #[arg(long)]

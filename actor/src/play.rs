@@ -8,25 +8,24 @@ use ltlzero::method::episode::EpisodeGenerator;
 use ltlzero::method::search::{NodeDelta, SearchTree};
 use ltlzero::network::PolicyValueNet;
 use ltlzero::transport::grpc::{ClientOptions, GrpcActorLink};
-use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor, WeightsUpdate};
-use ltlzero::transport::shm::ShmActorLink;
+use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor, WeightsUpdate, Welcome};
+use ltlzero::transport::shm::{ShmActorLink, served_experiments};
 use ltlzero::transport::{ActorLink, LinkError};
 use ltlzero::world::Case;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Where the learner is.
+/// Where the learner is, and the experiment to join (none: any running one).
 pub enum Target {
     Grpc(ClientOptions, Option<String>),
-    Local(String),
+    Local(Option<String>),
 }
 
 impl Target {
     pub fn from_args(args: &super::RunArgs) -> anyhow::Result<Target> {
         if args.local {
-            let id = args.experiment.clone().context("--local needs --experiment")?;
-            return Ok(Target::Local(id));
+            return Ok(Target::Local(args.experiment.clone()));
         }
         let url = args.learner.clone().context("give --learner URL or --local")?;
         let mut options = ClientOptions::new(url);
@@ -46,13 +45,39 @@ fn fatal(e: impl std::fmt::Display) -> LinkError {
     LinkError::Refused(e.to_string())
 }
 
+/// Connects and joins. Over shared memory without an experiment named, it tries the
+/// experiments served on this machine, the newest id first, until one welcomes it (an
+/// ended one refuses).
+fn join(target: &Target, run_id: &str) -> Result<(Box<dyn ActorLink>, Welcome), LinkError> {
+    let request = |experiment_id: Option<String>| JoinRequest { experiment_id, actor_run_id: run_id.to_string() };
+    match target {
+        Target::Grpc(options, experiment) => {
+            let mut link = GrpcActorLink::connect(options)?;
+            let welcome = link.join(&request(experiment.clone()))?;
+            Ok((Box::new(link), welcome))
+        }
+        Target::Local(Some(id)) => {
+            let mut link = ShmActorLink::open(id, run_id)?;
+            let welcome = link.join(&request(Some(id.clone())))?;
+            Ok((Box::new(link), welcome))
+        }
+        Target::Local(None) => {
+            for id in served_experiments().into_iter().rev() {
+                let mut link = ShmActorLink::open(&id, run_id)?;
+                match link.join(&request(Some(id.clone()))) {
+                    Ok(welcome) => return Ok((Box::new(link), welcome)),
+                    Err(LinkError::Refused(reason)) => tracing::debug!(experiment = %id, %reason, "not joined"),
+                    Err(e) => return Err(e),
+                }
+            }
+            Err(LinkError::NoExperiment("no running experiment is served on this machine over shared memory".into()))
+        }
+    }
+}
+
 /// Plays until the experiment ends (`Ok`) or the link fails.
 pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
-    let (mut link, experiment): (Box<dyn ActorLink>, Option<String>) = match target {
-        Target::Grpc(options, experiment) => (Box::new(GrpcActorLink::connect(options)?), experiment.clone()),
-        Target::Local(id) => (Box::new(ShmActorLink::open(id, run_id)?), Some(id.clone())),
-    };
-    let welcome = link.join(&JoinRequest { experiment_id: experiment, actor_run_id: run_id.to_string() })?;
+    let (mut link, welcome) = join(target, run_id)?;
     let spec = welcome.spec;
     let config = &spec.config;
     let snapshot = welcome.snapshot.len();

@@ -132,10 +132,11 @@ pub enum Command {
     /// Print speed figures (medians over repeated runs).
     #[command(subcommand)]
     Bench(BenchCommand),
-    /// Run a long-lived learner that hosts experiments for remote actors (gRPC).
+    /// Run a long-lived learner that hosts experiments for actors (gRPC, and shared memory).
     ///
     /// Experiments are started with `learner ctl start`; actors join with
-    /// `actor run --learner URL`. Everything lives under --data-dir: a restarted learner
+    /// `actor run --learner URL` from any machine, or `actor run --local` (shared memory)
+    /// on this one. Everything lives under --data-dir: a restarted learner
     /// resumes its running experiments from their checkpoints and episode logs. Serves
     /// the `ltlzero.v1.Learner` service (proto/ltlzero.proto), gRPC server reflection and
     /// the standard health service.

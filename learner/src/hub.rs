@@ -9,9 +9,10 @@ use crate::run_dir::{RunConfig, read_json, write_json};
 use anyhow::Context;
 use ltlzero::transport::grpc::{Hub, HubError};
 use ltlzero::transport::protocol::*;
+use ltlzero::transport::shm::ShmServer;
 use ltlzero::world::Case;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -20,6 +21,16 @@ pub struct LearnerHub {
     options: LoopOptions,
     /// By id; ids sort by creation time.
     experiments: Mutex<BTreeMap<String, Arc<ExperimentHandle>>>,
+    /// Each experiment's shared-memory server, for actors on this machine (`actor run --local`).
+    local: Mutex<Vec<ShmServer>>,
+}
+
+/// Launches (or resumes) the experiment in `dir` with its shared-memory server.
+fn host(dir: &Path, spec: SpecFile, options: &LoopOptions) -> anyhow::Result<(ExperimentHandle, ShmServer)> {
+    let (server, link) = ShmServer::start(&spec.experiment_id)?;
+    let handle = experiment::launch(dir, spec, options.clone())?;
+    let _ = link.send(handle.link.clone());
+    Ok((handle, server))
 }
 
 impl LearnerHub {
@@ -27,7 +38,7 @@ impl LearnerHub {
     pub fn open(data_dir: PathBuf, options: LoopOptions) -> anyhow::Result<LearnerHub> {
         let root = data_dir.join("experiments");
         std::fs::create_dir_all(&root).with_context(|| format!("{}: cannot create", root.display()))?;
-        let mut experiments = BTreeMap::new();
+        let (mut experiments, mut local) = (BTreeMap::new(), Vec::new());
         let mut dirs: Vec<PathBuf> = std::fs::read_dir(&root)?.filter_map(|e| e.ok().map(|e| e.path())).collect();
         dirs.sort();
         for dir in dirs.into_iter().filter(|d| d.join("spec.json").exists()) {
@@ -35,10 +46,11 @@ impl LearnerHub {
             // on disk as it is, for a person to look at, and the learner serves the rest.
             let resumed = read_json::<SpecFile>(&dir, "spec.json").and_then(|spec| {
                 let id = spec.experiment_id.clone();
-                Ok((id, experiment::launch(&dir, spec, options.clone())?))
+                Ok((id, host(&dir, spec, &options)?))
             });
             match resumed {
-                Ok((id, handle)) => {
+                Ok((id, (handle, server))) => {
+                    local.push(server);
                     let status = handle.status();
                     tracing::info!(experiment = %id, state = status.state.name(), episodes = status.episodes, "resumed");
                     experiments.insert(id, Arc::new(handle));
@@ -48,7 +60,7 @@ impl LearnerHub {
                 }
             }
         }
-        Ok(LearnerHub { root, options, experiments: Mutex::new(experiments) })
+        Ok(LearnerHub { root, options, experiments: Mutex::new(experiments), local: Mutex::new(local) })
     }
 
     fn get(&self, id: &str) -> Result<Arc<ExperimentHandle>, HubError> {
@@ -60,8 +72,13 @@ impl LearnerHub {
             .ok_or_else(|| HubError::NotFound(format!("no experiment `{id}` on this learner")))
     }
 
-    /// Checkpoints every experiment and ends their loops.
+    /// Ends the shared-memory servers, then checkpoints every experiment and ends their loops.
     pub fn shutdown(&self) {
+        for server in std::mem::take(&mut *self.local.lock().expect("servers lock")) {
+            if let Err(e) = server.stop() {
+                tracing::warn!(error = %e, "a shared-memory server ended with an error");
+            }
+        }
         let all: Vec<_> = self.experiments.lock().expect("experiments lock").values().cloned().collect();
         for handle in all {
             handle.shutdown();
@@ -100,13 +117,13 @@ impl Hub for LearnerHub {
         let spec = SpecFile { experiment_id: id.clone(), case_name: case.name.clone(), case_toml: case.source, config };
         let internal = |e: anyhow::Error| HubError::Internal(format!("{e:#}"));
         std::fs::create_dir_all(&dir).map_err(|e| internal(e.into()))?;
-        let launched =
-            write_json(&dir, "spec.json", &spec).and_then(|()| experiment::launch(&dir, spec, self.options.clone()));
-        let handle = launched.map_err(|e| {
+        let launched = write_json(&dir, "spec.json", &spec).and_then(|()| host(&dir, spec, &self.options));
+        let (handle, server) = launched.map_err(|e| {
             // Nothing was acknowledged yet: leave no directory that a restart would resume.
             let _ = std::fs::remove_dir_all(&dir);
             internal(e)
         })?;
+        self.local.lock().expect("servers lock").push(server);
         tracing::info!(experiment = %id, case = %case.name, "experiment started");
         self.experiments.lock().expect("experiments lock").insert(id.clone(), Arc::new(handle));
         Ok(id)

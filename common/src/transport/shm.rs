@@ -105,6 +105,8 @@ const TMPFS_ROOT: &str = "/dev/shm/ltlzero-iceoryx2/";
 fn config() -> &'static iceoryx2::config::Config {
     static CONFIG: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
     CONFIG.get_or_init(|| {
+        // iceoryx2 logs to stdout by itself (e.g. that no config file exists): errors only.
+        set_log_level_from_env_or(LogLevel::Error);
         let mut config = iceoryx2::config::Config::global_config().clone();
         if std::path::Path::new("/dev/shm").is_dir() {
             if let Ok(root) = Path::new(TMPFS_ROOT.as_bytes()) {
@@ -116,8 +118,6 @@ fn config() -> &'static iceoryx2::config::Config {
 }
 
 fn node(name: &str) -> Result<Node<S>, ShmError> {
-    // iceoryx2 logs to stdout by itself (e.g. that no config file exists): errors only.
-    set_log_level_from_env_or(LogLevel::Error);
     let name = NodeName::new(name).map_err(fail(format!("node name {name}")))?;
     NodeBuilder::new()
         .name(&name)
@@ -317,7 +317,7 @@ pub fn serve(
     stop: ServeStop,
 ) -> Result<(), ShmError> {
     let id = experiment_id.to_string();
-    let node = node(&format!("ltlzero-learner-{id}"))?;
+    let node = node(&format!("{LEARNER_NODE}{id}"))?;
     let inbox = Receiver::new(&node, &id, TO_LEARNER)?;
     let Ok(link) = link.recv() else { return Ok(()) };
     let mut actors: HashMap<String, LocalActor> = HashMap::new();
@@ -426,15 +426,59 @@ pub fn serve(
 
 /// Whether a live learner on this machine serves `experiment_id` (its shared-memory node).
 fn learner_serves(experiment_id: &str) -> bool {
-    let name = format!("ltlzero-learner-{experiment_id}");
-    let mut found = false;
+    served_experiments().iter().any(|id| id == experiment_id)
+}
+
+/// The prefix of a [`serve`] loop's node name; the experiment's id follows.
+const LEARNER_NODE: &str = "ltlzero-learner-";
+
+/// The experiments a learner on this machine serves over shared memory now (a live
+/// [`serve`] node each), sorted by id: what `actor run --local` without an experiment
+/// chooses from.
+pub fn served_experiments() -> Vec<String> {
+    let mut ids = Vec::new();
     let _ = Node::<S>::list(config(), |state| {
         if let NodeState::Alive(view) = state {
-            found |= view.details().as_ref().is_some_and(|d| d.name().to_string() == name);
+            let name = view.details().as_ref().map(|d| d.name().to_string());
+            ids.extend(name.and_then(|n| n.strip_prefix(LEARNER_NODE).map(str::to_string)));
         }
-        if found { CallbackProgression::Stop } else { CallbackProgression::Continue }
+        CallbackProgression::Continue
     });
-    found
+    ids.sort();
+    ids.dedup();
+    ids
+}
+
+/// One experiment's [`serve`] loop, on a thread of its own (ports are not `Send`).
+pub struct ShmServer {
+    stop: ServeStop,
+    thread: std::thread::JoinHandle<Result<(), ShmError>>,
+}
+
+impl ShmServer {
+    /// Starts serving `experiment_id`'s local actors: it subscribes at once, and serves
+    /// once the loop's link is sent on the returned channel (a dropped channel ends it).
+    pub fn start(experiment_id: &str) -> std::io::Result<(ShmServer, std::sync::mpsc::Sender<ExperimentLink>)> {
+        let stop = ServeStop::new(experiment_id);
+        let (link_tx, link_rx) = std::sync::mpsc::channel();
+        let thread = {
+            let (id, stop) = (experiment_id.to_string(), stop.clone());
+            std::thread::Builder::new().name("shm".into()).spawn(move || {
+                let served = serve(&id, link_rx, stop);
+                if let Err(e) = &served {
+                    tracing::warn!(experiment = %id, error = %e, "local actors cannot reach this experiment");
+                }
+                served
+            })?
+        };
+        Ok((ShmServer { stop, thread }, link_tx))
+    }
+
+    /// Ends the loop and waits for it.
+    pub fn stop(self) -> Result<(), ShmError> {
+        self.stop.request();
+        self.thread.join().map_err(|_| ShmError { what: "server thread".into(), reason: "panicked".into() })?
+    }
 }
 
 /// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).

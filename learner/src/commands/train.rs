@@ -9,6 +9,7 @@ use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use ltlzero::method::training::{EpisodeRecord, train};
 use ltlzero::transport::protocol::ExperimentState;
+use ltlzero::transport::shm::ShmServer;
 use ltlzero::world::Case;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -258,8 +259,7 @@ fn on_interrupt(flag: Arc<AtomicBool>) {
 pub(crate) struct LocalRun {
     pub(crate) handle: experiment::ExperimentHandle,
     pub(crate) children: Children,
-    shm_stop: ltlzero::transport::shm::ServeStop,
-    shm: std::thread::JoinHandle<Result<(), ltlzero::transport::shm::ShmError>>,
+    shm: ShmServer,
 }
 
 impl LocalRun {
@@ -267,18 +267,11 @@ impl LocalRun {
     pub(crate) fn start(dir: &std::path::Path, spec: SpecFile, actors: usize) -> anyhow::Result<LocalRun> {
         let id = spec.experiment_id.clone();
         // The server subscribes and the actors start while the loop opens.
-        let shm_stop = ltlzero::transport::shm::ServeStop::new(&id);
-        let (link_tx, link_rx) = std::sync::mpsc::channel();
-        let shm = {
-            let (id, stop) = (id.clone(), shm_stop.clone());
-            std::thread::Builder::new()
-                .name("shm".into())
-                .spawn(move || ltlzero::transport::shm::serve(&id, link_rx, stop))?
-        };
+        let (shm, link_tx) = ShmServer::start(&id)?;
         let children = spawn_local_actors(&id, actors)?;
         let handle = experiment::launch(dir, spec, LoopOptions::default())?;
         let _ = link_tx.send(handle.link.clone());
-        Ok(LocalRun { handle, children, shm_stop, shm })
+        Ok(LocalRun { handle, children, shm })
     }
 
     /// Ends it all: actors get `grace` to exit after their `stop` acknowledgement and are
@@ -290,11 +283,10 @@ impl LocalRun {
             std::thread::sleep(Duration::from_millis(2));
         }
         drop(self.children);
-        self.shm_stop.request();
+        let shm = self.shm.stop();
         self.handle.request_stop();
         self.handle.shutdown();
-        self.shm.join().map_err(|_| anyhow::anyhow!("the shared-memory thread panicked"))??;
-        Ok(())
+        Ok(shm?)
     }
 }
 
