@@ -85,6 +85,18 @@ fn episodes(port: u16, id: &str) -> u64 {
     status(port, id)["episodes"].as_u64().unwrap()
 }
 
+/// Waits until experiment `id` is solved, checks that both its actors played, and returns
+/// its status.
+fn solved_by_two_actors(port: u16, id: &str) -> Value {
+    wait_until(90.0, "the experiment to be solved", || status(port, id)["state"] == "solved");
+    let s = status(port, id);
+    assert_eq!(s["success_exact"], 1.0, "{s}");
+    let joined = s["actor_details"].as_array().unwrap();
+    assert_eq!(joined.len(), 2, "both actors played: {s}");
+    assert!(joined.iter().all(|a| a["episodes"].as_u64().unwrap() > 0), "{s}");
+    s
+}
+
 /// A stochastic case that keeps training (its target is out of reach) until stopped.
 const LONG: &[&str] = &["slip=0.8", "horizon=100", "target_fraction=1", "max_seconds=120"];
 
@@ -97,14 +109,9 @@ fn two_grpc_actors_solve_a_deterministic_case_and_ctl_round_trips() {
     let listed = String::from_utf8(ctl(port, &["list"]).stdout).unwrap();
     assert!(listed.contains(&id) && listed.contains("running"), "{listed}");
     let _actors = [actor(port), actor(port)];
-    wait_until(90.0, "the experiment to be solved", || status(port, &id)["state"] == "solved");
-    let s = status(port, &id);
-    assert_eq!(s["success_exact"], 1.0, "{s}");
+    let s = solved_by_two_actors(port, &id);
     assert_eq!(s["reason"], "solved");
     assert!(s["weights_version"].as_u64().unwrap() >= 1, "{s}");
-    let joined = s["actor_details"].as_array().unwrap();
-    assert_eq!(joined.len(), 2, "both actors played: {s}");
-    assert!(joined.iter().all(|a| a["episodes"].as_u64().unwrap() > 0), "{s}");
     let summary: Value =
         serde_json::from_slice(&std::fs::read(data.join("experiments").join(&id).join("summary.json")).unwrap())
             .unwrap();
@@ -142,12 +149,7 @@ fn two_local_actors_find_and_solve_a_served_case_over_shared_memory() {
         )
     };
     let _actors = [local(), local()];
-    wait_until(90.0, "the experiment to be solved", || status(port, &id)["state"] == "solved");
-    let s = status(port, &id);
-    assert_eq!(s["success_exact"], 1.0, "{s}");
-    let joined = s["actor_details"].as_array().unwrap();
-    assert_eq!(joined.len(), 2, "both actors played: {s}");
-    assert!(joined.iter().all(|a| a["episodes"].as_u64().unwrap() > 0), "{s}");
+    solved_by_two_actors(port, &id);
     std::fs::remove_dir_all(&data).unwrap();
 }
 

@@ -153,14 +153,20 @@ mod tests {
         }
     }
 
+    /// An empty directory for a test's log, and the log's path in it.
+    fn fresh(name: &str) -> (PathBuf, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("ltlzero-log-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("episodes.log");
+        (dir, path)
+    }
+
     /// What a learner killed in the middle of a write leaves: whole records are kept,
     /// the torn one is cut off, and replay starts where a checkpoint says.
     #[test]
     fn a_torn_tail_is_cut_and_whole_records_replay() {
-        let dir = std::env::temp_dir().join(format!("ltlzero-log-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("episodes.log");
+        let (dir, path) = fresh("torn");
         let (mut log, replay) = EpisodeLog::open(&path, 0).unwrap();
         assert!(replay.is_empty());
         log.append(&[(&report(0), true), (&report(1), false)]).unwrap();
@@ -186,10 +192,7 @@ mod tests {
     /// not cut, so no acknowledged episode after it is lost.
     #[test]
     fn a_damaged_record_before_whole_ones_is_refused_not_cut() {
-        let dir = std::env::temp_dir().join(format!("ltlzero-log-damaged-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("episodes.log");
+        let (dir, path) = fresh("damaged");
         let (mut log, _) = EpisodeLog::open(&path, 0).unwrap();
         log.append(&[(&report(0), true), (&report(1), true), (&report(2), true)]).unwrap();
         let size = log.len();
