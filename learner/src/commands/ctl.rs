@@ -17,10 +17,9 @@ pub fn run(args: &CtlArgs) -> anyhow::Result<()> {
     // user's own path, and a missing file is not reported as an unreachable learner.
     let start = match &args.command {
         CtlCommand::Start { case, settings } => {
-            let case_toml =
-                std::fs::read_to_string(case).with_context(|| format!("{}: cannot read", case.display()))?;
+            // The file travels as read (Case::source), so a remote learner needs no access to it.
             let parsed = ltlzero::world::Case::load(case)?;
-            Some(StartRequest { case_toml, case_name: parsed.name, settings: settings.clone() })
+            Some(StartRequest { case_toml: parsed.source, case_name: parsed.name, settings: settings.clone() })
         }
         _ => None,
     };
