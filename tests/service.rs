@@ -195,6 +195,57 @@ fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
     std::fs::remove_dir_all(&data).unwrap();
 }
 
+/// The (actor run, sequence) of every whole record of an episode log (docs/formats.md): a
+/// u32 length (top bit: not trained on), a CRC-32, the protobuf episode.
+fn logged_episodes(log: &Path) -> Vec<(String, u64)> {
+    let bytes = std::fs::read(log).unwrap();
+    let (mut at, mut found) = (0, Vec::new());
+    while at + 8 <= bytes.len() {
+        let len = (u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) & !(1 << 31)) as usize;
+        let Some(record) = bytes.get(at + 8..at + 8 + len) else { break }; // a record being written
+        let report = ltlzero::transport::wire::decode_episode(record).unwrap();
+        found.push((report.origin.actor_run_id, report.origin.sequence));
+        at += 8 + len;
+    }
+    found
+}
+
+/// A client of the test's own that plays `count` one-step episodes in experiment `id` on
+/// one stream, each after the previous one's acknowledgement; returns the acknowledged
+/// sequence numbers.
+fn acknowledged_by_a_probe(port: u16, id: &str, run: &str, count: u64) -> Vec<u64> {
+    tokio::runtime::Runtime::new().unwrap().block_on(async {
+        let mut options = ClientOptions::new(format!("http://127.0.0.1:{port}"));
+        options.token = Some(TOKEN.into());
+        let mut client = LearnerClient::connect(&options).await.unwrap();
+        let request = JoinRequest { experiment_id: Some(id.into()), actor_run_id: run.into() };
+        let mut starts = client.join(&request).await.unwrap().starts;
+        let report = |sequence: u64, start| EpisodeReport {
+            origin: EpisodeOrigin { experiment_id: id.into(), actor_run_id: run.into(), sequence, weights_version: 0 },
+            episode: Episode {
+                start,
+                steps: vec![EpisodeStep { state: ProductState { world: 0, dfa: 0 }, remaining: 5, policy: [0.25; 4] }],
+                success: false,
+                search_steps: 1,
+                expansions: 1,
+            },
+            statistics: vec![],
+        };
+        let (tx, mut rx) = client.play(report(0, starts.pop().unwrap())).await.unwrap();
+        let mut acknowledged = Vec::new();
+        while let Some(message) = rx.recv().await {
+            let ToActor::Ack(ack) = message.unwrap() else { continue };
+            acknowledged.push(ack.sequence);
+            starts.extend(ack.next_start);
+            if acknowledged.len() as u64 == count {
+                break;
+            }
+            tx.send(report(acknowledged.len() as u64, starts.pop().unwrap())).await.unwrap();
+        }
+        acknowledged
+    })
+}
+
 #[test]
 fn a_killed_learner_resumes_with_every_acknowledged_episode() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -203,26 +254,46 @@ fn a_killed_learner_resumes_with_every_acknowledged_episode() {
     let (mut learner, _) = serve(&data, port);
     let id = start(port, "office_world", LONG);
     let _actors = [actor(port), actor(port)];
-    wait_until(60.0, "episodes", || episodes(port, &id) >= 30);
+    // And one over shared memory, which must notice that its learner died.
+    let local_log = data.join("local-actor.log");
+    let _local = Spawned::spawn(
+        std::process::Command::new(binary("actor"))
+            .args(["run", "--local", "--experiment", &id])
+            .env("RAYON_NUM_THREADS", "1")
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&local_log).unwrap()),
+    );
+    let joins = || std::fs::read_to_string(&local_log).unwrap().lines().filter(|l| l.contains(" joined ")).count();
+    wait_until(60.0, "episodes and the local actor's join", || episodes(port, &id) >= 30 && joins() == 1);
     // Every episode counted here was acknowledged or about to be: all were logged first.
     let acknowledged = episodes(port, &id);
+    // The probe's last acknowledgement arrives just before the kill, while the actors keep
+    // the learner busy: each episode is on disk before its acknowledgement leaves.
+    let probe = acknowledged_by_a_probe(port, &id, "probe", 20);
+    assert_eq!(probe, (0..20).collect::<Vec<_>>());
     learner.kill();
     let (_again, _) = serve(&data, port);
     let resumed = status(port, &id);
     assert_eq!(resumed["state"], "running", "{resumed}");
-    assert!(resumed["episodes"].as_u64().unwrap() >= acknowledged, "{resumed} after {acknowledged}");
+    assert!(resumed["episodes"].as_u64().unwrap() >= acknowledged + 20, "{resumed} after {acknowledged} + 20");
+    let log = logged_episodes(&data.join("experiments").join(&id).join("episodes.log"));
+    let logged: Vec<u64> = log.iter().filter(|(run, _)| run == "probe").map(|&(_, sequence)| sequence).collect();
+    assert_eq!(logged, probe, "every episode the probe had acknowledged, once each, in order");
     // The actors reconnect by themselves (backoff) and training goes on.
     let after = resumed["episodes"].as_u64().unwrap();
     wait_until(60.0, "the actors to come back", || episodes(port, &id) >= after + 10);
+    wait_until(60.0, "the local actor to join the restarted learner", || joins() == 2);
+    let text = std::fs::read_to_string(&local_log).unwrap();
+    assert!(text.contains("has ended or restarted"), "it noticed the learner's death, not a silence: {text}");
     assert!(ctl(port, &["stop", &id]).status.success());
     std::fs::remove_dir_all(&data).unwrap();
 }
 
 #[test]
-fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving() {
+fn bad_tokens_and_malformed_or_oversized_episodes_are_refused_and_the_learner_keeps_serving() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let data = scratch_dir("refusals");
-    let (_learner, port) = serve(&data, 0);
+    let (_learner, port) = serve_with(&data, 0, &["--max-message-mib".as_ref(), "1".as_ref()]);
     let id = start(port, "sequential_delivery_0", &["slip=1", "horizon=30"]);
     let url = format!("http://127.0.0.1:{port}");
     let wrong = command("learner").args(["ctl", "--learner", &url, "--token", "nope", "list"]).output().unwrap();
@@ -281,6 +352,11 @@ fn bad_tokens_and_malformed_episodes_are_refused_and_the_learner_keeps_serving()
                 "a value sum is outside",
             ),
             (elsewhere, "no experiment `e-none`"),
+            // Above --max-message-mib: refused from its length, before it is read.
+            (
+                EpisodeReport { statistics: vec![delta.clone(); 200_000], ..report(not_a_distribution, [0.25; 4]) },
+                "message length too large",
+            ),
         ] {
             // Refused either when the stream opens (the first episode is checked there)
             // or on the stream.

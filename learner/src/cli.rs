@@ -303,6 +303,16 @@ pub struct ServeArgs {
     /// Seconds between checkpoints of each running experiment.
     #[arg(long, default_value_t = 30.0)]
     pub checkpoint_seconds: f64,
+    /// The largest gRPC message, in MiB, either way: an actor's episode above it is
+    /// refused (OUT_OF_RANGE), and so is a welcome or weights update above it. Weights of
+    /// the paper's networks are well under 1 MiB; reports with statistics a few 100 KB.
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4095))]
+    pub max_message_mib: u32,
+    /// MiB of received episodes (decoded) that may wait for each experiment's loop;
+    /// actors beyond it wait for their acknowledgements. With the 1024-message inbound
+    /// queue this bounds the learner's memory for episodes.
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4095))]
+    pub inbound_mib: u32,
 }
 
 /// How `learner ctl` reaches the learner.

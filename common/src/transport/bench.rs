@@ -112,7 +112,7 @@ pub(crate) fn acking_link(
     let (weights_tx, weights_rx) = watch::channel(weights);
     tokio::spawn(async move {
         while let Some(message) = inbox.recv().await {
-            if let Inbound::Episode { report, reply } = message {
+            if let Inbound::Episode { report, reply, .. } = message {
                 seen(&report);
                 let ack = Ack {
                     sequence: report.origin.sequence,
@@ -126,7 +126,8 @@ pub(crate) fn acking_link(
             }
         }
     });
-    (ExperimentLink { experiment_id: "bench".into(), inbound, weights: weights_rx, mailboxes }, weights_tx)
+    let budget = super::protocol::InboundBudget::new(super::protocol::InboundBudget::DEFAULT_BYTES);
+    (ExperimentLink { experiment_id: "bench".into(), inbound, budget, weights: weights_rx, mailboxes }, weights_tx)
 }
 
 /// An episode whose encoding is about `bytes` long (each step is 28 bytes on the wire).

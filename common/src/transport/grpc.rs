@@ -67,12 +67,21 @@ pub struct ServerTls {
 }
 
 /// How the server listens and whom it lets in.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct ServerOptions {
     pub token: Option<String>,
     pub tls: Option<ServerTls>,
     /// A second listener serving only the health service, in plain text.
     pub health: Option<tokio::net::TcpListener>,
+    /// The largest message the server decodes or sends; a larger one is refused with
+    /// `OUT_OF_RANGE` (tonic reads the length first, so it is never buffered).
+    pub max_message_bytes: usize,
+}
+
+impl Default for ServerOptions {
+    fn default() -> Self {
+        ServerOptions { token: None, tls: None, health: None, max_message_bytes: MAX_MESSAGE_BYTES }
+    }
 }
 
 struct Service<H> {
@@ -116,9 +125,13 @@ impl<H: Hub> Learner for Service<H> {
 
     async fn play(&self, request: Request<Streaming<pb::Episode>>) -> Result<Response<Outgoing>, Status> {
         let mut incoming = request.into_inner();
-        let first = match incoming.message().await? {
-            Some(first) => first,
-            None => return Err(Status::invalid_argument("an empty episode stream")),
+        let first = match incoming.message().await {
+            Ok(Some(first)) => first,
+            Ok(None) => return Err(Status::invalid_argument("an empty episode stream")),
+            Err(status) => {
+                tracing::warn!(error = %status, "refused an episode stream");
+                return Err(status);
+            }
         };
         let first = checked(wire::episode_from_pb(first), "episode")?;
         let link = self.hub.route(Some(&first.origin.experiment_id)).map_err(|e| {
@@ -132,7 +145,7 @@ impl<H: Hub> Learner for Service<H> {
         let (out, out_rx) = mpsc::channel::<Result<pb::LearnerMessage, Status>>(STREAM_PIPELINE + 4);
         // Replies come back in order: a bounded queue of pending acknowledgements.
         let (pending, mut pending_rx) = mpsc::channel::<oneshot::Receiver<Result<Ack, String>>>(STREAM_PIPELINE);
-        let inbound = link.inbound.clone();
+        let to_loop = link.clone();
         let out_reader = out.clone();
         tokio::spawn(async move {
             let mut next = Some(first);
@@ -161,14 +174,12 @@ impl<H: Hub> Learner for Service<H> {
                         }
                     },
                 };
-                let (reply, answer) = oneshot::channel();
-                if inbound.send(Inbound::Episode { report: Box::new(report), reply }).await.is_err()
-                    || pending.send(answer).await.is_err()
-                {
+                let Ok(answer) = to_loop.send_episode(Box::new(report)).await else { break };
+                if pending.send(answer).await.is_err() {
                     break;
                 }
             }
-            let _ = inbound.send(Inbound::Left { actor_run_id: actor }).await;
+            let _ = to_loop.inbound.send(Inbound::Left { actor_run_id: actor }).await;
         });
         let out_acks = out.clone();
         tokio::spawn(async move {
@@ -284,8 +295,8 @@ pub async fn serve<H: Hub>(
     };
     let health_closing = closing.clone();
     let learner = LearnerServer::new(Service { hub, closing })
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+        .max_decoding_message_size(options.max_message_bytes)
+        .max_encoding_message_size(options.max_message_bytes);
     // Every service on this port needs the token; only the probe listener below answers
     // health checks without one (it serves nothing else).
     let learner = InterceptedService::new(learner, authorise.clone());
@@ -617,7 +628,8 @@ mod tests {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let probes = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let urls = [listener.local_addr().unwrap(), probes.local_addr().unwrap()].map(|a| format!("http://{a}"));
-            let options = ServerOptions { token: Some("secret".into()), tls: None, health: Some(probes) };
+            let options =
+                ServerOptions { token: Some("secret".into()), health: Some(probes), ..ServerOptions::default() };
             let (stop_tx, stop_rx) = oneshot::channel::<()>();
             let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, options, async {
                 let _ = stop_rx.await;

@@ -3,8 +3,8 @@
 //! proto/ltlzero.proto; the two transports carry them.
 
 use crate::method::config::RunConfig;
-use crate::method::episode::Episode;
-use crate::method::search::NodeDelta;
+use crate::method::episode::{Episode, EpisodeStep};
+use crate::method::search::{NodeDelta, Successor};
 use crate::world::CellIndex;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -196,6 +196,8 @@ pub enum Inbound {
     Episode {
         report: Box<EpisodeReport>,
         reply: tokio::sync::oneshot::Sender<Result<Ack, String>>,
+        /// The report's share of the inbound budget, given back when the loop drops it.
+        reserved: Reserved,
     },
     /// The actor's connection ended: its outstanding starts return to the pool.
     Left {
@@ -203,15 +205,132 @@ pub enum Inbound {
     },
 }
 
+/// The bytes of decoded episode reports that may wait inside one experiment's learner,
+/// between their transport and the end of the loop's work on them. The inbound channel's
+/// bound counts messages, and one message may be as large as the transport allows: this
+/// bounds the memory they hold.
+#[derive(Clone, Debug)]
+pub struct InboundBudget {
+    bytes: Arc<tokio::sync::Semaphore>,
+    capacity: u32,
+}
+
+/// What one report holds of an [`InboundBudget`]; given back when dropped.
+#[derive(Debug)]
+pub struct Reserved(#[allow(dead_code, reason = "held for its drop")] tokio::sync::OwnedSemaphorePermit);
+
+impl InboundBudget {
+    /// The default: a few thousand of the largest reports our runs send (135 KB on the
+    /// stochastic office world), and room for one message of the gRPC limit.
+    pub const DEFAULT_BYTES: usize = 256 << 20;
+
+    /// A budget of `bytes` (at most 4 GiB; at least one byte).
+    pub fn new(bytes: usize) -> InboundBudget {
+        let capacity = bytes.clamp(1, u32::MAX as usize) as u32;
+        InboundBudget { bytes: Arc::new(tokio::sync::Semaphore::new(capacity as usize)), capacity }
+    }
+
+    /// Waits until `report` fits beside what the loop has not yet taken in. A report larger
+    /// than the whole budget waits for all of it, so that it still passes, alone.
+    pub async fn reserve(&self, report: &EpisodeReport) -> Reserved {
+        let bytes = report.memory_bytes().min(self.capacity as usize) as u32;
+        let permit = self.bytes.clone().acquire_many_owned(bytes).await;
+        Reserved(permit.expect("an inbound budget is never closed"))
+    }
+
+    /// Bytes free now.
+    pub fn available(&self) -> usize {
+        self.bytes.available_permits()
+    }
+}
+
+impl EpisodeReport {
+    /// About the bytes this report occupies in memory, decoded.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let successors: usize = self.statistics.iter().map(|d| d.successors.capacity()).sum();
+        size_of::<EpisodeReport>()
+            + self.origin.experiment_id.capacity()
+            + self.origin.actor_run_id.capacity()
+            + self.episode.steps.capacity() * size_of::<EpisodeStep>()
+            + self.statistics.capacity() * size_of::<NodeDelta>()
+            + successors * size_of::<(usize, Successor, u32)>()
+    }
+}
+
+/// A running experiment's loop has ended: it takes no more messages.
+#[derive(Debug, thiserror::Error)]
+#[error("the experiment's loop has ended")]
+pub struct LoopEnded;
+
 /// A running experiment as a transport reaches it.
 #[derive(Clone, Debug)]
 pub struct ExperimentLink {
     pub experiment_id: String,
     /// Bounded: a busy learner slows its actors down.
     pub inbound: tokio::sync::mpsc::Sender<Inbound>,
+    /// Bounds the bytes of the episodes in `inbound` (and in the loop's hands).
+    pub budget: InboundBudget,
     /// The newest weights: every actor gets the newest version it has not seen (over
     /// shared memory once it has loaded the one sent before).
     pub weights: tokio::sync::watch::Receiver<WeightsUpdate>,
     /// Each joined actor's statistics from the others.
     pub mailboxes: super::mailbox::Mailboxes,
+}
+
+impl ExperimentLink {
+    /// Hands `report` to the loop once the inbound budget has room for it; the answer
+    /// comes on the returned receiver.
+    pub async fn send_episode(
+        &self,
+        report: Box<EpisodeReport>,
+    ) -> Result<tokio::sync::oneshot::Receiver<Result<Ack, String>>, LoopEnded> {
+        let reserved = self.budget.reserve(&report).await;
+        let (reply, answer) = tokio::sync::oneshot::channel();
+        self.inbound.send(Inbound::Episode { report, reply, reserved }).await.map_err(|_| LoopEnded)?;
+        Ok(answer)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    fn report(nodes: usize) -> EpisodeReport {
+        let delta = NodeDelta { key: 0, expansion: None, visits: [1; 4], value_sum: [0.5; 4], successors: Vec::new() };
+        EpisodeReport {
+            origin: EpisodeOrigin {
+                experiment_id: "e".into(),
+                actor_run_id: "a".into(),
+                sequence: 0,
+                weights_version: 0,
+            },
+            episode: Episode { start: 0, steps: Vec::new(), success: false, search_steps: 0, expansions: 0 },
+            statistics: vec![delta; nodes],
+        }
+    }
+
+    #[test]
+    fn a_full_inbound_budget_holds_a_report_back_until_one_before_it_is_dropped() {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_time().build().unwrap();
+        let small = report(100);
+        let budget = InboundBudget::new(small.memory_bytes() * 3 / 2);
+        runtime.block_on(async {
+            let first = budget.reserve(&small).await;
+            let waiting = tokio::time::timeout(Duration::from_millis(50), budget.reserve(&small)).await;
+            assert!(waiting.is_err(), "no room for a second report");
+            drop(first);
+            let second = tokio::time::timeout(Duration::from_secs(1), budget.reserve(&small)).await;
+            drop(second.expect("room once the first is dropped"));
+            // One larger than the whole budget still passes, alone.
+            let large = report(1000);
+            assert!(large.memory_bytes() > small.memory_bytes() * 3 / 2);
+            let alone = tokio::time::timeout(Duration::from_secs(1), budget.reserve(&large)).await;
+            let alone = alone.expect("a report above the budget passes when nothing else waits");
+            assert_eq!(budget.available(), 0);
+            drop(alone);
+            assert_eq!(budget.available(), small.memory_bytes() * 3 / 2);
+        });
+    }
 }

@@ -17,6 +17,7 @@ use super::mailbox::Mailbox;
 use super::protocol::*;
 use super::wire;
 use super::{ActorLink, LinkError};
+use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -320,6 +321,8 @@ pub fn serve(
     let node = node(&format!("{LEARNER_NODE}{id}"))?;
     let inbox = Receiver::new(&node, &id, TO_LEARNER)?;
     let Ok(link) = link.recv() else { return Ok(()) };
+    // Waits for room in the loop's inbound budget (an async semaphore) on this thread.
+    let waiter = tokio::runtime::Builder::new_current_thread().build().map_err(fail("a runtime to wait on"))?;
     let mut actors: HashMap<String, LocalActor> = HashMap::new();
     let mut weights = link.weights.clone();
     // The newest weights (version, whether the last), encoded once for every actor.
@@ -372,10 +375,7 @@ pub fn serve(
                         actor.loaded = actor.loaded.max(report.origin.weights_version);
                         actor.shared_sent = 0;
                     }
-                    let (reply, answer) = oneshot::channel();
-                    if link.inbound.blocking_send(Inbound::Episode { report, reply }).is_err() {
-                        return Ok(());
-                    }
+                    let Ok(answer) = waiter.block_on(link.send_episode(report)) else { return Ok(()) };
                     answers.push((run, answer));
                 }
                 Err(e) => {
@@ -426,7 +426,28 @@ pub fn serve(
 
 /// Whether a live learner on this machine serves `experiment_id` (its shared-memory node).
 fn learner_serves(experiment_id: &str) -> bool {
-    served_experiments().iter().any(|id| id == experiment_id)
+    learner_node(experiment_id).is_some()
+}
+
+/// The live [`serve`] node of `experiment_id` on this machine; a restarted learner has a
+/// new one.
+fn learner_node(experiment_id: &str) -> Option<UniqueNodeId> {
+    live_learner_nodes().into_iter().find(|(id, _)| id == experiment_id).map(|(_, node)| node)
+}
+
+/// The experiment id and node of every live [`serve`] node on this machine.
+fn live_learner_nodes() -> Vec<(String, UniqueNodeId)> {
+    let mut nodes = Vec::new();
+    let _ = Node::<S>::list(config(), |state| {
+        if let NodeState::Alive(view) = state {
+            let name = view.details().as_ref().map(|d| d.name().to_string());
+            if let Some(id) = name.and_then(|n| n.strip_prefix(LEARNER_NODE).map(str::to_string)) {
+                nodes.push((id, *view.id()));
+            }
+        }
+        CallbackProgression::Continue
+    });
+    nodes
 }
 
 /// The prefix of a [`serve`] loop's node name; the experiment's id follows.
@@ -436,14 +457,7 @@ const LEARNER_NODE: &str = "ltlzero-learner-";
 /// [`serve`] node each), sorted by id: what `actor run --local` without an experiment
 /// chooses from.
 pub fn served_experiments() -> Vec<String> {
-    let mut ids = Vec::new();
-    let _ = Node::<S>::list(config(), |state| {
-        if let NodeState::Alive(view) = state {
-            let name = view.details().as_ref().map(|d| d.name().to_string());
-            ids.extend(name.and_then(|n| n.strip_prefix(LEARNER_NODE).map(str::to_string)));
-        }
-        CallbackProgression::Continue
-    });
+    let mut ids: Vec<String> = live_learner_nodes().into_iter().map(|(id, _)| id).collect();
     ids.sort();
     ids.dedup();
     ids
@@ -507,6 +521,11 @@ pub struct ShmActorLink {
     inbox: Receiver,
     experiment_id: String,
     actor_run_id: String,
+    /// The learner node that welcomed this actor (if the node list could be read), and
+    /// when the link last checked that it lives: a dead or restarted learner ends the
+    /// link at once instead of after the actor's silence timeout.
+    learner: Option<UniqueNodeId>,
+    learner_checked: Instant,
 }
 
 impl ShmActorLink {
@@ -520,6 +539,8 @@ impl ShmActorLink {
             inbox,
             experiment_id: experiment_id.to_string(),
             actor_run_id: actor_run_id.to_string(),
+            learner: None,
+            learner_checked: Instant::now(),
         })
     }
 
@@ -537,7 +558,10 @@ impl ShmActorLink {
             let answer = self.next(left.min(wait))?;
             wait = (wait * 2).min(JOIN_REPEAT);
             match answer {
-                Some(ToActor::Welcome(welcome)) => return Ok(*welcome),
+                Some(ToActor::Welcome(welcome)) => {
+                    self.learner = learner_node(&self.experiment_id);
+                    return Ok(*welcome);
+                }
                 Some(ToActor::Refused(reason)) => return Err(LinkError::Refused(reason)),
                 _ => {}
             }
@@ -585,10 +609,25 @@ impl ActorLink for ShmActorLink {
         Ok(self.outbox.send(&wire::encode_to_learner(&ToLearner::Episode(Box::new(report))))?)
     }
 
+    /// Waiting (`timeout` > 0) with nothing heard, it checks at most once a second that
+    /// the learner that welcomed it still lives.
     fn recv(&mut self, timeout: Duration) -> Result<Option<ToActor>, LinkError> {
-        Ok(self.next(timeout)?)
+        let message = self.next(timeout)?;
+        if message.is_none() && !timeout.is_zero() && self.learner_checked.elapsed() >= LEARNER_CHECK {
+            self.learner_checked = Instant::now();
+            if self.learner.is_some_and(|node| learner_node(&self.experiment_id) != Some(node)) {
+                return Err(LinkError::Transient(format!(
+                    "the learner serving `{}` on this machine has ended or restarted",
+                    self.experiment_id
+                )));
+            }
+        }
+        Ok(message)
     }
 }
+
+/// How often a waiting actor checks that its learner still lives.
+const LEARNER_CHECK: Duration = Duration::from_secs(1);
 
 /// The benchmark's channel and its way back, with the buffer of the episodes' channel.
 const BENCH: Ends<'static> = Ends { tail: "bench", publishers: 1, buffer: TO_LEARNER_BUFFER };
@@ -712,7 +751,7 @@ mod tests {
                         let welcome = Welcome { spec: spec.clone(), weights, starts: vec![1], snapshot: Vec::new() };
                         let _ = reply.send(Ok(welcome));
                     }
-                    Inbound::Episode { report, reply } => {
+                    Inbound::Episode { report, reply, .. } => {
                         let ack = Ack {
                             sequence: report.origin.sequence,
                             next_start: Some(1),
@@ -728,7 +767,8 @@ mod tests {
             }
             joins
         });
-        (ExperimentLink { experiment_id: id.into(), inbound, weights, mailboxes }, weights_tx, answering)
+        let budget = InboundBudget::new(InboundBudget::DEFAULT_BYTES);
+        (ExperimentLink { experiment_id: id.into(), inbound, budget, weights, mailboxes }, weights_tx, answering)
     }
 
     /// Every message waiting for the actor, until none comes for a while.

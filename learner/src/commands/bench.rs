@@ -429,9 +429,7 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
                             },
                             statistics: vec![delta; 5],
                         };
-                        let (reply, answer) = tokio::sync::oneshot::channel();
-                        link.inbound.send(Inbound::Episode { report: Box::new(report), reply }).await.ok()?;
-                        pending.push_back(answer);
+                        pending.push_back(link.send_episode(Box::new(report)).await.ok()?);
                     }
                     for answer in pending {
                         answer.await.ok()?.ok()?;

@@ -26,8 +26,11 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     if let Some(token) = &args.token {
         anyhow::ensure!(!token.is_empty() && token.is_ascii(), "--token: must be non-empty ASCII");
     }
-    let options =
-        LoopOptions { checkpoint_every: Duration::from_secs_f64(args.checkpoint_seconds), ..LoopOptions::default() };
+    let options = LoopOptions {
+        checkpoint_every: Duration::from_secs_f64(args.checkpoint_seconds),
+        inbound_bytes: (args.inbound_mib as usize) << 20,
+        ..LoopOptions::default()
+    };
     let hub = Arc::new(LearnerHub::open(args.data_dir.clone(), options)?);
     let runtime = tokio::runtime::Runtime::new()?;
     let served = runtime.block_on(async {
@@ -51,7 +54,12 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
             ),
             None => None,
         };
-        let options = ServerOptions { token: args.token.clone(), tls, health };
+        let options = ServerOptions {
+            token: args.token.clone(),
+            tls,
+            health,
+            max_message_bytes: (args.max_message_mib as usize) << 20,
+        };
         grpc::serve(hub.clone(), listener, options, shutdown).await.context("the gRPC server failed")
     });
     hub.shutdown();

@@ -50,11 +50,17 @@ const MAX_TRAINING_BACKLOG: f64 = 8.0;
 pub struct LoopOptions {
     pub checkpoint_every: Duration,
     pub publish_every: Duration,
+    /// Bytes of decoded episodes that may wait for the loop ([`InboundBudget`]).
+    pub inbound_bytes: usize,
 }
 
 impl Default for LoopOptions {
     fn default() -> Self {
-        LoopOptions { checkpoint_every: Duration::from_secs(30), publish_every: Duration::from_millis(200) }
+        LoopOptions {
+            checkpoint_every: Duration::from_secs(30),
+            publish_every: Duration::from_millis(200),
+            inbound_bytes: InboundBudget::DEFAULT_BYTES,
+        }
     }
 }
 
@@ -171,6 +177,7 @@ impl ExperimentHandle {
 /// Starts (or resumes, when `dir` holds a log or checkpoint) the experiment in `dir`.
 pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Result<ExperimentHandle> {
     let (inbound_tx, inbound) = mpsc::channel(INBOUND_CAPACITY);
+    let budget = InboundBudget::new(options.inbound_bytes);
     let mut engine = Engine::open(dir, spec, options)?;
     let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
     engine.weights_tx = Some(weights_tx);
@@ -180,6 +187,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     let link = ExperimentLink {
         experiment_id: engine.id.clone(),
         inbound: inbound_tx,
+        budget,
         weights: weights_rx,
         mailboxes: engine.mailboxes.clone(),
     };
@@ -498,8 +506,8 @@ impl Engine {
                 Inbound::Join { request, reply } => {
                     let _ = reply.send(self.join(&request));
                 }
-                Inbound::Episode { report, reply } => match self.check(&report) {
-                    Ok(()) => episodes.push((report, reply)),
+                Inbound::Episode { report, reply, reserved } => match self.check(&report) {
+                    Ok(()) => episodes.push((report, reply, reserved)),
                     Err(reason) => {
                         tracing::warn!(experiment = %self.id, actor = %report.origin.actor_run_id, %reason, "refused an episode");
                         let _ = reply.send(Err(reason));
@@ -523,11 +531,13 @@ impl Engine {
         // Durable first, then acknowledged. After the end an episode counts for nothing (its
         // acknowledgement says stop), so it is not logged: a resume would count it.
         if self.state == ExperimentState::Running {
-            let records: Vec<_> = episodes.iter().map(|(r, _)| (r.as_ref(), self.accepts(r))).collect();
+            let records: Vec<_> = episodes.iter().map(|(r, ..)| (r.as_ref(), self.accepts(r))).collect();
             self.log.append(&records)?;
         }
-        for (mut report, reply) in episodes {
+        for (mut report, reply, reserved) in episodes {
             let ack = self.ingest(&mut report)?;
+            // Merged: the report's memory and budget go back before the actor hears.
+            drop((report, reserved));
             let _ = reply.send(Ok(ack));
         }
         Ok(())
@@ -937,10 +947,12 @@ pub(crate) mod tests {
         };
         engine.weights_version = 5;
         let mut answers = Vec::new();
+        let (budget, waiter) =
+            (InboundBudget::new(1 << 20), tokio::runtime::Builder::new_current_thread().build().unwrap());
         let batch = [report(0, 0), report(1, 4)].into_iter().map(|r| {
             let (reply, answer) = tokio::sync::oneshot::channel();
             answers.push(answer);
-            Inbound::Episode { report: Box::new(r), reply }
+            Inbound::Episode { reserved: waiter.block_on(budget.reserve(&r)), report: Box::new(r), reply }
         });
         engine.handle(batch.collect()).unwrap();
         let accepted: Vec<bool> = answers.into_iter().map(|a| a.blocking_recv().unwrap().unwrap().accepted).collect();
@@ -990,8 +1002,7 @@ pub(crate) mod tests {
                 statistics,
             };
             self.sequence += 1;
-            let (reply, answer) = tokio::sync::oneshot::channel();
-            link.inbound.send(Inbound::Episode { report: Box::new(report), reply }).await.unwrap();
+            let answer = link.send_episode(Box::new(report)).await.unwrap();
             let ack = answer.await.unwrap().unwrap();
             self.starts.extend(ack.next_start);
             ack
@@ -1082,6 +1093,7 @@ pub(crate) mod tests {
         });
         let steps = handle.status().training_steps;
         assert!(steps >= 40 - MAX_TRAINING_BACKLOG as u64, "{steps} training steps when the second episode was taken");
+        assert_eq!(link.budget.available(), InboundBudget::DEFAULT_BYTES, "acknowledged episodes hold no budget");
         handle.shutdown();
         let _ = std::fs::remove_dir_all(dir);
     }
