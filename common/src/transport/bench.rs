@@ -126,7 +126,7 @@ pub(crate) fn acking_link(
             }
         }
     });
-    let budget = super::protocol::InboundBudget::new(super::protocol::InboundBudget::DEFAULT_BYTES);
+    let budget = InboundBudget::new(InboundBudget::DEFAULT_BYTES);
     (ExperimentLink { experiment_id: "bench".into(), inbound, budget, weights: weights_rx, mailboxes }, weights_tx)
 }
 

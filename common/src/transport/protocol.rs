@@ -217,7 +217,9 @@ pub struct InboundBudget {
 
 /// What one report holds of an [`InboundBudget`]; given back when dropped.
 #[derive(Debug)]
-pub struct Reserved(#[allow(dead_code, reason = "held for its drop")] tokio::sync::OwnedSemaphorePermit);
+pub struct Reserved {
+    _permit: tokio::sync::OwnedSemaphorePermit,
+}
 
 impl InboundBudget {
     /// The default: a few thousand of the largest reports our runs send (135 KB on the
@@ -235,7 +237,7 @@ impl InboundBudget {
     pub async fn reserve(&self, report: &EpisodeReport) -> Reserved {
         let bytes = report.memory_bytes().min(self.capacity as usize) as u32;
         let permit = self.bytes.clone().acquire_many_owned(bytes).await;
-        Reserved(permit.expect("an inbound budget is never closed"))
+        Reserved { _permit: permit.expect("an inbound budget is never closed") }
     }
 
     /// Bytes free now.

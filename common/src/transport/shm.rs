@@ -432,13 +432,13 @@ fn learner_serves(experiment_id: &str) -> bool {
 /// The live [`serve`] node of `experiment_id` on this machine; a restarted learner has a
 /// new one.
 fn learner_node(experiment_id: &str) -> Option<UniqueNodeId> {
-    live_learner_nodes().into_iter().find(|(id, _)| id == experiment_id).map(|(_, node)| node)
+    live_learner_nodes().ok()?.into_iter().find(|(id, _)| id == experiment_id).map(|(_, node)| node)
 }
 
 /// The experiment id and node of every live [`serve`] node on this machine.
-fn live_learner_nodes() -> Vec<(String, UniqueNodeId)> {
+fn live_learner_nodes() -> Result<Vec<(String, UniqueNodeId)>, ShmError> {
     let mut nodes = Vec::new();
-    let _ = Node::<S>::list(config(), |state| {
+    Node::<S>::list(config(), |state| {
         if let NodeState::Alive(view) = state {
             let name = view.details().as_ref().map(|d| d.name().to_string());
             if let Some(id) = name.and_then(|n| n.strip_prefix(LEARNER_NODE).map(str::to_string)) {
@@ -446,8 +446,9 @@ fn live_learner_nodes() -> Vec<(String, UniqueNodeId)> {
             }
         }
         CallbackProgression::Continue
-    });
-    nodes
+    })
+    .map_err(fail("the list of iceoryx2 nodes"))?;
+    Ok(nodes)
 }
 
 /// The prefix of a [`serve`] loop's node name; the experiment's id follows.
@@ -457,7 +458,7 @@ const LEARNER_NODE: &str = "ltlzero-learner-";
 /// [`serve`] node each), sorted by id: what `actor run --local` without an experiment
 /// chooses from.
 pub fn served_experiments() -> Vec<String> {
-    let mut ids: Vec<String> = live_learner_nodes().into_iter().map(|(id, _)| id).collect();
+    let mut ids: Vec<String> = live_learner_nodes().unwrap_or_default().into_iter().map(|(id, _)| id).collect();
     ids.sort();
     ids.dedup();
     ids
@@ -615,7 +616,10 @@ impl ActorLink for ShmActorLink {
         let message = self.next(timeout)?;
         if message.is_none() && !timeout.is_zero() && self.learner_checked.elapsed() >= LEARNER_CHECK {
             self.learner_checked = Instant::now();
-            if self.learner.is_some_and(|node| learner_node(&self.experiment_id) != Some(node)) {
+            // Only a list that could be read says the learner is gone.
+            let (id, welcomed) = (&self.experiment_id, self.learner);
+            let gone = |nodes: Vec<(String, UniqueNodeId)>| !nodes.iter().any(|(i, n)| i == id && Some(*n) == welcomed);
+            if welcomed.is_some() && live_learner_nodes().is_ok_and(gone) {
                 return Err(LinkError::Transient(format!(
                     "the learner serving `{}` on this machine has ended or restarted",
                     self.experiment_id
