@@ -304,8 +304,9 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 30.0)]
     pub checkpoint_seconds: f64,
     /// The largest gRPC message, in MiB, either way: an actor's episode above it is
-    /// refused (OUT_OF_RANGE), and so is a welcome or weights update above it. Weights of
-    /// the paper's networks are well under 1 MiB; reports with statistics a few 100 KB.
+    /// refused (OUT_OF_RANGE), and a welcome or weights update above it cannot be sent.
+    /// Our reports are a few 100 KB and the paper's networks' weights well under 1 MiB,
+    /// but a welcome carries the merged search tree (up to 2^18 nodes, several MiB).
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4095))]
     pub max_message_mib: u32,
     /// MiB of received episodes (decoded) that may wait for each experiment's loop;
