@@ -314,6 +314,10 @@ pub struct ServeArgs {
     /// queue this bounds the learner's memory for episodes.
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4095))]
     pub inbound_mib: u32,
+    /// Episode streams (one per gRPC actor) open at once; an actor beyond them is refused
+    /// (RESOURCE_EXHAUSTED) and retries after its backoff.
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_streams: u32,
 }
 
 /// How `learner ctl` reaches the learner.

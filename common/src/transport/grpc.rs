@@ -24,6 +24,9 @@ const STREAM_WINDOW: u32 = 16 << 20;
 const CONNECTION_WINDOW: u32 = 64 << 20;
 /// Unacknowledged episodes one Play stream may have inside the learner.
 const STREAM_PIPELINE: usize = 64;
+/// Episode streams a server keeps open at once (one per actor): each may hold a message
+/// of up to the limit while tonic decodes it, so this bounds that memory too.
+pub const MAX_STREAMS: usize = 4096;
 
 /// Why a hub refused a request; each maps to one gRPC status code.
 #[derive(Debug, thiserror::Error)]
@@ -76,16 +79,27 @@ pub struct ServerOptions {
     /// The largest message the server decodes or sends; a larger one is refused with
     /// `OUT_OF_RANGE` (tonic reads the length first, so it is never buffered).
     pub max_message_bytes: usize,
+    /// Episode streams open at once; one more is refused with `RESOURCE_EXHAUSTED`, which
+    /// an actor retries after its backoff.
+    pub max_streams: usize,
 }
 
 impl Default for ServerOptions {
     fn default() -> Self {
-        ServerOptions { token: None, tls: None, health: None, max_message_bytes: MAX_MESSAGE_BYTES }
+        ServerOptions {
+            token: None,
+            tls: None,
+            health: None,
+            max_message_bytes: MAX_MESSAGE_BYTES,
+            max_streams: MAX_STREAMS,
+        }
     }
 }
 
 struct Service<H> {
     hub: std::sync::Arc<H>,
+    /// A permit per open episode stream.
+    streams: std::sync::Arc<tokio::sync::Semaphore>,
     /// Turns true when the server shuts down: episode streams end then, so that a
     /// graceful shutdown does not wait for actors to hang up.
     closing: tokio::sync::watch::Receiver<bool>,
@@ -124,6 +138,10 @@ impl<H: Hub> Learner for Service<H> {
     type PlayStream = Outgoing;
 
     async fn play(&self, request: Request<Streaming<pb::Episode>>) -> Result<Response<Outgoing>, Status> {
+        let open = self.streams.clone().try_acquire_owned().map_err(|_| {
+            tracing::warn!("refused an episode stream: every stream is taken");
+            Status::resource_exhausted("the learner has as many episode streams open as it takes; retry later")
+        })?;
         let mut incoming = request.into_inner();
         let first = match incoming.message().await {
             Ok(Some(first)) => first,
@@ -148,6 +166,8 @@ impl<H: Hub> Learner for Service<H> {
         let to_loop = link.clone();
         let out_reader = out.clone();
         tokio::spawn(async move {
+            // The stream counts as open until its episodes stop coming.
+            let _open = open;
             let mut next = Some(first);
             loop {
                 let report = match next.take() {
@@ -294,7 +314,8 @@ pub async fn serve<H: Hub>(
         let _ = closing_tx.send(true);
     };
     let health_closing = closing.clone();
-    let learner = LearnerServer::new(Service { hub, closing })
+    let streams = std::sync::Arc::new(tokio::sync::Semaphore::new(options.max_streams));
+    let learner = LearnerServer::new(Service { hub, streams, closing })
         .max_decoding_message_size(options.max_message_bytes)
         .max_encoding_message_size(options.max_message_bytes);
     // Every service on this port needs the token; only the probe listener below answers
@@ -648,6 +669,46 @@ mod tests {
             assert_eq!(check(urls[0].clone(), Some("wrong")).await, Err(Code::Unauthenticated));
             assert_eq!(check(urls[0].clone(), Some("secret")).await, Ok(()));
             assert_eq!(check(urls[1].clone(), None).await, Ok(()), "probes need no token");
+            let _ = stop_tx.send(());
+            let _ = server.await;
+        });
+    }
+
+    /// A stream beyond `max_streams` is refused as exhausted (an actor retries), and the
+    /// slot comes back when an open stream ends.
+    #[test]
+    fn episode_streams_beyond_the_limit_are_refused_until_one_ends() {
+        let runtime = tokio::runtime::Runtime::new().unwrap();
+        runtime.block_on(async {
+            let (link, _weights_tx) = acking_link(Mailboxes::default(), |_| {});
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let url = format!("http://{}", listener.local_addr().unwrap());
+            let (stop_tx, stop_rx) = oneshot::channel::<()>();
+            let options = ServerOptions { max_streams: 1, ..ServerOptions::default() };
+            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, options, async {
+                let _ = stop_rx.await;
+            }));
+            let mut first = LearnerClient::connect(&ClientOptions::new(url.clone())).await.unwrap();
+            let (tx, mut rx) = first.play(episode_of(100, 0, 0)).await.unwrap();
+            while !matches!(rx.recv().await, Some(Ok(ToActor::Ack(_)))) {}
+            let mut second = LearnerClient::connect(&ClientOptions::new(url)).await.unwrap();
+            match second.play(episode_of(100, 0, 0)).await {
+                Err(ClientError::Refused(s)) => assert_eq!(s.code(), Code::ResourceExhausted, "{s}"),
+                other => panic!("expected a refusal, got {:?}", other.map(|_| ())),
+            }
+            drop((tx, rx, first));
+            let reopened = async {
+                loop {
+                    match second.play(episode_of(100, 0, 0)).await {
+                        Ok(stream) => break stream,
+                        Err(_) => tokio::time::sleep(Duration::from_millis(20)).await,
+                    }
+                }
+            };
+            let (tx, mut rx) = tokio::time::timeout(Duration::from_secs(10), reopened).await.expect("a slot again");
+            assert!(matches!(rx.recv().await, Some(Ok(ToActor::Ack(_))) | Some(Ok(ToActor::Weights(_)))));
+            // The server's graceful shutdown waits for its clients to hang up.
+            drop((tx, rx, second));
             let _ = stop_tx.send(());
             let _ = server.await;
         });

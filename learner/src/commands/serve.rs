@@ -59,6 +59,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
             tls,
             health,
             max_message_bytes: (args.max_message_mib as usize) << 20,
+            max_streams: args.max_streams as usize,
         };
         grpc::serve(hub.clone(), listener, options, shutdown).await.context("the gRPC server failed")
     });
