@@ -638,6 +638,34 @@ mod tests {
     use crate::transport::mailbox::{Mailboxes, keys_of, report_of};
     use std::sync::Arc;
 
+    /// A server on a free loopback port before a stand-in loop that acknowledges every
+    /// episode.
+    struct TestServer {
+        url: String,
+        stop: oneshot::Sender<()>,
+        server: tokio::task::JoinHandle<Result<(), tonic::transport::Error>>,
+        _weights: tokio::sync::watch::Sender<WeightsUpdate>,
+    }
+
+    impl TestServer {
+        async fn start(mailboxes: Mailboxes, options: ServerOptions) -> TestServer {
+            let (link, weights) = acking_link(mailboxes, |_| {});
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let url = format!("http://{}", listener.local_addr().unwrap());
+            let (stop, stopped) = oneshot::channel::<()>();
+            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, options, async {
+                let _ = stopped.await;
+            }));
+            TestServer { url, stop, server, _weights: weights }
+        }
+
+        /// Its graceful shutdown waits for every client to hang up.
+        async fn stop(self) {
+            let _ = self.stop.send(());
+            let _ = self.server.await;
+        }
+    }
+
     /// With a token, the health and reflection services on the learner's port need it too;
     /// the probe listener answers health checks without one.
     #[test]
@@ -645,16 +673,12 @@ mod tests {
         use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
         let runtime = tokio::runtime::Runtime::new().unwrap();
         runtime.block_on(async {
-            let (link, _weights_tx) = acking_link(Mailboxes::default(), |_| {});
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let probes = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            let urls = [listener.local_addr().unwrap(), probes.local_addr().unwrap()].map(|a| format!("http://{a}"));
+            let probe_url = format!("http://{}", probes.local_addr().unwrap());
             let options =
                 ServerOptions { token: Some("secret".into()), health: Some(probes), ..ServerOptions::default() };
-            let (stop_tx, stop_rx) = oneshot::channel::<()>();
-            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, options, async {
-                let _ = stop_rx.await;
-            }));
+            let server = TestServer::start(Mailboxes::default(), options).await;
+            let urls = [server.url.clone(), probe_url];
             let check = |url: String, token: Option<&'static str>| async move {
                 let channel = Endpoint::from_shared(url).unwrap().connect().await.unwrap();
                 let mut client = HealthClient::with_interceptor(channel, move |mut request: Request<()>| {
@@ -669,8 +693,7 @@ mod tests {
             assert_eq!(check(urls[0].clone(), Some("wrong")).await, Err(Code::Unauthenticated));
             assert_eq!(check(urls[0].clone(), Some("secret")).await, Ok(()));
             assert_eq!(check(urls[1].clone(), None).await, Ok(()), "probes need no token");
-            let _ = stop_tx.send(());
-            let _ = server.await;
+            server.stop().await;
         });
     }
 
@@ -680,14 +703,10 @@ mod tests {
     fn episode_streams_beyond_the_limit_are_refused_until_one_ends() {
         let runtime = tokio::runtime::Runtime::new().unwrap();
         runtime.block_on(async {
-            let (link, _weights_tx) = acking_link(Mailboxes::default(), |_| {});
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            let url = format!("http://{}", listener.local_addr().unwrap());
-            let (stop_tx, stop_rx) = oneshot::channel::<()>();
-            let options = ServerOptions { max_streams: 1, ..ServerOptions::default() };
-            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, options, async {
-                let _ = stop_rx.await;
-            }));
+            let server =
+                TestServer::start(Mailboxes::default(), ServerOptions { max_streams: 1, ..ServerOptions::default() })
+                    .await;
+            let url = server.url.clone();
             let mut first = LearnerClient::connect(&ClientOptions::new(url.clone())).await.unwrap();
             let (tx, mut rx) = first.play(episode_of(100, 0, 0)).await.unwrap();
             while !matches!(rx.recv().await, Some(Ok(ToActor::Ack(_)))) {}
@@ -707,10 +726,8 @@ mod tests {
             };
             let (tx, mut rx) = tokio::time::timeout(Duration::from_secs(10), reopened).await.expect("a slot again");
             assert!(matches!(rx.recv().await, Some(Ok(ToActor::Ack(_))) | Some(Ok(ToActor::Weights(_)))));
-            // The server's graceful shutdown waits for its clients to hang up.
             drop((tx, rx, second));
-            let _ = stop_tx.send(());
-            let _ = server.await;
+            server.stop().await;
         });
     }
 
@@ -722,14 +739,8 @@ mod tests {
         runtime.block_on(async {
             let mailboxes = Mailboxes::default();
             let mailbox = mailboxes.open("bench");
-            let (link, _weights_tx) = acking_link(mailboxes, |_| {});
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            let url = format!("http://{}", listener.local_addr().unwrap());
-            let (stop_tx, stop_rx) = oneshot::channel::<()>();
-            let server = tokio::spawn(serve(Arc::new(AckingHub { link }), listener, ServerOptions::default(), async {
-                let _ = stop_rx.await;
-            }));
-            let mut client = LearnerClient::connect(&ClientOptions::new(url)).await.unwrap();
+            let server = TestServer::start(mailboxes, ServerOptions::default()).await;
+            let mut client = LearnerClient::connect(&ClientOptions::new(server.url.clone())).await.unwrap();
             let (tx, mut rx) = client.play(episode_of(100, 0, 0)).await.unwrap();
             let mut seen = Vec::new();
             while !seen.iter().any(|m| matches!(m, ToActor::Ack(_))) {
@@ -753,8 +764,7 @@ mod tests {
             assert_eq!(keys_of(&shared), vec![4, 9]);
             assert!(mailbox.is_empty(), "taken once");
             drop((tx, client));
-            let _ = stop_tx.send(());
-            let _ = server.await;
+            server.stop().await;
         });
     }
 }
