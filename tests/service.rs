@@ -8,6 +8,7 @@ use ltlzero::method::search::NodeDelta;
 use ltlzero::product::ProductState;
 use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
 use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor};
+use ltlzero::world::CellIndex;
 use ltlzero_tests::{Spawned, binary, case_path, command, free_port, scratch_dir, tls_material, wait_until};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
@@ -210,27 +211,46 @@ fn logged_episodes(log: &Path) -> Vec<(String, u64)> {
     found
 }
 
+/// The test's own client of the learner on `port`, joined to experiment `id` as actor run
+/// `run`; and the starts of its welcome.
+async fn joined_client(port: u16, id: &str, run: &str) -> (LearnerClient, Vec<CellIndex>) {
+    let mut options = ClientOptions::new(format!("http://127.0.0.1:{port}"));
+    options.token = Some(TOKEN.into());
+    let mut client = LearnerClient::connect(&options).await.unwrap();
+    let request = JoinRequest { experiment_id: Some(id.into()), actor_run_id: run.into() };
+    let starts = client.join(&request).await.unwrap().starts;
+    (client, starts)
+}
+
+/// A one-step episode of such a client.
+fn one_step(
+    id: &str,
+    run: &str,
+    sequence: u64,
+    start: CellIndex,
+    state: ProductState,
+    policy: [f32; 4],
+) -> EpisodeReport {
+    EpisodeReport {
+        origin: EpisodeOrigin { experiment_id: id.into(), actor_run_id: run.into(), sequence, weights_version: 0 },
+        episode: Episode {
+            start,
+            steps: vec![EpisodeStep { state, remaining: 5, policy }],
+            success: false,
+            search_steps: 1,
+            expansions: 1,
+        },
+        statistics: vec![],
+    }
+}
+
 /// A client of the test's own that plays `count` one-step episodes in experiment `id` on
 /// one stream, each after the previous one's acknowledgement; returns the acknowledged
 /// sequence numbers.
 fn acknowledged_by_a_probe(port: u16, id: &str, run: &str, count: u64) -> Vec<u64> {
     tokio::runtime::Runtime::new().unwrap().block_on(async {
-        let mut options = ClientOptions::new(format!("http://127.0.0.1:{port}"));
-        options.token = Some(TOKEN.into());
-        let mut client = LearnerClient::connect(&options).await.unwrap();
-        let request = JoinRequest { experiment_id: Some(id.into()), actor_run_id: run.into() };
-        let mut starts = client.join(&request).await.unwrap().starts;
-        let report = |sequence: u64, start| EpisodeReport {
-            origin: EpisodeOrigin { experiment_id: id.into(), actor_run_id: run.into(), sequence, weights_version: 0 },
-            episode: Episode {
-                start,
-                steps: vec![EpisodeStep { state: ProductState { world: 0, dfa: 0 }, remaining: 5, policy: [0.25; 4] }],
-                success: false,
-                search_steps: 1,
-                expansions: 1,
-            },
-            statistics: vec![],
-        };
+        let (mut client, mut starts) = joined_client(port, id, run).await;
+        let report = |sequence, start| one_step(id, run, sequence, start, ProductState { world: 0, dfa: 0 }, [0.25; 4]);
         let (tx, mut rx) = client.play(report(0, starts.pop().unwrap())).await.unwrap();
         let mut acknowledged = Vec::new();
         while let Some(message) = rx.recv().await {
@@ -304,28 +324,8 @@ fn bad_tokens_and_malformed_or_oversized_episodes_are_refused_and_the_learner_ke
     assert!(String::from_utf8_lossy(&none.stderr).contains("Bearer"), "{none:?}");
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let mut options = ClientOptions::new(url.clone());
-        options.token = Some(TOKEN.into());
-        let mut client = LearnerClient::connect(&options).await.unwrap();
-        let welcome =
-            client.join(&JoinRequest { experiment_id: Some(id.clone()), actor_run_id: "probe".into() }).await.unwrap();
-        let start = welcome.starts[0];
-        let report = |state: ProductState, policy: [f32; 4]| EpisodeReport {
-            origin: EpisodeOrigin {
-                experiment_id: id.clone(),
-                actor_run_id: "probe".into(),
-                sequence: 0,
-                weights_version: 0,
-            },
-            episode: Episode {
-                start,
-                steps: vec![EpisodeStep { state, remaining: 5, policy }],
-                success: false,
-                search_steps: 1,
-                expansions: 1,
-            },
-            statistics: vec![],
-        };
+        let (mut client, starts) = joined_client(port, &id, "probe").await;
+        let report = |state, policy| one_step(&id, "probe", 0, starts[0], state, policy);
         let outside = ProductState { world: 1 << 30, dfa: 0 };
         let not_a_distribution = ProductState { world: 0, dfa: 0 };
         let with_statistics =
