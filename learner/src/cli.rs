@@ -519,17 +519,24 @@ pub enum BenchCommand {
     /// Episodes/s with 1 and 2 local actors over shared memory (and the ratio), on a case
     /// that keeps training for the whole measurement.
     ///
-    /// Each round runs one actor, then two. The two-actor run is measured over the same
-    /// episodes as the one-actor window (the same stage of learning: actors share their
-    /// statistics, so two actors' trees grow twice as fast and their episodes cost more
-    /// search steps) and over the same seconds; both ratios are printed.
+    /// Each round runs one actor, then two, each for --seconds, and skips the first
+    /// --warm-up seconds of each: process start-up, and the first episodes, in which two
+    /// actors whose reports have not crossed yet expand the same nodes. The two-actor run
+    /// is measured over the same episodes as the one-actor window (the same work: actors
+    /// share their statistics, so at a given second two actors' tree holds twice the
+    /// episodes, and an episode on a fuller tree costs more search steps) and over the
+    /// same seconds; both ratios are printed, with search steps per episode (the work an
+    /// episode cost) and the learner's CPU time per episode.
     ///
-    /// Example: learner bench scaling --case cases/office_world.toml --seconds 20
+    /// Example: learner bench scaling --case cases/office_world.toml --repeat 5
     Scaling {
         #[arg(long, default_value = "cases/office_world.toml")]
         case: PathBuf,
-        /// Seconds of training per measurement (the first 3 are not counted).
-        #[arg(long, default_value_t = 20.0)]
+        /// Seconds at the start of each run that are not counted.
+        #[arg(long, default_value_t = 10.0)]
+        warm_up: f64,
+        /// Seconds of training per run, the warm-up included.
+        #[arg(long, default_value_t = 30.0)]
         seconds: f64,
         /// Measurements per actor count (alternating 1 and 2).
         #[arg(long, default_value_t = 3)]

@@ -115,9 +115,11 @@ pub struct TrainingConfig {
     /// Actors send the search statistics they gained with every `statistics_every`-th
     /// episode, or with the first episode that ends `statistics_max_seconds` after their
     /// previous report. Deltas add up, so nothing is lost, and consecutive episodes touch
-    /// many of the same nodes (on the office world four episodes touch half the nodes of
-    /// four reports): the learner merges and logs less. The delay bounds how late the
-    /// learner's policy sees a gain. An actor's first 16 episodes each carry their
+    /// many of the same nodes (on the office world eight episodes touch a third of the
+    /// nodes of eight reports): the learner merges, logs and forwards less, and each actor
+    /// absorbs less (beside two actors, eight cut the learner's CPU time per episode by a
+    /// fifth against four; README, "The service: measured"). The delay bounds how late
+    /// the learner's policy and the other actors see a gain. An actor's first 16 episodes each carry their
     /// statistics, and its batch grows by one every 16 episodes up to `statistics_every`:
     /// evaluations early in a run are only a few episodes apart. Learner service only.
     pub statistics_every: usize,
@@ -149,8 +151,8 @@ impl Default for TrainingConfig {
             train_steps_per_episode: 1.0,
             samples_per_insert: None,
             max_policy_lag: 50,
-            statistics_every: 4,
-            statistics_max_seconds: 0.25,
+            statistics_every: 8,
+            statistics_max_seconds: 0.5,
             share_statistics: true,
             evaluate_every: 10,
             search: SearchConfig::default(),

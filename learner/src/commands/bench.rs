@@ -466,6 +466,9 @@ struct Throughput {
     expansions: f64,
     /// CPU seconds the actor processes used per second (Linux only).
     actor_cores: Option<f64>,
+    /// CPU milliseconds this process (the learner, and the benchmark's polling) used per
+    /// episode (Linux only).
+    learner_ms_per_episode: Option<f64>,
 }
 
 /// What a run had done at one moment: for the rates between two moments.
@@ -476,23 +479,33 @@ struct Mark {
     /// The experiment's clock, which the metrics log's records carry.
     seconds: f64,
     cpu: Option<f64>,
+    /// This process's CPU seconds so far.
+    own_cpu: Option<f64>,
 }
 
 impl Mark {
     fn take(run: &super::train::LocalRun, pids: &[u32]) -> Mark {
         let status = run.handle.status();
-        Mark { at: Instant::now(), episodes: status.episodes, seconds: status.seconds, cpu: cpu_seconds(pids) }
+        Mark {
+            at: Instant::now(),
+            episodes: status.episodes,
+            seconds: status.seconds,
+            cpu: cpu_seconds(pids),
+            own_cpu: cpu_seconds(&[std::process::id()]),
+        }
     }
 
     /// The rates from `self` to `end`, the search steps read from the run's metrics log.
     fn to(self, end: Mark, metrics: &Path) -> anyhow::Result<Throughput> {
         let elapsed = (end.at - self.at).as_secs_f64().max(1e-9);
         let ended = episodes_between(metrics, self.seconds, end.seconds)?;
+        let episodes = end.episodes - self.episodes;
         Ok(Throughput {
-            episodes: (end.episodes - self.episodes) as f64 / elapsed,
+            episodes: episodes as f64 / elapsed,
             steps: ended.iter().map(|r| r.search_steps).sum::<u64>() as f64 / elapsed,
             expansions: ended.iter().map(|r| r.expansions).sum::<u64>() as f64 / ended.len().max(1) as f64,
             actor_cores: self.cpu.zip(end.cpu).map(|(a, b)| (b - a) / elapsed),
+            learner_ms_per_episode: self.own_cpu.zip(end.own_cpu).map(|(a, b)| 1e3 * (b - a) / episodes.max(1) as f64),
         })
     }
 }
@@ -534,20 +547,27 @@ fn episodes_between(
 
 /// Episodes/s with 1 and 2 local actor processes, alternating, in one run.
 ///
-/// A one-actor run is measured from its 3rd second to `seconds`. The two-actor run of the
-/// same round is measured twice: over the same episodes (from the count the one-actor
-/// window started at to the count it ended at), and over the same seconds. Actors share
-/// their search statistics, so at a given second two actors' trees hold twice the
-/// episodes of one actor's, and each simulation there runs deeper before it reaches a new
-/// leaf: an episode costs more search steps. Over the same episodes both runs search trees
-/// of the same size; both figures are printed, with the expansions (network evaluations)
-/// per episode, which show the work two actors duplicate before their reports cross. (The two-actor run reaches the one-actor
-/// window's first episode about a second in, inside what the one-actor run skips as
-/// warm-up.)
-pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, String)]) -> anyhow::Result<()> {
+/// A one-actor run is measured from its `warm_up`-th second to `seconds`. The two-actor
+/// run of the same round is measured twice: over the same episodes (from the count the
+/// one-actor window started at to the count it ended at), and over the same seconds.
+/// Actors share their search statistics, so at a given second two actors' trees hold
+/// twice the episodes of one actor's, and each simulation there runs deeper before it
+/// reaches a new leaf: an episode costs more search steps. Over the same episodes both
+/// runs search trees of the same size, and do the same work per episode (the printed
+/// search steps per episode show it). The warm-up keeps out what is not throughput:
+/// process start-up, and the first episodes, in which two actors whose reports have not
+/// crossed yet both expand (evaluate) the same new nodes.
+pub fn scaling(
+    case: &Path,
+    warm_up: f64,
+    seconds: f64,
+    repeat: usize,
+    overrides: &[(String, String)],
+) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
-    anyhow::ensure!(seconds > 3.0, "--seconds {seconds}: more than the 3 s warm-up, please");
+    anyhow::ensure!(warm_up >= 0.0, "--warm-up {warm_up}: not a number of seconds");
+    anyhow::ensure!(seconds > warm_up, "--seconds {seconds}: more than the {warm_up} s warm-up, please");
     let case = load_case(case)?;
     let mut settings: Vec<(String, String)> = [("slip", "0.8"), ("target_fraction", "1"), ("max_seconds", "100000")]
         .iter()
@@ -555,7 +575,7 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, S
         .collect();
     settings.extend(overrides.iter().cloned());
     let config = RunConfig::build(&case, &settings).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
-    const WARM_UP: Duration = Duration::from_secs(3);
+    let warm_up = Duration::from_secs_f64(warm_up);
     let window = Duration::from_secs_f64(seconds);
     // One measurement per round: one actor, two over the same episodes, two over the same seconds.
     let mut measured: [Vec<Throughput>; 3] = [Vec::new(), Vec::new(), Vec::new()];
@@ -577,9 +597,9 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, S
             let started = Instant::now();
             let metrics = dir.join("metrics.jsonl");
             if actors == 1 {
-                std::thread::sleep(WARM_UP);
+                std::thread::sleep(warm_up);
                 let first = Mark::take(&run, &pids);
-                std::thread::sleep(window - WARM_UP);
+                std::thread::sleep(window - warm_up);
                 let last = Mark::take(&run, &pids);
                 run.finish(Duration::ZERO)?;
                 episodes = (first.episodes, last.episodes);
@@ -598,7 +618,7 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, S
                     let elapsed = mark.at - started;
                     from = from.or((mark.episodes >= episodes.0).then_some(mark));
                     to = to.or((mark.episodes >= episodes.1).then_some(mark));
-                    first = first.or((elapsed >= WARM_UP).then_some(mark));
+                    first = first.or((elapsed >= warm_up).then_some(mark));
                     last = last.or((elapsed >= window).then_some(mark));
                     std::thread::sleep(Duration::from_millis(10));
                 }
@@ -644,7 +664,11 @@ pub fn scaling(case: &Path, seconds: f64, repeat: usize, overrides: &[(String, S
         };
         compare("episodes/s", 1.0, &|m| m.episodes);
         compare("M search steps/s", 1e6, &|m| m.steps);
+        compare("k search steps per episode", 1e3, &|m| m.steps / m.episodes.max(1e-9));
         compare("expansions per episode", 1.0, &|m| m.expansions);
+        if measured[0].iter().chain(&measured[i]).all(|m| m.learner_ms_per_episode.is_some()) {
+            compare("learner CPU ms per episode", 1.0, &|m| m.learner_ms_per_episode.unwrap_or(0.0));
+        }
         if measured[0].iter().chain(&measured[i]).all(|m| m.actor_cores.is_some()) {
             let cores = |i| of(i, &|m| m.actor_cores.unwrap_or(0.0));
             let per_core = |i| of(i, &|m| m.steps / m.actor_cores.unwrap_or(1.0).max(1e-9));
@@ -743,8 +767,9 @@ pub fn episodes(
 
 fn print_throughput(what: &str, m: &Throughput) {
     let cores = m.actor_cores.map_or(String::new(), |c| format!(", actors busy {c:.2} cores"));
+    let learner = m.learner_ms_per_episode.map_or(String::new(), |ms| format!(", learner {ms:.2} CPU ms per episode"));
     println!(
-        "{what}: {:.1} episodes/s, {:.2} M search steps/s, {:.0} expansions per episode{cores}",
+        "{what}: {:.1} episodes/s, {:.2} M search steps/s, {:.0} expansions per episode{cores}{learner}",
         m.episodes,
         m.steps / 1e6,
         m.expansions

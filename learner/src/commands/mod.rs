@@ -61,8 +61,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
         Command::Bench(BenchCommand::Transport { repeat, json }) => bench::transport(repeat, json),
         Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => bench::ingest(episodes, actors, repeat),
-        Command::Bench(BenchCommand::Scaling { case, seconds, repeat, settings }) => {
-            bench::scaling(&case, seconds, repeat, &settings)
+        Command::Bench(BenchCommand::Scaling { case, warm_up, seconds, repeat, settings }) => {
+            bench::scaling(&case, warm_up, seconds, repeat, &settings)
         }
         Command::Serve(args) => serve::run(&args),
         Command::Actor(args) => actor::run(&args),
