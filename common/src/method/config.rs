@@ -119,9 +119,10 @@ pub struct TrainingConfig {
     /// nodes of eight reports): the learner merges, logs and forwards less, and each actor
     /// absorbs less (beside two actors, eight cut the learner's CPU time per episode by a
     /// fifth against four; README, "The service: measured"). The delay bounds how late
-    /// the learner's policy and the other actors see a gain. An actor's first 16 episodes each carry their
-    /// statistics, and its batch grows by one every 16 episodes up to `statistics_every`:
-    /// evaluations early in a run are only a few episodes apart. Learner service only.
+    /// the learner's policy and the other actors see a gain. An actor's first 16 episodes
+    /// each carry their statistics, and its batch grows by one every 16 episodes up to
+    /// `statistics_every`: evaluations early in a run are only a few episodes apart.
+    /// Learner service only.
     pub statistics_every: usize,
     pub statistics_max_seconds: f64,
     /// The learner forwards each actor's statistics to the other actors as soon as it has

@@ -566,8 +566,11 @@ pub fn scaling(
 ) -> anyhow::Result<()> {
     use crate::experiment::SpecFile;
     use ltlzero::method::config::RunConfig;
-    anyhow::ensure!(warm_up >= 0.0, "--warm-up {warm_up}: not a number of seconds");
-    anyhow::ensure!(seconds > warm_up, "--seconds {seconds}: more than the {warm_up} s warm-up, please");
+    let as_duration = |flag: &str, s: f64| {
+        Duration::try_from_secs_f64(s).map_err(|_| anyhow::anyhow!("{flag} {s}: not a duration in seconds"))
+    };
+    let (warm_up, window) = (as_duration("--warm-up", warm_up)?, as_duration("--seconds", seconds)?);
+    anyhow::ensure!(window > warm_up, "--seconds {seconds}: more than the {warm_up:?} warm-up, please");
     let case = load_case(case)?;
     let mut settings: Vec<(String, String)> = [("slip", "0.8"), ("target_fraction", "1"), ("max_seconds", "100000")]
         .iter()
@@ -575,8 +578,6 @@ pub fn scaling(
         .collect();
     settings.extend(overrides.iter().cloned());
     let config = RunConfig::build(&case, &settings).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
-    let warm_up = Duration::from_secs_f64(warm_up);
-    let window = Duration::from_secs_f64(seconds);
     // One measurement per round: one actor, two over the same episodes, two over the same seconds.
     let mut measured: [Vec<Throughput>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     for round in 0..repeat.max(1) {
