@@ -135,3 +135,36 @@ fn help_teaches_with_examples() {
     }
     assert!(!text.contains("actor "), "the hidden actor subcommand stays hidden: {text}");
 }
+
+/// A formula nested past the parser's limit aborted `learner check` and `learner dfa` with a
+/// stack overflow; a legal formula whose automaton explodes ran out of time or memory. Both
+/// are refused by name, with the place, and exit 1.
+#[test]
+fn deep_and_explosive_formulas_are_refused_by_name_not_by_a_crash() {
+    let dir = ltlzero_tests::scratch_dir("deep-formula-cli");
+    let deep = format!("{}a", "X ".repeat(20_000));
+    let path = dir.join("deep.toml");
+    let case = |formula: &str| {
+        format!("formula = \"{formula}\"\nhorizon = 10\nslip = 1\nmap = \"\"\"\n. a\n\"\"\"\n[legend]\na = \"a\"\n")
+    };
+    std::fs::write(&path, case(&deep)).unwrap();
+    let out = learner(&["check", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains(&format!("{}:1:", path.display()))
+            && err.contains("formula: the formula nests more than 100 levels deep"),
+        "{err}"
+    );
+    let out = learner(&["dfa", &deep]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8(out.stderr).unwrap().contains("invalid formula: the formula nests more than 100 levels deep")
+    );
+
+    let explosive: Vec<String> = (0..14).map(|i| format!("F a{i}")).collect();
+    let out = learner(&["dfa", &explosive.join(" & ")]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8(out.stderr).unwrap().contains("steps; the formula is too large to translate"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

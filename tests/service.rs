@@ -447,3 +447,42 @@ fn tls_with_a_token_serves_ctl_and_actors_and_refuses_plain_text() {
     });
     std::fs::remove_dir_all(&data).unwrap();
 }
+
+/// A case file for `ctl start`: `case`'s text with its formula replaced.
+fn case_with_formula(dir: &Path, case: &str, formula: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(case_path(case)).unwrap();
+    let replaced: Vec<String> = text
+        .lines()
+        .map(|l| if l.starts_with("formula =") { format!("formula = \"{formula}\"") } else { l.to_string() })
+        .collect();
+    let path = dir.join(format!("{case}-replaced.toml"));
+    std::fs::write(&path, replaced.join("\n")).unwrap();
+    path
+}
+
+/// One Start whose formula nested tens of kilobytes deep overflowed the learner's stack and
+/// aborted it with every experiment on it. It is refused as an invalid argument, a Start
+/// past `--max-experiments` as exhausted, and the experiment already training goes on.
+#[test]
+fn a_deeply_nested_formula_is_refused_while_another_experiment_keeps_training() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let data = scratch_dir("deep-formula");
+    let (_learner, port) = serve_with(&data, 0, &["--max-experiments".as_ref(), "2".as_ref()]);
+    let id = start(port, "office_world", LONG);
+    let _actor = actor(port);
+    wait_until(60.0, "the first episodes", || episodes(port, &id) > 0);
+    let deep = case_with_formula(&data, "office_world", &format!("{}a", "F ".repeat(20_000)));
+    let refused = ctl(port, &["start", deep.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(stderr.contains("invalid argument") && stderr.contains("nests more than 100 levels"), "{stderr}");
+    // A second experiment fits the limit of two; a third does not.
+    start(port, "sequential_delivery_0", &["slip=1"]);
+    let third = ctl(port, &["start", case_path("sequential_delivery_1").to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&third.stderr);
+    assert!(stderr.contains("exhausted") && stderr.contains("--max-experiments 2"), "{stderr}");
+    let before = episodes(port, &id);
+    wait_until(60.0, "more episodes after the refusals", || episodes(port, &id) > before);
+    assert_eq!(status(port, &id)["state"], "running");
+    std::fs::remove_dir_all(&data).unwrap();
+}

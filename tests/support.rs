@@ -1,6 +1,9 @@
 //! Shared helpers for the end-to-end tests: paths, the built binaries, and inputs that
 //! only exist beside the repository (../shared) or after .ci/run installed them.
 
+#[path = "fuzz/mod.rs"]
+pub mod fuzz;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;

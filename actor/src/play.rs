@@ -122,6 +122,11 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
             }
             continue;
         };
+        // A start is a cell index the world and search index by: one from a faulty or
+        // hostile learner ends the session rather than the process.
+        if !product.world().starts().contains(&start) {
+            return Err(fatal(format!("the learner handed out cell {start}, which is no start of this case")));
+        }
         // What arrives mid-episode: other actors' statistics (pushed, or with an
         // acknowledgement) join the search at once, the rest waits for the episode's end,
         // unless it ends the session.

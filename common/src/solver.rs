@@ -11,6 +11,31 @@ use crate::world::{Action, CellIndex, WorldState};
 
 const NO_ACTION: u8 = u8::MAX;
 
+/// The most (product state, time) entries a solution, an evaluation or a run's tables may
+/// hold: the solver allocates 9 bytes for each and a time-aware search tree about 13, so
+/// this stays under a gigabyte. Callers check it with [`check_table`] before they allocate.
+pub const MAX_TABLE_ENTRIES: usize = 1 << 26;
+
+/// A horizon and product too large to tabulate.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "horizon {horizon} × {states} product states needs more than {MAX_TABLE_ENTRIES} table entries \
+     (a value per state and time): lower the horizon"
+)]
+pub struct TableTooLarge {
+    pub horizon: usize,
+    pub states: usize,
+}
+
+/// Whether a table of a value per product state and time index fits [`MAX_TABLE_ENTRIES`].
+pub fn check_table(product: &Product, horizon: usize) -> Result<(), TableTooLarge> {
+    let states = product.states();
+    match states.checked_mul(horizon) {
+        Some(entries) if entries <= MAX_TABLE_ENTRIES => Ok(()),
+        _ => Err(TableTooLarge { horizon, states }),
+    }
+}
+
 /// Success probabilities (and the actions behind them) at every time index and product state.
 #[derive(Clone, Debug)]
 pub struct Solution {
@@ -72,6 +97,18 @@ pub fn evaluate(
     StartValues { values }
 }
 
+/// One (t, state) whose value is being summed over its successors.
+struct Pending {
+    t: usize,
+    state: ProductState,
+    key: usize,
+    successors: Vec<(WorldState, f64)>,
+    next: usize,
+    value: f64,
+}
+
+/// The value of `state` at time index `t` under `policy`, depth first over what it can
+/// reach, by an explicit stack: the depth is the horizon, which a user sets.
 fn reachable_value(
     product: &Product,
     horizon: usize,
@@ -81,29 +118,55 @@ fn reachable_value(
     policy: &mut dyn FnMut(usize, ProductState) -> Action,
     memo: &mut [f64],
 ) -> f64 {
-    if t == horizon - 1 {
-        return f64::from(u8::from(product.succeeds_at_horizon(state)));
-    }
-    match product.status(state, semantics) {
-        Status::Succeeded => return 1.0,
-        Status::Failed => return 0.0,
-        Status::Running => {}
-    }
     // `[t * states + index]`, NaN until computed: the learner evaluates often, and a dense
     // table is cheaper than hashing every (t, state), which took a fifth of an evaluation.
-    let key = t * product.states() + product.index(state);
-    if !memo[key].is_nan() {
-        return memo[key];
+    let known = |t: usize, state: ProductState, memo: &[f64]| -> Result<f64, usize> {
+        if t == horizon - 1 {
+            return Ok(f64::from(u8::from(product.succeeds_at_horizon(state))));
+        }
+        match product.status(state, semantics) {
+            Status::Succeeded => return Ok(1.0),
+            Status::Failed => return Ok(0.0),
+            Status::Running => {}
+        }
+        let key = t * product.states() + product.index(state);
+        if memo[key].is_nan() { Err(key) } else { Ok(memo[key]) }
+    };
+    let mut open = |t: usize, state: ProductState, key: usize| Pending {
+        t,
+        state,
+        key,
+        successors: product.world().transition(state.world, policy(t, state)),
+        next: 0,
+        value: 0.0,
+    };
+    let mut stack = match known(t, state, memo) {
+        Ok(value) => return value,
+        Err(key) => vec![open(t, state, key)],
+    };
+    let mut returned: Option<f64> = None;
+    loop {
+        let top = stack.last_mut().expect("the stack ends when its root returns");
+        if let Some(value) = returned.take() {
+            top.value += top.successors[top.next].1 * value;
+            top.next += 1;
+        }
+        if top.next == top.successors.len() {
+            let (key, value) = (top.key, top.value);
+            memo[key] = value;
+            stack.pop();
+            if stack.is_empty() {
+                return value;
+            }
+            returned = Some(value);
+            continue;
+        }
+        let (t, next) = (top.t + 1, product.advance(top.state, top.successors[top.next].0));
+        match known(t, next, memo) {
+            Ok(value) => returned = Some(value),
+            Err(key) => stack.push(open(t, next, key)),
+        }
     }
-    let action = policy(t, state);
-    let value = product
-        .world()
-        .transition(state.world, action)
-        .into_iter()
-        .map(|(w, p)| p * reachable_value(product, horizon, semantics, t + 1, product.advance(state, w), policy, memo))
-        .sum();
-    memo[key] = value;
-    value
 }
 
 fn backward(product: &Product, horizon: usize, semantics: Semantics) -> Solution {

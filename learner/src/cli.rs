@@ -172,7 +172,7 @@ impl TaskArgs {
             anyhow::ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
         }
         if let Some(t) = self.horizon {
-            anyhow::ensure!(t >= 1, "--horizon {t}: a horizon counts the states of a trajectory and is at least 1");
+            crate::commands::horizon_flag(t)?;
         }
         Ok(())
     }
@@ -318,6 +318,19 @@ pub struct ServeArgs {
     /// (RESOURCE_EXHAUSTED) and retries after its backoff.
     #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(1..))]
     pub max_streams: u32,
+    /// Experiments this learner holds, in any state (an ended one is held until the
+    /// learner restarts); a Start beyond them is refused (RESOURCE_EXHAUSTED).
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    pub max_experiments: u32,
+    /// Start requests prepared at once (each parses its case and translates its formula on
+    /// a thread of its own); one more is refused (RESOURCE_EXHAUSTED) and may be retried.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub max_concurrent_starts: u32,
+    /// (product state, time) entries all experiments' tables may hold together, at about
+    /// 13 bytes each (the default, 2^28, is about 3.5 GB); a Start whose tables would pass
+    /// it is refused (RESOURCE_EXHAUSTED).
+    #[arg(long, default_value_t = 1 << 28, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_table_entries: u64,
 }
 
 /// How `learner ctl` reaches the learner.

@@ -3,6 +3,12 @@
 //! Each experiment lives in `<data-dir>/experiments/<id>/` (see [`crate::experiment`]);
 //! opening a data directory relaunches every experiment found there, so a restarted
 //! learner resumes where it was.
+//!
+//! A Start request is work and memory that a peer asks for, so the hub bounds it
+//! ([`HubLimits`]): experiments held, Start requests being prepared at once, and the table
+//! entries (a value per product state and time) all its experiments hold. Past a limit it
+//! refuses by name (`RESOURCE_EXHAUSTED`); a case it cannot use is refused as
+//! `INVALID_ARGUMENT`. Neither touches a running experiment.
 
 use crate::experiment::{self, ExperimentHandle, LoopOptions, SpecFile};
 use crate::run_dir::{RunConfig, read_json, write_json};
@@ -13,12 +19,35 @@ use ltlzero::transport::shm::ShmServer;
 use ltlzero::world::Case;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
+
+/// What one learner takes on.
+#[derive(Clone, Copy, Debug)]
+pub struct HubLimits {
+    /// Experiments held, in any state (an ended one keeps its loop and tables until the
+    /// learner restarts).
+    pub experiments: usize,
+    /// Start requests being parsed, translated and launched at once.
+    pub starting: usize,
+    /// (product state, time) entries of all experiments' tables together; an experiment
+    /// holds about 13 bytes for each.
+    pub table_entries: usize,
+}
+
+impl Default for HubLimits {
+    fn default() -> Self {
+        HubLimits { experiments: 64, starting: 2, table_entries: 4 * ltlzero::solver::MAX_TABLE_ENTRIES }
+    }
+}
 
 pub struct LearnerHub {
     root: PathBuf,
     options: LoopOptions,
+    limits: HubLimits,
+    /// Start requests being prepared now, against `limits.starting`.
+    starting: AtomicUsize,
     /// By id; ids sort by creation time.
     experiments: Mutex<BTreeMap<String, Arc<ExperimentHandle>>>,
     /// Each experiment's shared-memory server, for actors on this machine (`actor run --local`).
@@ -35,7 +64,11 @@ fn host(dir: &Path, spec: SpecFile, options: &LoopOptions) -> anyhow::Result<(Ex
 
 impl LearnerHub {
     /// Opens a data directory, resuming every experiment in it.
-    pub fn open(data_dir: PathBuf, options: LoopOptions) -> anyhow::Result<LearnerHub> {
+    pub fn open(data_dir: PathBuf, options: LoopOptions, limits: HubLimits) -> anyhow::Result<LearnerHub> {
+        let dead = ltlzero::transport::shm::clean_up_dead_nodes();
+        if dead > 0 {
+            tracing::info!(nodes = dead, "removed what dead shared-memory nodes left behind");
+        }
         let root = data_dir.join("experiments");
         std::fs::create_dir_all(&root).with_context(|| format!("{}: cannot create", root.display()))?;
         let (mut experiments, mut local) = (BTreeMap::new(), Vec::new());
@@ -45,6 +78,7 @@ impl LearnerHub {
             // One experiment that cannot resume must not keep the others down: it is left
             // on disk as it is, for a person to look at, and the learner serves the rest.
             let resumed = read_json::<SpecFile>(&dir, "spec.json").and_then(|spec| {
+                spec.config.validate().map_err(|e| anyhow::anyhow!("{}: spec.json: {e}", dir.display()))?;
                 let id = spec.experiment_id.clone();
                 Ok((id, host(&dir, spec, &options)?))
             });
@@ -60,7 +94,14 @@ impl LearnerHub {
                 }
             }
         }
-        Ok(LearnerHub { root, options, experiments: Mutex::new(experiments), local: Mutex::new(local) })
+        Ok(LearnerHub {
+            root,
+            options,
+            limits,
+            starting: AtomicUsize::new(0),
+            experiments: Mutex::new(experiments),
+            local: Mutex::new(local),
+        })
     }
 
     fn get(&self, id: &str) -> Result<Arc<ExperimentHandle>, HubError> {
@@ -73,16 +114,53 @@ impl LearnerHub {
     }
 
     /// Ends the shared-memory servers, then checkpoints every experiment and ends their loops.
+    /// Each kind is asked to end all at once and then waited for, so that a learner with
+    /// hundreds of experiments ends in about the time one takes.
     pub fn shutdown(&self) {
-        for server in std::mem::take(&mut *self.local.lock().expect("servers lock")) {
+        let servers = std::mem::take(&mut *self.local.lock().expect("servers lock"));
+        servers.iter().for_each(ShmServer::request_stop);
+        for server in servers {
             if let Err(e) = server.stop() {
                 tracing::warn!(error = %e, "a shared-memory server ended with an error");
             }
         }
         let all: Vec<_> = self.experiments.lock().expect("experiments lock").values().cloned().collect();
+        all.iter().for_each(|handle| handle.request_shutdown());
         for handle in all {
             handle.shutdown();
         }
+    }
+
+    /// Refuses a new experiment of `table_entries` when the learner holds as many as it
+    /// takes, or their tables would pass the learner's budget.
+    fn check_room(&self, table_entries: usize) -> Result<(), HubError> {
+        let experiments = self.experiments.lock().expect("experiments lock");
+        // Other Start requests being prepared count as experiments already.
+        let held = experiments.len() + self.starting.load(Ordering::SeqCst).saturating_sub(1);
+        if held >= self.limits.experiments {
+            return Err(HubError::ResourceExhausted(format!(
+                "this learner holds {held} experiments, as many as it takes (--max-experiments {})",
+                self.limits.experiments
+            )));
+        }
+        let held: usize = experiments.values().map(|h| h.table_entries).sum();
+        if held.saturating_add(table_entries) > self.limits.table_entries {
+            return Err(HubError::ResourceExhausted(format!(
+                "the experiment's tables need {table_entries} entries and this learner's experiments hold \
+                 {held} of at most {} (--max-table-entries)",
+                self.limits.table_entries
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One Start request being prepared, counted against [`HubLimits::starting`] while it lives.
+struct Starting<'a>(&'a AtomicUsize);
+
+impl Drop for Starting<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
     }
 }
 
@@ -107,11 +185,20 @@ impl Hub for LearnerHub {
     }
 
     fn start(&self, request: StartRequest) -> Result<String, HubError> {
+        let _starting = Starting(&self.starting);
+        if self.starting.fetch_add(1, Ordering::SeqCst) >= self.limits.starting {
+            return Err(HubError::ResourceExhausted(format!(
+                "{} Start requests are being prepared, as many as this learner takes at once; retry later",
+                self.limits.starting
+            )));
+        }
+        self.check_room(0)?;
         let name = if request.case_name.is_empty() { "case".to_string() } else { request.case_name.clone() };
         let case = Case::parse(&request.case_toml, &format!("{name}.toml"), &name)
             .map_err(|e| HubError::InvalidArgument(e.to_string()))?;
         let config = RunConfig::build(&case, &request.settings).map_err(HubError::InvalidArgument)?;
-        config.product(&case).map_err(|e| HubError::InvalidArgument(format!("{}: {e}", case.name)))?;
+        let product = config.product(&case).map_err(|e| HubError::InvalidArgument(format!("{}: {e}", case.name)))?;
+        self.check_room(product.states().saturating_mul(config.horizon))?;
         let id = new_id();
         let dir = self.root.join(&id);
         let spec = SpecFile { experiment_id: id.clone(), case_name: case.name.clone(), case_toml: case.source, config };

@@ -288,23 +288,32 @@ impl LoadedRun {
         let baseline: Option<BaselineConfig> =
             if dir.join("baseline.json").exists() { Some(read_json(dir, "baseline.json")?) } else { None };
         let ours: Option<RunConfig> = if baseline.is_none() { Some(read_json(dir, "config.json")?) } else { None };
+        if let Some(config) = &ours {
+            config.validate().map_err(|e| anyhow::anyhow!("{}: config.json: {e}", dir.display()))?;
+        }
         let (name, slip, horizon, semantics, seed) = match (&baseline, &ours) {
             (Some(b), _) => (&b.case, b.slip, b.horizon, b.semantics, b.settings.seed),
             (None, Some(c)) => (&c.case, c.slip, c.horizon, c.semantics, c.training.seed),
             (None, None) => unreachable!("one of the two was read"),
         };
-        anyhow::ensure!(horizon >= 1, "{}: the configuration's horizon must be at least 1", dir.display());
+        ltlzero::world::horizon_in_range(horizon as i64)
+            .map_err(|e| anyhow::anyhow!("{}: the configuration's horizon {e}", dir.display()))?;
         let saved: SavedPolicy = read_json(dir, "policy.json")?;
         anyhow::ensure!(
-            saved.train_horizon >= 1 && (saved.time_slots == 1 || saved.time_slots == saved.train_horizon),
-            "{}: policy.json: time_slots must be 1 or train_horizon (≥ 1)",
-            dir.display()
+            (1..=ltlzero::world::MAX_HORIZON).contains(&saved.train_horizon)
+                && (saved.time_slots == 1 || saved.time_slots == saved.train_horizon),
+            "{}: policy.json: time_slots must be 1 or train_horizon (from 1 to {})",
+            dir.display(),
+            ltlzero::world::MAX_HORIZON
         );
+        anyhow::ensure!((0.0..=1.0).contains(&slip), "{}: slip {slip}: not a probability in [0, 1]", dir.display());
         let case_path = dir.join("case.toml");
         let text =
             std::fs::read_to_string(&case_path).with_context(|| format!("{}: cannot read", case_path.display()))?;
         let case = Case::parse(&text, &case_path.display().to_string(), name)?;
         let product = Product::new(case.world.clone().with_slip(slip), &case.formula)?;
+        ltlzero::solver::check_table(&product, horizon.max(saved.time_slots))
+            .with_context(|| format!("{}: the run's tables", dir.display()))?;
         let table = PolicyTable::from_entries(&product, saved.time_slots, &saved.entries)
             .with_context(|| format!("{}: policy.json names states this case does not have", dir.display()))?;
         let method = match (baseline, ours) {

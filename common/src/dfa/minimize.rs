@@ -1,25 +1,29 @@
 //! Minimisation of a complete DFA by partition refinement (Moore), then a canonical
 //! renumbering: states in breadth-first order from the initial state, letters in order.
 
-use super::Dfa;
+use super::translate::Work;
+use super::{Dfa, TranslateError};
 use crate::letter::Letter;
 use std::collections::HashMap;
 
 /// Minimises the DFA given by `delta` (row-major, `states × letters`) whose every state is
-/// reachable from `initial`.
+/// reachable from `initial`. Each round of refinement is charged to `work`: a round costs
+/// a pass over the table, and there can be as many rounds as states.
 pub(super) fn minimize(
     atoms: Vec<String>,
     letters: Vec<Letter>,
     initial: u32,
     accepting: Vec<bool>,
     delta: Vec<u32>,
-) -> Dfa {
+    work: &mut Work,
+) -> Result<Dfa, TranslateError> {
     let width = letters.len();
     let n = accepting.len();
     // class[q]: the block of q; refine until the number of blocks stops growing.
     let mut class: Vec<u32> = accepting.iter().map(|&a| a as u32).collect();
     let mut blocks = count_distinct(&class);
     loop {
+        work.charge(delta.len() + n)?;
         let mut signatures: HashMap<Vec<u32>, u32> = HashMap::new();
         let refined: Vec<u32> = (0..n)
             .map(|q| {
@@ -68,7 +72,7 @@ pub(super) fn minimize(
         new_accepting.push(accepting[q]);
         new_delta.extend(delta[q * width..(q + 1) * width].iter().map(|&t| number[class[t as usize] as usize]));
     }
-    Dfa::from_parts(atoms, letters, 0, new_accepting, new_delta)
+    Ok(Dfa::from_parts(atoms, letters, 0, new_accepting, new_delta))
 }
 
 fn count_distinct(values: &[u32]) -> usize {

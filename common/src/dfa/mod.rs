@@ -11,7 +11,7 @@ mod minimize;
 mod translate;
 
 pub use export::{DfaJson, TransitionJson, guard_cover};
-pub use translate::MAX_OBLIGATIONS;
+pub use translate::{MAX_DFA_TRANSITIONS, MAX_EXPLORED_STATES, MAX_OBLIGATIONS, MAX_TRANSLATION_WORK};
 
 use crate::letter::{Letter, MAX_ATOMS};
 use crate::ltlf::Formula;
@@ -36,6 +36,13 @@ pub enum TranslateError {
     UnknownAtom { atom: String },
     #[error("the formula needs more than {MAX_OBLIGATIONS} distinct temporal obligations")]
     TooManyObligations,
+    #[error(
+        "the automaton grew past {states} states over {letters} letters before minimisation \
+         (at most {MAX_EXPLORED_STATES} states and {MAX_DFA_TRANSITIONS} transitions are explored)"
+    )]
+    TooManyStates { states: usize, letters: usize },
+    #[error("the translation took more than {MAX_TRANSLATION_WORK} steps; the formula is too large to translate")]
+    TooMuchWork,
     #[error("the alphabet is empty")]
     EmptyAlphabet,
     #[error("not a complete DFA table: {reason}")]
@@ -116,7 +123,7 @@ impl Dfa {
         if initial as usize >= states || delta.iter().any(|&t| t as usize >= states) {
             return invalid("a state index is out of range".into());
         }
-        Ok(minimize::minimize(atoms, letters, initial, accepting, delta))
+        minimize::minimize(atoms, letters, initial, accepting, delta, &mut translate::Work::default())
     }
 
     fn from_parts(

@@ -10,6 +10,12 @@
 //! accepts when the trace may end there, i.e. some cube holds only weak obligations. The
 //! start state owes one strong obligation on the whole formula, so it rejects: traces are
 //! non-empty. The reachable states are then minimised.
+//!
+//! A legal formula can still need exponentially many states or terms, so a translation
+//! is bounded: at most [`MAX_EXPLORED_STATES`] states before minimisation, at most
+//! [`MAX_DFA_TRANSITIONS`] transitions, and at most [`MAX_TRANSLATION_WORK`] term pairs
+//! combined; past a bound it is refused by name rather than left to run out of time or
+//! memory.
 
 use super::{Dfa, TranslateError, minimize};
 use crate::letter::{Letter, MAX_ATOMS};
@@ -35,6 +41,17 @@ enum Nnf {
 /// The most distinct obligations a translation may track (a cube is a `u128`).
 pub const MAX_OBLIGATIONS: usize = 128;
 
+/// The most automaton states a translation explores before minimising.
+pub const MAX_EXPLORED_STATES: usize = 1 << 16;
+
+/// The most transitions (states × letters) a translation tabulates before minimising.
+pub const MAX_DFA_TRANSITIONS: usize = 1 << 24;
+
+/// The most steps of its inner loops (terms combined, cubes compared, transitions
+/// refined) a translation may take: about half a second here (9 ns a step). The paper's
+/// formulas need at most about 50,000 (`learner bench translate`: under 0.5 ms).
+pub const MAX_TRANSLATION_WORK: u64 = 1 << 26;
+
 /// A conjunction of obligations, as a bit set over obligation indices.
 type Cube = u128;
 /// A minimal DNF over obligations: sorted, and no cube contains another. `[]` is false,
@@ -54,6 +71,11 @@ struct Translator<'a> {
     /// Bits of the strong obligations.
     strong: Cube,
     unfolded: HashMap<NodeId, Symbolic>,
+    /// The NNF of each subformula already translated, by address and polarity: `<->`
+    /// translates both polarities of its operands, which would otherwise take time
+    /// exponential in its nesting.
+    normalised: HashMap<(*const Formula, bool), NodeId>,
+    work: Work,
 }
 
 /// Builds the minimal DFA of `formula` over `letters`, each a bitmask over `atoms`
@@ -70,6 +92,8 @@ pub fn translate(formula: &Formula, atoms: Vec<String>, letters: Vec<Letter>) ->
         obligation_ids: HashMap::new(),
         strong: 0,
         unfolded: HashMap::new(),
+        normalised: HashMap::new(),
+        work: Work::default(),
     };
     t.intern(Nnf::True);
     t.intern(Nnf::False);
@@ -80,9 +104,12 @@ pub fn translate(formula: &Formula, atoms: Vec<String>, letters: Vec<Letter>) ->
     let mut delta: Vec<u32> = Vec::new();
     let mut next = 0;
     while next < states.len() {
+        if states.len() > MAX_EXPLORED_STATES || states.len() * letters.len() > MAX_DFA_TRANSITIONS {
+            return Err(TranslateError::TooManyStates { states: states.len(), letters: letters.len() });
+        }
         let successors = t.successors(&states[next].clone())?;
         for &letter in &letters {
-            let successor = on_letter(&successors, letter);
+            let successor = on_letter(&successors, letter, &mut t.work)?;
             let id = match index.get(&successor) {
                 Some(&id) => id,
                 None => {
@@ -97,7 +124,8 @@ pub fn translate(formula: &Formula, atoms: Vec<String>, letters: Vec<Letter>) ->
         next += 1;
     }
     let accepting: Vec<bool> = states.iter().map(|s| s.iter().any(|&cube| cube & t.strong == 0)).collect();
-    Ok(minimize::minimize(atoms, letters, 0, accepting, delta))
+    let mut work = std::mem::take(&mut t.work);
+    minimize::minimize(atoms, letters, 0, accepting, delta, &mut work)
 }
 
 impl Translator<'_> {
@@ -145,6 +173,16 @@ impl Translator<'_> {
 
     /// The NNF of `formula` (of its negation when `positive` is false).
     fn nnf(&mut self, formula: &Formula, positive: bool) -> Result<NodeId, TranslateError> {
+        let key = (formula as *const Formula, positive);
+        if let Some(&id) = self.normalised.get(&key) {
+            return Ok(id);
+        }
+        let id = self.normalise(formula, positive)?;
+        self.normalised.insert(key, id);
+        Ok(id)
+    }
+
+    fn normalise(&mut self, formula: &Formula, positive: bool) -> Result<NodeId, TranslateError> {
         use Formula as F;
         let p = positive;
         Ok(match formula {
@@ -261,17 +299,25 @@ impl Translator<'_> {
             Nnf::False => vec![],
             Nnf::Literal { atom, positive: true } => vec![Term { positive: 1 << atom, ..Term::TRUE }],
             Nnf::Literal { atom, positive: false } => vec![Term { negative: 1 << atom, ..Term::TRUE }],
-            Nnf::And(a, b) => and(&self.unfold(a)?, &self.unfold(b)?),
-            Nnf::Or(a, b) => or(&self.unfold(a)?, &self.unfold(b)?),
+            Nnf::And(a, b) => {
+                let (a, b) = (self.unfold(a)?, self.unfold(b)?);
+                and(&a, &b, &mut self.work)?
+            }
+            Nnf::Or(a, b) => {
+                let (a, b) = (self.unfold(a)?, self.unfold(b)?);
+                or(&a, &b, &mut self.work)?
+            }
             Nnf::Next(a) => only(self.obligation(a, true)?),
             Nnf::WeakNext(a) => only(self.obligation(a, false)?),
             Nnf::Until(a, b) => {
-                let hold = and(&self.unfold(a)?, &only(self.obligation(node, true)?));
-                or(&self.unfold(b)?, &hold)
+                let (a, b, next) = (self.unfold(a)?, self.unfold(b)?, only(self.obligation(node, true)?));
+                let hold = and(&a, &next, &mut self.work)?;
+                or(&b, &hold, &mut self.work)?
             }
             Nnf::Release(a, b) => {
-                let released = or(&self.unfold(a)?, &only(self.obligation(node, false)?));
-                and(&self.unfold(b)?, &released)
+                let (a, b, next) = (self.unfold(a)?, self.unfold(b)?, only(self.obligation(node, false)?));
+                let released = or(&a, &next, &mut self.work)?;
+                and(&b, &released, &mut self.work)?
             }
         };
         self.unfolded.insert(node, terms.clone());
@@ -288,11 +334,27 @@ impl Translator<'_> {
                 let i = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
                 let (node, _) = self.obligations[i];
-                conjunction = and(&conjunction, &self.unfold(node)?);
+                let unfolded = self.unfold(node)?;
+                conjunction = and(&conjunction, &unfolded, &mut self.work)?;
             }
-            result = or(&result, &conjunction);
+            result = or(&result, &conjunction, &mut self.work)?;
         }
         Ok(result)
+    }
+}
+
+/// Work done so far, in steps of the translation's and minimisation's inner loops, against
+/// [`MAX_TRANSLATION_WORK`].
+#[derive(Default)]
+pub(super) struct Work(u64);
+
+impl Work {
+    pub(super) fn charge(&mut self, steps: usize) -> Result<(), TranslateError> {
+        self.0 = self.0.saturating_add(steps as u64);
+        if self.0 > MAX_TRANSLATION_WORK {
+            return Err(TranslateError::TooMuchWork);
+        }
+        Ok(())
     }
 }
 
@@ -338,32 +400,43 @@ impl Term {
 }
 
 /// The state reached on `letter`: the obligations of the terms that letter satisfies.
-fn on_letter(successors: &Symbolic, letter: Letter) -> Dnf {
+fn on_letter(successors: &Symbolic, letter: Letter, work: &mut Work) -> Result<Dnf, TranslateError> {
+    work.charge(successors.len())?;
     absorb(
         successors.iter().filter(|t| t.holds_on(letter)).map(|t| t.obligations).collect(),
         |c| c.count_ones(),
         |a, b| a & b == *a,
+        work,
     )
 }
 
 /// Sorts, deduplicates and drops every item that contains another (absorption).
-fn absorb<T: Copy + Ord>(mut items: Vec<T>, size: impl Fn(&T) -> u32, within: impl Fn(&T, &T) -> bool) -> Vec<T> {
+fn absorb<T: Copy + Ord>(
+    mut items: Vec<T>,
+    size: impl Fn(&T) -> u32,
+    within: impl Fn(&T, &T) -> bool,
+    work: &mut Work,
+) -> Result<Vec<T>, TranslateError> {
+    work.charge(items.len())?;
     items.sort_by_key(|x| (size(x), *x));
     items.dedup();
     let mut kept: Vec<T> = Vec::with_capacity(items.len());
     for item in items {
+        work.charge(kept.len())?;
         if !kept.iter().any(|k| within(k, &item)) {
             kept.push(item);
         }
     }
     kept.sort_unstable();
-    kept
+    Ok(kept)
 }
 
-fn or(a: &Symbolic, b: &Symbolic) -> Symbolic {
-    absorb(a.iter().chain(b).copied().collect(), Term::size, Term::within)
+fn or(a: &Symbolic, b: &Symbolic, work: &mut Work) -> Result<Symbolic, TranslateError> {
+    absorb(a.iter().chain(b).copied().collect(), Term::size, Term::within, work)
 }
 
-fn and(a: &Symbolic, b: &Symbolic) -> Symbolic {
-    absorb(a.iter().flat_map(|&x| b.iter().filter_map(move |&y| x.conjoin(y))).collect(), Term::size, Term::within)
+fn and(a: &Symbolic, b: &Symbolic, work: &mut Work) -> Result<Symbolic, TranslateError> {
+    work.charge(a.len().saturating_mul(b.len()))?;
+    let pairs = a.iter().flat_map(|&x| b.iter().filter_map(move |&y| x.conjoin(y))).collect();
+    absorb(pairs, Term::size, Term::within, work)
 }

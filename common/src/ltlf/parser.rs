@@ -14,10 +14,18 @@
 //!
 //! Operators are upper case and atoms lower case, so `GFa` reads as `G F a` and `aUb` as
 //! `a U b`, as in Spot.
+//!
+//! Formulas come from users and peers, so the parser's work is bounded: a formula is at
+//! most [`MAX_FORMULA_BYTES`] long and nests at most [`MAX_FORMULA_DEPTH`] levels deep
+//! (operators and parentheses alike). Every later walk of the tree (printing, translation,
+//! semantics, dropping it) recurses no deeper than that.
 
 use super::syntax::Formula;
 use std::fmt;
 use std::ops::Range;
+
+/// How many characters of a long formula [`ParseError::render`] shows either side of the error.
+pub const RENDER_CONTEXT: usize = 40;
 
 /// A formula that does not parse, with the byte range of the offending text.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -45,18 +53,41 @@ impl ParseError {
     ///   F a &
     ///        ^
     /// ```
+    ///
+    /// A long formula is shown as a window of [`RENDER_CONTEXT`] characters either side of
+    /// the error, with `…` where text was left out.
     pub fn render(&self, source: &str) -> String {
         let start = self.column(source);
-        let width = source.get(self.span.clone()).map_or(1, |s| s.chars().count().max(1));
-        format!("{}\n  {}\n  {}{}", self.message, source, " ".repeat(start), "^".repeat(width))
+        let width = source.get(self.span.clone()).map_or(1, |s| s.chars().count().max(1)).min(RENDER_CONTEXT);
+        let chars = source.chars().count();
+        let from = start.saturating_sub(RENDER_CONTEXT);
+        let to = (start + width + RENDER_CONTEXT).min(chars);
+        let (before, after) = (if from > 0 { "…" } else { "" }, if to < chars { "…" } else { "" });
+        let shown: String = source.chars().skip(from).take(to - from).collect();
+        let indent = " ".repeat(start - from + before.chars().count());
+        format!("{}\n  {before}{shown}{after}\n  {indent}{}", self.message, "^".repeat(width))
     }
 }
 
+/// The longest formula text [`parse`] reads, in bytes.
+pub const MAX_FORMULA_BYTES: usize = 64 * 1024;
+
+/// The deepest formula tree [`parse`] accepts (`a` is one level, `a & b & c` three, `X X a`
+/// three). Operators and parentheses open at once may be twice as many: the fully
+/// parenthesised printout of a tree this deep has that many.
+pub const MAX_FORMULA_DEPTH: usize = 100;
+
 /// Parses an LTLf formula.
 pub fn parse(source: &str) -> Result<Formula, ParseError> {
+    if source.len() > MAX_FORMULA_BYTES {
+        return Err(ParseError::new(
+            format!("the formula is {} bytes long; at most {MAX_FORMULA_BYTES} are read", source.len()),
+            0..0,
+        ));
+    }
     let tokens = lex(source)?;
-    let mut parser = Parser { tokens, position: 0, source_len: source.len() };
-    let formula = parser.expression(0)?;
+    let mut parser = Parser { tokens, position: 0, source_len: source.len(), nesting: 0 };
+    let (formula, _) = parser.expression(0)?;
     match parser.peek() {
         None => Ok(formula),
         Some(token) if token.kind == Kind::RightParen => Err(ParseError::new("unmatched `)`", token.span.clone())),
@@ -199,6 +230,15 @@ struct Parser {
     tokens: Vec<Token>,
     position: usize,
     source_len: usize,
+    /// Operators and parentheses open around the current token.
+    nesting: usize,
+}
+
+/// A parsed subformula with the depth of its tree (a leaf is 1).
+type Parsed = (Formula, usize);
+
+fn too_deep(span: Range<usize>) -> ParseError {
+    ParseError::new(format!("the formula nests more than {MAX_FORMULA_DEPTH} levels deep"), span)
 }
 
 /// Binding power and right-associativity of a binary operator.
@@ -228,8 +268,22 @@ impl Parser {
         self.source_len..self.source_len
     }
 
-    fn expression(&mut self, min_power: u8) -> Result<Formula, ParseError> {
-        let mut lhs = self.unary()?;
+    /// Parses what the operator or parenthesis at `opener` encloses, one level deeper: past
+    /// twice [`MAX_FORMULA_DEPTH`] open levels the text is too deep. A level costs the
+    /// parser at most three frames, so its recursion is bounded too.
+    fn nested(
+        &mut self,
+        opener: &Range<usize>,
+        parse: impl FnOnce(&mut Parser) -> Result<Parsed, ParseError>,
+    ) -> Result<Parsed, ParseError> {
+        self.nesting += 1;
+        let parsed = if self.nesting > 2 * MAX_FORMULA_DEPTH { Err(too_deep(opener.clone())) } else { parse(self) };
+        self.nesting -= 1;
+        parsed
+    }
+
+    fn expression(&mut self, min_power: u8) -> Result<Parsed, ParseError> {
+        let (mut lhs, mut depth) = self.unary()?;
         while let Some(token) = self.peek() {
             let Some((power, right_assoc)) = binary_power(&token.kind) else {
                 break;
@@ -238,7 +292,12 @@ impl Parser {
                 break;
             }
             let op = self.advance().expect("peeked");
-            let rhs = self.operand_after(&op, if right_assoc { power } else { power + 1 })?;
+            let (rhs, rhs_depth) = self.operand_after(&op, if right_assoc { power } else { power + 1 })?;
+            // A left-associative chain deepens the tree without deepening the recursion.
+            depth = 1 + depth.max(rhs_depth);
+            if depth > MAX_FORMULA_DEPTH {
+                return Err(too_deep(op.span));
+            }
             let (a, b) = (Box::new(lhs), Box::new(rhs));
             lhs = match op.kind {
                 Kind::Iff => Formula::Iff(a, b),
@@ -252,21 +311,21 @@ impl Parser {
                 _ => unreachable!("binary_power accepted it"),
             };
         }
-        Ok(lhs)
+        Ok((lhs, depth))
     }
 
     /// Parses the operand that must follow `op`, naming `op` if it is missing.
-    fn operand_after(&mut self, op: &Token, min_power: u8) -> Result<Formula, ParseError> {
+    fn operand_after(&mut self, op: &Token, min_power: u8) -> Result<Parsed, ParseError> {
         match self.peek() {
             None => Err(ParseError::new(
                 format!("expected a formula after {}, found the end of the formula", op.kind),
                 self.end_span(),
             )),
-            Some(_) => self.expression(min_power),
+            Some(_) => self.nested(&op.span, |parser| parser.expression(min_power)),
         }
     }
 
-    fn unary(&mut self) -> Result<Formula, ParseError> {
+    fn unary(&mut self) -> Result<Parsed, ParseError> {
         let Some(token) = self.advance() else {
             return Err(ParseError::new("expected a formula, found the end of the formula", self.end_span()));
         };
@@ -277,20 +336,25 @@ impl Parser {
                     parser.end_span(),
                 ));
             }
-            Ok(make(Box::new(parser.unary()?)))
+            let (operand, depth) = parser.nested(&token.span, Parser::unary)?;
+            if depth + 1 > MAX_FORMULA_DEPTH {
+                return Err(too_deep(token.span.clone()));
+            }
+            Ok((make(Box::new(operand)), depth + 1))
         };
+        let leaf = |formula: Formula| Ok((formula, 1));
         match token.kind {
-            Kind::Atom(ref name) => Ok(Formula::Atom(name.clone())),
-            Kind::True => Ok(Formula::True),
-            Kind::False => Ok(Formula::False),
-            Kind::Last => Ok(Formula::Last),
+            Kind::Atom(ref name) => leaf(Formula::Atom(name.clone())),
+            Kind::True => leaf(Formula::True),
+            Kind::False => leaf(Formula::False),
+            Kind::Last => leaf(Formula::Last),
             Kind::Not => wrap(self, Formula::Not),
             Kind::Next => wrap(self, Formula::Next),
             Kind::WeakNext => wrap(self, Formula::WeakNext),
             Kind::Eventually => wrap(self, Formula::Eventually),
             Kind::Always => wrap(self, Formula::Always),
             Kind::LeftParen => {
-                let inner = self.expression(0)?;
+                let inner = self.nested(&token.span, |parser| parser.expression(0))?;
                 match self.advance() {
                     Some(Token { kind: Kind::RightParen, .. }) => Ok(inner),
                     Some(other) => {
@@ -383,5 +447,78 @@ mod tests {
         let e = parse("a & é").unwrap_err();
         assert_eq!(e.column("a & é"), 4);
         assert!(e.render("a & é").ends_with("\n      ^"));
+    }
+
+    /// Depth of a parsed tree, by an explicit stack (the tree may be as deep as allowed).
+    fn depth(f: &Formula) -> usize {
+        let mut deepest = 0;
+        let mut stack = vec![(f, 1)];
+        while let Some((f, d)) = stack.pop() {
+            deepest = deepest.max(d);
+            stack.extend(f.children().into_iter().map(|c| (c, d + 1)));
+        }
+        deepest
+    }
+
+    #[test]
+    fn nesting_is_refused_past_the_limit_in_every_shape() {
+        let at_limit = MAX_FORMULA_DEPTH;
+        let shapes: [(&str, fn(usize) -> String); 5] = [
+            ("prefix operators", |n| format!("{}a", "X ".repeat(n - 1))),
+            ("parentheses", |n| format!("{}a{}", "(".repeat(n - 1), ")".repeat(n - 1))),
+            ("a left-associative chain", |n| vec!["a"; n].join(" & ")),
+            ("a right-associative chain", |n| vec!["a"; n].join(" U ")),
+            ("negated parentheses", |n| format!("{}a{}", "!(".repeat(n / 2), ")".repeat(n / 2))),
+        ];
+        for (shape, make) in shapes {
+            let fits = make(at_limit);
+            let parsed = parse(&fits).unwrap_or_else(|e| panic!("{shape} at the limit: {}", e.message));
+            assert!(depth(&parsed) <= MAX_FORMULA_DEPTH, "{shape}");
+            for over in [2 * at_limit + 2, 10_000] {
+                let e = parse(&make(over)).expect_err(shape);
+                assert!(e.message.contains("nests more than 100 levels"), "{shape}: {}", e.message);
+            }
+        }
+    }
+
+    #[test]
+    fn a_tree_one_level_past_the_limit_is_refused_and_its_printout_at_the_limit_parses_back() {
+        let over = format!("{}a", "X ".repeat(MAX_FORMULA_DEPTH));
+        assert!(parse(&over).is_err());
+        // Each right operand of a printed binary node opens a parenthesis and an operator.
+        let mut deep = "a".to_string();
+        for _ in 1..MAX_FORMULA_DEPTH {
+            deep = format!("a & ({deep})");
+        }
+        let parsed = parse(&deep).unwrap();
+        assert_eq!(depth(&parsed), MAX_FORMULA_DEPTH);
+        assert_eq!(parse(&parsed.to_string()), Ok(parsed));
+    }
+
+    #[test]
+    fn a_deep_subformula_under_a_prefix_operator_is_refused_at_the_operator() {
+        let inner = vec!["a"; MAX_FORMULA_DEPTH].join(" & ");
+        let source = format!("G ({inner})");
+        let e = parse(&source).unwrap_err();
+        assert_eq!(e.span, 0..1, "{}", e.message);
+    }
+
+    #[test]
+    fn overlong_text_is_refused_before_it_is_read() {
+        let source = format!("a{}", " | a".repeat(MAX_FORMULA_BYTES / 4));
+        let e = parse(&source).unwrap_err();
+        assert!(e.message.contains("at most 65536"), "{}", e.message);
+    }
+
+    #[test]
+    fn a_long_formula_is_rendered_as_a_window_around_the_error() {
+        let source = format!("{}a & Q b{}", "a & ".repeat(200), " & a".repeat(200));
+        let e = parse(&source).unwrap_err();
+        let rendered = e.render(&source);
+        let lines: Vec<&str> = rendered.lines().collect();
+        assert!(lines[1].len() < 2 * RENDER_CONTEXT + 12, "{rendered}");
+        assert!(lines[1].starts_with("  …") && lines[1].ends_with('…'), "{rendered}");
+        let caret = lines[2].find('^').expect("a caret");
+        assert_eq!(lines[1].chars().nth(caret), Some('Q'), "{rendered}");
     }
 }

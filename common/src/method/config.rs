@@ -200,9 +200,8 @@ impl RunConfig {
                 "horizon" => {
                     horizon = value
                         .parse()
-                        .ok()
-                        .filter(|&t: &usize| t >= 1)
-                        .ok_or_else(|| format!("`horizon = {value}`: a horizon counts states and is at least 1"))?
+                        .map_err(|_| format!("`horizon = {value}`: not a whole number of states"))
+                        .and_then(|t| crate::world::horizon_in_range(t).map_err(|e| format!("`horizon = {e}`")))?
                 }
                 "semantics" => {
                     semantics = serde_json::from_value(serde_json::Value::String(value.clone()))
@@ -221,32 +220,33 @@ impl RunConfig {
         Ok(RunConfig { case: case.name.clone(), slip, horizon, semantics, preset, training })
     }
 
+    /// Refuses a configuration read back (spec.json, config.json, a welcome) that
+    /// [`RunConfig::build`] would not have made, naming the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&self.slip) {
+            return Err(format!("slip {}: not a probability in [0, 1]", self.slip));
+        }
+        crate::world::horizon_in_range(i64::try_from(self.horizon).unwrap_or(i64::MAX))
+            .map_err(|e| format!("horizon {e}"))?;
+        self.training.validate()
+    }
+
     /// The product this run searches: the case's world at this slip, with its formula; refused
     /// when the run's tables (a value per product state and time) would not fit in memory.
     pub fn product(&self, case: &crate::world::Case) -> Result<Product, ProductBuildError> {
         let product = Product::new(case.world.clone().with_slip(self.slip), &case.formula)?;
-        let states = product.states();
-        match states.checked_mul(self.horizon) {
-            Some(entries) if entries <= MAX_TABLE_ENTRIES => Ok(product),
-            _ => Err(ProductBuildError::TooLarge { horizon: self.horizon, states }),
-        }
+        crate::solver::check_table(&product, self.horizon)?;
+        Ok(product)
     }
 }
-
-/// The most (product state, time) entries a run's tables may hold: the exact solver and a
-/// time-aware search tree allocate about 13 bytes for each, so this is under a gigabyte.
-pub const MAX_TABLE_ENTRIES: usize = 1 << 26;
 
 /// Why a run's product cannot be built.
 #[derive(Debug, thiserror::Error)]
 pub enum ProductBuildError {
     #[error(transparent)]
     Formula(#[from] TranslateError),
-    #[error(
-        "horizon {horizon} × {states} product states needs more than {MAX_TABLE_ENTRIES} table entries \
-         (a value per state and time): lower `horizon`"
-    )]
-    TooLarge { horizon: usize, states: usize },
+    #[error(transparent)]
+    TooLarge(#[from] crate::solver::TableTooLarge),
 }
 
 /// Named configurations.
@@ -304,41 +304,63 @@ impl Preset {
     }
 }
 
+/// Upper bounds of the settings whose size a peer could otherwise choose to exhaust the
+/// memory or the time of the process that runs them (documented in docs/formats.md).
+pub const MAX_REPLAY_CAPACITY: usize = 1 << 22;
+pub const MAX_BATCH_SIZE: usize = 4096;
+pub const MAX_TRAIN_STEPS: f64 = 64.0;
+pub const MAX_SAMPLES_PER_INSERT: f64 = 1024.0;
+pub const MAX_SIMULATIONS: usize = 100_000;
+pub const MAX_FILTERS: usize = 256;
+pub const MAX_DENSE: usize = 4096;
+
 impl TrainingConfig {
     /// Refuses settings the training loop cannot run with, naming the setting.
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
-        let checks: [(bool, &str); 15] = [
+        let n = &self.network;
+        let checks: [(bool, &str); 17] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
-            (self.replay_capacity >= 1, "replay_capacity must be at least 1"),
-            (self.batch_size >= 1, "batch_size must be at least 1"),
             (
-                self.train_steps_per_episode.is_finite() && self.train_steps_per_episode >= 0.0,
-                "train_steps_per_episode must be a finite number ≥ 0",
+                (1..=MAX_REPLAY_CAPACITY).contains(&self.replay_capacity),
+                "replay_capacity must be at least 1 and at most 2^22",
+            ),
+            ((1..=MAX_BATCH_SIZE).contains(&self.batch_size), "batch_size must be at least 1 and at most 4096"),
+            (
+                (0.0..=MAX_TRAIN_STEPS).contains(&self.train_steps_per_episode),
+                "train_steps_per_episode must be a number from 0 to 64",
             ),
             (
-                self.samples_per_insert.is_none_or(|r| r.is_finite() && r >= 0.0),
-                "samples_per_insert must be a finite number ≥ 0",
+                self.samples_per_insert.is_none_or(|r| (0.0..=MAX_SAMPLES_PER_INSERT).contains(&r)),
+                "samples_per_insert must be a number from 0 to 1024",
             ),
             (self.statistics_every >= 1, "statistics_every must be at least 1"),
             (
-                self.statistics_max_seconds.is_finite() && self.statistics_max_seconds >= 0.0,
-                "statistics_max_seconds must be a finite number ≥ 0",
+                (0.0..=3600.0).contains(&self.statistics_max_seconds),
+                "statistics_max_seconds must be a number of seconds from 0 to 3600",
             ),
             (s.c_puct.is_finite() && s.c_puct >= 0.0, "search.c_puct must be a finite number ≥ 0"),
-            (s.c_growth.is_finite() && s.c_growth > 0.0, "search.c_growth must be positive"),
-            (s.simulations >= 1, "search.simulations must be at least 1"),
+            (s.c_growth > 0.0 && s.c_growth <= 2.0, "search.c_growth must be positive and at most 2"),
+            (
+                (1..=MAX_SIMULATIONS).contains(&s.simulations),
+                "search.simulations must be at least 1 and at most 100000",
+            ),
             (s.temperature.is_finite() && s.temperature > 0.0, "search.temperature must be positive"),
             (
                 s.success_reward.is_finite() && s.failure_value.is_finite() && s.unknown_leaf_value.is_finite(),
                 "search values must be finite",
             ),
             (
-                self.network.learning_rate > 0.0 && self.network.l2 >= 0.0,
-                "network.learning_rate must be positive and network.l2 ≥ 0",
+                n.learning_rate > 0.0 && n.learning_rate <= 10.0 && (0.0..=10.0).contains(&n.l2),
+                "network.learning_rate must be positive and network.l2 ≥ 0, both at most 10",
             ),
+            (
+                n.conv_filters.iter().all(|f| (1..=MAX_FILTERS).contains(f)),
+                "network.conv_filters must each be from 1 to 256",
+            ),
+            (n.dense.iter().all(|d| (1..=MAX_DENSE).contains(d)), "network.dense widths must each be from 1 to 4096"),
         ];
         match checks.iter().find(|(ok, _)| !ok) {
             Some((_, message)) => Err(message.to_string()),

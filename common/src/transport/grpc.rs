@@ -37,6 +37,9 @@ pub enum HubError {
     InvalidArgument(String),
     #[error("{0}")]
     FailedPrecondition(String),
+    /// A limit of the learner's (experiments, Start requests at once, memory) is reached.
+    #[error("{0}")]
+    ResourceExhausted(String),
     #[error("{0}")]
     Internal(String),
 }
@@ -47,6 +50,7 @@ impl From<HubError> for Status {
             HubError::NotFound(m) => Status::not_found(m),
             HubError::InvalidArgument(m) => Status::invalid_argument(m),
             HubError::FailedPrecondition(m) => Status::failed_precondition(m),
+            HubError::ResourceExhausted(m) => Status::resource_exhausted(m),
             HubError::Internal(m) => Status::internal(m),
         }
     }

@@ -103,12 +103,22 @@ const TMPFS_ROOT: &str = "/dev/shm/ltlzero-iceoryx2/";
 
 /// iceoryx2's global configuration, with its root in [`TMPFS_ROOT`] where /dev/shm
 /// exists. Every node of the learner and its actors must agree on it.
+///
+/// iceoryx2 by default scans and parses every node's files whenever a node is created or
+/// dropped or a service opened, to clean up after dead ones: a learner hosting hundreds of
+/// experiments (a node each) then took minutes to start and to stop, and each local actor
+/// paid the same scan to join. Here that cleanup is off, and done where it is needed:
+/// [`clean_up_dead_nodes`] once when a learner opens, and each server's liveness check
+/// removes the dead actors it finds.
 fn config() -> &'static iceoryx2::config::Config {
     static CONFIG: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
     CONFIG.get_or_init(|| {
         // iceoryx2 logs to stdout by itself (e.g. that no config file exists): errors only.
         set_log_level_from_env_or(LogLevel::Error);
         let mut config = iceoryx2::config::Config::global_config().clone();
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
         if std::path::Path::new("/dev/shm").is_dir() {
             if let Ok(root) = Path::new(TMPFS_ROOT.as_bytes()) {
                 config.global.set_root_path(&root);
@@ -413,7 +423,9 @@ pub fn serve(
         }
         if last_liveness.elapsed() >= Duration::from_secs(1) {
             last_liveness = Instant::now();
-            for run in dead_actors(&actors) {
+            // With no actors there is nothing to check: an idle experiment reads no node files.
+            let dead = if actors.is_empty() { Vec::new() } else { dead_actors(&actors) };
+            for run in dead {
                 tracing::info!(actor = %run, "a local actor died");
                 actors.remove(&run);
                 let _ = link.inbound.blocking_send(Inbound::Left { actor_run_id: run });
@@ -489,11 +501,31 @@ impl ShmServer {
         Ok((ShmServer { stop, thread }, link_tx))
     }
 
+    /// Asks the loop to end, without waiting: a learner with many experiments asks every
+    /// server first, so that they end together.
+    pub fn request_stop(&self) {
+        self.stop.request();
+    }
+
     /// Ends the loop and waits for it.
     pub fn stop(self) -> Result<(), ShmError> {
         self.stop.request();
         self.thread.join().map_err(|_| ShmError { what: "server thread".into(), reason: "panicked".into() })?
     }
+}
+
+/// Removes what dead nodes (processes that ended without cleaning up) left behind; returns
+/// how many there were.
+pub fn clean_up_dead_nodes() -> usize {
+    let mut dead = 0;
+    let _ = Node::<S>::list(config(), |state| {
+        if let NodeState::Dead(view) = state {
+            dead += 1;
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+    dead
 }
 
 /// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).

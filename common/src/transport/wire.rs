@@ -357,6 +357,7 @@ pub(super) fn spec_to_pb(spec: &ExperimentSpec) -> pb::ExperimentSpec {
 
 pub(super) fn spec_from_pb(message: pb::ExperimentSpec) -> Result<ExperimentSpec, WireError> {
     let config: RunConfig = serde_json::from_str(&message.config_json).map_err(|e| WireError::Config(e.to_string()))?;
+    config.validate().map_err(WireError::Config)?;
     Ok(ExperimentSpec {
         experiment_id: message.experiment_id,
         case_toml: message.case_toml,

@@ -33,6 +33,28 @@ use toml::Spanned;
 /// The most unlock-progress combinations a world may have (each multiplies the world's states).
 pub const MAX_PROGRESS_STATES: u64 = 4096;
 
+/// The longest case file read, in bytes (a 1000 × 1000 map is about 2 MB).
+pub const MAX_CASE_BYTES: usize = 16 << 20;
+
+/// The most cells a map may have.
+pub const MAX_MAP_CELLS: usize = 1 << 20;
+
+/// The longest horizon a case may ask for, in states.
+pub const MAX_HORIZON: usize = 1 << 16;
+
+/// The most world states (cells × unlock progress) a world may have.
+pub const MAX_WORLD_STATES: u64 = 1 << 24;
+
+/// A horizon as given (a file's value, a flag, a setting), if it is one: at least 1 and at
+/// most [`MAX_HORIZON`] states. The error says why not, for the caller to prefix with where.
+pub fn horizon_in_range(horizon: i64) -> Result<usize, String> {
+    match usize::try_from(horizon) {
+        Ok(t) if (1..=MAX_HORIZON).contains(&t) => Ok(t),
+        _ if horizon < 1 => Err(format!("{horizon}: a horizon counts the states of a trajectory and is at least 1")),
+        _ => Err(format!("{horizon}: a horizon is at most {MAX_HORIZON} states")),
+    }
+}
+
 /// A validated case study: a world, a formula, a horizon and how success is judged.
 #[derive(Clone, Debug)]
 pub struct Case {
@@ -198,6 +220,9 @@ fn legend_entry(key: &str, value: &Spanned<toml::Value>, at: &Located) -> Result
             };
             Ok(Symbol { labels, trap })
         }
+        toml::Value::Array(items) if items.len() > MAX_ATOMS => {
+            Err(here(format!("{} labels; a cell has at most {MAX_ATOMS}", items.len())))
+        }
         other => Ok(Symbol { labels: label_list(other)?, trap: false }),
     }
 }
@@ -205,9 +230,14 @@ fn legend_entry(key: &str, value: &Spanned<toml::Value>, at: &Located) -> Result
 impl Case {
     /// Reads and validates a case file.
     pub fn load(path: impl AsRef<Path>) -> Result<Case, CaseError> {
+        use std::io::Read;
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|reason| CaseError::Read { path: path.display().to_string(), reason })?;
+        let unreadable = |reason| CaseError::Read { path: path.display().to_string(), reason };
+        let mut text = String::new();
+        // One byte past the limit is enough to know the file is too long.
+        std::fs::File::open(path)
+            .and_then(|file| file.take(MAX_CASE_BYTES as u64 + 1).read_to_string(&mut text))
+            .map_err(unreadable)?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         Case::parse(&text, &path.display().to_string(), &stem)
     }
@@ -216,6 +246,9 @@ impl Case {
     /// case's name when the file has none.
     pub fn parse(text: &str, path: &str, default_name: &str) -> Result<Case, CaseError> {
         let at = Located { path, source: text };
+        if text.len() > MAX_CASE_BYTES {
+            return Err(at.at(MAX_CASE_BYTES, format!("the file is longer than {MAX_CASE_BYTES} bytes")));
+        }
         let raw: RawCase = toml::from_str(text).map_err(|e| {
             let offset = e.span().map_or(0, |s| s.start);
             at.at(offset, e.message().trim_end().to_string())
@@ -240,6 +273,9 @@ impl Case {
             }
             let symbol = legend_entry(key, value, &at)?;
             let ids = symbol.labels.iter().map(|l| label_id(l, &mut labels)).collect();
+            if labels.len() > MAX_ATOMS {
+                return Err(at.at(value.span().start, format!("legend: more than {MAX_ATOMS} distinct labels")));
+            }
             symbols.insert(key.as_str(), (ids, symbol.trap));
         }
 
@@ -282,7 +318,7 @@ impl Case {
         let map = raw.map.get_ref();
         let map_span = raw.map.span();
         let mut rows: Vec<Vec<(usize, &str)>> = Vec::new();
-        let mut line_start = 0;
+        let (mut line_start, mut tokens_seen) = (0, 0);
         for line in map.split_inclusive('\n') {
             let content = line.trim_end_matches(['\n', '\r']);
             let mut tokens = Vec::new();
@@ -297,7 +333,11 @@ impl Case {
                 let tab = line_start + content.find('\t').expect("contains");
                 return Err(at.inside(&map_span, map, tab, "map: separate symbols with spaces, not tabs"));
             }
+            tokens_seen += tokens.len();
             rows.push(tokens);
+            if tokens_seen > MAX_MAP_CELLS {
+                return Err(at.inside(&map_span, map, line_start, format!("map: more than {MAX_MAP_CELLS} cells")));
+            }
             line_start += line.len();
         }
         while rows.last().is_some_and(Vec::is_empty) {
@@ -327,7 +367,7 @@ impl Case {
                     symbol => match symbols.get(symbol) {
                         Some((ids, trap)) => CellSpec { wall: false, trap: *trap, labels: ids.clone() },
                         None => {
-                            let known: Vec<&str> = symbols.keys().copied().collect();
+                            let known: Vec<&str> = symbols.keys().copied().take(20).collect();
                             return Err(at.inside(
                                 &map_span,
                                 map,
@@ -344,16 +384,24 @@ impl Case {
             }
         }
         let rows_count = rows.len();
+        let progress_states = progress_states.expect("checked above");
+        if cells.len() as u64 * progress_states > MAX_WORLD_STATES {
+            return Err(at.at(
+                map_span.start,
+                format!(
+                    "map: {} cells × {progress_states} unlock combinations is more than {MAX_WORLD_STATES} world states",
+                    cells.len()
+                ),
+            ));
+        }
 
         // Dynamics, horizon.
         let slip = *raw.slip.get_ref();
         if !(0.0..=1.0).contains(&slip) {
             return Err(at.at(raw.slip.span().start, format!("slip: {slip} is not a probability in [0, 1]")));
         }
-        let horizon = *raw.horizon.get_ref();
-        if horizon < 1 {
-            return Err(at.at(raw.horizon.span().start, format!("horizon: {horizon} must be at least 1 (T states)")));
-        }
+        let horizon = horizon_in_range(*raw.horizon.get_ref())
+            .map_err(|e| at.at(raw.horizon.span().start, format!("horizon: {e}")))?;
 
         // Starts.
         let starts = match &raw.starts {
@@ -384,9 +432,9 @@ impl Case {
         }
 
         let paper_horizons = raw.paper.horizons.iter().chain(&raw.paper.deterministic_horizon);
-        if let Some(bad) = paper_horizons.into_iter().find(|&&t| t < 1) {
+        if let Some(bad) = paper_horizons.into_iter().find(|&&t| !(1..=MAX_HORIZON).contains(&t)) {
             let offset = text.find("[paper]").unwrap_or(0);
-            return Err(at.at(offset, format!("paper: horizon {bad} must be at least 1 (T states)")));
+            return Err(at.at(offset, format!("paper: horizon {bad} must be at least 1 and at most {MAX_HORIZON}")));
         }
 
         let world = World::new(rows_count, cols, cells, labels, unlocks, slip, starts);
@@ -396,7 +444,7 @@ impl Case {
             formula_text: formula_text.clone(),
             formula,
             world,
-            horizon: horizon as usize,
+            horizon,
             semantics: raw.semantics,
             paper: raw.paper,
             source: text.to_string(),
@@ -434,7 +482,7 @@ fn parse_starts(
     match spec.get_ref() {
         toml::Value::String(s) if s == "free-unlabeled" => Ok(default_starts(cells)),
         toml::Value::Array(items) => {
-            let mut starts = Vec::new();
+            let (mut starts, mut listed) = (Vec::new(), vec![false; cells.len()]);
             for item in items {
                 let pair = item.as_array().filter(|p| p.len() == 2).ok_or_else(|| here(shape.into()))?;
                 let coordinate = |v: &toml::Value| v.as_integer().filter(|&x| x >= 0).map(|x| x as usize);
@@ -448,7 +496,7 @@ fn parse_starts(
                 if cells[cell].wall {
                     return Err(here(format!("[{r}, {c}] is a wall")));
                 }
-                if !starts.contains(&cell) {
+                if !std::mem::replace(&mut listed[cell], true) {
                     starts.push(cell);
                 }
             }
@@ -560,10 +608,29 @@ d = { labels = ["d"], trap = true }
     fn paper_horizons_and_unlock_sizes_are_checked() {
         let e = error(&format!("{GOOD}[paper]\nhorizons = [10, 0]\n"));
         assert!(e.contains("paper: horizon 0 must be at least 1"), "{e}");
+        let e = error(&format!("{GOOD}[paper]\nhorizons = [10, 70000]\n"));
+        assert!(e.contains("paper: horizon 70000 must be at least 1 and at most 65536"), "{e}");
         let rule = "[[unlock]]\nlabel = \"z\"\non = \"a\"\nafter = [\"a\", \"d\", \"a\", \"d\", \"a\", \"d\", \"a\", \"d\"]\nthen = \"d\"\n";
         let e = error(&format!("{GOOD}{rule}{rule}"));
         assert!(e.contains("too many progress combinations"), "{e}");
         assert!(Case::parse(&format!("{GOOD}{rule}"), "w.toml", "w").is_ok(), "one such rule (257 values) is fine");
+    }
+
+    #[test]
+    fn sizes_past_their_limits_are_refused_by_name_and_place() {
+        let e = error(&GOOD.replace("horizon = 10", "horizon = 65537"));
+        assert_eq!(e, "w.toml:2:11: horizon: 65537: a horizon is at most 65536 states");
+        let wide = format!("{}\n", ". ".repeat(MAX_MAP_CELLS / 2 + 1));
+        let e = error(&GOOD.replace(". a .\nd # .\n", &format!("{wide}{wide}")));
+        assert_eq!(e, format!("w.toml:6:1: map: more than {MAX_MAP_CELLS} cells"));
+        let many: Vec<String> = (0..=MAX_ATOMS).map(|i| format!("\"l{i}\"")).collect();
+        let e = error(&format!("{GOOD}z = [{}]\n", many.join(", ")));
+        assert!(e.ends_with("legend.z: 65 labels; a cell has at most 64"), "{e}");
+        let e =
+            error(&format!("{GOOD}{}", (0..40).map(|i| format!("s{i} = [\"x{i}\", \"y{i}\"]\n")).collect::<String>()));
+        assert!(e.ends_with("legend: more than 64 distinct labels"), "{e}");
+        let e = error(&format!("{GOOD}# {}\n", "x".repeat(MAX_CASE_BYTES)));
+        assert!(e.ends_with(&format!("the file is longer than {MAX_CASE_BYTES} bytes")), "{e}");
     }
 
     #[test]

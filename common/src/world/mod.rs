@@ -14,7 +14,10 @@
 
 mod file;
 
-pub use file::{Case, CaseError, PaperReference};
+pub use file::{
+    Case, CaseError, MAX_CASE_BYTES, MAX_HORIZON, MAX_MAP_CELLS, MAX_PROGRESS_STATES, MAX_WORLD_STATES, PaperReference,
+    horizon_in_range,
+};
 
 use rand::Rng;
 use std::fmt;

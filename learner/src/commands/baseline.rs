@@ -55,6 +55,7 @@ impl BaselineRequest {
 /// the greedy policy's success on a terminal.
 pub fn train(case: &Case, config: &BaselineConfig, out: &Path, show_progress: bool) -> anyhow::Result<BaselineSummary> {
     let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
+    ltlzero::solver::check_table(&product, config.horizon)?;
     let bar = if show_progress && std::io::stderr().is_terminal() {
         let bar = ProgressBar::new_spinner();
         bar.set_style(ProgressStyle::with_template("{spinner} {elapsed_precise} {msg}").expect("a valid template"));

@@ -191,10 +191,9 @@ pub fn train(
     trainers: &[Trainer],
 ) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&slip), "--slip {slip}: not a probability in [0, 1]");
-    anyhow::ensure!(
-        horizon.is_none_or(|t| t >= 1),
-        "--horizon: a horizon counts the states of a trajectory and is at least 1"
-    );
+    if let Some(t) = horizon {
+        super::horizon_flag(t as i64)?;
+    }
     anyhow::ensure!(!trainers.is_empty(), "--actors: give at least one count");
     let preset = Preset::from(preset);
     let cases = load_case_dir(dir)?;

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 pub fn run(paths: &[PathBuf]) -> anyhow::Result<()> {
     for path in paths {
         let case = load_case(path)?;
-        let product = Product::of_case(&case)?;
+        let product = Product::of_case(&case).map_err(|e| anyhow::anyhow!("{}: formula: {e}", path.display()))?;
         let world = &case.world;
         let walls = (0..world.cells()).filter(|&c| world.is_wall(c)).count();
         let traps = (0..world.cells()).filter(|&c| world.is_trap(c)).count();

@@ -26,6 +26,7 @@ pub fn evaluate_at(
     runs: usize,
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> anyhow::Result<HorizonEvaluation> {
+    solver::check_table(&run.product, horizon).map_err(|e| anyhow::anyhow!("--horizon {horizon}: {e}"))?;
     let optimum = solver::solve(&run.product, horizon, run.semantics).start_values(&run.product);
     let valid = optimum.valid();
     let mut policy = run.policy();
@@ -43,12 +44,9 @@ pub fn evaluate_at(
 }
 
 pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool) -> anyhow::Result<()> {
-    if let Some(bad) = horizons.iter().find(|&&t| t < 1) {
-        anyhow::bail!("--horizon {bad}: a horizon counts the states of a trajectory and is at least 1");
-    }
+    let listed = horizons.iter().map(|&t| super::horizon_flag(t)).collect::<anyhow::Result<Vec<usize>>>()?;
     let run = LoadedRun::load(dir)?;
-    let horizons: Vec<usize> =
-        if horizons.is_empty() { vec![run.horizon] } else { horizons.iter().map(|&t| t as usize).collect() };
+    let horizons = if listed.is_empty() { vec![run.horizon] } else { listed };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run.seed ^ 0xe7a1);
     let mut results = Vec::new();
     for horizon in horizons {

@@ -13,7 +13,7 @@ pub(crate) mod train;
 
 use crate::cli::{BenchCommand, Cli, Command, ExperimentCommand};
 use anyhow::Context;
-use ltlzero::world::Case;
+use ltlzero::world::{Case, horizon_in_range};
 use std::path::Path;
 
 /// Resolves on Ctrl-C or SIGTERM (what a terminal, a service manager and Kubernetes send
@@ -78,6 +78,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             bench::train(&cases, slip, horizon, preset, seeds, max_seconds, &trainers)
         }
     }
+}
+
+/// A `--horizon` value, if it is one (see [`horizon_in_range`]).
+pub(crate) fn horizon_flag(horizon: i64) -> anyhow::Result<usize> {
+    horizon_in_range(horizon).map_err(|e| anyhow::anyhow!("--horizon {e}"))
 }
 
 /// Loads a case file; its error already names the file, line and column.

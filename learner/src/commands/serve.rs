@@ -2,7 +2,7 @@
 
 use crate::cli::ServeArgs;
 use crate::experiment::LoopOptions;
-use crate::hub::LearnerHub;
+use crate::hub::{HubLimits, LearnerHub};
 use anyhow::Context;
 use ltlzero::transport::grpc::{self, ServerOptions, ServerTls};
 use std::io::Write;
@@ -11,8 +11,8 @@ use std::time::Duration;
 
 pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
-        args.checkpoint_seconds.is_finite() && args.checkpoint_seconds > 0.0,
-        "--checkpoint-seconds {}: must be positive",
+        args.checkpoint_seconds > 0.0 && args.checkpoint_seconds <= 86_400.0,
+        "--checkpoint-seconds {}: a number of seconds above 0 and at most a day (86400)",
         args.checkpoint_seconds
     );
     let tls = match (&args.tls_cert, &args.tls_key) {
@@ -31,7 +31,12 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         inbound_bytes: (args.inbound_mib as usize) << 20,
         ..LoopOptions::default()
     };
-    let hub = Arc::new(LearnerHub::open(args.data_dir.clone(), options)?);
+    let limits = HubLimits {
+        experiments: args.max_experiments as usize,
+        starting: args.max_concurrent_starts as usize,
+        table_entries: usize::try_from(args.max_table_entries).unwrap_or(usize::MAX),
+    };
+    let hub = Arc::new(LearnerHub::open(args.data_dir.clone(), options, limits)?);
     let runtime = tokio::runtime::Runtime::new()?;
     let served = runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(&args.listen)

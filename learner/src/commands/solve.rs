@@ -2,7 +2,7 @@
 
 use super::load_case;
 use crate::cli::SemanticsArg;
-use anyhow::{bail, ensure};
+use anyhow::ensure;
 use ltlzero::product::{Product, Semantics};
 use ltlzero::solver;
 use ltlzero::world::Case;
@@ -44,10 +44,7 @@ impl SolveRequest {
         } else if horizon.is_empty() {
             Horizons::FromFile
         } else {
-            if let Some(bad) = horizon.iter().find(|&&t| t < 1) {
-                bail!("--horizon {bad}: a horizon counts the states of a trajectory and is at least 1");
-            }
-            Horizons::Listed(horizon.iter().map(|&t| t as usize).collect())
+            Horizons::Listed(horizon.iter().map(|&t| super::horizon_flag(t)).collect::<anyhow::Result<_>>()?)
         };
         let semantics = semantics.map(|s| match s {
             SemanticsArg::FirstAcceptance => Semantics::FirstAcceptance,
@@ -92,16 +89,17 @@ fn report(case: &Case, request: &SolveRequest) -> anyhow::Result<CaseReport> {
     let results = horizons
         .into_iter()
         .map(|horizon| {
+            solver::check_table(&product, horizon).map_err(|e| anyhow::anyhow!("{}: {e}", case.name))?;
             let starts = solver::solve(&product, horizon, semantics).start_values(&product);
-            HorizonReport {
+            Ok(HorizonReport {
                 horizon,
                 optimum: starts.mean_over_valid(),
                 optimum_over_candidates: starts.mean_over(product.world().starts()),
                 valid_starts: starts.valid().len(),
                 candidate_starts: starts.values.len(),
-            }
+            })
         })
-        .collect();
+        .collect::<anyhow::Result<_>>()?;
     Ok(CaseReport { case: case.name.clone(), slip: product.world().slip(), semantics, results })
 }
 

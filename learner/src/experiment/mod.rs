@@ -40,6 +40,11 @@ const _: () =
 const SPARE_EVALUATION_SHARE: u32 = 20;
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
+/// How long a loop with nothing to do waits for a message: with actors, whose silence it
+/// notices ([`SILENT_ACTOR`])...
+const ACTIVE_NAP: Duration = Duration::from_millis(100);
+/// ...and with none.
+const IDLE_NAP: Duration = Duration::from_secs(1);
 /// Training steps the loop may owe before it takes no more episodes until it has caught
 /// up: the samples-per-insert ratio holds, and actors, whose acknowledgements wait, slow
 /// down to the learner's pace.
@@ -123,6 +128,9 @@ impl StatusBoard {
 /// A running (or ended) experiment, as the hub holds it.
 pub struct ExperimentHandle {
     pub link: ExperimentLink,
+    /// (product state, time) entries its tables hold: what it weighs in the learner's
+    /// memory budget.
+    pub table_entries: usize,
     status: Arc<StatusBoard>,
     stop: Arc<AtomicBool>,
     shutdown: Arc<Shutdown>,
@@ -164,6 +172,12 @@ impl ExperimentHandle {
         self.shutdown.wake.notify_one();
     }
 
+    /// Asks the loop to checkpoint and end, without waiting: a learner with many
+    /// experiments asks them all first, so that they end together.
+    pub fn request_shutdown(&self) {
+        self.shutdown.request();
+    }
+
     /// Checkpoints and ends the loop without ending the experiment (it resumes when the
     /// learner restarts).
     pub fn shutdown(&self) {
@@ -179,6 +193,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     let (inbound_tx, inbound) = mpsc::channel(INBOUND_CAPACITY);
     let budget = InboundBudget::new(options.inbound_bytes);
     let mut engine = Engine::open(dir, spec, options)?;
+    let table_entries = engine.product.states().saturating_mul(engine.spec.config.horizon);
     let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
     engine.weights_tx = Some(weights_tx);
     let status = Arc::new(StatusBoard { status: Mutex::new(engine.status()), ended: std::sync::Condvar::new() });
@@ -197,7 +212,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
             .name(format!("experiment-{}", engine.id))
             .spawn(move || engine.run(inbound, &status, &stop, &shutdown))?
     };
-    Ok(ExperimentHandle { link, status, stop, shutdown, thread: Mutex::new(Some(thread)) })
+    Ok(ExperimentHandle { link, table_entries, status, stop, shutdown, thread: Mutex::new(Some(thread)) })
 }
 
 /// What the learner knows of one actor run.
@@ -379,11 +394,14 @@ impl Engine {
                     batch.push(message);
                 }
             } else {
+                // With no actor to forget, an idle loop wakes once a second (for its clocks:
+                // checkpoints, time budgets); hundreds of idle experiments then cost no CPU.
+                let nap = if self.actors.is_empty() { IDLE_NAP } else { ACTIVE_NAP };
                 let wait = async {
                     tokio::select! {
                         message = inbound.recv() => Some(message),
                         () = shutdown.wake.notified() => None,
-                        () = tokio::time::sleep(Duration::from_millis(100)) => None,
+                        () = tokio::time::sleep(nap) => None,
                     }
                 };
                 match runtime.block_on(wait) {
