@@ -36,12 +36,6 @@ pub struct HubLimits {
     pub table_entries: usize,
 }
 
-impl Default for HubLimits {
-    fn default() -> Self {
-        HubLimits { experiments: 64, starting: 2, table_entries: 4 * ltlzero::solver::MAX_TABLE_ENTRIES }
-    }
-}
-
 pub struct LearnerHub {
     root: PathBuf,
     options: LoopOptions,
@@ -65,10 +59,7 @@ fn host(dir: &Path, spec: SpecFile, options: &LoopOptions) -> anyhow::Result<(Ex
 impl LearnerHub {
     /// Opens a data directory, resuming every experiment in it.
     pub fn open(data_dir: PathBuf, options: LoopOptions, limits: HubLimits) -> anyhow::Result<LearnerHub> {
-        let dead = ltlzero::transport::shm::clean_up_dead_nodes();
-        if dead > 0 {
-            tracing::info!(nodes = dead, "removed what dead shared-memory nodes left behind");
-        }
+        ltlzero::transport::shm::clean_up_dead_nodes();
         let root = data_dir.join("experiments");
         std::fs::create_dir_all(&root).with_context(|| format!("{}: cannot create", root.display()))?;
         let (mut experiments, mut local) = (BTreeMap::new(), Vec::new());

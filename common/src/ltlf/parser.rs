@@ -463,7 +463,9 @@ mod tests {
     #[test]
     fn nesting_is_refused_past_the_limit_in_every_shape() {
         let at_limit = MAX_FORMULA_DEPTH;
-        let shapes: [(&str, fn(usize) -> String); 5] = [
+        // A shape's name, and its text nesting n levels deep.
+        type Shape = (&'static str, fn(usize) -> String);
+        let shapes: [Shape; 5] = [
             ("prefix operators", |n| format!("{}a", "X ".repeat(n - 1))),
             ("parentheses", |n| format!("{}a{}", "(".repeat(n - 1), ")".repeat(n - 1))),
             ("a left-associative chain", |n| vec!["a"; n].join(" & ")),

@@ -514,9 +514,9 @@ impl ShmServer {
     }
 }
 
-/// Removes what dead nodes (processes that ended without cleaning up) left behind; returns
-/// how many there were.
-pub fn clean_up_dead_nodes() -> usize {
+/// Removes what dead nodes (processes that ended without cleaning up) left behind: once
+/// per process that serves experiments, before it does.
+pub fn clean_up_dead_nodes() {
     let mut dead = 0;
     let _ = Node::<S>::list(config(), |state| {
         if let NodeState::Dead(view) = state {
@@ -525,7 +525,9 @@ pub fn clean_up_dead_nodes() -> usize {
         }
         CallbackProgression::Continue
     });
-    dead
+    if dead > 0 {
+        tracing::info!(nodes = dead, "removed what dead shared-memory nodes left behind");
+    }
 }
 
 /// Actors whose node iceoryx2 reports dead (the process ended without cleaning up).

@@ -267,6 +267,7 @@ impl LocalRun {
     pub(crate) fn start(dir: &std::path::Path, spec: SpecFile, actors: usize) -> anyhow::Result<LocalRun> {
         let id = spec.experiment_id.clone();
         // The server subscribes and the actors start while the loop opens.
+        ltlzero::transport::shm::clean_up_dead_nodes();
         let (shm, link_tx) = ShmServer::start(&id)?;
         let children = spawn_local_actors(&id, actors)?;
         let handle = experiment::launch(dir, spec, LoopOptions::default())?;
