@@ -142,6 +142,7 @@ fn help_teaches_with_examples() {
 #[test]
 fn deep_and_explosive_formulas_are_refused_by_name_not_by_a_crash() {
     let dir = ltlzero_tests::scratch_dir("deep-formula-cli");
+    std::fs::create_dir_all(&dir).unwrap();
     let deep = format!("{}a", "X ".repeat(20_000));
     let path = dir.join("deep.toml");
     let case = |formula: &str| {

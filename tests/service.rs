@@ -7,7 +7,7 @@ use ltlzero::method::episode::{Episode, EpisodeStep};
 use ltlzero::method::search::NodeDelta;
 use ltlzero::product::ProductState;
 use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
-use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, ToActor};
+use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, StartRequest, ToActor};
 use ltlzero::world::CellIndex;
 use ltlzero_tests::{Spawned, binary, case_path, command, free_port, scratch_dir, tls_material, wait_until};
 use serde_json::Value;
@@ -396,7 +396,7 @@ fn bad_tokens_and_malformed_or_oversized_episodes_are_refused_and_the_learner_ke
     // A horizon whose tables would not fit in memory is refused by name, not allocated.
     let huge = ctl(port, &["start", case_path("office_world").to_str().unwrap(), "--set", "horizon=100000000"]);
     assert!(!huge.status.success());
-    assert!(String::from_utf8_lossy(&huge.stderr).contains("lower `horizon`"), "{huge:?}");
+    assert!(String::from_utf8_lossy(&huge.stderr).contains("a horizon is at most 65536 states"), "{huge:?}");
     assert_eq!(status(port, &id)["state"], "running", "the learner kept serving");
     std::fs::remove_dir_all(&data).unwrap();
 }
@@ -472,10 +472,28 @@ fn a_deeply_nested_formula_is_refused_while_another_experiment_keeps_training() 
     let _actor = actor(port);
     wait_until(60.0, "the first episodes", || episodes(port, &id) > 0);
     let deep = case_with_formula(&data, "office_world", &format!("{}a", "F ".repeat(20_000)));
-    let refused = ctl(port, &["start", deep.to_str().unwrap()]);
-    let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(!refused.status.success(), "{stderr}");
-    assert!(stderr.contains("invalid argument") && stderr.contains("nests more than 100 levels"), "{stderr}");
+    // `ctl start` refuses the file itself, located, before it sends anything...
+    let local = ctl(port, &["start", deep.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&local.stderr);
+    assert_eq!(local.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{}:5:", deep.display())) && stderr.contains("nests more than 100 levels"),
+        "{stderr}"
+    );
+    // ...so the learner is sent the same text by a client of the test's own.
+    let request = StartRequest {
+        case_toml: std::fs::read_to_string(&deep).unwrap(),
+        case_name: "deep".into(),
+        settings: Vec::new(),
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let refused = runtime.block_on(async {
+        let mut options = ClientOptions::new(format!("http://127.0.0.1:{port}"));
+        options.token = Some(TOKEN.into());
+        LearnerClient::connect(&options).await.unwrap().start(&request).await
+    });
+    let error = refused.expect_err("a deep formula is refused").to_string();
+    assert!(error.contains("invalid argument") && error.contains("nests more than 100 levels"), "{error}");
     // A second experiment fits the limit of two; a third does not.
     start(port, "sequential_delivery_0", &["slip=1"]);
     let third = ctl(port, &["start", case_path("sequential_delivery_1").to_str().unwrap()]);

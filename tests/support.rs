@@ -34,8 +34,29 @@ pub fn required_input(path: PathBuf, what: &str) -> Option<PathBuf> {
     None
 }
 
+/// What cargo sets in a test's environment (a name ending in `_` stands for a prefix).
+const SET_FOR_A_TEST: &[&str] = &[
+    "CARGO_MANIFEST_DIR",
+    "CARGO_MANIFEST_PATH",
+    "CARGO_MANIFEST_LINKS",
+    "CARGO_PKG_",
+    "CARGO_CRATE_NAME",
+    "CARGO_BIN_NAME",
+    "CARGO_BIN_EXE_",
+    "CARGO_PRIMARY_PACKAGE",
+    "CARGO_TARGET_TMPDIR",
+    "CARGO_RUSTC_CURRENT_DIR",
+    "OUT_DIR",
+];
+
 /// The path of a workspace binary, built (once per test process) with the profile these
 /// tests were built with.
+///
+/// The build selects the whole workspace, as `cargo test --workspace` does, so that features
+/// unify the same way and the test run's artifacts are reused (a `--package` build unifies
+/// fewer features and recompiles candle). It also leaves out the variables cargo sets for a
+/// running test: build scripts that watch them (ring watches `CARGO_MANIFEST_DIR`) would
+/// otherwise rerun and rebuild everything above them.
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: OnceLock<std::sync::Mutex<Vec<(String, PathBuf)>>> = OnceLock::new();
     let built = BUILT.get_or_init(Default::default);
@@ -43,7 +64,14 @@ pub fn binary(name: &str) -> PathBuf {
     if let Some((_, path)) = built.iter().find(|(n, _)| n == name) {
         return path.clone();
     }
-    let mut build = escargot::CargoBuild::new().package(name).bin(name).manifest_path(workspace().join("Cargo.toml"));
+    let mut build =
+        escargot::CargoBuild::new().arg("--workspace").bin(name).manifest_path(workspace().join("Cargo.toml"));
+    for (key, _) in std::env::vars_os() {
+        let key = key.to_string_lossy();
+        if SET_FOR_A_TEST.iter().any(|set| key == *set || (set.ends_with('_') && key.starts_with(set))) {
+            build = build.env_remove(&*key);
+        }
+    }
     if !cfg!(debug_assertions) {
         build = build.release();
     }

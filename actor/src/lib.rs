@@ -19,6 +19,7 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use clap::{Args, Parser, Subcommand};
 use ltlzero::transport::LinkError;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// Plays Monte-Carlo tree search episodes on a case's product MDP for a learner: the
@@ -67,6 +68,11 @@ pub struct RunArgs {
     /// Exit once the joined experiment ends, instead of waiting for the next.
     #[arg(long)]
     pub exit_when_done: bool,
+    /// Append a line `<experiment id> <actor run id> <sequence>` to FILE for every episode
+    /// the learner acknowledged while the experiment ran (it logs an episode before it
+    /// acknowledges it), for audits such as `learner bench chaos`.
+    #[arg(long, value_name = "FILE")]
+    pub acknowledged: Option<PathBuf>,
 }
 
 /// Sets `RAYON_NUM_THREADS`, when it is unset, to `threads` or else the count candle would
@@ -104,38 +110,74 @@ pub fn init_logging(default_level: &str) {
         .init();
 }
 
-/// Plays episodes until the experiment ends (with --exit-when-done or --experiment) or forever.
+/// Set by SIGTERM or SIGINT: the actor leaves its session at the next move and exits, so
+/// that its shared-memory node and channels go with it (a killed actor leaves them for the
+/// learner to clean up) and its learner sees it leave at once.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_stop_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// Whether SIGTERM or SIGINT has asked this actor to stop.
+pub(crate) fn stop_requested() -> bool {
+    STOP.load(Ordering::SeqCst)
+}
+
+/// Sleeps for `duration`, or less if a stop is requested.
+fn pause(duration: Duration) {
+    let until = std::time::Instant::now() + duration;
+    while !stop_requested() && std::time::Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50).min(until.saturating_duration_since(std::time::Instant::now())));
+    }
+}
+
+/// Plays episodes until the experiment ends (with --exit-when-done or --experiment), or until
+/// SIGTERM or SIGINT, or forever.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGTERM, on_stop_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGINT, on_stop_signal as *const () as libc::sighandler_t);
+    }
     let target = play::Target::from_args(args)?;
+    let mut audit = match &args.acknowledged {
+        Some(path) => Some(play::AckAudit::open(path)?),
+        None => None,
+    };
     const FIRST_BACKOFF: Duration = Duration::from_millis(200);
     const MAX_BACKOFF: Duration = Duration::from_secs(10);
     let mut backoff = FIRST_BACKOFF;
     loop {
+        if stop_requested() {
+            tracing::info!("stopping on a signal");
+            return Ok(());
+        }
         let run_id = format!("a{:016x}", rand::random::<u64>());
         let began = std::time::Instant::now();
-        let ended = play::session(&target, &run_id);
+        let ended = play::session(&target, &run_id, audit.as_mut());
         // A session that lasted had reached the learner: the next failure starts afresh.
         if began.elapsed() > MAX_BACKOFF {
             backoff = FIRST_BACKOFF;
         }
         match ended {
-            Ok(()) if args.exit_when_done || args.experiment.is_some() => return Ok(()),
+            Ok(()) if args.exit_when_done || args.experiment.is_some() || stop_requested() => return Ok(()),
             Ok(()) => {
                 backoff = FIRST_BACKOFF;
                 tracing::info!("the experiment ended; waiting for the next one");
-                std::thread::sleep(Duration::from_secs(1));
+                pause(Duration::from_secs(1));
             }
             Err(LinkError::Refused(reason)) => anyhow::bail!("the learner refused this actor: {reason}"),
             Err(LinkError::NoExperiment(reason)) if args.exit_when_done => anyhow::bail!("{reason}"),
             Err(LinkError::NoExperiment(reason)) => {
                 tracing::info!(%reason, "waiting for an experiment");
-                std::thread::sleep(Duration::from_secs(1));
+                pause(Duration::from_secs(1));
             }
             Err(e) => {
                 // Growing backoff with jitter, so that many actors do not return at once.
                 let pause = backoff.mul_f64(0.5 + rand::random::<f64>());
                 tracing::warn!(error = %e, retry_in = format!("{:.1} s", pause.as_secs_f64()), "learner unavailable");
-                std::thread::sleep(pause);
+                self::pause(pause);
                 backoff = (backoff * 2).min(MAX_BACKOFF);
             }
         }

@@ -75,8 +75,32 @@ fn join(target: &Target, run_id: &str) -> Result<(Box<dyn ActorLink>, Welcome), 
     }
 }
 
+/// `--acknowledged`: the episodes the learner acknowledged as logged, a line each.
+pub struct AckAudit {
+    file: std::fs::File,
+}
+
+impl AckAudit {
+    pub fn open(path: &std::path::Path) -> anyhow::Result<AckAudit> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("{}: cannot open for appending", path.display()))?;
+        Ok(AckAudit { file })
+    }
+
+    /// One line per write, so that lines of actors sharing the file do not mix.
+    fn record(&mut self, experiment: &str, run_id: &str, sequence: u64) -> Result<(), LinkError> {
+        use std::io::Write;
+        self.file
+            .write_all(format!("{experiment} {run_id} {sequence}\n").as_bytes())
+            .map_err(|e| fatal(format!("--acknowledged: {e}")))
+    }
+}
+
 /// Plays until the experiment ends (`Ok`) or the link fails.
-pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
+pub fn session(target: &Target, run_id: &str, mut audit: Option<&mut AckAudit>) -> Result<(), LinkError> {
     let (mut link, welcome) = join(target, run_id)?;
     let spec = welcome.spec;
     let config = &spec.config;
@@ -93,7 +117,14 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
     // What the other actors found before this one joined.
     absorb(generator.tree_mut(), &welcome.snapshot, bellman);
     let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed).map_err(fatal)?;
-    let mut state = State { net, version: 0, starts: welcome.starts.into(), stop: false, shared: Vec::new() };
+    let mut state = State {
+        net,
+        version: 0,
+        starts: welcome.starts.into(),
+        stop: false,
+        shared: Vec::new(),
+        acknowledged: Vec::new(),
+    };
     state.load(&welcome.weights)?;
     let mut sequence = 0;
     let mut reports = StatisticsSchedule::new(&config.training);
@@ -101,11 +132,19 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         while let Some(message) = link.recv(Duration::ZERO)? {
             state.apply(message)?;
         }
+        if let Some(audit) = audit.as_deref_mut() {
+            for sequence in state.acknowledged.drain(..) {
+                audit.record(&spec.experiment_id, run_id, sequence)?;
+            }
+        }
         for report in state.shared.drain(..) {
             absorb(generator.tree_mut(), &report, bellman);
         }
         if state.stop {
             tracing::info!(experiment = %spec.experiment_id, episodes = sequence, "the learner says stop");
+            return Ok(());
+        }
+        if super::stop_requested() {
             return Ok(());
         }
         let Some(start) = state.starts.pop_front() else {
@@ -115,6 +154,9 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
                 if let Some(message) = link.recv(Duration::from_secs(1))? {
                     state.apply(message)?;
                     break;
+                }
+                if super::stop_requested() {
+                    return Ok(());
                 }
                 if waiting.elapsed() > SILENCE {
                     return Err(LinkError::Transient(format!("no acknowledgement from the learner in {SILENCE:?}")));
@@ -133,6 +175,9 @@ pub fn session(target: &Target, run_id: &str) -> Result<(), LinkError> {
         let (mut arrived, mut failed) = (Vec::new(), None);
         let played = generator
             .run_unless(start, &state.net, &mut |tree| loop {
+                if super::stop_requested() {
+                    return true;
+                }
                 match link.recv(Duration::ZERO) {
                     Ok(Some(mut message)) => {
                         for report in take_shared(&mut message) {
@@ -253,6 +298,8 @@ struct State {
     stop: bool,
     /// Other actors' statistics, forwarded with the acknowledgements, not yet absorbed.
     shared: Vec<Arc<Vec<NodeDelta>>>,
+    /// Sequences acknowledged while the experiment ran (so logged), not yet audited.
+    acknowledged: Vec<u64>,
 }
 
 impl State {
@@ -268,6 +315,9 @@ impl State {
         self.shared.extend(take_shared(&mut message));
         match message {
             ToActor::Ack(ack) => {
+                if !ack.stop {
+                    self.acknowledged.push(ack.sequence);
+                }
                 self.starts.extend(ack.next_start);
                 self.stop |= ack.stop;
                 Ok(())

@@ -581,6 +581,52 @@ pub enum BenchCommand {
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
         settings: Vec<(String, String)>,
     },
+    /// A soak of faults against `learner serve`, checked at the end: actors over gRPC (each
+    /// in a network namespace of its own) and over shared memory train one experiment after
+    /// another while a seeded schedule SIGKILLs actors (every 10–30 s), SIGKILLs and restarts
+    /// the learner and cuts an actor's link for 10–25 s (one of each per 4 minutes), and fills
+    /// the learner's disk, a small tmpfs, for 20 s (one per 20 minutes). At the end it stops
+    /// everything by SIGTERM and checks that every episode an actor saw acknowledged is in its
+    /// experiment's log, no log is damaged, the last experiment reached its target, no process
+    /// or shared-memory file is left, the learner's memory stayed bounded, and no log shows a
+    /// panic; it prints each fault, the recovery times, and exits 1 if anything failed.
+    ///
+    /// Namespaces and the tmpfs need root and iproute2; without them the soak runs on loopback
+    /// and the ordinary disk and says which faults it skipped.
+    ///
+    /// Example: sudo learner bench chaos --minutes 20
+    Chaos {
+        /// Length of the fault schedule; the soak then waits for the running experiment to
+        /// reach its target.
+        #[arg(long, default_value_t = 20.0, value_parser = positive_minutes)]
+        minutes: f64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "cases/office_world.toml")]
+        case: PathBuf,
+        /// Actors over gRPC, each in a network namespace of its own.
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(0..=8))]
+        remote_actors: u32,
+        /// Actors over shared memory, beside the learner.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
+        local_actors: u32,
+        /// A setting of every experiment, as `ctl start --set` takes it, over the soak's own
+        /// (slip=0.8, horizon=100, target_fraction=0.95, max_seconds=3600); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+        settings: Vec<(String, String)>,
+        /// Size of the learner's disk (a tmpfs), in MiB.
+        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u64).range(16..=65536))]
+        disk_mib: u64,
+        /// Seconds the last experiment may take to reach its target after the schedule.
+        #[arg(long, default_value_t = 600.0)]
+        settle_seconds: f64,
+        /// The learner's resident memory must stay under this (MiB).
+        #[arg(long, default_value_t = 2048.0)]
+        max_resident_mib: f64,
+        /// Where the logs, the acknowledgement files and the disk go (emptied first).
+        #[arg(long, default_value = "chaos-soak")]
+        work_dir: PathBuf,
+    },
     /// Time LTLf → minimal DFA translation for every case file's formula.
     ///
     /// Example: learner bench translate --cases cases --repeat 200
@@ -598,6 +644,14 @@ pub enum BenchCommand {
 pub enum PresetArg {
     Paper,
     Best,
+}
+
+/// `--minutes`: a positive, finite number.
+fn positive_minutes(flag: &str) -> Result<f64, String> {
+    match flag.parse::<f64>() {
+        Ok(m) if m.is_finite() && m > 0.0 => Ok(m),
+        _ => Err("expected a positive number of minutes, e.g. 20 or 0.5".into()),
+    }
 }
 
 /// A `--set KEY=VALUE` flag, trimmed.

@@ -115,6 +115,7 @@ impl LearnerHub {
                 tracing::warn!(error = %e, "a shared-memory server ended with an error");
             }
         }
+        tracing::debug!("every shared-memory server ended");
         let all: Vec<_> = self.experiments.lock().expect("experiments lock").values().cloned().collect();
         all.iter().for_each(|handle| handle.request_shutdown());
         for handle in all {

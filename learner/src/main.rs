@@ -4,12 +4,15 @@
 //! them into a request and runs it. Errors reach `main` as `anyhow` errors and are printed
 //! to stderr; machine-readable output goes to stdout alone.
 
+mod chaos;
+mod children;
 mod cli;
 mod commands;
 mod experiment;
 mod hub;
 mod pictures;
 mod run_dir;
+mod stats;
 mod suite;
 
 use clap::Parser;

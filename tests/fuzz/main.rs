@@ -1,7 +1,7 @@
 //! `fuzz`: runs the fuzz targets for as long as one likes.
 //!
-//! cargo run --release -p ltlzero-tests --bin fuzz -- --minutes 10            # every target, 10 min each
-//! cargo run --release -p ltlzero-tests --bin fuzz -- --target formula --inputs 100000
+//! cargo build --release --workspace --bins && target/release/fuzz --minutes 10   # every target, 10 min each
+//! target/release/fuzz --target formula --inputs 100000
 //!
 //! Prints, per target, the inputs tried, how many were accepted, the time and the crashes;
 //! exits 1 if any input crashed a target or took longer than --slow-seconds (saved under

@@ -479,7 +479,7 @@ impl SearchTree {
             for d in deltas {
                 let Some(slot) = self.slot(d.key).filter(|&s| reported.touched.contains(s)) else { continue };
                 for a in 0..ACTIONS {
-                    reported.visits[slot][a] += d.visits[a];
+                    reported.visits[slot][a] = reported.visits[slot][a].saturating_add(d.visits[a]);
                     reported.value_sum[slot][a] += d.value_sum[a];
                 }
                 for &(action, successor, count) in &d.successors {

@@ -355,13 +355,30 @@ pub async fn serve<H: Hub>(
     if let Some(tls) = options.tls {
         server = server.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(tls.cert_pem, tls.key_pem)))?;
     }
-    server
+    let mut closed = health_closing;
+    let served = server
         .add_service(InterceptedService::new(health_service, authorise.clone()))
         .add_service(InterceptedService::new(reflection, authorise))
         .add_service(learner)
-        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
-        .await
+        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown);
+    // A graceful shutdown waits for every connection to close, and one whose peer went
+    // silent (a cut link, a client that no longer polls) only closes when keepalive gives
+    // up, 20 s on: past a short grace the remaining connections are dropped.
+    let grace = async {
+        let _ = closed.wait_for(|c| *c).await;
+        tokio::time::sleep(SHUTDOWN_GRACE).await;
+    };
+    tokio::select! {
+        served = served => served,
+        () = grace => {
+            tracing::info!(grace = ?SHUTDOWN_GRACE, "connections still open after the grace period are dropped");
+            Ok(())
+        }
+    }
 }
+
+/// How long a shutting-down server waits for open connections to close.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
 /// How a client reaches a learner.
 #[derive(Clone, Debug)]

@@ -53,6 +53,22 @@ pub struct EpisodeReport {
     pub statistics: Vec<NodeDelta>,
 }
 
+/// The longest actor run id a learner takes.
+pub const MAX_RUN_ID_BYTES: usize = 64;
+
+/// Whether `id` may name an actor run: 1 to [`MAX_RUN_ID_BYTES`] ASCII letters, digits, `-`
+/// or `_`. It becomes part of a shared-memory channel's name, and appears in logs and status.
+pub fn check_run_id(id: &str) -> Result<(), String> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+    if id.is_empty() || id.len() > MAX_RUN_ID_BYTES || !id.chars().all(allowed) {
+        return Err(format!(
+            "an actor run id is 1 to {MAX_RUN_ID_BYTES} ASCII letters, digits, `-` or `_` (got {} bytes)",
+            id.len()
+        ));
+    }
+    Ok(())
+}
+
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct JoinRequest {
     /// `None`: any running experiment.
@@ -298,6 +314,15 @@ impl ExperimentLink {
 mod tests {
     use super::*;
     use std::time::Duration;
+
+    /// A run id names a shared-memory channel: what an actor makes passes, the rest is refused.
+    #[test]
+    fn run_ids_are_short_plain_names() {
+        assert!(check_run_id("a0123456789abcdef").is_ok() && check_run_id("worker_7-b").is_ok());
+        for bad in ["", "a/b", "a b", "é", &"x".repeat(65)] {
+            assert!(check_run_id(bad).is_err(), "{bad:?}");
+        }
+    }
 
     fn report(nodes: usize) -> EpisodeReport {
         let delta = NodeDelta { key: 0, expansion: None, visits: [1; 4], value_sum: [0.5; 4], successors: Vec::new() };

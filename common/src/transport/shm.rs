@@ -108,7 +108,7 @@ const TMPFS_ROOT: &str = "/dev/shm/ltlzero-iceoryx2/";
 /// dropped or a service opened, to clean up after dead ones: a learner hosting hundreds of
 /// experiments (a node each) then took minutes to start and to stop, and each local actor
 /// paid the same scan to join. Here that cleanup is off, and done where it is needed:
-/// [`clean_up_dead_nodes`] once when a learner opens, and each server's liveness check
+/// [`clean_up_dead_nodes`] when a learner opens and ends, and each server's liveness check
 /// removes the dead actors it finds.
 fn config() -> &'static iceoryx2::config::Config {
     static CONFIG: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
@@ -126,6 +126,11 @@ fn config() -> &'static iceoryx2::config::Config {
         }
         config
     })
+}
+
+/// The directory that holds every node's and service's files (for audits of what is left).
+pub fn root() -> std::path::PathBuf {
+    std::path::PathBuf::from(String::from_utf8_lossy(config().global.root_path().as_bytes()).into_owned())
 }
 
 fn node(name: &str) -> Result<Node<S>, ShmError> {
@@ -284,6 +289,9 @@ pub struct ServeStop {
 
 /// How long the server waits for an actor's message before it looks at its weights and flag.
 const IDLE_WAKE: Duration = Duration::from_millis(50);
+/// The same with no actor: nothing to forward, and a message or a stop request wakes it, so
+/// hundreds of idle experiments' servers cost next to no CPU.
+const IDLE_WAKE_WITHOUT_ACTORS: Duration = Duration::from_secs(1);
 
 impl ServeStop {
     pub fn new(experiment_id: &str) -> ServeStop {
@@ -339,15 +347,22 @@ pub fn serve(
     let mut newest: Option<(u64, bool, Vec<u8>)> = None;
     let mut last_liveness = Instant::now();
     let mut malformed = 0u64;
+    let mut broken: Vec<(String, ShmError)> = Vec::new();
     while !stop.requested() {
         let mut answers: Vec<(String, oneshot::Receiver<Result<Ack, String>>)> = Vec::new();
         let mut welcomed = std::collections::HashSet::new();
-        let mut timeout = IDLE_WAKE;
+        let mut timeout = if actors.is_empty() { IDLE_WAKE_WITHOUT_ACTORS } else { IDLE_WAKE };
         while let Some(message) = inbox.receive_with(timeout, wire::decode_to_learner)? {
             timeout = Duration::ZERO;
             match message {
                 Ok(ToLearner::Join(request)) => {
                     let run = request.actor_run_id.clone();
+                    // No channel can be named after it, so it cannot even be told why.
+                    if let Err(reason) = check_run_id(&run) {
+                        malformed += 1;
+                        tracing::warn!(%reason, malformed, "ignored a local join");
+                        continue;
+                    }
                     if !welcomed.insert(run.clone()) {
                         continue;
                     }
@@ -361,7 +376,15 @@ pub fn serve(
                     }
                     // The actor's channel opens while the loop prepares the welcome.
                     if !actors.contains_key(&run) {
-                        let sender = Sender::new(&node, &id, to_actor(&actor_channel(&run)))?;
+                        let sender = match Sender::new(&node, &id, to_actor(&actor_channel(&run))) {
+                            Ok(sender) => sender,
+                            Err(e) => {
+                                tracing::warn!(actor = %run, error = %e, "cannot open a channel to a local actor");
+                                let _ = answer.blocking_recv();
+                                let _ = link.inbound.blocking_send(Inbound::Left { actor_run_id: run });
+                                continue;
+                            }
+                        };
                         actors.insert(
                             run.clone(),
                             LocalActor { sender, sent: 0, loaded: 0, mailbox: None, shared_sent: 0 },
@@ -377,7 +400,9 @@ pub fn serve(
                         Ok(Err(reason)) => ToActor::Refused(reason),
                         Err(_) => return Ok(()),
                     };
-                    actors[&run].sender.send(&wire::encode_to_actor(&run, &message))?;
+                    if let Err(e) = actors[&run].sender.send(&wire::encode_to_actor(&run, &message)) {
+                        broken.push((run, e));
+                    }
                 }
                 Ok(ToLearner::Episode(report)) => {
                     let run = report.origin.actor_run_id.clone();
@@ -401,7 +426,9 @@ pub fn serve(
                 Err(_) => return Ok(()),
             };
             if let Some(actor) = actors.get(&run) {
-                actor.sender.send(&wire::encode_to_actor(&run, &message))?;
+                if let Err(e) = actor.sender.send(&wire::encode_to_actor(&run, &message)) {
+                    broken.push((run, e));
+                }
             }
         }
         if weights.has_changed().unwrap_or(false) {
@@ -409,16 +436,27 @@ pub fn serve(
             newest = Some((update.version, update.last, wire::encode_to_actor("", &ToActor::Weights(update))));
         }
         if let Some((version, last, bytes)) = &newest {
-            for actor in actors.values_mut().filter(|a| a.sent < *version && (*last || a.loaded >= a.sent)) {
-                actor.sender.send(bytes)?;
-                actor.sent = *version;
+            for (run, actor) in actors.iter_mut().filter(|(_, a)| a.sent < *version && (*last || a.loaded >= a.sent)) {
+                match actor.sender.send(bytes) {
+                    Ok(()) => actor.sent = *version,
+                    Err(e) => broken.push((run.clone(), e)),
+                }
             }
         }
         for (run, actor) in &mut actors {
             let Some(mailbox) = actor.mailbox.as_ref().filter(|m| !m.is_empty()) else { continue };
             if actor.shared_sent < SHARED_PER_EPISODE {
-                actor.sender.send(&wire::encode_to_actor(run, &ToActor::Shared(mailbox.take())))?;
-                actor.shared_sent += 1;
+                match actor.sender.send(&wire::encode_to_actor(run, &ToActor::Shared(mailbox.take()))) {
+                    Ok(()) => actor.shared_sent += 1,
+                    Err(e) => broken.push((run.clone(), e)),
+                }
+            }
+        }
+        // A channel that fails one actor ends that actor's session, not the server.
+        for (run, error) in broken.drain(..) {
+            if actors.remove(&run).is_some() {
+                tracing::warn!(actor = %run, %error, "cannot reach a local actor: it is dropped");
+                let _ = link.inbound.blocking_send(Inbound::Left { actor_run_id: run });
             }
         }
         if last_liveness.elapsed() >= Duration::from_secs(1) {
@@ -515,7 +553,7 @@ impl ShmServer {
 }
 
 /// Removes what dead nodes (processes that ended without cleaning up) left behind: once
-/// per process that serves experiments, before it does.
+/// per process that serves experiments, before it does, and once more as it ends.
 pub fn clean_up_dead_nodes() {
     let mut dead = 0;
     let _ = Node::<S>::list(config(), |state| {

@@ -2,6 +2,7 @@
 
 use super::{load_case, load_case_dir};
 use crate::cli::PresetArg;
+use crate::stats::median;
 use anyhow::Context;
 use ltlzero::dfa::Dfa;
 use ltlzero::encoding::Encoder;
@@ -26,15 +27,6 @@ fn time_us(repeat: usize, mut f: impl FnMut()) -> (f64, f64) {
     samples.sort_by(f64::total_cmp);
     let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
     (at(0.5), at(0.9))
-}
-
-/// The median of `values`: of an even count, the mean of the middle two (taking the
-/// upper one would report the better of two rounds as their median).
-fn median(values: &[f64]) -> f64 {
-    let mut sorted = values.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let middle = sorted.len() / 2;
-    if sorted.len() % 2 == 0 { (sorted[middle - 1] + sorted[middle]) / 2.0 } else { sorted[middle] }
 }
 
 pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {

@@ -55,6 +55,29 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             bench::episodes(&case, episodes, parallel, repeat, &settings)
         }
         Command::Bench(BenchCommand::Translate { cases, repeat }) => bench::translate(&cases, repeat),
+        Command::Bench(BenchCommand::Chaos {
+            minutes,
+            seed,
+            case,
+            remote_actors,
+            local_actors,
+            settings,
+            disk_mib,
+            settle_seconds,
+            max_resident_mib,
+            work_dir,
+        }) => crate::chaos::run(&crate::chaos::ChaosOptions {
+            minutes,
+            seed,
+            case,
+            remote_actors: remote_actors as usize,
+            local_actors: local_actors as usize,
+            settings,
+            disk_mib,
+            settle_seconds,
+            max_resident_mib,
+            work_dir,
+        }),
         Command::Bench(BenchCommand::Search { cases, simulations, repeat }) => {
             bench::search(&cases, simulations, repeat)
         }

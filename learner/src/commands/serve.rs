@@ -68,6 +68,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         };
         grpc::serve(hub.clone(), listener, options, shutdown).await.context("the gRPC server failed")
     });
+    tracing::debug!("the gRPC server ended");
     hub.shutdown();
+    // Local actors killed while no server watched them (their experiment had ended) left
+    // their nodes behind; they are dead by now.
+    ltlzero::transport::shm::clean_up_dead_nodes();
     served
 }

@@ -215,34 +215,11 @@ fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Child
             .env("RUST_LOG", std::env::var("LTLZERO_ACTOR_LOG").unwrap_or_else(|_| "warn".into()))
             .stdin(Stdio::null())
             .stdout(Stdio::null());
-        die_with_this_process(&mut command);
+        crate::children::die_with_this_process(&mut command);
         let child = command.spawn().with_context(|| format!("cannot start an actor ({})", binary.display()))?;
         children.0.push(child);
     }
     Ok(children)
-}
-
-/// Makes the child die with this process, even when this one is SIGKILLed and cannot end
-/// it: a local actor serves only this run, and would otherwise retry its link for good.
-/// The signal follows the thread that spawns the child, so children are spawned from the
-/// thread that runs the whole command.
-fn die_with_this_process(command: &mut Command) {
-    use std::os::unix::process::CommandExt;
-    let parent = std::process::id();
-    // SAFETY: between fork and exec the closure calls only prctl and getppid, which are
-    // async-signal-safe, and allocates nothing.
-    unsafe {
-        command.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            // The parent may have died before the call above took effect.
-            if libc::getppid() as u32 != parent {
-                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
-            }
-            Ok(())
-        });
-    }
 }
 
 /// Sets the flag on Ctrl-C or SIGTERM.

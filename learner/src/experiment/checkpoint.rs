@@ -47,10 +47,20 @@ fn path(dir: &Path, name: &str) -> PathBuf {
 
 impl Checkpoint {
     /// Writes the checkpoint under `dir/checkpoint`, replacing the previous one atomically.
+    /// If it fails (a full disk, say), the previous one is left as it was, and the new one's
+    /// files are removed, giving their space back.
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
         let fresh = dir.join("checkpoint.new");
-        let _ = std::fs::remove_dir_all(&fresh);
-        std::fs::create_dir_all(&fresh).with_context(|| format!("{}: cannot create", fresh.display()))?;
+        let written = self.write_into(dir, &fresh);
+        if written.is_err() {
+            let _ = std::fs::remove_dir_all(&fresh);
+        }
+        written
+    }
+
+    fn write_into(&self, dir: &Path, fresh: &Path) -> anyhow::Result<()> {
+        let _ = std::fs::remove_dir_all(fresh);
+        std::fs::create_dir_all(fresh).with_context(|| format!("{}: cannot create", fresh.display()))?;
         let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {
             let p = fresh.join(name);
             std::fs::write(&p, bytes).with_context(|| format!("{}: cannot write", p.display()))?;
@@ -65,11 +75,15 @@ impl Checkpoint {
         write("state.json", &serde_json::to_vec_pretty(&self.state)?)?;
         let current = dir.join("checkpoint");
         let old = dir.join("checkpoint.old");
+        if !current.exists() && old.exists() {
+            // A write that failed between its renames: the old one is the last checkpoint.
+            std::fs::rename(&old, &current)?;
+        }
         let _ = std::fs::remove_dir_all(&old);
         if current.exists() {
             std::fs::rename(&current, &old)?;
         }
-        std::fs::rename(&fresh, &current)?;
+        std::fs::rename(fresh, &current)?;
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
     }

@@ -22,6 +22,10 @@ pub struct EpisodeLog {
     file: File,
     /// Bytes of whole records.
     len: u64,
+    /// A failed append may have left part of its batch (never acknowledged) after the
+    /// whole records; it is cut off before the next append, so that no whole record ever
+    /// follows a broken one (which a reopen would refuse as damage).
+    torn: bool,
 }
 
 fn checksum(bytes: &[u8]) -> [u8; 4] {
@@ -60,6 +64,43 @@ fn read_record(reader: &mut impl Read, at: u64, size: u64) -> std::io::Result<Re
     })
 }
 
+/// Reads every whole record of `file` from byte `from` on. Returns where the whole records
+/// end (a torn tail may follow) and the records, each with whether it was trained on.
+fn scan(path: &Path, file: &File, from: u64) -> anyhow::Result<(u64, Vec<(EpisodeReport, bool)>)> {
+    let size = file.metadata()?.len();
+    let mut reader = BufReader::new(file);
+    let mut offset = 0u64;
+    let mut replay = Vec::new();
+    let damaged = loop {
+        match read_record(&mut reader, offset, size)? {
+            Record::Whole { bytes, trained_on } => {
+                if offset >= from {
+                    let report = wire::decode_episode(&bytes)
+                        .with_context(|| format!("{}: record at byte {offset}", path.display()))?;
+                    replay.push((report, trained_on));
+                }
+                offset += 8 + bytes.len() as u64;
+            }
+            Record::Broken { len } => break len,
+        }
+    };
+    if offset < size {
+        // A torn write leaves the end of the last batch. A record whose bytes are all
+        // there, with a whole record after it, was damaged where acknowledged episodes lie.
+        if let Some(next) = damaged.map(|len| offset + 8 + len).filter(|&next| next < size) {
+            reader.seek(SeekFrom::Start(next))?;
+            if matches!(read_record(&mut reader, next, size)?, Record::Whole { .. }) {
+                anyhow::bail!(
+                    "{}: the record at byte {offset} is damaged and a whole record follows it at byte {next}: \
+                         not a torn tail, so the log is left as it is (cutting it would lose acknowledged episodes)",
+                    path.display()
+                );
+            }
+        }
+    }
+    Ok((offset, replay))
+}
+
 impl EpisodeLog {
     /// Opens (or creates) the log, reads every whole record from byte `from` on, and cuts
     /// off a torn tail. Returns the log and the records after `from`, each with whether it
@@ -71,46 +112,30 @@ impl EpisodeLog {
             .create(true)
             .open(path)
             .with_context(|| format!("{}: cannot open the episode log", path.display()))?;
-        let size = file.metadata()?.len();
-        let mut reader = BufReader::new(&file);
-        let mut offset = 0u64;
-        let mut replay = Vec::new();
-        let damaged = loop {
-            match read_record(&mut reader, offset, size)? {
-                Record::Whole { bytes, trained_on } => {
-                    if offset >= from {
-                        let report = wire::decode_episode(&bytes)
-                            .with_context(|| format!("{}: record at byte {offset}", path.display()))?;
-                        replay.push((report, trained_on));
-                    }
-                    offset += 8 + bytes.len() as u64;
-                }
-                Record::Broken { len } => break len,
-            }
-        };
-        if offset < size {
-            // A torn write leaves the end of the last batch. A record whose bytes are all
-            // there, with a whole record after it, was damaged where acknowledged episodes lie.
-            if let Some(next) = damaged.map(|len| offset + 8 + len).filter(|&next| next < size) {
-                reader.seek(SeekFrom::Start(next))?;
-                if matches!(read_record(&mut reader, next, size)?, Record::Whole { .. }) {
-                    anyhow::bail!(
-                        "{}: the record at byte {offset} is damaged and a whole record follows it at byte {next}: \
-                         not a torn tail, so the log is left as it is (cutting it would lose acknowledged episodes)",
-                        path.display()
-                    );
-                }
-            }
-            tracing::warn!(log = %path.display(), bytes = size - offset, "cut off a torn record at the end of the log");
+        let (offset, replay) = scan(path, &file, from)?;
+        if offset < file.metadata()?.len() {
+            tracing::warn!(log = %path.display(), "cut off a torn record at the end of the log");
             file.set_len(offset)?;
         }
-        drop(reader);
         file.seek(SeekFrom::End(0))?;
-        Ok((EpisodeLog { path: path.to_path_buf(), file, len: offset }, replay))
+        Ok((EpisodeLog { path: path.to_path_buf(), file, len: offset, torn: false }, replay))
+    }
+
+    /// The whole records of a log, read without changing it (for audits).
+    pub fn read(path: &Path) -> anyhow::Result<Vec<(EpisodeReport, bool)>> {
+        let file = File::open(path).with_context(|| format!("{}: cannot open the episode log", path.display()))?;
+        Ok(scan(path, &file, 0)?.1)
     }
 
     /// Appends a batch (each report with whether it is trained on) and syncs it to disk.
+    /// On failure (a full disk, say) the batch is not in the log: it may be appended again.
     pub fn append(&mut self, reports: &[(&EpisodeReport, bool)]) -> anyhow::Result<()> {
+        if self.torn {
+            self.file
+                .set_len(self.len)
+                .with_context(|| format!("{}: cannot cut a failed append", self.path.display()))?;
+            self.torn = false;
+        }
         let mut buffer = Vec::new();
         for &(report, trained_on) in reports {
             let bytes = wire::encode_episode(report);
@@ -119,10 +144,19 @@ impl EpisodeLog {
             buffer.extend_from_slice(&checksum(&bytes));
             buffer.extend_from_slice(&bytes);
         }
-        self.file.write_all(&buffer).with_context(|| format!("{}: cannot append", self.path.display()))?;
-        self.file.sync_data().with_context(|| format!("{}: cannot sync", self.path.display()))?;
-        self.len += buffer.len() as u64;
-        Ok(())
+        // A failed sync is treated as a failed write: what the page cache held may be lost.
+        let written = self
+            .file
+            .write_all(&buffer)
+            .with_context(|| format!("{}: cannot append", self.path.display()))
+            .and_then(|()| self.file.sync_data().with_context(|| format!("{}: cannot sync", self.path.display())));
+        if written.is_err() {
+            // Cutting frees space, so it usually works at once on a full disk.
+            self.torn = self.file.set_len(self.len).is_err();
+        } else {
+            self.len += buffer.len() as u64;
+        }
+        written
     }
 
     /// Bytes of whole records: where a checkpoint taken now says replay starts.

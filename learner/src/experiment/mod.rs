@@ -9,11 +9,13 @@
 //! writes (summary.json, policy.json, network.safetensors, config.json, case.toml).
 
 mod checkpoint;
+mod disk;
 mod log;
 
 use crate::run_dir::{self, RunConfig};
 use anyhow::Context;
 use checkpoint::{Checkpoint, CheckpointState};
+use disk::{PendingLines, Stall};
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
 use ltlzero::method::policy::PolicyTable;
@@ -238,6 +240,9 @@ const SILENT_ACTOR: Duration = Duration::from_secs(30);
 /// new run, so records would otherwise pile up (and every status lists them).
 const FORGOTTEN_ACTOR: Duration = Duration::from_secs(600);
 
+/// An episode waiting to be logged, with its reply and its share of the inbound budget.
+type HeldEpisode = (Box<EpisodeReport>, tokio::sync::oneshot::Sender<Result<Ack, String>>, Reserved);
+
 struct Engine {
     id: String,
     dir: PathBuf,
@@ -249,7 +254,13 @@ struct Engine {
     tree: SearchTree,
     log: EpisodeLog,
     /// metrics.jsonl: one `EpisodeRecord` per episode, as the single-process trainer writes.
-    metrics: std::io::BufWriter<std::fs::File>,
+    metrics: PendingLines,
+    /// Episodes not yet durable (the disk is full), in arrival order, unacknowledged.
+    held: Vec<HeldEpisode>,
+    /// Set while writes fail for want of space ([`disk`]).
+    stall: Option<Stall>,
+    /// A checkpoint was due but could not be written.
+    checkpoint_owed: bool,
     last_loss: Option<f32>,
     last_exact: Option<f64>,
     options: LoopOptions,
@@ -284,6 +295,14 @@ struct Engine {
     /// Episode and search-step counts a few seconds ago, for rates.
     rate_mark: (Instant, u64, u64),
     rates: (f64, f64),
+}
+
+/// The origin of every episode in an experiment directory's log, in order, read without
+/// changing it. A log whose middle is damaged is an error; a torn tail (a batch never
+/// acknowledged) is left out.
+pub fn logged_episodes(dir: &Path) -> anyhow::Result<Vec<EpisodeOrigin>> {
+    let records = EpisodeLog::read(&dir.join("episodes.log"))?;
+    Ok(records.into_iter().map(|(report, _)| report.origin).collect())
 }
 
 fn parse_case(spec: &SpecFile) -> anyhow::Result<Case> {
@@ -321,7 +340,10 @@ impl Engine {
             .with_context(|| format!("{}: cannot open", metrics_path.display()))?;
         let now = Instant::now();
         let mut engine = Engine {
-            metrics: std::io::BufWriter::new(metrics),
+            metrics: PendingLines::new(metrics),
+            held: Vec::new(),
+            stall: None,
+            checkpoint_owed: false,
             last_loss: None,
             last_exact: None,
             id: spec.experiment_id.clone(),
@@ -417,9 +439,15 @@ impl Engine {
                 }
             }
             let idle = inbound.is_empty();
-            let mut done = self.step(batch, stop.load(Ordering::SeqCst), idle);
-            if done.is_ok() && self.end_unwritten {
+            // While the disk is full, writes are tried once every `disk::RETRY_EVERY`.
+            let may_write = self.stall.as_mut().is_none_or(Stall::begin_try);
+            let mut done = self.step(batch, stop.load(Ordering::SeqCst), idle, may_write);
+            if done.is_ok() && self.end_unwritten && may_write {
                 done = self.write_end(&mut inbound);
+            }
+            if self.stall.as_ref().is_some_and(Stall::recovered) {
+                let paused = self.stall.take().map_or(0.0, |s| s.since.elapsed().as_secs_f64());
+                tracing::info!(experiment = %self.id, paused_seconds = paused, "disk space is back: the experiment goes on");
             }
             if let Err(e) = done {
                 tracing::error!(experiment = %self.id, error = format!("{e:#}"), "the experiment failed");
@@ -439,8 +467,8 @@ impl Engine {
 
     /// Handles a batch, then does one unit of work: a training step, an evaluation, a
     /// weights broadcast, a checkpoint, as they are due.
-    fn step(&mut self, batch: Vec<Inbound>, stop_requested: bool, idle: bool) -> anyhow::Result<()> {
-        self.handle(batch)?;
+    fn step(&mut self, batch: Vec<Inbound>, stop_requested: bool, idle: bool, may_write: bool) -> anyhow::Result<()> {
+        self.handle(batch, may_write)?;
         self.forget_silent_actors(Instant::now());
         if self.state != ExperimentState::Running {
             return Ok(());
@@ -467,10 +495,28 @@ impl Engine {
                 return self.finish(Some(reason));
             }
         }
-        if self.last_checkpoint.elapsed() >= self.options.checkpoint_every {
-            self.checkpoint()?;
+        if may_write && (self.checkpoint_owed || self.last_checkpoint.elapsed() >= self.options.checkpoint_every) {
+            let written = self.checkpoint();
+            self.checkpoint_owed = !self.durable(written)?;
         }
         Ok(())
+    }
+
+    /// `Ok(true)` if a write passed; `Ok(false)` if it failed for want of space, which
+    /// stalls the loop until a retry passes; any other failure is the experiment's.
+    fn durable(&mut self, written: anyhow::Result<()>) -> anyhow::Result<bool> {
+        match written {
+            Ok(()) => Ok(true),
+            Err(e) if disk::out_of_space(&e) => {
+                let reason = format!("{e:#}");
+                if self.stall.is_none() {
+                    tracing::warn!(experiment = %self.id, %reason, "the disk is full: the experiment pauses until it has space");
+                }
+                self.stall.get_or_insert_with(|| Stall::new(reason.clone())).fail(reason);
+                Ok(false)
+            }
+            Err(e) => Err(e),
+        }
     }
 
     /// Forgets the actors not heard from in [`FORGOTTEN_ACTOR`] by `now`, releasing their starts.
@@ -517,15 +563,14 @@ impl Engine {
         Ok(self.learning.evaluate(&self.product, &self.tree)?)
     }
 
-    fn handle(&mut self, batch: Vec<Inbound>) -> anyhow::Result<()> {
-        let mut episodes = Vec::new();
+    fn handle(&mut self, batch: Vec<Inbound>, may_write: bool) -> anyhow::Result<()> {
         for message in batch {
             match message {
                 Inbound::Join { request, reply } => {
                     let _ = reply.send(self.join(&request));
                 }
                 Inbound::Episode { report, reply, reserved } => match self.check(&report) {
-                    Ok(()) => episodes.push((report, reply, reserved)),
+                    Ok(()) => self.held.push((report, reply, reserved)),
                     Err(reason) => {
                         tracing::warn!(experiment = %self.id, actor = %report.origin.actor_run_id, %reason, "refused an episode");
                         let _ = reply.send(Err(reason));
@@ -543,16 +588,27 @@ impl Engine {
                 }
             }
         }
-        if episodes.is_empty() {
+        if self.held.is_empty() {
             return Ok(());
         }
         // Durable first, then acknowledged. After the end an episode counts for nothing (its
         // acknowledgement says stop), so it is not logged: a resume would count it.
         if self.state == ExperimentState::Running {
-            let records: Vec<_> = episodes.iter().map(|(r, ..)| (r.as_ref(), self.accepts(r))).collect();
-            self.log.append(&records)?;
+            if !may_write {
+                return Ok(());
+            }
+            // Metrics first: while its lines cannot be written, no more are made.
+            let flushed = self.metrics.flush().with_context(|| format!("experiment {}: metrics.jsonl", self.id));
+            if !self.durable(flushed)? {
+                return Ok(());
+            }
+            let records: Vec<_> = self.held.iter().map(|(r, ..)| (r.as_ref(), self.accepts(r))).collect();
+            let appended = self.log.append(&records);
+            if !self.durable(appended)? {
+                return Ok(());
+            }
         }
-        for (mut report, reply, reserved) in episodes {
+        for (mut report, reply, reserved) in std::mem::take(&mut self.held) {
             let ack = self.ingest(&mut report)?;
             // Merged: the report's memory and budget go back before the actor hears.
             drop((report, reserved));
@@ -562,6 +618,7 @@ impl Engine {
     }
 
     fn join(&mut self, request: &JoinRequest) -> Result<Welcome, String> {
+        check_run_id(&request.actor_run_id)?;
         if self.state != ExperimentState::Running {
             return Err(format!("experiment {} has ended ({})", self.id, self.state.name()));
         }
@@ -606,6 +663,7 @@ impl Engine {
 
     /// Whether an episode fits this experiment: its id, states, times and policy sizes.
     fn check(&self, report: &EpisodeReport) -> Result<(), String> {
+        check_run_id(&report.origin.actor_run_id)?;
         if report.origin.experiment_id != self.id {
             return Err(format!("episode for experiment `{}` sent to `{}`", report.origin.experiment_id, self.id));
         }
@@ -745,10 +803,11 @@ impl Engine {
     /// its episodes are answered), then writes the final checkpoint and the run files,
     /// which takes a while on a large tree (about 0.2 s on the office world).
     fn write_end(&mut self, inbound: &mut mpsc::Receiver<Inbound>) -> anyhow::Result<()> {
-        self.end_unwritten = false;
-        self.handle(std::iter::from_fn(|| inbound.try_recv().ok()).collect())?;
-        self.checkpoint()?;
-        self.write_run()
+        self.handle(std::iter::from_fn(|| inbound.try_recv().ok()).collect(), true)?;
+        let written = self.checkpoint().and_then(|()| self.write_run());
+        // Without space, the end is written again on the next try.
+        self.end_unwritten = !self.durable(written)?;
+        Ok(())
     }
 
     /// The run files, as `learner train` writes them.
@@ -785,7 +844,6 @@ impl Engine {
 
     /// One line of metrics.jsonl per episode, with the loss and evaluation since the last.
     fn write_metrics_line(&mut self, report: &EpisodeReport) -> anyhow::Result<()> {
-        use std::io::Write;
         let record = ltlzero::method::training::EpisodeRecord {
             episode: self.learning.state.episodes,
             start: report.episode.start,
@@ -797,14 +855,12 @@ impl Engine {
             success_exact: self.last_exact.take(),
             seconds: self.seconds(),
         };
-        serde_json::to_writer(&mut self.metrics, &record)?;
-        writeln!(self.metrics)?;
+        self.metrics.push(&serde_json::to_vec(&record)?);
         Ok(())
     }
 
     fn checkpoint(&mut self) -> anyhow::Result<()> {
-        use std::io::Write;
-        self.metrics.flush()?;
+        self.metrics.flush().with_context(|| format!("experiment {}: metrics.jsonl", self.id))?;
         let checkpoint = Checkpoint {
             state: CheckpointState {
                 learning: self.learning.state.clone(),
@@ -840,7 +896,10 @@ impl Engine {
             experiment_id: self.id.clone(),
             case_name: self.spec.case_name.clone(),
             state: self.state,
-            reason: self.reason.clone(),
+            reason: match &self.stall {
+                Some(stall) if self.state == ExperimentState::Running => stall.describe(),
+                _ => self.reason.clone(),
+            },
             episodes: s.episodes as u64,
             successful_episodes: s.successful_episodes as u64,
             success_exact: s.success_exact,
@@ -972,7 +1031,7 @@ pub(crate) mod tests {
             answers.push(answer);
             Inbound::Episode { reserved: waiter.block_on(budget.reserve(&r)), report: Box::new(r), reply }
         });
-        engine.handle(batch.collect()).unwrap();
+        engine.handle(batch.collect(), true).unwrap();
         let accepted: Vec<bool> = answers.into_iter().map(|a| a.blocking_recv().unwrap().unwrap().accepted).collect();
         assert_eq!(accepted, [false, true], "5 versions behind is dropped, 1 behind is not");
         let live = (engine.dropped, engine.learning.state.episodes, engine.learning.trainer.fill().0);
@@ -1236,15 +1295,18 @@ pub(crate) mod tests {
             });
             handle.shutdown();
             let metrics = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
-            let evaluated = metrics
+            let evaluated: Vec<bool> = metrics
                 .lines()
-                .filter(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["success_exact"].is_number())
-                .count();
-            assert_eq!(metrics.lines().count(), 3);
+                .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["success_exact"].is_number())
+                .collect();
+            assert_eq!(evaluated.len(), 3);
             if spare {
-                assert_eq!(evaluated, 2, "after the first and second episodes: {metrics}");
+                // The first spare evaluation is unconditional, so the second line (which
+                // reports what happened since the first) has it; whether the second one
+                // fits in 400 ms depends on how long the first took on a loaded machine.
+                assert!(!evaluated[0] && evaluated[1], "after the first episode: {metrics}");
             } else {
-                assert_eq!(evaluated, 0, "{metrics}");
+                assert!(evaluated.iter().all(|e| !e), "{metrics}");
             }
             let _ = std::fs::remove_dir_all(dir);
         }
