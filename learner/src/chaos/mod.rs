@@ -56,6 +56,13 @@ const FULL_SECONDS: f64 = 20.0;
 /// How long SIGTERM may take to end a process before it counts as a failure.
 const TERM_PATIENCE: Duration = Duration::from_secs(30);
 
+/// A fault that is undone later: a cut link (of this actor slot) or the full disk.
+#[derive(Clone, Copy, Debug)]
+enum Undo {
+    Link(usize),
+    Disk,
+}
+
 #[derive(Clone, Copy, Debug)]
 enum Fault {
     KillActor(usize),
@@ -263,7 +270,8 @@ impl Soak<'_> {
         self.call(async |c| Ok(c.start(&request).await?))
     }
 
-    fn inflict(&mut self, fault: Fault) -> anyhow::Result<Option<(f64, usize)>> {
+    /// Inflicts `fault`; returns what must be undone, and when.
+    fn inflict(&mut self, fault: Fault) -> anyhow::Result<Option<(f64, Undo)>> {
         let now = self.now();
         match fault {
             Fault::KillActor(slot) => {
@@ -295,7 +303,7 @@ impl Soak<'_> {
                 hosts.set_link(actor + 1, false)?;
                 self.counts[2] += 1;
                 self.say(format!("cut the link of {} for {seconds:.0} s", self.actors[actor].name));
-                return Ok(Some((now + seconds, actor)));
+                return Ok(Some((now + seconds, Undo::Link(actor))));
             }
             Fault::FillDisk => {
                 let disk = self.disk.as_ref().expect("fills are scheduled with a small disk");
@@ -306,29 +314,32 @@ impl Soak<'_> {
                     bytes as f64 / 1048576.0
                 ));
                 self.waiting.push(Recovery::Disk { since: now, paused: None, freed: None });
-                return Ok(Some((now + FULL_SECONDS, usize::MAX)));
+                return Ok(Some((now + FULL_SECONDS, Undo::Disk)));
             }
         }
         Ok(None)
     }
 
-    /// Restores a cut link (`slot`) or frees the disk (`usize::MAX`).
-    fn restore(&mut self, slot: usize) -> anyhow::Result<()> {
+    /// Restores a cut link or frees the disk.
+    fn restore(&mut self, undo: Undo) -> anyhow::Result<()> {
         let now = self.now();
-        if slot == usize::MAX {
-            self.disk.as_ref().expect("filled").free()?;
-            self.say("freed the disk");
-            let bytes = self.acknowledged_bytes();
-            for recovery in &mut self.waiting {
-                if let Recovery::Disk { freed: freed @ None, .. } = recovery {
-                    *freed = Some((now, bytes));
+        match undo {
+            Undo::Disk => {
+                self.disk.as_ref().expect("filled").free()?;
+                self.say("freed the disk");
+                let bytes = self.acknowledged_bytes();
+                for recovery in &mut self.waiting {
+                    if let Recovery::Disk { freed: freed @ None, .. } = recovery {
+                        *freed = Some((now, bytes));
+                    }
                 }
             }
-        } else {
-            self.hosts.as_ref().expect("cut").set_link(slot + 1, true)?;
-            self.say(format!("restored the link of {}", self.actors[slot].name));
-            let bytes = self.actors[slot].acknowledged_bytes();
-            self.waiting.push(Recovery::Link { slot, since: now, bytes });
+            Undo::Link(slot) => {
+                self.hosts.as_ref().expect("cut").set_link(slot + 1, true)?;
+                self.say(format!("restored the link of {}", self.actors[slot].name));
+                let bytes = self.actors[slot].acknowledged_bytes();
+                self.waiting.push(Recovery::Link { slot, since: now, bytes });
+            }
         }
         Ok(())
     }
@@ -514,7 +525,7 @@ pub fn run(options: &ChaosOptions) -> anyhow::Result<()> {
         soak.spawn_actor(slot)?;
     }
     let mut faults = faults.into_iter().peekable();
-    let mut restores: Vec<(f64, usize)> = Vec::new();
+    let mut restores: Vec<(f64, Undo)> = Vec::new();
     let (mut experiment, mut started, mut solved) = (None::<String>, 0usize, 0usize);
     let mut last_poll = f64::NEG_INFINITY;
     let mut solved_last = false;
@@ -529,8 +540,8 @@ pub fn run(options: &ChaosOptions) -> anyhow::Result<()> {
         }
         let (due, later): (Vec<_>, Vec<_>) = restores.iter().partition(|(at, _)| *at <= now);
         restores = later;
-        for (_, slot) in due {
-            soak.restore(slot)?;
+        for (_, undo) in due {
+            soak.restore(undo)?;
         }
         soak.respawn_exited()?;
         if now - last_poll >= 1.0 {

@@ -598,7 +598,7 @@ impl Engine {
                 return Ok(());
             }
             // Metrics first: while its lines cannot be written, no more are made.
-            let flushed = self.metrics.flush().with_context(|| format!("experiment {}: metrics.jsonl", self.id));
+            let flushed = self.flush_metrics();
             if !self.durable(flushed)? {
                 return Ok(());
             }
@@ -859,8 +859,12 @@ impl Engine {
         Ok(())
     }
 
+    fn flush_metrics(&mut self) -> anyhow::Result<()> {
+        self.metrics.flush().with_context(|| format!("experiment {}: metrics.jsonl", self.id))
+    }
+
     fn checkpoint(&mut self) -> anyhow::Result<()> {
-        self.metrics.flush().with_context(|| format!("experiment {}: metrics.jsonl", self.id))?;
+        self.flush_metrics()?;
         let checkpoint = Checkpoint {
             state: CheckpointState {
                 learning: self.learning.state.clone(),
