@@ -31,9 +31,9 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
         "experiment paper --quick",
     );
-    assert!(first.contains("24 cells (0 already done)"), "{first}");
+    assert!(first.contains("30 cells (0 already done)"), "{first}");
     let rows = csv_rows(&out.join("results.csv"));
-    assert!(rows.len() >= 24, "{} rows", rows.len());
+    assert!(rows.len() >= 30, "{} rows", rows.len());
     let number = |row: &std::collections::HashMap<String, String>, key: &str| -> f64 {
         row[key].parse().unwrap_or_else(|_| panic!("{key} = {}", row[key]))
     };
@@ -49,11 +49,22 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         assert_eq!(number(row, "success_exact"), 1.0, "ours solves every deterministic case: {row:?}");
         assert!(!row["seconds_to_target"].is_empty(), "{row:?}");
     }
-    for contender in ["ours-paper", "csrl", "crm"] {
+    for contender in ["ours-paper", "csrl", "crm", "model"] {
         assert!(rows.iter().any(|r| r["contender"] == contender), "no {contender} rows");
     }
+    // The model-based peer, at its training horizons, by its own stopping rule: near the
+    // optimum everywhere, with every simulator call counted.
+    for row in rows.iter().filter(|r| r["contender"] == "model" && r["horizon"] == r["train_horizon"]) {
+        assert!(number(row, "ratio") >= 0.98, "the model-based peer below 98% of the optimum: {row:?}");
+        assert!(number(row, "simulator_calls") > 0.0 && !row["calls_to_target"].is_empty(), "{row:?}");
+    }
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
-    for heading in ["## Deterministic (p = 1)", "## Stochastic (p = 0.8)", "## Sequential delivery, p = 0.8"] {
+    for heading in [
+        "## Deterministic (p = 1)",
+        "## Stochastic (p = 0.8)",
+        "## Sequential delivery, p = 0.8",
+        "## What reaching the target costs (p = 0.8)",
+    ] {
         assert!(report.contains(heading), "REPORT.md lacks {heading}");
     }
     assert!(is_png(&out.join("fig5-sequential-delivery.png")));
@@ -63,7 +74,7 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
         "the rerun",
     );
-    assert!(second.contains("24 cells (24 already done)"), "{second}");
+    assert!(second.contains("30 cells (30 already done)"), "{second}");
     assert!(std::fs::read_to_string(out.join("results.csv")).unwrap() == csv, "a rerun reports other numbers");
 }
 

@@ -17,9 +17,12 @@
 //!   product, simulator and evaluator.
 //! - [`transport`]: what travels between actors and learners (protobuf, checked).
 //!
+//! - [`referee`]: who may read the world's true model (the solver, judging), counted.
+//!
 //! Invariant: only [`solver`] (and evaluation built on it) reads the world's
-//! probabilities through [`world::World::transition`]; learning code samples with
-//! [`world::World::sample`].
+//! probabilities through [`world::World::transition`], and only inside
+//! [`referee::judge`]; learning code samples with [`world::World::sample`] (a planner on
+//! an estimated model hands the solver its estimate, a [`solver::Dynamics`]).
 
 pub mod baseline;
 pub mod dfa;
@@ -29,6 +32,7 @@ pub mod ltlf;
 pub mod method;
 pub mod network;
 pub mod product;
+pub mod referee;
 pub mod solver;
 pub mod transport;
 pub mod world;

@@ -7,7 +7,7 @@
 //! made `t` moves and may make `T − 1 − t` more.
 
 use crate::product::{Product, ProductState, Semantics, Status};
-use crate::world::{Action, CellIndex, WorldState};
+use crate::world::{Action, CellIndex, World, WorldState};
 
 const NO_ACTION: u8 = u8::MAX;
 
@@ -73,9 +73,29 @@ impl StartValues {
     }
 }
 
+/// Where a move leads and with what probability: the world's true model (for the referee),
+/// or a model estimated from samples (for a planner that learns it).
+pub trait Dynamics {
+    /// The distribution of the next world state; empty where nothing is known, which the
+    /// solver values as failure.
+    fn outcomes(&self, state: WorldState, action: Action) -> Vec<(WorldState, f64)>;
+}
+
+impl Dynamics for World {
+    fn outcomes(&self, state: WorldState, action: Action) -> Vec<(WorldState, f64)> {
+        self.transition(state, action)
+    }
+}
+
 /// The optimal success probabilities and a time-indexed optimal policy.
 pub fn solve(product: &Product, horizon: usize, semantics: Semantics) -> Solution {
-    backward(product, horizon, semantics)
+    solve_on(product, product.world(), horizon, semantics)
+}
+
+/// The same on `dynamics` in place of the world's own: the product's automaton, labels and
+/// walls with another model of the moves.
+pub fn solve_on(product: &Product, dynamics: &dyn Dynamics, horizon: usize, semantics: Semantics) -> Solution {
+    backward(product, dynamics, horizon, semantics)
 }
 
 /// The exact success probability of `policy` from each of `starts`. `policy` picks the
@@ -88,13 +108,31 @@ pub fn evaluate(
     starts: &[CellIndex],
     policy: &mut dyn FnMut(usize, ProductState) -> Action,
 ) -> StartValues {
+    evaluate_on(product, product.world(), horizon, semantics, starts, policy)
+}
+
+/// The same on `dynamics` in place of the world's own model.
+pub fn evaluate_on(
+    product: &Product,
+    dynamics: &dyn Dynamics,
+    horizon: usize,
+    semantics: Semantics,
+    starts: &[CellIndex],
+    policy: &mut dyn FnMut(usize, ProductState) -> Action,
+) -> StartValues {
     assert!(horizon >= 1, "a trajectory has at least one state");
     let mut memo = vec![f64::NAN; horizon * product.states()];
-    let values = starts
-        .iter()
-        .map(|&cell| (cell, reachable_value(product, horizon, semantics, 0, product.start(cell), policy, &mut memo)))
-        .collect();
+    let walk = Walk { product, dynamics, horizon, semantics };
+    let values = starts.iter().map(|&cell| (cell, walk.value(0, product.start(cell), policy, &mut memo))).collect();
     StartValues { values }
+}
+
+/// What a policy evaluation walks: the product, the model of its moves, the horizon.
+struct Walk<'a> {
+    product: &'a Product,
+    dynamics: &'a dyn Dynamics,
+    horizon: usize,
+    semantics: Semantics,
 }
 
 /// One (t, state) whose value is being summed over its successors.
@@ -107,69 +145,70 @@ struct Pending {
     value: f64,
 }
 
-/// The value of `state` at time index `t` under `policy`, depth first over what it can
-/// reach, by an explicit stack: the depth is the horizon, which a user sets.
-fn reachable_value(
-    product: &Product,
-    horizon: usize,
-    semantics: Semantics,
-    t: usize,
-    state: ProductState,
-    policy: &mut dyn FnMut(usize, ProductState) -> Action,
-    memo: &mut [f64],
-) -> f64 {
-    // `[t * states + index]`, NaN until computed: the learner evaluates often, and a dense
-    // table is cheaper than hashing every (t, state), which took a fifth of an evaluation.
-    let known = |t: usize, state: ProductState, memo: &[f64]| -> Result<f64, usize> {
-        if t == horizon - 1 {
-            return Ok(f64::from(u8::from(product.succeeds_at_horizon(state))));
-        }
-        match product.status(state, semantics) {
-            Status::Succeeded => return Ok(1.0),
-            Status::Failed => return Ok(0.0),
-            Status::Running => {}
-        }
-        let key = t * product.states() + product.index(state);
-        if memo[key].is_nan() { Err(key) } else { Ok(memo[key]) }
-    };
-    let mut open = |t: usize, state: ProductState, key: usize| Pending {
-        t,
-        state,
-        key,
-        successors: product.world().transition(state.world, policy(t, state)),
-        next: 0,
-        value: 0.0,
-    };
-    let mut stack = match known(t, state, memo) {
-        Ok(value) => return value,
-        Err(key) => vec![open(t, state, key)],
-    };
-    let mut returned: Option<f64> = None;
-    loop {
-        let top = stack.last_mut().expect("the stack ends when its root returns");
-        if let Some(value) = returned.take() {
-            top.value += top.successors[top.next].1 * value;
-            top.next += 1;
-        }
-        if top.next == top.successors.len() {
-            let (key, value) = (top.key, top.value);
-            memo[key] = value;
-            stack.pop();
-            if stack.is_empty() {
-                return value;
+impl Walk<'_> {
+    /// The value of `state` at time index `t` under `policy`, depth first over what it can
+    /// reach, by an explicit stack: the depth is the horizon, which a user sets.
+    fn value(
+        &self,
+        t: usize,
+        state: ProductState,
+        policy: &mut dyn FnMut(usize, ProductState) -> Action,
+        memo: &mut [f64],
+    ) -> f64 {
+        let Walk { product, dynamics, horizon, semantics } = *self;
+        // `[t * states + index]`, NaN until computed: the learner evaluates often, and a dense
+        // table is cheaper than hashing every (t, state), which took a fifth of an evaluation.
+        let known = |t: usize, state: ProductState, memo: &[f64]| -> Result<f64, usize> {
+            if t == horizon - 1 {
+                return Ok(f64::from(u8::from(product.succeeds_at_horizon(state))));
             }
-            returned = Some(value);
-            continue;
-        }
-        let (t, next) = (top.t + 1, product.advance(top.state, top.successors[top.next].0));
-        match known(t, next, memo) {
-            Ok(value) => returned = Some(value),
-            Err(key) => stack.push(open(t, next, key)),
+            match product.status(state, semantics) {
+                Status::Succeeded => return Ok(1.0),
+                Status::Failed => return Ok(0.0),
+                Status::Running => {}
+            }
+            let key = t * product.states() + product.index(state);
+            if memo[key].is_nan() { Err(key) } else { Ok(memo[key]) }
+        };
+        let mut open = |t: usize, state: ProductState, key: usize| Pending {
+            t,
+            state,
+            key,
+            successors: dynamics.outcomes(state.world, policy(t, state)),
+            next: 0,
+            value: 0.0,
+        };
+        let mut stack = match known(t, state, memo) {
+            Ok(value) => return value,
+            Err(key) => vec![open(t, state, key)],
+        };
+        let mut returned: Option<f64> = None;
+        loop {
+            let top = stack.last_mut().expect("the stack ends when its root returns");
+            if let Some(value) = returned.take() {
+                top.value += top.successors[top.next].1 * value;
+                top.next += 1;
+            }
+            if top.next == top.successors.len() {
+                let (key, value) = (top.key, top.value);
+                memo[key] = value;
+                stack.pop();
+                if stack.is_empty() {
+                    return value;
+                }
+                returned = Some(value);
+                continue;
+            }
+            let (t, next) = (top.t + 1, product.advance(top.state, top.successors[top.next].0));
+            match known(t, next, memo) {
+                Ok(value) => returned = Some(value),
+                Err(key) => stack.push(open(t, next, key)),
+            }
         }
     }
 }
 
-fn backward(product: &Product, horizon: usize, semantics: Semantics) -> Solution {
+fn backward(product: &Product, dynamics: &dyn Dynamics, horizon: usize, semantics: Semantics) -> Solution {
     assert!(horizon >= 1, "a trajectory has at least one state");
     let world = product.world();
     let states = product.states();
@@ -179,7 +218,7 @@ fn backward(product: &Product, horizon: usize, semantics: Semantics) -> Solution
             if world.is_wall(world.cell_of(w)) {
                 Default::default()
             } else {
-                Action::ALL.map(|a| world.transition(w, a))
+                Action::ALL.map(|a| dynamics.outcomes(w, a))
             }
         })
         .collect();

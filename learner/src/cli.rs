@@ -74,17 +74,29 @@ pub enum Command {
     ///
     /// Example: learner train cases/sequential_delivery_0.toml --slip 1 --horizon 30
     Train(TrainArgs),
-    /// Train a baseline on a case — CSRL-style or CRM Q-learning — evaluate it and save the run.
+    /// Train a peer on a case — CSRL-style or CRM Q-learning, or certainty-equivalence
+    /// planning — evaluate it and save the run.
     ///
-    /// The baselines learn on the same product MDP, simulator, starts and horizon as ours,
-    /// and stop at the same target (every valid start solved; in stochastic worlds
-    /// --target of the optimum; --whole-budget runs on) or when the budget runs out. The budget defaults to the
-    /// published one: CSRL 3 million episodes, CRM 100,000 steps. The greedy policy is
-    /// checked exactly at growing intervals (not counted as learning time); the run
-    /// directory holds baseline.json, case.toml, policy.json and summary.json, which
-    /// `learner eval` and `learner playback` read.
+    /// The peers learn on the same product MDP, simulator, candidate starts and horizon as
+    /// ours, only through the simulator (every call counted), and stop at the same target
+    /// (every valid start solved; in stochastic worlds --target of the optimum;
+    /// --whole-budget runs on) or when the budget runs out. The budget defaults to the
+    /// published one: CSRL 3 million episodes, CRM 100,000 steps.
+    ///
+    /// `model` samples every (world state, action) it meets 16 times, plans exactly on the
+    /// estimate (time-indexed), then doubles the samples of the moves that can change its
+    /// plan, round after round, until a round moves its estimated value by at most 0.002
+    /// (its own stopping rule) or --samples / --seconds run out (default 10 million calls).
+    /// It refuses, by name, worlds whose tables do not fit.
+    ///
+    /// The policy is checked exactly by the referee at growing intervals (or after each
+    /// round; not counted as learning time); the run directory holds baseline.json,
+    /// case.toml, policy.json and summary.json, which `learner eval` and `learner playback`
+    /// read.
     ///
     /// Example: learner baseline csrl cases/sequential_delivery_2.toml --slip 0.8 --seconds 10
+    ///
+    /// Example: learner baseline model cases/office_world.toml --slip 0.8 --horizon 150
     Baseline(BaselineArgs),
     /// Re-evaluate a saved run (ours or a baseline's), exactly and by sampled runs, at other horizons.
     ///
@@ -172,7 +184,7 @@ impl TaskArgs {
             anyhow::ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
         }
         if let Some(t) = self.horizon {
-            crate::commands::horizon_flag(t)?;
+            horizon_flag(t)?;
         }
         Ok(())
     }
@@ -188,11 +200,11 @@ pub struct BaselineArgs {
     pub task: TaskArgs,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Budget: this many episodes (the same seed then gives the same run).
+    /// Budget: this many episodes (the same seed then gives the same run; not for `model`).
     #[arg(long, group = "budget")]
     pub episodes: Option<u64>,
-    /// Budget: this many simulated steps (reproducible too).
-    #[arg(long, group = "budget")]
+    /// Budget: this many simulated steps, i.e. simulator calls (reproducible too).
+    #[arg(long, group = "budget", visible_alias = "samples")]
     pub steps: Option<u64>,
     /// Budget: this many seconds of learning (depends on the machine's speed).
     #[arg(long, group = "budget")]
@@ -218,6 +230,8 @@ pub enum MethodArg {
     Csrl,
     /// Q-learning with counterfactual experiences (Toro Icarte et al.).
     Crm,
+    /// Certainty-equivalence planning on a model estimated from simulator calls.
+    Model,
 }
 
 /// `learner playback`'s flags.
@@ -686,4 +700,9 @@ pub enum SemanticsArg {
     FirstAcceptance,
     /// The whole trace of T states must satisfy the formula.
     EndOfHorizon,
+}
+
+/// A `--horizon` value, if it is one (see [`horizon_in_range`]).
+pub(crate) fn horizon_flag(horizon: i64) -> anyhow::Result<usize> {
+    ltlzero::world::horizon_in_range(horizon).map_err(|e| anyhow::anyhow!("--horizon {e}"))
 }

@@ -10,8 +10,11 @@ mod cli;
 mod commands;
 mod experiment;
 mod hub;
+mod jobs;
+mod memory;
 mod pictures;
 mod run_dir;
+mod signals;
 mod stats;
 mod suite;
 

@@ -17,7 +17,7 @@ use ltlzero::encoding::Encoder;
 use ltlzero::method::config::Preset;
 pub use ltlzero::method::config::RunConfig;
 use ltlzero::method::policy::{
-    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, StationaryPolicy, evaluate_online, evaluate_sampled,
+    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy, evaluate_online, evaluate_sampled,
 };
 use ltlzero::method::search::SearchTree;
 use ltlzero::method::training::TrainingOutcome;
@@ -89,6 +89,13 @@ pub struct Summary {
     pub actors: usize,
     /// Nodes with search statistics (rows of policy.json).
     pub policy_entries: usize,
+    /// Calls of the simulator while learning: every search step samples it once.
+    #[serde(default)]
+    pub simulator_calls: u64,
+    /// The training process's peak resident memory when the run was saved (with actors,
+    /// the learner's alone).
+    #[serde(default)]
+    pub peak_memory_bytes: u64,
 }
 
 pub fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> anyhow::Result<()> {
@@ -97,10 +104,25 @@ pub fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> anyhow::Res
         .with_context(|| format!("{}: cannot write", path.display()))
 }
 
+/// The largest JSON file of a run or experiment directory read back (policy.json of a big
+/// run is the largest by far): past it a file is refused by name before it is read whole.
+pub const MAX_RUN_FILE_BYTES: u64 = 1 << 30;
+
 pub fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> anyhow::Result<T> {
     let path = dir.join(name);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = read_capped(&path, MAX_RUN_FILE_BYTES)?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a valid {name}", path.display()))
+}
+
+/// The text of `path`, refused past `cap` bytes without reading more than that.
+fn read_capped(path: &Path, cap: u64) -> anyhow::Result<String> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|file| file.take(cap + 1).read_to_string(&mut text))
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    anyhow::ensure!(text.len() as u64 <= cap, "{}: longer than {cap} bytes", path.display());
+    Ok(text)
 }
 
 /// What a finished training leaves behind, whoever played its episodes.
@@ -178,6 +200,8 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
         valid_starts: outcome.valid_starts.len(),
         actors: *actors,
         policy_entries: table.len(),
+        simulator_calls: outcome.search_steps,
+        peak_memory_bytes: crate::memory::peak_resident_bytes(),
     };
     write_json(dir, "summary.json", &summary)?;
     Ok(summary)
@@ -207,8 +231,21 @@ pub struct BaselineSummary {
     pub seconds_checking: f64,
     /// Seconds of learning until the greedy policy first met the target, if it did.
     pub seconds_to_target: Option<f64>,
+    /// Simulator calls until then.
+    #[serde(default)]
+    pub calls_to_target: Option<u64>,
     pub stop: BaselineStop,
     pub valid_starts: usize,
+    /// Calls of the simulator (`World::sample`) while learning: its steps.
+    #[serde(default)]
+    pub simulator_calls: u64,
+    /// The process's peak resident memory when the run was saved.
+    #[serde(default)]
+    pub peak_memory_bytes: u64,
+    /// The planner's own estimate of its success (mean over the starts it believes can
+    /// succeed), beside the referee's exact `success_exact`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimated_value: Option<f64>,
     /// Every check of the greedy policy, in order.
     pub checks: Vec<Check>,
 }
@@ -222,18 +259,18 @@ pub fn write_baseline_run(
     outcome: &BaselineOutcome,
 ) -> anyhow::Result<BaselineSummary> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the run directory", dir.display()))?;
-    let mut policy = outcome.policy(product);
+    let mut policy = TablePolicy::new(product, &outcome.table);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.settings.seed ^ 0x5eed);
     let success_sampled =
         evaluate_sampled(&mut policy, config.horizon, config.semantics, &outcome.valid_starts, SAMPLED_RUNS, &mut rng)?;
     std::fs::write(dir.join("case.toml"), &case.source)
         .with_context(|| format!("{}: cannot write case.toml", dir.display()))?;
     write_json(dir, "baseline.json", config)?;
-    let table = policy.table(config.semantics);
+    let table = &outcome.table;
     write_json(
         dir,
         "policy.json",
-        &SavedPolicy { train_horizon: config.horizon, time_slots: 1, entries: table.entries(product) },
+        &SavedPolicy { train_horizon: config.horizon, time_slots: table.time_slots(), entries: table.entries(product) },
     )?;
     let summary = BaselineSummary {
         case: case.name.clone(),
@@ -253,8 +290,12 @@ pub fn write_baseline_run(
         steps_per_second: outcome.steps as f64 / outcome.seconds.max(1e-9),
         seconds_checking: outcome.seconds_checking,
         seconds_to_target: outcome.solved_at.map(|c| c.seconds),
+        calls_to_target: outcome.solved_at.map(|c| c.steps),
         stop: outcome.stop,
         valid_starts: outcome.valid_starts.len(),
+        simulator_calls: outcome.steps,
+        peak_memory_bytes: crate::memory::peak_resident_bytes(),
+        estimated_value: outcome.estimated_value,
         checks: outcome.checks.clone(),
     };
     write_json(dir, "summary.json", &summary)?;
@@ -308,8 +349,7 @@ impl LoadedRun {
         );
         anyhow::ensure!((0.0..=1.0).contains(&slip), "{}: slip {slip}: not a probability in [0, 1]", dir.display());
         let case_path = dir.join("case.toml");
-        let text =
-            std::fs::read_to_string(&case_path).with_context(|| format!("{}: cannot read", case_path.display()))?;
+        let text = read_capped(&case_path, ltlzero::world::MAX_CASE_BYTES as u64)?;
         let case = Case::parse(&text, &case_path.display().to_string(), name)?;
         let product = Product::new(case.world.clone().with_slip(slip), &case.formula)?;
         ltlzero::solver::check_table(&product, horizon.max(saved.time_slots))
@@ -318,7 +358,13 @@ impl LoadedRun {
             .with_context(|| format!("{}: policy.json names states this case does not have", dir.display()))?;
         let method = match (baseline, ours) {
             (Some(b), _) => {
-                anyhow::ensure!(saved.time_slots == 1, "{}: a baseline's policy.json has time_slots 1", dir.display());
+                let slots = if b.method == Method::Model { horizon } else { 1 };
+                anyhow::ensure!(
+                    saved.time_slots == slots,
+                    "{}: a {} run's policy.json has time_slots {slots}",
+                    dir.display(),
+                    b.method.name()
+                );
                 SavedMethod::Baseline { method: b.method, table }
             }
             (None, Some(config)) => {
@@ -347,7 +393,7 @@ impl LoadedRun {
             SavedMethod::Ours { table, net, encoder, train_horizon } => {
                 Box::new(ExtractedPolicy::new(table, net, encoder, &self.product, *train_horizon))
             }
-            SavedMethod::Baseline { table, .. } => Box::new(StationaryPolicy::from_table(&self.product, table)),
+            SavedMethod::Baseline { table, .. } => Box::new(TablePolicy::new(&self.product, table)),
         }
     }
 }

@@ -106,7 +106,7 @@ mod tests {
         assert_eq!(outcome.solved_at.map(|c| c.episodes), Some(outcome.episodes));
         // Every start moves right, towards g.
         for cell in 0..5 {
-            assert_eq!(outcome.actions[product.index(product.start(cell))], Action::Right, "cell {cell}");
+            assert_eq!(outcome.table.get(&product, product.start(cell), 0), Some(Action::Right), "cell {cell}");
         }
     }
 
@@ -117,7 +117,7 @@ mod tests {
             let mut csrl = Csrl::new(&product, Semantics::FirstAcceptance, CsrlConfig::default());
             let settings = RunSettings::new(seed, Budget::Episodes(300), 0.8);
             let outcome = learn(&product, 10, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {});
-            (outcome.actions, outcome.steps, outcome.checks.iter().map(|c| c.success_exact).collect::<Vec<_>>())
+            (outcome.table, outcome.steps, outcome.checks.iter().map(|c| c.success_exact).collect::<Vec<_>>())
         };
         assert_eq!(run(7), run(7));
         assert_ne!(run(7).1, run(8).1, "another seed simulates other steps");

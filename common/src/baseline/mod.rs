@@ -1,26 +1,32 @@
-//! The two baselines the paper is compared with, learning on the same product MDP, with the
-//! same simulator ([`crate::world::World::sample`]), the same starts and horizons, and
-//! scored by the same exact evaluator:
+//! The peers ours is compared with, learning on the same product MDP, with the same
+//! simulator ([`crate::world::World::sample`]), the same candidate starts and horizons,
+//! and scored by the same referee ([`crate::referee`]):
 //!
 //! - [`csrl`]: Q-learning on the product with CSRL's reward and schedules (Bozkurt et al.).
 //! - [`crm`]: tabular Q-learning with counterfactual experiences for every automaton state
 //!   (Toro Icarte et al.'s CRM).
+//! - [`model`]: certainty-equivalence planning on a model estimated from samples, the
+//!   strongest peer where the world can be enumerated.
 //!
 //! Our minimal DFA stands in for CSRL's limit-deterministic Büchi automaton and for CRM's
 //! reward machine: on finite traces a DFA is the exact automaton, and it has no epsilon
-//! moves. Both baselines learn a stationary policy — one move per product state, read off
-//! greedily — which [`crate::method::policy::StationaryPolicy`] plays.
+//! moves. The two Q-learners learn a stationary policy — one move per product state, read
+//! off greedily — which [`crate::method::policy::StationaryPolicy`] plays; the planner a
+//! time-indexed one. Either is saved as a [`PolicyTable`].
 //!
-//! The loop around them ([`learn`]) is shared: uniformly random valid starts, episodes of
-//! at most T states that end where the run ends, a budget of episodes, steps or seconds,
-//! and a check of the greedy policy (exact evaluation) at growing intervals, which records
-//! when it first met the same target as ours and, if asked, stops the run there.
+//! The loop around the Q-learners ([`learn`]) is shared: uniformly random candidate starts
+//! (a learner cannot know which starts can succeed without the model), episodes of at most
+//! T states that end where the run ends, a budget of episodes, steps or seconds, and a
+//! check of the greedy policy by the referee at growing intervals, which records when it
+//! first met the same target as ours and, if asked, ends the run there.
 
 pub mod crm;
 pub mod csrl;
+pub mod model;
 
-use crate::method::policy::{StationaryPolicy, evaluate_exact};
+use crate::method::policy::{PolicyTable, StationaryPolicy, evaluate_exact};
 use crate::product::{Product, ProductState, Semantics, Status};
+use crate::referee::judge;
 use crate::solver;
 use crate::world::{Action, CellIndex};
 use rand::{Rng, SeedableRng};
@@ -34,6 +40,8 @@ use std::time::{Duration, Instant};
 pub enum Method {
     Csrl,
     Crm,
+    /// Certainty-equivalence planning ([`model`]).
+    Model,
 }
 
 impl Method {
@@ -41,14 +49,17 @@ impl Method {
         match self {
             Method::Csrl => "csrl",
             Method::Crm => "crm",
+            Method::Model => "model",
         }
     }
 
-    /// The budget behind the published numbers: CSRL 3 million episodes, CRM 100,000 steps.
+    /// The budget behind the published numbers: CSRL 3 million episodes, CRM 100,000 steps;
+    /// the planner, unpublished, 10 million simulator calls (its own rule stops it sooner).
     pub fn published_budget(self) -> Budget {
         match self {
             Method::Csrl => Budget::Episodes(3_000_000),
             Method::Crm => Budget::Steps(100_000),
+            Method::Model => Budget::Steps(10_000_000),
         }
     }
 }
@@ -69,6 +80,8 @@ pub struct BaselineConfig {
     pub csrl: csrl::CsrlConfig,
     #[serde(default)]
     pub crm: crm::CrmConfig,
+    #[serde(default)]
+    pub model: model::ModelConfig,
 }
 
 impl BaselineConfig {
@@ -92,6 +105,7 @@ impl BaselineConfig {
             settings: RunSettings { target_fraction, ..settings },
             csrl: csrl::CsrlConfig::default(),
             crm: crm::CrmConfig::default(),
+            model: model::ModelConfig::default(),
         }
     }
 
@@ -108,6 +122,7 @@ impl BaselineConfig {
                 let mut learner = crm::Crm::new(product, semantics, self.crm.clone());
                 learn(product, horizon, semantics, &self.settings, &mut learner, on_check)
             }
+            Method::Model => model::plan(product, horizon, semantics, &self.settings, &self.model, on_check),
         }
     }
 }
@@ -118,7 +133,7 @@ impl BaselineConfig {
 pub enum Budget {
     /// This many episodes (CSRL's K; its published runs use 3 million).
     Episodes(u64),
-    /// This many simulated steps (CRM's published runs use 100,000).
+    /// This many simulated steps, i.e. simulator calls (CRM's published runs use 100,000).
     Steps(u64),
     /// This many seconds of learning (checks of the policy excluded). The schedules then
     /// run on the fraction of the time used, and the run depends on the machine's speed.
@@ -179,6 +194,13 @@ impl RunSettings {
     }
 }
 
+impl RunSettings {
+    /// Whether `success` meets the target, given the optimum (the referee's test).
+    pub fn target_met(&self, success: f64, optimum: f64) -> bool {
+        if self.deterministic { success >= 1.0 - 1e-12 } else { success >= self.target_fraction * optimum }
+    }
+}
+
 fn yes() -> bool {
     true
 }
@@ -202,6 +224,8 @@ pub enum BaselineStop {
     Target,
     /// The budget ran out first.
     Budget,
+    /// The learner's own rule: its estimate stopped moving (the planner).
+    Converged,
     /// No start can succeed at this horizon: nothing to learn.
     NoValidStart,
 }
@@ -209,8 +233,8 @@ pub enum BaselineStop {
 /// The result of a baseline run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BaselineOutcome {
-    /// The greedy action of every product state, by index.
-    pub actions: Vec<Action>,
+    /// The learned policy: stationary (time slots 1) or time-indexed.
+    pub table: PolicyTable,
     pub episodes: u64,
     pub steps: u64,
     /// Seconds of learning (checks excluded).
@@ -225,13 +249,9 @@ pub struct BaselineOutcome {
     pub solved_at: Option<Check>,
     /// Every check, in order; the last one is the final policy's.
     pub checks: Vec<Check>,
-}
-
-impl BaselineOutcome {
-    /// The learned policy.
-    pub fn policy<'a>(&self, product: &'a Product) -> StationaryPolicy<'a> {
-        StationaryPolicy::new(product, self.actions.clone())
-    }
+    /// The planner's own estimate of its policy's success (mean over the starts it
+    /// believes can succeed); `None` for learners without a model.
+    pub estimated_value: Option<f64>,
 }
 
 /// A tabular learner: how it picks a move and what it learns from one simulated step. The
@@ -319,39 +339,28 @@ pub fn learn(
     on_check: &mut dyn FnMut(&Check),
 ) -> BaselineOutcome {
     assert!(horizon >= 1, "a trajectory has at least one state");
-    let optimum = solver::solve(product, horizon, semantics).start_values(product);
+    let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
     let valid = optimum.valid();
     let best = optimum.mean_over_valid();
-    let mut outcome = BaselineOutcome {
-        actions: learner.greedy(),
-        episodes: 0,
-        steps: 0,
-        seconds: 0.0,
-        seconds_checking: 0.0,
-        success_exact: 0.0,
-        optimum: best,
-        valid_starts: valid.clone(),
-        stop: BaselineStop::NoValidStart,
-        solved_at: None,
-        checks: Vec::new(),
-    };
-    if valid.is_empty() {
-        return outcome;
-    }
-    let met = |success: f64| {
-        if settings.deterministic { success >= 1.0 - 1e-12 } else { success >= settings.target_fraction * best }
-    };
+    let mut referee = Referee { product, horizon, semantics, valid: &valid, checks: Vec::new(), seconds: 0.0 };
+    let mut actions = learner.greedy();
+    let met = |success: f64| settings.target_met(success, best);
+    let candidates = product.world().starts();
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
     let (mut episodes, mut steps) = (0u64, 0u64);
     let mut learning = Duration::ZERO;
     let mut next_check = 1u64;
     let stop = loop {
+        if valid.is_empty() {
+            // Nothing can succeed: the referee ends the benchmark run before it starts.
+            break BaselineStop::NoValidStart;
+        }
         let started = Instant::now();
         let used = settings.budget.used(episodes, steps, learning.as_secs_f64());
         if used >= 1.0 {
             break BaselineStop::Budget;
         }
-        let mut state = product.start(valid[rng.random_range(0..valid.len())]);
+        let mut state = product.start(candidates[rng.random_range(0..candidates.len())]);
         for _ in 1..horizon {
             if product.status(state, semantics) != Status::Running {
                 break;
@@ -369,49 +378,63 @@ pub fn learn(
         learning += started.elapsed();
         if episodes >= next_check {
             next_check = (episodes as f64 * settings.check_growth).ceil().max(episodes as f64 + 1.0) as u64;
-            let check = check(product, horizon, semantics, &valid, learner, episodes, steps, learning, &mut outcome);
+            actions = learner.greedy();
+            let check =
+                referee.check(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact: 0.0 });
             on_check(&check);
             if settings.stop_at_target && met(check.success_exact) {
                 break BaselineStop::Target;
             }
         }
     };
-    if outcome.checks.last().is_none_or(|c| c.episodes != episodes) {
-        let check = check(product, horizon, semantics, &valid, learner, episodes, steps, learning, &mut outcome);
+    if referee.checks.last().is_none_or(|c| c.episodes != episodes) {
+        actions = learner.greedy();
+        let check =
+            referee.check(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact: 0.0 });
         on_check(&check);
     }
-    let last = *outcome.checks.last().expect("checked at least once");
-    outcome.success_exact = last.success_exact;
-    outcome.solved_at = outcome.checks.iter().find(|c| met(c.success_exact)).copied();
-    outcome.episodes = episodes;
-    outcome.steps = steps;
-    outcome.seconds = learning.as_secs_f64();
-    outcome.stop = stop;
-    outcome
+    let checks = referee.checks;
+    BaselineOutcome {
+        table: StationaryPolicy::new(product, actions).table(semantics),
+        episodes,
+        steps,
+        seconds: learning.as_secs_f64(),
+        seconds_checking: referee.seconds,
+        success_exact: checks.last().expect("checked at least once").success_exact,
+        optimum: best,
+        valid_starts: valid.clone(),
+        stop,
+        solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
+        checks,
+        estimated_value: None,
+    }
 }
 
-/// Scores the greedy policy exactly and records the check (and the policy) in `outcome`.
-#[allow(clippy::too_many_arguments)]
-fn check(
-    product: &Product,
+/// The referee's checks of a Q-learner's greedy policy.
+struct Referee<'a> {
+    product: &'a Product,
     horizon: usize,
     semantics: Semantics,
-    valid: &[CellIndex],
-    learner: &dyn StepLearner,
-    episodes: u64,
-    steps: u64,
-    learning: Duration,
-    outcome: &mut BaselineOutcome,
-) -> Check {
-    let started = Instant::now();
-    outcome.actions = learner.greedy();
-    let mut policy = StationaryPolicy::new(product, outcome.actions.clone());
-    let success_exact =
-        evaluate_exact(&mut policy, horizon, semantics, valid).expect("a table policy cannot fail").mean_over(valid);
-    let check = Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact };
-    outcome.checks.push(check);
-    outcome.seconds_checking += started.elapsed().as_secs_f64();
-    check
+    valid: &'a [CellIndex],
+    checks: Vec<Check>,
+    /// Seconds spent checking.
+    seconds: f64,
+}
+
+impl Referee<'_> {
+    /// Scores the greedy `actions` exactly into `check` and records it.
+    fn check(&mut self, actions: &[Action], mut check: Check) -> Check {
+        let started = Instant::now();
+        let mut policy = StationaryPolicy::new(self.product, actions.to_vec());
+        check.success_exact = judge(|| {
+            evaluate_exact(&mut policy, self.horizon, self.semantics, self.valid)
+                .expect("a table policy cannot fail")
+                .mean_over(self.valid)
+        });
+        self.checks.push(check);
+        self.seconds += started.elapsed().as_secs_f64();
+        check
+    }
 }
 
 #[cfg(test)]

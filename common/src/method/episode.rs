@@ -24,6 +24,25 @@ pub struct EpisodeStep {
     pub policy: [f32; ACTIONS],
 }
 
+impl EpisodeStep {
+    /// Whether the step fits `product` at `horizon`: its state inside the product, fewer
+    /// moves left than the horizon, and a policy of probabilities. Steps arrive from actors
+    /// and from files; one out of range would index past the encoder's planes.
+    pub fn check(&self, product: &Product, horizon: usize) -> Result<(), String> {
+        let (worlds, dfas) = (product.world().states(), product.dfa().states());
+        if self.state.world as usize >= worlds || self.state.dfa as usize >= dfas {
+            return Err(format!("state {:?} is outside the product", self.state));
+        }
+        if self.remaining as usize >= horizon {
+            return Err(format!("{} moves left at horizon {horizon}", self.remaining));
+        }
+        if !self.policy.iter().all(|p| (0.0..=1.0).contains(p)) {
+            return Err(format!("policy {:?} is not a distribution", self.policy));
+        }
+        Ok(())
+    }
+}
+
 /// A finished episode and its LTLf reward.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Episode {
@@ -55,6 +74,16 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// Whether the sample fits `product` at `horizon` (see [`EpisodeStep::check`]), with
+    /// a reward of 0 or 1.
+    pub fn check(&self, product: &Product, horizon: usize) -> Result<(), String> {
+        self.step.check(product, horizon)?;
+        if self.reward != 0.0 && self.reward != 1.0 {
+            return Err(format!("reward {} is neither 0 nor 1", self.reward));
+        }
+        Ok(())
+    }
+
     pub fn example(&self, product: &Product, encoder: &Encoder, horizon: usize) -> Example {
         let mut input = vec![0.0; encoder.shape().len()];
         encoder.encode(product, self.step.state, (self.step.remaining as usize, horizon), &mut input);

@@ -55,6 +55,18 @@ impl PolicyTable {
         PolicyTable::new(tree.key_space(), tree.time_slots(), actions)
     }
 
+    /// A table of `time_slots` per product state from (state, moves left, action) rows
+    /// (a planner's time-indexed plan, say).
+    pub fn from_actions(
+        product: &Product,
+        time_slots: usize,
+        rows: impl IntoIterator<Item = (ProductState, usize, Action)>,
+    ) -> PolicyTable {
+        let entries =
+            rows.into_iter().map(|(state, remaining, a)| (node_key(product, state, remaining, time_slots), a));
+        PolicyTable::new(product.states() * time_slots, time_slots, entries)
+    }
+
     /// A table over `key_space` node keys (product states × time slots).
     fn new(key_space: usize, time_slots: usize, entries: impl IntoIterator<Item = (NodeKey, Action)>) -> PolicyTable {
         let mut actions = vec![None; key_space];
@@ -156,13 +168,6 @@ impl<'a> StationaryPolicy<'a> {
         StationaryPolicy { product, actions }
     }
 
-    /// The policy a saved stationary table describes.
-    pub fn from_table(product: &'a Product, table: &PolicyTable) -> StationaryPolicy<'a> {
-        let actions =
-            (0..product.states()).map(|i| table.get(product, product.state_at(i), 0).unwrap_or(Action::Up)).collect();
-        StationaryPolicy { product, actions }
-    }
-
     /// The policy as a table (time_slots 1) of every state a run can be in, for saving.
     pub fn table(&self, semantics: Semantics) -> PolicyTable {
         let world = self.product.world();
@@ -183,6 +188,29 @@ impl<'a> Policy<'a> for StationaryPolicy<'a> {
 
     fn action(&mut self, state: ProductState, _remaining: usize) -> Result<Action, NetworkError> {
         Ok(self.actions[self.product.index(state)])
+    }
+}
+
+/// A saved table played as it is: a baseline's stationary table or a planner's
+/// time-indexed one. States it has no row for play `Up`, as a stationary policy's do.
+pub struct TablePolicy<'a> {
+    product: &'a Product,
+    table: &'a PolicyTable,
+}
+
+impl<'a> TablePolicy<'a> {
+    pub fn new(product: &'a Product, table: &'a PolicyTable) -> TablePolicy<'a> {
+        TablePolicy { product, table }
+    }
+}
+
+impl<'a> Policy<'a> for TablePolicy<'a> {
+    fn product(&self) -> &'a Product {
+        self.product
+    }
+
+    fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
+        Ok(self.table.get(self.product, state, remaining).unwrap_or(Action::Up))
     }
 }
 

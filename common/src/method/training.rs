@@ -5,9 +5,10 @@
 //! single-process [`train`] loop below plays them itself, the learner service receives
 //! them from actor processes (with their search statistics, merged into one tree).
 //!
-//! The learner never reads the world's probabilities. The valid starts (where success is
-//! possible at all) are part of the task, as in the paper; the solver supplies them and
-//! the optimum, and scores the extracted policy for the stopping rule and the report.
+//! The learner never reads the world's probabilities. It plays from the case's candidate
+//! starts; which of them can succeed at all (the valid starts), the optimum and the exact
+//! score of the extracted policy come from the referee ([`crate::referee::judge`]), which
+//! ends a benchmark run at its target but never picks a start.
 
 use super::config::TrainingConfig;
 use super::episode::{Episode, EpisodeGenerator, Sample};
@@ -16,6 +17,7 @@ use super::search::SearchTree;
 use crate::encoding::Encoder;
 use crate::network::{Example, NetworkError, PolicyValueNet};
 use crate::product::{Product, Semantics};
+use crate::referee::judge;
 use crate::solver;
 use crate::world::CellIndex;
 use rand::{Rng, SeedableRng};
@@ -168,7 +170,7 @@ pub struct LearningState {
     pub search_steps: u64,
     pub training_steps: u64,
     pub success_exact: f64,
-    /// Per valid start, whether its last episode succeeded.
+    /// Per candidate start, whether its last episode succeeded.
     pub solved: Vec<bool>,
     /// Episodes at the last evaluation.
     pub last_evaluation: usize,
@@ -182,6 +184,31 @@ pub struct LearningState {
     pub seconds_evaluation: f64,
 }
 
+impl LearningState {
+    /// Whether the counters agree with each other (see [`Learning::restore`]).
+    fn check(&self) -> Result<(), String> {
+        let fractions = [("success_exact", self.success_exact)];
+        let seconds = [("seconds_training", self.seconds_training), ("seconds_evaluation", self.seconds_evaluation)];
+        if self.successful_episodes > self.episodes {
+            return Err(format!("{} successful of {} episodes", self.successful_episodes, self.episodes));
+        }
+        if self.last_evaluation > self.episodes {
+            return Err(format!("last evaluated at episode {} of {}", self.last_evaluation, self.episodes));
+        }
+        for (name, value) in fractions {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(format!("{name} {value} is not a probability"));
+            }
+        }
+        for (name, value) in seconds.into_iter().chain([("training_credit", self.training_credit)]) {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(format!("{name} {value} is not a finite count"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The learner's side of training: which start to play next, what to train on, when to
 /// evaluate and when to stop.
 pub struct Learning {
@@ -189,10 +216,13 @@ pub struct Learning {
     semantics: Semantics,
     config: TrainingConfig,
     encoder: Encoder,
+    /// The case's candidate starts: where episodes start.
+    starts: Vec<CellIndex>,
+    /// The referee's: the starts from which success is possible, for scoring only.
     valid: Vec<CellIndex>,
     optimum: f64,
     deterministic: bool,
-    /// Per valid start, episodes handed out and not yet back (several actors at once).
+    /// Per candidate start, episodes handed out and not yet back (several actors at once).
     in_flight: Vec<u32>,
     /// The seed of the one-process trainer's search (see [`Learning::new`]).
     search_seed: u64,
@@ -201,7 +231,8 @@ pub struct Learning {
 }
 
 impl Learning {
-    /// Solves the task for its valid starts and optimum, and builds a fresh network.
+    /// Has the referee solve the task for its valid starts and optimum, and builds a fresh
+    /// network.
     ///
     /// Every seed of a run is drawn here from `config.seed`, in one order, so that a run
     /// with actors starts from the same network and hands out the same starts as the
@@ -214,7 +245,8 @@ impl Learning {
     ) -> Result<Learning, NetworkError> {
         let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
         let search_seed = seeds.random();
-        let optimum = solver::solve(product, horizon, semantics).start_values(product);
+        let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
+        let starts = product.world().starts().to_vec();
         let valid = optimum.valid();
         let encoder = Encoder::new(product, config.search.time_aware);
         let net = PolicyValueNet::new(encoder.shape(), &config.network, seeds.random())?;
@@ -225,7 +257,7 @@ impl Learning {
             search_steps: 0,
             training_steps: 0,
             success_exact: 0.0,
-            solved: vec![false; valid.len()],
+            solved: vec![false; starts.len()],
             last_evaluation: 0,
             training_credit: 0.0,
             starts_rng: ChaCha8Rng::seed_from_u64(seeds.random()),
@@ -238,10 +270,11 @@ impl Learning {
             semantics,
             config: config.clone(),
             encoder,
-            in_flight: vec![0; valid.len()],
+            in_flight: vec![0; starts.len()],
             search_seed,
             optimum: optimum.mean_over_valid(),
             deterministic: product.world().slip() >= 1.0,
+            starts,
             valid,
             trainer,
             state,
@@ -253,8 +286,14 @@ impl Learning {
         self.search_seed
     }
 
+    /// The referee's valid starts (where success is possible), for scoring and reports.
     pub fn valid_starts(&self) -> &[CellIndex] {
         &self.valid
+    }
+
+    /// The candidate starts episodes start from.
+    pub fn starts(&self) -> &[CellIndex] {
+        &self.starts
     }
 
     /// The exact optimum, mean over valid starts.
@@ -270,28 +309,28 @@ impl Learning {
         &self.config
     }
 
-    /// The start of the next episode (smart starts): a valid start whose last episode
-    /// failed, preferring those with the fewest episodes under way; any valid start once
-    /// all are solved. `None` when no start can succeed.
+    /// The start of the next episode (smart starts): a candidate start whose last episode
+    /// failed, preferring those with the fewest episodes under way; any start once all are
+    /// solved. `None` when the referee finds that no start can succeed.
     pub fn next_start(&mut self) -> Option<CellIndex> {
         if self.valid.is_empty() {
             return None;
         }
-        let unsolved: Vec<usize> = (0..self.valid.len()).filter(|&i| !self.state.solved[i]).collect();
+        let unsolved: Vec<usize> = (0..self.starts.len()).filter(|&i| !self.state.solved[i]).collect();
         let pick = if unsolved.is_empty() {
-            self.state.starts_rng.random_range(0..self.valid.len())
+            self.state.starts_rng.random_range(0..self.starts.len())
         } else {
             let least = unsolved.iter().map(|&i| self.in_flight[i]).min().expect("not empty");
             let candidates: Vec<usize> = unsolved.into_iter().filter(|&i| self.in_flight[i] == least).collect();
             candidates[self.state.starts_rng.random_range(0..candidates.len())]
         };
         self.in_flight[pick] += 1;
-        Some(self.valid[pick])
+        Some(self.starts[pick])
     }
 
     /// Takes back a start handed out whose episode will never arrive (its actor left).
     pub fn release(&mut self, start: CellIndex) {
-        if let Some(i) = self.valid.iter().position(|&s| s == start) {
+        if let Some(i) = self.starts.iter().position(|&s| s == start) {
             self.in_flight[i] = self.in_flight[i].saturating_sub(1);
         }
     }
@@ -300,7 +339,7 @@ impl Learning {
     /// played with weights too old is counted but not trained on).
     pub fn record(&mut self, episode: &Episode, train_on: bool) {
         self.release(episode.start);
-        if let Some(i) = self.valid.iter().position(|&s| s == episode.start) {
+        if let Some(i) = self.starts.iter().position(|&s| s == episode.start) {
             self.state.solved[i] = episode.success;
         }
         self.state.episodes += 1;
@@ -373,7 +412,7 @@ impl Learning {
         self.state.last_evaluation = self.state.episodes;
         let table = PolicyTable::from_tree(tree, self.config.search.extraction);
         let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
-        let values = evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid)?;
+        let values = judge(|| evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid))?;
         self.state.success_exact = values.mean_over(&self.valid);
         self.state.seconds_evaluation += clock.elapsed().as_secs_f64();
         Ok(if self.deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
@@ -399,13 +438,25 @@ impl Learning {
     }
 
     /// Restores counters, generators and the buffer's samples from a checkpoint.
-    pub fn restore(&mut self, state: LearningState, buffer: Vec<Sample>) -> Result<(), String> {
-        if state.solved.len() != self.valid.len() {
+    ///
+    /// What a checkpoint holds is read back from disk, so it is checked like anything a
+    /// peer sends: counters that agree with each other, and samples whose states, times and
+    /// policies fit this product and horizon (an out-of-range sample would index past the
+    /// encoder's planes at the first training step).
+    pub fn restore(&mut self, product: &Product, state: LearningState, buffer: Vec<Sample>) -> Result<(), String> {
+        if state.solved.len() != self.starts.len() {
             return Err(format!(
-                "{} starts in the checkpoint, {} valid starts here",
+                "{} starts in the checkpoint, {} candidate starts here",
                 state.solved.len(),
-                self.valid.len()
+                self.starts.len()
             ));
+        }
+        state.check()?;
+        if buffer.len() > self.trainer.capacity {
+            return Err(format!("{} buffered samples, more than the capacity {}", buffer.len(), self.trainer.capacity));
+        }
+        for (i, sample) in buffer.iter().enumerate() {
+            sample.check(product, self.horizon).map_err(|e| format!("buffered sample {i}: {e}"))?;
         }
         self.trainer.buffer = buffer.into();
         self.state = state;

@@ -294,6 +294,7 @@ impl World {
     /// The exact distribution of the next state: for the solver and evaluation only.
     /// At most three outcomes, merged where two directions end in the same cell.
     pub fn transition(&self, state: WorldState, action: Action) -> Vec<(WorldState, f64)> {
+        crate::referee::note_true_model_read();
         let cell = self.cell_of(state);
         if self.cells[cell].trap {
             return vec![(state, 1.0)];

@@ -65,10 +65,7 @@ pub fn panics(logs: &[PathBuf]) -> Vec<String> {
 
 /// A process's resident memory, in MiB.
 pub fn resident_mib(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kib: f64 =
-        status.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
-    Some(kib / 1024.0)
+    Some(crate::memory::resident_bytes(pid)? as f64 / (1 << 20) as f64)
 }
 
 #[cfg(test)]

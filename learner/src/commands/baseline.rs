@@ -1,80 +1,9 @@
-//! `learner baseline`: train CSRL or CRM on a case, evaluate it and save the run.
+//! `learner baseline`: train a peer on a case (see [`crate::jobs::peer`]) and print what it
+//! achieved.
 
-use super::load_case;
-use crate::cli::{BaselineArgs, MethodArg};
-use crate::run_dir::{BaselineSummary, success_line, write_baseline_run};
-use anyhow::ensure;
-use indicatif::{ProgressBar, ProgressStyle};
-use ltlzero::baseline::{BaselineConfig, Budget, Method, RunSettings};
-use ltlzero::product::Product;
-use ltlzero::world::Case;
-use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
-
-/// Validated `baseline` flags.
-pub struct BaselineRequest {
-    pub case: Case,
-    pub config: BaselineConfig,
-    pub out: PathBuf,
-    pub json: bool,
-}
-
-impl BaselineRequest {
-    pub fn new(args: &BaselineArgs) -> anyhow::Result<BaselineRequest> {
-        let BaselineArgs { method, task, seed, episodes, steps, seconds, target, whole_budget, out, json } = args;
-        task.check()?;
-        ensure!(*target > 0.0 && *target <= 1.0, "--target {target}: a fraction of the optimum in (0, 1]");
-        let method = match method {
-            MethodArg::Csrl => Method::Csrl,
-            MethodArg::Crm => Method::Crm,
-        };
-        let budget = match (episodes, steps, seconds) {
-            (Some(k), _, _) => Budget::Episodes(*k),
-            (_, Some(n), _) => Budget::Steps(*n),
-            (_, _, Some(s)) => Budget::Seconds(*s),
-            _ => method.published_budget(),
-        };
-        match budget {
-            Budget::Episodes(0) | Budget::Steps(0) => anyhow::bail!("the budget must be at least 1"),
-            Budget::Seconds(s) => ensure!(s.is_finite() && s > 0.0, "--seconds {s}: must be positive"),
-            _ => {}
-        }
-        let case = load_case(&task.case)?;
-        let slip = task.slip.unwrap_or(case.world.slip());
-        let horizon = task.horizon.map_or(case.horizon, |t| t as usize);
-        let settings = RunSettings { stop_at_target: !whole_budget, ..RunSettings::new(*seed, budget, slip) };
-        let config = BaselineConfig::new(&case, method, slip, horizon, settings, *target);
-        let out = out.clone().unwrap_or_else(|| {
-            PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{seed}", case.name, method.name()))
-        });
-        Ok(BaselineRequest { case, config, out, json: *json })
-    }
-}
-
-/// Trains the baseline and writes its run directory; with `show_progress`, a spinner with
-/// the greedy policy's success on a terminal.
-pub fn train(case: &Case, config: &BaselineConfig, out: &Path, show_progress: bool) -> anyhow::Result<BaselineSummary> {
-    let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
-    ltlzero::solver::check_table(&product, config.horizon)?;
-    let bar = if show_progress && std::io::stderr().is_terminal() {
-        let bar = ProgressBar::new_spinner();
-        bar.set_style(ProgressStyle::with_template("{spinner} {elapsed_precise} {msg}").expect("a valid template"));
-        bar
-    } else {
-        ProgressBar::hidden()
-    };
-    let outcome = config.run(&product, &mut |check| {
-        bar.set_message(format!(
-            "{} episodes, {} steps: greedy policy {:.1}%",
-            check.episodes,
-            check.steps,
-            100.0 * check.success_exact
-        ));
-        bar.tick();
-    });
-    bar.finish_and_clear();
-    write_baseline_run(out, case, config, &product, &outcome)
-}
+use crate::jobs::peer::{BaselineRequest, train};
+use crate::run_dir::success_line;
+use ltlzero::baseline::Method;
 
 pub fn run(request: &BaselineRequest) -> anyhow::Result<()> {
     let BaselineRequest { case, config, out, json } = request;
@@ -93,15 +22,24 @@ pub fn run(request: &BaselineRequest) -> anyhow::Result<()> {
         summary.budget
     );
     let reached = summary.seconds_to_target.map_or("never".to_string(), |s| format!("after {s:.2} s"));
+    let unit = if summary.method == Method::Model { "rounds of planning" } else { "episodes" };
     println!(
-        "  learned {} episodes ({} steps, {:.1} M steps/s) in {:.2} s; target reached {reached}; stopped: {:?}",
+        "  learned {} {unit} ({} simulator calls, {:.1} M/s) in {:.2} s; target reached {reached}; stopped: {:?}",
         summary.episodes,
-        summary.steps,
+        summary.simulator_calls,
         summary.steps_per_second / 1e6,
         summary.train_seconds,
         summary.stop
     );
     println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
+    if let Some(estimated) = summary.estimated_value {
+        println!(
+            "  its own estimate of its success: {:.2}% (exact {:.2}%)",
+            100.0 * estimated,
+            100.0 * summary.success_exact
+        );
+    }
+    println!("  peak memory {:.0} MiB", summary.peak_memory_bytes as f64 / (1 << 20) as f64);
     println!("  run saved in {}", out.display());
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! `learner bench`: speed figures as medians of repeated runs, printed, never asserted.
 
-use super::{load_case, load_case_dir};
 use crate::cli::PresetArg;
+use crate::jobs::cases::{load_case, load_case_dir};
 use crate::stats::median;
 use anyhow::Context;
 use ltlzero::dfa::Dfa;
@@ -184,7 +184,7 @@ pub fn train(
 ) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&slip), "--slip {slip}: not a probability in [0, 1]");
     if let Some(t) = horizon {
-        super::horizon_flag(t as i64)?;
+        crate::cli::horizon_flag(t as i64)?;
     }
     anyhow::ensure!(!trainers.is_empty(), "--actors: give at least one count");
     let preset = Preset::from(preset);
@@ -475,7 +475,7 @@ struct Mark {
 }
 
 impl Mark {
-    fn take(run: &super::train::LocalRun, pids: &[u32]) -> Mark {
+    fn take(run: &crate::jobs::train::LocalRun, pids: &[u32]) -> Mark {
         let status = run.handle.status();
         Mark {
             at: Instant::now(),
@@ -584,7 +584,7 @@ pub fn scaling(
                 case_toml: case.source.clone(),
                 config: config.clone(),
             };
-            let run = super::train::LocalRun::start(&dir, spec, actors)?;
+            let run = crate::jobs::train::LocalRun::start(&dir, spec, actors)?;
             let pids: Vec<u32> = run.children.0.iter().map(|c| c.id()).collect();
             let started = Instant::now();
             let metrics = dir.join("metrics.jsonl");

@@ -1,6 +1,6 @@
 //! `learner check`: validate case files and summarise what they describe.
 
-use super::load_case;
+use crate::jobs::cases::load_case;
 use ltlzero::product::Product;
 use std::path::PathBuf;
 

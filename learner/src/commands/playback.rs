@@ -26,7 +26,7 @@ fn parse_start(text: &str) -> anyhow::Result<Position> {
 pub fn run(args: &PlaybackArgs) -> anyhow::Result<()> {
     let start = parse_start(&args.start)?;
     if let Some(t) = args.horizon {
-        super::horizon_flag(t)?;
+        crate::cli::horizon_flag(t)?;
     }
     let run = LoadedRun::load(&args.run)?;
     let world = run.product.world();

@@ -48,7 +48,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         std::io::stdout().flush()?;
         tracing::info!(%address, tls = tls.is_some(), token = args.token.is_some(), data_dir = %args.data_dir.display(), "learner serving");
         let shutdown = async {
-            super::stop_signal().await;
+            crate::signals::stop_signal().await;
             tracing::info!("shutting down: checkpointing every experiment");
         };
         let health = match &args.health_listen {

@@ -1,7 +1,7 @@
 //! `learner solve`: the exact optimum of case studies at chosen horizons.
 
-use super::load_case;
 use crate::cli::SemanticsArg;
+use crate::jobs::cases::load_case;
 use anyhow::ensure;
 use ltlzero::product::{Product, Semantics};
 use ltlzero::solver;
@@ -44,7 +44,7 @@ impl SolveRequest {
         } else if horizon.is_empty() {
             Horizons::FromFile
         } else {
-            Horizons::Listed(horizon.iter().map(|&t| super::horizon_flag(t)).collect::<anyhow::Result<_>>()?)
+            Horizons::Listed(horizon.iter().map(|&t| crate::cli::horizon_flag(t)).collect::<anyhow::Result<_>>()?)
         };
         let semantics = semantics.map(|s| match s {
             SemanticsArg::FirstAcceptance => Semantics::FirstAcceptance,

@@ -240,6 +240,11 @@ const SILENT_ACTOR: Duration = Duration::from_secs(30);
 /// new run, so records would otherwise pile up (and every status lists them).
 const FORGOTTEN_ACTOR: Duration = Duration::from_secs(600);
 
+/// The most actor runs an experiment holds a record and a mailbox for (those heard from in
+/// the last [`FORGOTTEN_ACTOR`]): past it a join is refused by name, so that a flood of
+/// joins under fresh run ids cannot grow the learner's memory without end.
+pub const MAX_ACTORS: usize = 4096;
+
 /// An episode waiting to be logged, with its reply and its share of the inbound budget.
 type HeldEpisode = (Box<EpisodeReport>, tokio::sync::oneshot::Sender<Result<Ack, String>>, Reserved);
 
@@ -297,6 +302,14 @@ struct Engine {
     rates: (f64, f64),
 }
 
+/// The largest value a node's mean backup may have under `config`'s rewards.
+fn value_bound(config: &RunConfig) -> f32 {
+    let search = &config.training.search;
+    [1.0, search.success_reward, search.failure_value, search.unknown_leaf_value]
+        .into_iter()
+        .fold(0.0, |m, v| m.max(v.abs()))
+}
+
 /// The origin of every episode in an experiment directory's log, in order, read without
 /// changing it. A log whose middle is damaged is an error; a torn tail (a batch never
 /// acknowledged) is left out.
@@ -322,9 +335,16 @@ impl Engine {
         if let Some(c) = checkpoint {
             learning.trainer.net.load_bytes(&c.network)?;
             learning.trainer.net.load_optimizer_bytes(&c.optimizer)?;
-            tree.merge(&c.statistics).map_err(|e| anyhow::anyhow!("checkpoint statistics: {e}"))?;
+            check_value_ranges(&c.statistics, value_bound(config))
+                .and_then(|()| tree.merge(&c.statistics))
+                .map_err(|e| anyhow::anyhow!("{}: checkpoint statistics: {e}", dir.display()))?;
             let s = c.state;
-            learning.restore(s.learning, c.buffer).map_err(|e| anyhow::anyhow!("checkpoint: {e}"))?;
+            learning
+                .restore(&product, s.learning, c.buffer)
+                .map_err(|e| anyhow::anyhow!("{}: checkpoint: {e}", dir.display()))?;
+            if !(s.seconds.is_finite() && s.seconds >= 0.0) {
+                anyhow::bail!("{}: checkpoint: {} seconds of training", dir.display(), s.seconds);
+            }
             engine_state = (s.weights_version, s.seconds, s.dropped_episodes, s.state, s.reason, s.log_offset);
         }
         let (weights_version, seconds_before, dropped, state, reason, log_offset) = engine_state;
@@ -375,7 +395,17 @@ impl Engine {
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
         };
-        for (report, accepted) in &replay {
+        if engine.log.len() < log_offset {
+            anyhow::bail!(
+                "{}: the checkpoint includes {log_offset} bytes of the episode log, which has only {}",
+                dir.display(),
+                engine.log.len()
+            );
+        }
+        // Replayed records were checked before they were logged; a log from elsewhere is
+        // checked again rather than trusted.
+        for (i, (report, accepted)) in replay.iter().enumerate() {
+            engine.check(report).map_err(|e| anyhow::anyhow!("episode log, record {i} after the checkpoint: {e}"))?;
             engine.count(report, *accepted, &report.statistics).context("episode log")?;
         }
         // Rates count from here: the restored counts are not this process's work.
@@ -633,6 +663,14 @@ impl Engine {
             actor.shared = self.mailboxes.open(&request.actor_run_id);
             return Ok(Welcome { spec: self.spec.spec(), weights, starts: actor.starts.clone(), snapshot });
         }
+        if self.actors.len() >= MAX_ACTORS {
+            return Err(format!(
+                "experiment {} already holds {MAX_ACTORS} actor runs, the most it takes (runs silent for {} s \
+                 are forgotten)",
+                self.id,
+                FORGOTTEN_ACTOR.as_secs()
+            ));
+        }
         let starts: Vec<CellIndex> = (0..CREDITS).filter_map(|_| self.learning.next_start()).collect();
         tracing::info!(experiment = %self.id, actor = %request.actor_run_id, "actor joined");
         self.joined += 1;
@@ -667,31 +705,21 @@ impl Engine {
         if report.origin.experiment_id != self.id {
             return Err(format!("episode for experiment `{}` sent to `{}`", report.origin.experiment_id, self.id));
         }
-        if !self.learning.valid_starts().contains(&report.episode.start) {
-            return Err(format!("start {} is not a valid start of this experiment", report.episode.start));
+        if !self.learning.starts().contains(&report.episode.start) {
+            return Err(format!("start {} is not a start of this experiment", report.episode.start));
         }
-        let (worlds, dfas) = (self.product.world().states(), self.product.dfa().states());
         let horizon = self.spec.config.horizon;
-        for (i, step) in report.episode.steps.iter().enumerate() {
-            if step.state.world as usize >= worlds || step.state.dfa as usize >= dfas {
-                return Err(format!("step {i}: state {:?} is outside the product", step.state));
-            }
-            if step.remaining as usize >= horizon {
-                return Err(format!("step {i}: {} moves left at horizon {horizon}", step.remaining));
-            }
-        }
         if report.episode.steps.len() >= horizon {
             return Err(format!("{} steps at horizon {horizon}", report.episode.steps.len()));
         }
+        for (i, step) in report.episode.steps.iter().enumerate() {
+            step.check(&self.product, horizon).map_err(|e| format!("step {i}: {e}"))?;
+        }
         // Checked before the episode is logged: a logged episode always merges, so a resume
         // replays it as it was taken.
-        let search = &self.spec.config.training.search;
-        let bound = [1.0, search.success_reward, search.failure_value, search.unknown_leaf_value]
-            .into_iter()
-            .fold(0.0f32, |m, v| m.max(v.abs()));
         self.tree
             .check(&report.statistics)
-            .and_then(|()| check_value_ranges(&report.statistics, bound))
+            .and_then(|()| check_value_ranges(&report.statistics, value_bound(&self.spec.config)))
             .map_err(|e| format!("statistics: {e}"))
     }
 
@@ -948,10 +976,21 @@ pub(crate) mod tests {
     /// The same with `settings` (after no training steps).
     fn experiment_with(name: &str, settings: &[(&str, &str)]) -> (ExperimentHandle, PathBuf) {
         let (spec, _) = spec_with(name, settings);
-        let dir = std::env::temp_dir().join(format!("ltlzero-share-{name}-{}", std::process::id()));
+        let dir = scratch(&format!("share-{name}"));
+        (launch(&dir, spec, LoopOptions::default()).unwrap(), dir)
+    }
+
+    /// Actor run `run` joins the engine's experiment.
+    fn join_as(engine: &mut Engine, run: &str) -> Result<Welcome, String> {
+        engine.join(&JoinRequest { experiment_id: None, actor_run_id: run.into() })
+    }
+
+    /// An empty scratch directory for one test.
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("ltlzero-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        (launch(&dir, spec, LoopOptions::default()).unwrap(), dir)
+        dir
     }
 
     /// The spec of such an experiment, and its product.
@@ -975,13 +1014,9 @@ pub(crate) mod tests {
     #[test]
     fn a_silent_actor_is_forgotten_and_its_starts_handed_out_again() {
         let (spec, _) = spec_with("forget", &[]);
-        let dir = std::env::temp_dir().join(format!("ltlzero-forget-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch("forget");
         let mut engine = Engine::open(&dir, spec, LoopOptions::default()).unwrap();
-        let join = |engine: &mut Engine, run: &str| {
-            engine.join(&JoinRequest { experiment_id: None, actor_run_id: run.into() }).unwrap().starts
-        };
+        let join = |engine: &mut Engine, run: &str| join_as(engine, run).unwrap().starts;
         let held = join(&mut engine, "gone");
         assert!(!held.is_empty());
         join(&mut engine, "alive");
@@ -1003,40 +1038,10 @@ pub(crate) mod tests {
     #[test]
     fn a_dropped_episode_stays_dropped_after_a_resume() {
         let (spec, _) = spec_with("dropped", &[("train_steps_per_episode", "0"), ("max_policy_lag", "2")]);
-        let dir = std::env::temp_dir().join(format!("ltlzero-dropped-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch("dropped");
         let mut engine = Engine::open(&dir, spec.clone(), LoopOptions::default()).unwrap();
-        let starts = engine.join(&JoinRequest { experiment_id: None, actor_run_id: "a".into() }).unwrap().starts;
-        let step =
-            EpisodeStep { state: ltlzero::product::ProductState { world: 0, dfa: 0 }, remaining: 3, policy: [0.25; 4] };
-        let report = |sequence: u64, weights_version: u64| EpisodeReport {
-            origin: EpisodeOrigin {
-                experiment_id: "dropped".into(),
-                actor_run_id: "a".into(),
-                sequence,
-                weights_version,
-            },
-            episode: Episode {
-                start: starts[sequence as usize],
-                steps: vec![step.clone(); 2],
-                success: false,
-                search_steps: 4,
-                expansions: 1,
-            },
-            statistics: vec![],
-        };
         engine.weights_version = 5;
-        let mut answers = Vec::new();
-        let (budget, waiter) =
-            (InboundBudget::new(1 << 20), tokio::runtime::Builder::new_current_thread().build().unwrap());
-        let batch = [report(0, 0), report(1, 4)].into_iter().map(|r| {
-            let (reply, answer) = tokio::sync::oneshot::channel();
-            answers.push(answer);
-            Inbound::Episode { reserved: waiter.block_on(budget.reserve(&r)), report: Box::new(r), reply }
-        });
-        engine.handle(batch.collect(), true).unwrap();
-        let accepted: Vec<bool> = answers.into_iter().map(|a| a.blocking_recv().unwrap().unwrap().accepted).collect();
+        let accepted = deliver(&mut engine, &[0, 4]);
         assert_eq!(accepted, [false, true], "5 versions behind is dropped, 1 behind is not");
         let live = (engine.dropped, engine.learning.state.episodes, engine.learning.trainer.fill().0);
         assert_eq!(live, (1, 2, 2), "both counted, only the accepted one's two samples trained on");
@@ -1044,6 +1049,92 @@ pub(crate) mod tests {
         let resumed = Engine::open(&dir, spec, LoopOptions::default()).unwrap();
         let replayed = (resumed.dropped, resumed.learning.state.episodes, resumed.learning.trainer.fill().0);
         assert_eq!(replayed, live, "the log says which episode was dropped");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Joins actor `a` and hands the engine one two-step episode per entry of
+    /// `weights_versions` (played with that version) in one batch; returns whether each
+    /// was accepted.
+    fn deliver(engine: &mut Engine, weights_versions: &[u64]) -> Vec<bool> {
+        let starts = join_as(engine, "a").unwrap().starts;
+        let step =
+            EpisodeStep { state: ltlzero::product::ProductState { world: 0, dfa: 0 }, remaining: 3, policy: [0.25; 4] };
+        let report = |sequence: usize, weights_version: u64| EpisodeReport {
+            origin: EpisodeOrigin {
+                experiment_id: engine.id.clone(),
+                actor_run_id: "a".into(),
+                sequence: sequence as u64,
+                weights_version,
+            },
+            episode: Episode {
+                start: starts[sequence],
+                steps: vec![step.clone(); 2],
+                success: false,
+                search_steps: 4,
+                expansions: 1,
+            },
+            statistics: vec![],
+        };
+        let mut answers = Vec::new();
+        let (budget, waiter) =
+            (InboundBudget::new(1 << 20), tokio::runtime::Builder::new_current_thread().build().unwrap());
+        let batch: Vec<Inbound> = weights_versions
+            .iter()
+            .enumerate()
+            .map(|(sequence, &version)| {
+                let r = report(sequence, version);
+                let (reply, answer) = tokio::sync::oneshot::channel();
+                answers.push(answer);
+                Inbound::Episode { reserved: waiter.block_on(budget.reserve(&r)), report: Box::new(r), reply }
+            })
+            .collect();
+        engine.handle(batch, true).unwrap();
+        answers.into_iter().map(|a| a.blocking_recv().unwrap().unwrap().accepted).collect()
+    }
+
+    /// A checkpoint is read back from disk and checked like anything a peer sends: a
+    /// buffered sample outside the product, or counters that disagree, make the resume
+    /// fail with the file named, where they used to index past the encoder's planes at
+    /// the first training step.
+    #[test]
+    fn a_damaged_checkpoint_is_refused_by_name_not_by_a_crash() {
+        let (spec, _) = spec_with("damaged", &[]);
+        let dir = scratch("damaged");
+        let mut engine = Engine::open(&dir, spec.clone(), LoopOptions::default()).unwrap();
+        assert_eq!(deliver(&mut engine, &[0]), [true]);
+        engine.checkpoint().unwrap();
+        drop(engine);
+        Engine::open(&dir, spec.clone(), LoopOptions::default()).expect("the checkpoint as written resumes");
+        let damage = |file: &str, from: &str, to: &str| {
+            let path = dir.join("checkpoint").join(file);
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert!(text.contains(from), "{file} holds {from}");
+            std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+            let error = Engine::open(&dir, spec.clone(), LoopOptions::default()).err().expect("refused");
+            std::fs::write(&path, text).unwrap();
+            format!("{error:#}")
+        };
+        let error = damage("buffer.json", "\"world\":0", "\"world\":4000000");
+        assert!(error.contains("buffered sample 0: state") && error.contains(&dir.display().to_string()), "{error}");
+        let error = damage("state.json", "\"successful_episodes\": 0", "\"successful_episodes\": 9");
+        assert!(error.contains("9 successful of 1 episodes"), "{error}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A flood of joins under fresh run ids stops at [`MAX_ACTORS`], by name; a known run
+    /// may still join again.
+    #[test]
+    fn a_flood_of_joins_is_refused_past_the_actor_limit() {
+        let (spec, _) = spec_with("flood", &[]);
+        let dir = scratch("flood");
+        let mut engine = Engine::open(&dir, spec, LoopOptions::default()).unwrap();
+        let join = |engine: &mut Engine, run: &str| join_as(engine, run).map(|_| ());
+        for i in 0..MAX_ACTORS {
+            join(&mut engine, &format!("run-{i}")).unwrap();
+        }
+        let error = join(&mut engine, "one-more").unwrap_err();
+        assert!(error.contains(&format!("already holds {MAX_ACTORS} actor runs")), "{error}");
+        join(&mut engine, "run-7").expect("a known run joins again");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

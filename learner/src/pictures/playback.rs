@@ -10,8 +10,15 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// Pixels per grid cell.
+/// Pixels per grid cell, on maps small enough for it.
 const CELL: i32 = 36;
+/// Bigger maps get smaller cells, so that the grid fits this many pixels a side (a strip
+/// of 24 frames then stays near 100 MB of pixels)...
+const MAX_GRID_PX: i32 = 1200;
+/// ...down to this; a map that needs smaller cells is refused by name.
+const MIN_CELL: i32 = 4;
+/// Labels are written into cells at least this wide.
+const MIN_LABELLED_CELL: i32 = 24;
 /// Pixels above the grid, for two lines of text.
 const HEADER: i32 = 46;
 const MARGIN: i32 = 8;
@@ -29,10 +36,25 @@ pub struct Scene<'a> {
 }
 
 impl Scene<'_> {
-    /// One frame's size in pixels.
-    fn frame_size(&self) -> (u32, u32) {
+    /// Pixels per cell: [`CELL`], or less on a big map; an error past [`MIN_CELL`].
+    fn cell(&self) -> anyhow::Result<i32> {
         let world = self.product.world();
-        ((world.cols() as i32 * CELL + 2 * MARGIN) as u32, (world.rows() as i32 * CELL + HEADER + MARGIN) as u32)
+        let side = world.rows().max(world.cols()).max(1);
+        let cell = (MAX_GRID_PX as usize / side).min(CELL as usize) as i32;
+        anyhow::ensure!(
+            cell >= MIN_CELL,
+            "a {}×{} map is too large to draw: playbacks draw maps of at most {} cells a side",
+            world.rows(),
+            world.cols(),
+            MAX_GRID_PX / MIN_CELL
+        );
+        Ok(cell)
+    }
+
+    /// One frame's size in pixels, with `cell` pixels per cell.
+    fn frame_size(&self, cell: i32) -> (u32, u32) {
+        let world = self.product.world();
+        ((world.cols() as i32 * cell + 2 * MARGIN) as u32, (world.rows() as i32 * cell + HEADER + MARGIN) as u32)
     }
 
     /// The frames of the strip: all, or evenly spaced ones with the first and the last.
@@ -49,12 +71,13 @@ impl Scene<'_> {
 pub fn write_gif(scene: &Scene, path: &Path, frame_ms: u32) -> anyhow::Result<()> {
     register_font();
     let fail = |e: &dyn std::fmt::Display| anyhow!("{}: cannot draw the playback: {e}", path.display());
+    let cell = scene.cell()?;
     let root =
-        BitMapBackend::gif(path, scene.frame_size(), frame_ms.max(10)).map_err(|e| fail(&e))?.into_drawing_area();
+        BitMapBackend::gif(path, scene.frame_size(cell), frame_ms.max(10)).map_err(|e| fail(&e))?.into_drawing_area();
     let last = scene.rollout.states.len() - 1;
     let hold = (1000 / frame_ms.max(10)).max(1) as usize;
     for step in (0..=last).chain(std::iter::repeat_n(last, hold)) {
-        draw_frame(&root, scene, step).map_err(|e| fail(&e))?;
+        draw_frame(&root, scene, step, cell).map_err(|e| fail(&e))?;
         root.present().map_err(|e| fail(&e))?;
     }
     Ok(())
@@ -67,24 +90,26 @@ pub fn write_strip(scene: &Scene, path: &Path) -> anyhow::Result<()> {
     let frames = scene.strip_frames();
     let columns = frames.len().min(STRIP_COLUMNS);
     let rows = frames.len().div_ceil(columns);
-    let (w, h) = scene.frame_size();
+    let cell = scene.cell()?;
+    let (w, h) = scene.frame_size(cell);
     let root = BitMapBackend::new(path, (w * columns as u32, h * rows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(&e))?;
     for (area, &step) in root.split_evenly((rows, columns)).iter().zip(&frames) {
-        draw_frame(area, scene, step).map_err(|e| fail(&e))?;
+        draw_frame(area, scene, step, cell).map_err(|e| fail(&e))?;
     }
     root.present().map_err(|e| fail(&e))?;
     Ok(())
 }
 
-fn cell_box(world: &ltlzero::world::World, cell: usize) -> ((i32, i32), (i32, i32)) {
+/// The pixel box of `cell`, drawn `px` pixels wide.
+fn cell_box(world: &ltlzero::world::World, cell: usize, px: i32) -> ((i32, i32), (i32, i32)) {
     let p = world.position(cell);
-    let (x, y) = (MARGIN + p.col as i32 * CELL, HEADER + p.row as i32 * CELL);
-    ((x, y), (x + CELL, y + CELL))
+    let (x, y) = (MARGIN + p.col as i32 * px, HEADER + p.row as i32 * px);
+    ((x, y), (x + px, y + px))
 }
 
-fn centre(world: &ltlzero::world::World, cell: usize) -> (i32, i32) {
-    let ((x0, y0), (x1, y1)) = cell_box(world, cell);
+fn centre(world: &ltlzero::world::World, cell: usize, px: i32) -> (i32, i32) {
+    let ((x0, y0), (x1, y1)) = cell_box(world, cell, px);
     ((x0 + x1) / 2, (y0 + y1) / 2)
 }
 
@@ -93,11 +118,12 @@ fn label_names(world: &ltlzero::world::World, bits: u64) -> Vec<&str> {
     world.labels().iter().enumerate().filter(|&(i, _)| bits >> i & 1 == 1).map(|(_, l)| l.as_str()).collect()
 }
 
-/// Draws the state after `step` moves into `area`.
+/// Draws the state after `step` moves into `area`, `px` pixels per cell.
 fn draw_frame<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     scene: &Scene,
     step: usize,
+    px: i32,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let world = scene.product.world();
     let rollout = scene.rollout;
@@ -114,7 +140,7 @@ fn draw_frame<DB: DrawingBackend>(
         area.draw(&Text::new(word, (x, 22), (FONT, 14).into_font().color(&colour)))?;
     }
     for cell in 0..world.cells() {
-        let (from, to) = cell_box(world, cell);
+        let (from, to) = cell_box(world, cell, px);
         let labels = world.base_labels(cell);
         let fill = if world.is_wall(cell) {
             RGBColor(64, 64, 64).to_rgba()
@@ -125,19 +151,21 @@ fn draw_frame<DB: DrawingBackend>(
         };
         area.draw(&Rectangle::new([from, to], fill.filled()))?;
         area.draw(&Rectangle::new([from, to], RGBColor(200, 200, 200).stroke_width(1)))?;
-        if world.is_trap(cell) {
+        if world.is_trap(cell) && px >= 8 {
             area.draw(&Rectangle::new([(from.0 + 2, from.1 + 2), (to.0 - 2, to.1 - 2)], RED.stroke_width(2)))?;
         }
-        if labels != 0 {
+        if labels != 0 && px >= MIN_LABELLED_CELL {
             let text = label_names(world, labels).join(" ");
             area.draw(&Text::new(text, (from.0 + 3, from.1 + 3), (FONT, 12).into_font()))?;
         }
     }
-    let path: Vec<(i32, i32)> = rollout.states[..=step].iter().map(|s| centre(world, world.cell_of(s.world))).collect();
+    let path: Vec<(i32, i32)> =
+        rollout.states[..=step].iter().map(|s| centre(world, world.cell_of(s.world), px)).collect();
     area.draw(&PathElement::new(path, RGBColor(31, 119, 180).mix(0.8).stroke_width(3)))?;
-    let (x, y) = centre(world, world.cell_of(state.world));
-    area.draw(&Circle::new((x, y), CELL / 4, RGBColor(255, 127, 14).filled()))?;
-    area.draw(&Circle::new((x, y), CELL / 4, BLACK.stroke_width(1)))?;
+    let (x, y) = centre(world, world.cell_of(state.world), px);
+    let radius = (px / 4).max(2);
+    area.draw(&Circle::new((x, y), radius, RGBColor(255, 127, 14).filled()))?;
+    area.draw(&Circle::new((x, y), radius, BLACK.stroke_width(1)))?;
     Ok(())
 }
 
@@ -160,5 +188,25 @@ mod tests {
         assert_eq!(frames.len(), STRIP_FRAMES);
         assert_eq!((frames[0], frames[STRIP_FRAMES - 1]), (0, 99));
         assert!(frames.windows(2).all(|w| w[0] < w[1]));
+    }
+
+    /// A map of a million cells used to ask for a frame of 36 million pixels a side; big
+    /// maps get smaller cells, and one too big for 4-pixel cells is refused by name.
+    #[test]
+    fn big_maps_are_drawn_smaller_and_huge_ones_refused() {
+        let scene_of = |rows: usize, cols: usize, run: &dyn Fn(&Scene)| {
+            let mut cells = vec![CellSpec::default(); rows * cols];
+            cells[1].labels = vec![0];
+            let world = World::new(rows, cols, cells, vec!["g".into()], vec![], 1.0, vec![0]);
+            let product = Product::new(world, &parse("F g").unwrap()).unwrap();
+            let rollout = Rollout { states: vec![product.start(0)], actions: vec![], success: false };
+            run(&Scene { product: &product, rollout: &rollout, title: String::new(), horizon: 2 });
+        };
+        scene_of(12, 12, &|s| assert_eq!(s.cell().unwrap(), CELL));
+        scene_of(100, 50, &|s| assert_eq!(s.cell().unwrap(), 12));
+        scene_of(1, 1000, &|s| {
+            let error = s.cell().unwrap_err().to_string();
+            assert!(error.contains("a 1×1000 map is too large to draw"), "{error}");
+        });
     }
 }

@@ -10,9 +10,9 @@ pub mod published;
 mod report;
 
 use crate::cli::{PaperArgs, PresetArg, TaskArgs, TrainArgs};
-use crate::commands::baseline;
-use crate::commands::eval::{HorizonEvaluation, evaluate_at};
-use crate::commands::train::{TrainRequest, train_and_save};
+use crate::jobs::evaluate::{HorizonEvaluation, evaluate_at};
+use crate::jobs::peer as baseline;
+use crate::jobs::train::{TrainRequest, train_and_save};
 use crate::run_dir::{LoadedRun, SAMPLED_RUNS, write_json};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -45,16 +45,19 @@ pub enum Contender {
     CsrlPublished,
     /// CRM under its published budget, 100,000 steps.
     CrmPublished,
+    /// Certainty-equivalence planning on a sampled model, until its own rule stops it.
+    Model,
 }
 
 impl Contender {
-    pub const ALL: [Contender; 6] = [
+    pub const ALL: [Contender; 7] = [
         Contender::OursBest,
         Contender::OursPaper,
         Contender::Csrl,
         Contender::Crm,
         Contender::CsrlPublished,
         Contender::CrmPublished,
+        Contender::Model,
     ];
 
     /// The name in file names and the CSV.
@@ -66,6 +69,7 @@ impl Contender {
             Contender::Crm => "crm",
             Contender::CsrlPublished => "csrl-published",
             Contender::CrmPublished => "crm-published",
+            Contender::Model => "model",
         }
     }
 
@@ -78,6 +82,7 @@ impl Contender {
             Contender::Crm => "CRM (our time)",
             Contender::CsrlPublished => "CSRL (3M episodes)",
             Contender::CrmPublished => "CRM (1e5 steps)",
+            Contender::Model => "Model-based (CE)",
         }
     }
 
@@ -85,6 +90,7 @@ impl Contender {
         match self {
             Contender::Csrl | Contender::CsrlPublished => Some(Method::Csrl),
             Contender::Crm | Contender::CrmPublished => Some(Method::Crm),
+            Contender::Model => Some(Method::Model),
             Contender::OursBest | Contender::OursPaper => None,
         }
     }
@@ -161,6 +167,12 @@ pub struct CellResult {
     /// A baseline's simulated steps per second of learning.
     #[serde(default)]
     pub steps_per_second: Option<f64>,
+    /// Simulator calls while learning (our search steps, a peer's steps or samples).
+    #[serde(default)]
+    pub simulator_calls: Option<u64>,
+    /// Simulator calls until the target was first met, or none.
+    #[serde(default)]
+    pub calls_to_target: Option<u64>,
     /// The budget, in words.
     pub budget: String,
     /// The policy at every evaluated horizon, exactly and by sampled runs.
@@ -183,8 +195,8 @@ pub fn run(args: &PaperArgs) -> anyhow::Result<()> {
     let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     anyhow::ensure!(args.max_seconds > 0.0, "--max-seconds {}: must be positive", args.max_seconds);
     let mut cells = Vec::new();
-    for path in crate::commands::case_paths(&args.cases)? {
-        let case = crate::commands::load_case(&path)?;
+    for path in crate::jobs::cases::case_paths(&args.cases)? {
+        let case = crate::jobs::cases::load_case(&path)?;
         if args.quick && !QUICK_CASES.contains(&case.name.as_str()) {
             continue;
         }
@@ -304,7 +316,7 @@ fn play_cell(
 ) -> anyhow::Result<CellResult> {
     let run_rel = format!("runs/{}-{}", cell.id(), contender.name());
     let run_dir = args.out.join(&run_rel);
-    let (train_seconds, seconds_to_target, episodes, steps_per_second, budget) = match contender.baseline() {
+    let (train_seconds, seconds_to_target, episodes, steps_per_second, budget, calls) = match contender.baseline() {
         None => {
             let preset = if contender == Contender::OursBest { PresetArg::Best } else { PresetArg::Paper };
             let paper_budget = preset == PresetArg::Paper && cell.slip < 1.0;
@@ -335,10 +347,13 @@ fn play_cell(
                 true => format!("{PAPER_STOCHASTIC_EPISODES} episodes or {} s", args.max_seconds),
                 false => format!("{} s", args.max_seconds),
             };
-            (summary.train_seconds, reached, summary.episodes as u64, None, budget)
+            // Ours stops at the target, so every call it made was spent reaching it.
+            let calls = (summary.simulator_calls, reached.map(|_| summary.simulator_calls));
+            (summary.train_seconds, reached, summary.episodes as u64, None, budget, calls)
         }
         Some(method) => {
-            let budget = if published(contender) {
+            let budget = if published(contender) || contender == Contender::Model {
+                // The planner's own rule stops it long before its budget of calls.
                 method.published_budget()
             } else {
                 let ours = done
@@ -358,7 +373,8 @@ fn play_cell(
             let config = BaselineConfig::new(&cell.case, method, cell.slip, cell.train_horizon, settings, 0.98);
             let summary = baseline::train(&cell.case, &config, &run_dir, false)?;
             let rate = Some(summary.steps_per_second);
-            (summary.train_seconds, summary.seconds_to_target, summary.episodes, rate, budget.to_string())
+            let calls = (summary.simulator_calls, summary.calls_to_target);
+            (summary.train_seconds, summary.seconds_to_target, summary.episodes, rate, budget.to_string(), calls)
         }
     };
     let run = LoadedRun::load(&run_dir)?;
@@ -379,6 +395,8 @@ fn play_cell(
         seconds_to_target,
         episodes,
         steps_per_second,
+        simulator_calls: Some(calls.0),
+        calls_to_target: calls.1,
         budget,
         evaluations,
         run: run_rel,

@@ -1,0 +1,344 @@
+//! Training a run of ours: train, evaluate and save it — in this process (`--actors 0`),
+//! or with a learner loop here and actor processes over shared memory. `learner train`
+//! and the paper suite run it.
+
+use super::cases::load_case;
+use crate::cli::{TaskArgs, TrainArgs};
+use crate::experiment::{self, LoopOptions, SpecFile};
+use crate::run_dir::{RunConfig, RunParts, Summary, read_json, write_json, write_run};
+use anyhow::{Context, ensure};
+use indicatif::{ProgressBar, ProgressStyle};
+use ltlzero::method::training::{EpisodeRecord, train};
+use ltlzero::transport::protocol::ExperimentState;
+use ltlzero::transport::shm::ShmServer;
+use ltlzero::world::Case;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Validated `train` flags.
+pub struct TrainRequest {
+    case: Case,
+    pub(crate) config: RunConfig,
+    pub(crate) out: PathBuf,
+    pub(crate) json: bool,
+    pub(crate) online_runs: usize,
+    actors: usize,
+    /// No progress bar or progress log (when a caller shows its own).
+    quiet: bool,
+}
+
+impl TrainRequest {
+    pub fn new(args: &TrainArgs) -> anyhow::Result<TrainRequest> {
+        let TrainArgs {
+            task,
+            seed,
+            preset,
+            max_episodes,
+            max_seconds,
+            target,
+            out,
+            settings,
+            json,
+            online_runs,
+            actors,
+        } = args;
+        task.check()?;
+        let TaskArgs { case, slip, horizon } = task;
+        if let Some(s) = max_seconds {
+            ensure!(*s > 0.0, "--max-seconds {s}: must be positive");
+        }
+        if let Some(f) = target {
+            ensure!(*f > 0.0 && *f <= 1.0, "--target {f}: a fraction of the optimum in (0, 1]");
+        }
+        let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
+        let actors = actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
+        ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
+        ensure!(actors == 0 || *online_runs == 0, "--online-runs needs the single-process trainer (--actors 0)");
+        let case = load_case(case)?;
+        // The flags are settings too, applied before --set.
+        let mut all = vec![("preset".to_string(), crate::cli::preset_name(*preset).to_string())];
+        let flags = [
+            ("slip", slip.map(|v| v.to_string())),
+            ("horizon", horizon.map(|v| v.to_string())),
+            ("seed", Some(seed.to_string())),
+            ("max_episodes", max_episodes.map(|v| v.to_string())),
+            ("max_seconds", max_seconds.map(|v| v.to_string())),
+            ("target_fraction", target.map(|v| v.to_string())),
+        ];
+        all.extend(flags.into_iter().filter_map(|(k, v)| Some((k.to_string(), v?))));
+        all.extend(settings.iter().cloned());
+        let config = RunConfig::build(&case, &all).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
+        let out = out.clone().unwrap_or_else(|| {
+            PathBuf::from("runs").join(format!(
+                "{}-{}-p{}-T{}-s{}",
+                case.name,
+                config.preset.name(),
+                config.slip,
+                config.horizon,
+                config.training.seed
+            ))
+        });
+        Ok(TrainRequest { case, config, out, json: *json, online_runs: *online_runs, actors, quiet: false })
+    }
+
+    /// The same request without progress output.
+    pub(crate) fn quiet(self) -> TrainRequest {
+        TrainRequest { quiet: true, ..self }
+    }
+}
+
+fn progress_bar(max_episodes: usize) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(max_episodes as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} episode {pos}/{len} {elapsed_precise} {msg}")
+            .expect("a valid template"),
+    );
+    bar
+}
+
+/// Reports progress on the bar, or (without a terminal) as a log line every 5 s.
+struct Progress {
+    bar: ProgressBar,
+    last_log: f64,
+}
+
+impl Progress {
+    fn new(max_episodes: usize, quiet: bool) -> Progress {
+        let bar = if quiet { ProgressBar::hidden() } else { progress_bar(max_episodes) };
+        Progress { bar, last_log: if quiet { f64::INFINITY } else { 0.0 } }
+    }
+
+    fn show(&mut self, episodes: u64, successful: u64, exact: Option<f64>, seconds: f64) {
+        self.bar.set_position(episodes);
+        let exact = exact.map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
+        self.bar.set_message(format!("{successful} successful episodes{exact}"));
+        if self.bar.is_hidden() && seconds - self.last_log >= 5.0 {
+            self.last_log = seconds;
+            tracing::info!(episode = episodes, successful, seconds = format!("{seconds:.1}"), "training{exact}");
+        }
+    }
+}
+
+/// Trains as requested and writes the run directory.
+pub fn train_and_save(request: &TrainRequest) -> anyhow::Result<Summary> {
+    if request.actors == 0 { run_here(request) } else { run_with_actors(request) }
+}
+
+fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
+    let TrainRequest { case, config, out, online_runs, quiet, .. } = request;
+    let product = config.product(case)?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
+    let mut metrics = std::io::BufWriter::new(
+        std::fs::File::create(out.join("metrics.jsonl")).with_context(|| format!("{}: cannot write", out.display()))?,
+    );
+    let mut progress = Progress::new(config.training.max_episodes, *quiet);
+    let mut successes = 0;
+    let mut write_error = None;
+    let (model, outcome) =
+        train(&product, config.horizon, config.semantics, &config.training, &mut |record: &EpisodeRecord| {
+            successes += u64::from(record.success);
+            progress.show(record.episode as u64, successes, record.success_exact, record.seconds);
+            if let Err(e) = serde_json::to_writer(&mut metrics, record)
+                .map_err(anyhow::Error::from)
+                .and_then(|()| Ok(writeln!(metrics)?))
+            {
+                write_error.get_or_insert(e);
+            }
+        })?;
+    progress.bar.finish_and_clear();
+    if let Some(e) = write_error {
+        return Err(e.context(format!("{}: cannot write metrics.jsonl", out.display())));
+    }
+    metrics.flush()?;
+    let parts = RunParts {
+        case,
+        config,
+        product: &product,
+        tree: &model.tree,
+        table: &model.table,
+        net: &model.net,
+        encoder: &model.encoder,
+        outcome: &outcome,
+        actors: 0,
+    };
+    write_run(out, &parts, *online_runs)
+}
+
+/// What a local run concludes once every actor process has exited. Actors leave as soon
+/// as the end is broadcast, which is before the loop has written the run files and posted
+/// the end, so it gets `grace` to post it; an experiment still running then has lost its
+/// actors.
+fn once_actors_left(
+    handle: &experiment::ExperimentHandle,
+    grace: Duration,
+) -> anyhow::Result<ltlzero::transport::protocol::ExperimentStatus> {
+    let status = handle.status_within(grace);
+    if status.state != ExperimentState::Running {
+        return Ok(status);
+    }
+    handle.request_stop();
+    Err(anyhow::anyhow!("every actor exited before training ended (run with LTLZERO_ACTOR_LOG=info)"))
+}
+
+/// Child processes that are killed when dropped (also when training fails).
+pub(crate) struct Children(pub(crate) Vec<Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Starts `count` local actor processes of `experiment_id` over shared memory, one core each.
+fn spawn_local_actors(experiment_id: &str, count: usize) -> anyhow::Result<Children> {
+    // This executable runs the actor too (a hidden subcommand): no version skew.
+    let binary = std::env::current_exe().context("cannot find this executable to start actors")?;
+    let mut children = Children(Vec::new());
+    for _ in 0..count {
+        let mut command = Command::new(&binary);
+        command
+            .args(["actor", "--local", "--experiment", experiment_id, "--exit-when-done"])
+            .env("RAYON_NUM_THREADS", "1")
+            .env("RUST_LOG", std::env::var("LTLZERO_ACTOR_LOG").unwrap_or_else(|_| "warn".into()))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        crate::children::die_with_this_process(&mut command);
+        let child = command.spawn().with_context(|| format!("cannot start an actor ({})", binary.display()))?;
+        children.0.push(child);
+    }
+    Ok(children)
+}
+
+/// Sets the flag on Ctrl-C or SIGTERM.
+fn on_interrupt(flag: Arc<AtomicBool>) {
+    std::thread::spawn(move || {
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_io().build().expect("a runtime");
+        runtime.block_on(crate::signals::stop_signal());
+        flag.store(true, Ordering::SeqCst);
+    });
+}
+
+/// An experiment whose learner loop runs in this process, with local actor processes
+/// over shared memory: what `train --actors N` and `bench scaling` run.
+pub(crate) struct LocalRun {
+    pub(crate) handle: experiment::ExperimentHandle,
+    pub(crate) children: Children,
+    shm: ShmServer,
+}
+
+impl LocalRun {
+    /// Launches the experiment in `dir`, its shared-memory server and `actors` actors.
+    pub(crate) fn start(dir: &std::path::Path, spec: SpecFile, actors: usize) -> anyhow::Result<LocalRun> {
+        let id = spec.experiment_id.clone();
+        // The server subscribes and the actors start while the loop opens.
+        ltlzero::transport::shm::clean_up_dead_nodes();
+        let (shm, link_tx) = ShmServer::start(&id)?;
+        let children = spawn_local_actors(&id, actors)?;
+        let handle = experiment::launch(dir, spec, LoopOptions::default())?;
+        let _ = link_tx.send(handle.link.clone());
+        Ok(LocalRun { handle, children, shm })
+    }
+
+    /// Ends it all: actors get `grace` to exit after their `stop` acknowledgement and are
+    /// killed then; the experiment is stopped if still running, checkpointed, its loop and
+    /// the shared-memory server ended.
+    pub(crate) fn finish(mut self, grace: Duration) -> anyhow::Result<()> {
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && self.children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        drop(self.children);
+        let shm = self.shm.stop();
+        self.handle.request_stop();
+        self.handle.shutdown();
+        Ok(shm?)
+    }
+}
+
+fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
+    let TrainRequest { case, config, out, actors, quiet, .. } = request;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
+    // A fresh run: no log or checkpoint of an earlier run in this directory.
+    for stale in ["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json"] {
+        let path = out.join(stale);
+        let _ = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+    }
+    let experiment_id = format!("{}-{:08x}", case.name.replace('_', "-"), rand::random::<u32>());
+    let spec = SpecFile {
+        experiment_id: experiment_id.clone(),
+        case_name: case.name.clone(),
+        case_toml: case.source.clone(),
+        config: config.clone(),
+    };
+    write_json(out, "spec.json", &spec)?;
+    let mut run = LocalRun::start(out, spec, *actors)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    on_interrupt(interrupted.clone());
+    let handle = &run.handle;
+    if !quiet {
+        tracing::info!(experiment = %experiment_id, actors, "training with local actors over shared memory");
+    }
+    let mut progress = Progress::new(config.training.max_episodes, *quiet);
+    let started = Instant::now();
+    let result = loop {
+        let status = handle.status_within(Duration::from_millis(20));
+        progress.show(status.episodes, status.successful_episodes, Some(status.success_exact), status.seconds);
+        if status.state != ExperimentState::Running {
+            break Ok(status);
+        }
+        if interrupted.load(Ordering::SeqCst) {
+            tracing::warn!("interrupted: stopping the experiment");
+            handle.request_stop();
+        }
+        let exited = run.children.0.iter_mut().filter_map(|c| c.try_wait().ok().flatten()).count();
+        if exited == run.children.0.len() && started.elapsed() > Duration::from_secs(1) {
+            break once_actors_left(handle, Duration::from_secs(5));
+        }
+    };
+    progress.bar.finish_and_clear();
+    run.finish(Duration::from_secs(5))?;
+    let status = result?;
+    anyhow::ensure!(status.state != ExperimentState::Failed, "training failed: {}", status.reason);
+    read_json(out, "summary.json")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::tests::experiment;
+
+    /// Actors leave as soon as the end is broadcast, before the loop has posted it: a run
+    /// whose actors have all gone succeeds once the end arrives (it used to fail at once),
+    /// and fails only if the experiment goes on without them.
+    #[test]
+    fn a_run_whose_actors_left_before_the_end_was_posted_succeeds() {
+        let (handle, dir) = experiment("left-at-the-end", true);
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                std::thread::sleep(Duration::from_millis(200));
+                handle.request_stop();
+            });
+            let status = once_actors_left(&handle, Duration::from_secs(10)).unwrap();
+            assert_eq!(status.state, ExperimentState::Stopped);
+        });
+        handle.shutdown();
+        let (handle, other) = experiment("left-while-running", true);
+        let error = once_actors_left(&handle, Duration::from_millis(100)).unwrap_err();
+        assert!(error.to_string().contains("every actor exited"), "{error}");
+        assert_eq!(handle.status_within(Duration::from_secs(10)).state, ExperimentState::Stopped, "and it is stopped");
+        handle.shutdown();
+        for dir in [dir, other] {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
