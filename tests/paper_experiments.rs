@@ -137,3 +137,44 @@ fn baselines_with_an_episode_budget_repeat_from_their_seed() {
     assert_eq!(learn("a", "4"), learn("b", "4"));
     assert_ne!(learn("a", "4"), learn("c", "5"), "another seed simulates other steps");
 }
+
+/// The model-based peer's time-indexed plan is saved, read back by `eval` (the same exact
+/// value, its own estimate beside it) and played back; an episode budget is refused by name.
+#[test]
+fn a_model_based_run_is_evaluated_and_played_back_with_its_time_indexed_plan() {
+    let dir = scratch_dir("model-playback");
+    let run = dir.join("model");
+    let case = case_path("sequential_delivery_2");
+    let summary = run_ok(
+        command("learner")
+            .args(["baseline", "model"])
+            .arg(&case)
+            .args(["--slip", "0.8", "--whole-budget", "--json", "--out"])
+            .arg(&run)
+            .output()
+            .unwrap(),
+        "baseline model",
+    );
+    let summary: Value = serde_json::from_str(&summary).unwrap();
+    let number = |key: &str| summary[key].as_f64().unwrap_or_else(|| panic!("{key} in {summary}"));
+    assert!(number("ratio") >= 0.98, "near the optimum by its own rule: {summary}");
+    assert!((number("estimated_value") - number("success_exact")).abs() <= 0.01, "{summary}");
+    assert_eq!(summary["stop"], "converged");
+    assert!(number("simulator_calls") > 0.0 && number("peak_memory_bytes") > 0.0, "{summary}");
+    let policy: Value = serde_json::from_str(&std::fs::read_to_string(run.join("policy.json")).unwrap()).unwrap();
+    assert_eq!(policy["time_slots"], summary["horizon"], "a time-indexed plan");
+
+    let eval = run_ok(command("learner").arg("eval").arg(&run).arg("--json").output().unwrap(), "eval");
+    let eval: Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(eval[0]["success_exact"], summary["success_exact"], "eval reads the plan back");
+    let played = run_ok(
+        command("learner").arg("playback").arg(&run).args(["--start", "4,4", "--seed", "1"]).output().unwrap(),
+        "playback",
+    );
+    assert!(played.contains("moves"), "{played}");
+
+    let episodes =
+        command("learner").args(["baseline", "model"]).arg(&case).args(["--episodes", "10"]).output().unwrap();
+    assert!(!episodes.status.success());
+    assert!(String::from_utf8_lossy(&episodes.stderr).contains("--episodes: the model planner plays no episodes"));
+}
