@@ -85,8 +85,10 @@ pub enum Command {
     ///
     /// `model` samples every (world state, action) it meets 16 times, plans exactly on the
     /// estimate (time-indexed), then doubles the samples of the moves that can change its
-    /// plan, round after round, until a round moves its estimated value by at most 0.002
-    /// (its own stopping rule) or --samples / --seconds run out (default 10 million calls).
+    /// plan, round after round, until its plan's value on the estimate and on the round's
+    /// fresh samples agree, and has stopped moving, within 0.005 each (its own stopping
+    /// rule, half its tolerance of 0.01) or --samples / --seconds run out (default 10
+    /// million calls).
     /// It refuses, by name, worlds whose tables do not fit.
     ///
     /// The policy is checked exactly by the referee at growing intervals (or after each

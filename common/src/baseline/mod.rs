@@ -195,9 +195,16 @@ impl RunSettings {
 }
 
 impl RunSettings {
-    /// Whether `success` meets the target, given the optimum (the referee's test).
+    /// Whether `success` meets the target, given the optimum (the referee's test). A task
+    /// no start can succeed at (optimum 0) has no target to meet.
     pub fn target_met(&self, success: f64, optimum: f64) -> bool {
-        if self.deterministic { success >= 1.0 - 1e-12 } else { success >= self.target_fraction * optimum }
+        if optimum <= 0.0 {
+            false
+        } else if self.deterministic {
+            success >= 1.0 - 1e-12
+        } else {
+            success >= self.target_fraction * optimum
+        }
     }
 }
 

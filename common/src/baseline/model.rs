@@ -269,6 +269,10 @@ impl Planner<'_> {
     /// As many fresh samples of each of `pairs` as the estimate holds (doubling them once
     /// they join it), kept apart; `None` if the budget does not allow them all.
     fn fresh_samples(&mut self, pairs: &[(WorldState, Action)]) -> Option<SampledModel> {
+        // A pair's count doubles each round; past 2^30 samples it stays (its counts are u32).
+        let pairs: Vec<(WorldState, Action)> =
+            pairs.iter().copied().filter(|&(w, a)| self.model.samples(w, a) < 1 << 30).collect();
+        let pairs = &pairs[..];
         let wanted: u64 = pairs.iter().map(|&(w, a)| u64::from(self.model.samples(w, a))).sum();
         if self.model.calls + wanted > self.call_limit {
             return None;
@@ -317,6 +321,26 @@ pub fn plan(
         (optimum.mean_over_valid(), optimum.valid())
     });
     let met = |success: f64| settings.target_met(success, optimum);
+    if valid.is_empty() {
+        // Nothing can succeed: the referee ends the benchmark run before it starts.
+        let table = PolicyTable::from_actions(product, horizon, std::iter::empty());
+        let check = Check { episodes: 0, steps: 0, seconds: 0.0, success_exact: 0.0 };
+        on_check(&check);
+        return BaselineOutcome {
+            table,
+            episodes: 0,
+            steps: 0,
+            seconds: 0.0,
+            seconds_checking: 0.0,
+            success_exact: 0.0,
+            optimum,
+            valid_starts: valid,
+            stop: BaselineStop::NoValidStart,
+            solved_at: None,
+            checks: vec![check],
+            estimated_value: None,
+        };
+    }
     let call_limit = match settings.budget {
         Budget::Steps(n) => n,
         _ => u64::MAX,
@@ -365,15 +389,20 @@ pub fn plan(
         }
         match held_out {
             None => break (BaselineStop::Budget, table, estimated),
-            // Within half the tolerance each, so that the held-out value it reports is
-            // within the tolerance of the truth.
+            // Within half the tolerance each: on every case measured, the held-out value it
+            // reports was then within the tolerance of the truth (a bound it does not prove:
+            // pairs weighing less than a tenth of the tolerance are not refined, and are
+            // scored on the estimate).
             Some(h)
                 if (h - chosen_for).abs() <= config.tolerance / 2.0
                     && previous.is_some_and(|p| (p - chosen_for).abs() <= config.tolerance / 2.0) =>
             {
                 break (BaselineStop::Converged, table, estimated);
             }
-            Some(_) if matches!(settings.budget, Budget::Seconds(s) if learning.as_secs_f64() >= s) => {
+            Some(_)
+                if matches!(settings.budget, Budget::Seconds(s) if learning.as_secs_f64() >= s)
+                    || matches!(settings.budget, Budget::Episodes(k) if round >= k) =>
+            {
                 break (BaselineStop::Budget, table, estimated);
             }
             Some(_) => previous = Some(chosen_for),
@@ -452,6 +481,21 @@ mod tests {
             outcome.success_exact
         );
         assert!(outcome.checks.windows(2).all(|w| w[0].steps < w[1].steps), "every round samples more");
+    }
+
+    /// With no start that can succeed there is no target: the run ends by name, and never
+    /// reports the target met (it used to, as 0 ≥ 98% of an optimum of 0).
+    #[test]
+    fn a_task_no_start_can_succeed_at_ends_without_a_target() {
+        let product = corridor(4, 0.8);
+        let mut settings = settings(Budget::Steps(10_000), 0.8);
+        settings.stop_at_target = true;
+        let outcome = plan(&product, 1, Semantics::FirstAcceptance, &settings, &ModelConfig::default(), &mut |_| {});
+        assert_eq!((outcome.stop, outcome.solved_at, outcome.steps), (BaselineStop::NoValidStart, None, 0));
+        let mut csrl = crate::baseline::csrl::Csrl::new(&product, Semantics::FirstAcceptance, Default::default());
+        let outcome =
+            crate::baseline::learn(&product, 1, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {});
+        assert_eq!((outcome.stop, outcome.solved_at), (BaselineStop::NoValidStart, None));
     }
 
     #[test]

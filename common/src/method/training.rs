@@ -184,6 +184,9 @@ pub struct LearningState {
     pub seconds_evaluation: f64,
 }
 
+/// The most training steps owed that a checkpoint may hold (the loop keeps far fewer).
+const MAX_RESTORED_TRAINING_CREDIT: f64 = 1024.0;
+
 impl LearningState {
     /// Whether the counters agree with each other (see [`Learning::restore`]).
     fn check(&self) -> Result<(), String> {
@@ -204,6 +207,14 @@ impl LearningState {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(format!("{name} {value} is not a finite count"));
             }
+        }
+        // Training owed is paid before more episodes are taken: a huge debt would keep the
+        // loop training for hours without reading its inbox.
+        if self.training_credit > MAX_RESTORED_TRAINING_CREDIT {
+            return Err(format!(
+                "{} training steps owed, more than the {MAX_RESTORED_TRAINING_CREDIT} a checkpoint may hold",
+                self.training_credit
+            ));
         }
         Ok(())
     }
@@ -342,9 +353,10 @@ impl Learning {
         if let Some(i) = self.starts.iter().position(|&s| s == episode.start) {
             self.state.solved[i] = episode.success;
         }
-        self.state.episodes += 1;
-        self.state.successful_episodes += usize::from(episode.success);
-        self.state.search_steps += episode.search_steps;
+        // Saturating: the counts come from checkpoints and from actors.
+        self.state.episodes = self.state.episodes.saturating_add(1);
+        self.state.successful_episodes = self.state.successful_episodes.saturating_add(usize::from(episode.success));
+        self.state.search_steps = self.state.search_steps.saturating_add(episode.search_steps);
         if train_on {
             let steps = episode.steps.len() as f64;
             self.state.training_credit += match self.config.samples_per_insert {

@@ -573,7 +573,7 @@ impl Engine {
     }
 
     fn publish(&mut self) -> anyhow::Result<()> {
-        self.weights_version += 1;
+        self.weights_version = self.weights_version.saturating_add(1);
         self.last_publish = Instant::now();
         self.trained_since_publish = false;
         let update = self.weights()?;
@@ -1118,6 +1118,8 @@ pub(crate) mod tests {
         assert!(error.contains("buffered sample 0: state") && error.contains(&dir.display().to_string()), "{error}");
         let error = damage("state.json", "\"successful_episodes\": 0", "\"successful_episodes\": 9");
         assert!(error.contains("9 successful of 1 episodes"), "{error}");
+        let error = damage("state.json", "\"training_credit\": 0.0", "\"training_credit\": 1e300");
+        assert!(error.contains("training steps owed"), "{error}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
