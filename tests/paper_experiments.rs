@@ -78,27 +78,38 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
     assert!(std::fs::read_to_string(out.join("results.csv")).unwrap() == csv, "a rerun reports other numbers");
 }
 
+/// `learner baseline METHOD CASE FLAGS --json --out RUN`: its summary.
+fn baseline_summary(method: &str, case: &Path, flags: &[&str], run: &Path) -> Value {
+    let summary = run_ok(
+        command("learner")
+            .args(["baseline", method])
+            .arg(case)
+            .args(flags)
+            .args(["--json", "--out"])
+            .arg(run)
+            .output()
+            .unwrap(),
+        &format!("baseline {method}"),
+    );
+    serde_json::from_str(&summary).unwrap()
+}
+
+/// `learner eval RUN --json`: one evaluation per horizon.
+fn eval_json(run: &Path) -> Value {
+    serde_json::from_str(&run_ok(command("learner").arg("eval").arg(run).arg("--json").output().unwrap(), "eval"))
+        .unwrap()
+}
+
 #[test]
 fn a_baseline_run_is_evaluated_and_played_back() {
     let dir = scratch_dir("baseline-playback");
     let run = dir.join("crm");
     let case = case_path("sequential_delivery_0");
-    let summary = run_ok(
-        command("learner")
-            .args(["baseline", "crm"])
-            .arg(&case)
-            .args(["--slip", "1", "--horizon", "30", "--steps", "200000", "--json", "--out"])
-            .arg(&run)
-            .output()
-            .unwrap(),
-        "baseline crm",
-    );
-    let summary: Value = serde_json::from_str(&summary).unwrap();
+    let summary = baseline_summary("crm", &case, &["--slip", "1", "--horizon", "30", "--steps", "200000"], &run);
     assert_eq!(summary["success_exact"], 1.0, "CRM solves deterministic sequential delivery: {summary}");
     assert_eq!(summary["stop"], "target");
 
-    let eval = run_ok(command("learner").arg("eval").arg(&run).arg("--json").output().unwrap(), "eval");
-    let eval: Value = serde_json::from_str(&eval).unwrap();
+    let eval = eval_json(&run);
     assert_eq!(eval[0]["success_exact"], summary["success_exact"], "eval reads the baseline's policy back");
 
     let played = run_ok(
@@ -145,17 +156,7 @@ fn a_model_based_run_is_evaluated_and_played_back_with_its_time_indexed_plan() {
     let dir = scratch_dir("model-playback");
     let run = dir.join("model");
     let case = case_path("sequential_delivery_2");
-    let summary = run_ok(
-        command("learner")
-            .args(["baseline", "model"])
-            .arg(&case)
-            .args(["--slip", "0.8", "--whole-budget", "--json", "--out"])
-            .arg(&run)
-            .output()
-            .unwrap(),
-        "baseline model",
-    );
-    let summary: Value = serde_json::from_str(&summary).unwrap();
+    let summary = baseline_summary("model", &case, &["--slip", "0.8", "--whole-budget"], &run);
     let number = |key: &str| summary[key].as_f64().unwrap_or_else(|| panic!("{key} in {summary}"));
     assert!(number("ratio") >= 0.98, "near the optimum by its own rule: {summary}");
     assert!((number("estimated_value") - number("success_exact")).abs() <= 0.01, "{summary}");
@@ -164,8 +165,7 @@ fn a_model_based_run_is_evaluated_and_played_back_with_its_time_indexed_plan() {
     let policy: Value = serde_json::from_str(&std::fs::read_to_string(run.join("policy.json")).unwrap()).unwrap();
     assert_eq!(policy["time_slots"], summary["horizon"], "a time-indexed plan");
 
-    let eval = run_ok(command("learner").arg("eval").arg(&run).arg("--json").output().unwrap(), "eval");
-    let eval: Value = serde_json::from_str(&eval).unwrap();
+    let eval = eval_json(&run);
     assert_eq!(eval[0]["success_exact"], summary["success_exact"], "eval reads the plan back");
     let played = run_ok(
         command("learner").arg("playback").arg(&run).args(["--start", "4,4", "--seed", "1"]).output().unwrap(),
