@@ -31,9 +31,9 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
         "experiment paper --quick",
     );
-    assert!(first.contains("30 cells (0 already done)"), "{first}");
+    assert!(first.contains("36 cells (0 already done)"), "{first}");
     let rows = csv_rows(&out.join("results.csv"));
-    assert!(rows.len() >= 30, "{} rows", rows.len());
+    assert!(rows.len() >= 36, "{} rows", rows.len());
     let number = |row: &std::collections::HashMap<String, String>, key: &str| -> f64 {
         row[key].parse().unwrap_or_else(|_| panic!("{key} = {}", row[key]))
     };
@@ -49,7 +49,7 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         assert_eq!(number(row, "success_exact"), 1.0, "ours solves every deterministic case: {row:?}");
         assert!(!row["seconds_to_target"].is_empty(), "{row:?}");
     }
-    for contender in ["ours-paper", "csrl", "crm", "model"] {
+    for contender in ["ours-paper", "csrl", "crm", "model", "dqn"] {
         assert!(rows.iter().any(|r| r["contender"] == contender), "no {contender} rows");
     }
     // The model-based peer, at its training horizons, by its own stopping rule: near the
@@ -74,7 +74,7 @@ fn quick_paper_suite_holds_its_rules_and_a_rerun_skips_finished_cells() {
         command("learner").args(["experiment", "paper", "--quick", "--out"]).arg(&out).output().unwrap(),
         "the rerun",
     );
-    assert!(second.contains("30 cells (30 already done)"), "{second}");
+    assert!(second.contains("36 cells (36 already done)"), "{second}");
     assert!(std::fs::read_to_string(out.join("results.csv")).unwrap() == csv, "a rerun reports other numbers");
 }
 
@@ -177,4 +177,29 @@ fn a_model_based_run_is_evaluated_and_played_back_with_its_time_indexed_plan() {
         command("learner").args(["baseline", "model"]).arg(&case).args(["--episodes", "10"]).output().unwrap();
     assert!(!episodes.status.success());
     assert!(String::from_utf8_lossy(&episodes.stderr).contains("--episodes: the model planner plays no episodes"));
+}
+
+#[test]
+fn a_dqn_run_saves_its_network_and_eval_and_playback_play_its_greedy_policy() {
+    let dir = scratch_dir("dqn-playback");
+    let run = dir.join("dqn");
+    let case = case_path("sequential_delivery_0");
+    let summary =
+        baseline_summary("dqn", &case, &["--slip", "1", "--horizon", "30", "--steps", "3000", "--whole-budget"], &run);
+    assert_eq!(summary["steps"], 3000, "{summary}");
+    assert!(summary["training_steps"].as_u64().is_some_and(|n| n > 0), "{summary}");
+    assert!(run.join("network.safetensors").is_file());
+
+    let eval = eval_json(&run);
+    assert_eq!(eval[0]["success_exact"], summary["success_exact"], "eval plays the network's greedy policy");
+    let played = run_ok(
+        command("learner").arg("playback").arg(&run).args(["--start", "4,4", "--seed", "1"]).output().unwrap(),
+        "playback",
+    );
+    assert!(played.contains("moves"), "{played}");
+
+    std::fs::write(run.join("network.safetensors"), b"not weights").unwrap();
+    let damaged = command("learner").arg("eval").arg(&run).output().unwrap();
+    assert!(!damaged.status.success());
+    assert!(String::from_utf8_lossy(&damaged.stderr).contains("network.safetensors"), "refused by name");
 }

@@ -70,8 +70,9 @@ mod tests {
     fn no_learner_reads_the_true_model_while_it_learns() {
         let product = room();
         let before = unjudged_reads();
-        for method in [Method::Csrl, Method::Crm, Method::Model] {
-            let settings = RunSettings::new(1, Budget::Steps(20_000), 0.8);
+        for method in [Method::Csrl, Method::Crm, Method::Model, Method::Dqn] {
+            let calls = if method == Method::Dqn { 3_000 } else { 20_000 };
+            let settings = RunSettings::new(1, Budget::Steps(calls), 0.8);
             let config = BaselineConfig {
                 case: "room".into(),
                 method,
@@ -82,8 +83,9 @@ mod tests {
                 csrl: Default::default(),
                 crm: Default::default(),
                 model: Default::default(),
+                dqn: Default::default(),
             };
-            let outcome = config.run(&product, &mut |_| {});
+            let outcome = config.run(&product, &mut |_| {}).unwrap();
             assert!(outcome.steps > 0, "{method:?} learned");
             assert_eq!(unjudged_reads(), before, "{method:?} read the true model");
         }

@@ -74,8 +74,8 @@ pub enum Command {
     ///
     /// Example: learner train cases/sequential_delivery_0.toml --slip 1 --horizon 30
     Train(TrainArgs),
-    /// Train a peer on a case — CSRL-style or CRM Q-learning, or certainty-equivalence
-    /// planning — evaluate it and save the run.
+    /// Train a peer on a case — CSRL-style or CRM Q-learning, certainty-equivalence
+    /// planning, or deep Q-learning — evaluate it and save the run.
     ///
     /// The peers learn on the same product MDP, simulator, candidate starts and horizon as
     /// ours, only through the simulator (every call counted), and stop at the same target
@@ -91,6 +91,13 @@ pub enum Command {
     /// million calls).
     /// It refuses, by name, worlds whose tables do not fit.
     ///
+    /// `dqn` is double DQN on our encoding (time-aware) with our network's trunk and a Q
+    /// head: a replay buffer of 50,000 five-step transitions plus CRM's counterfactual
+    /// experiences, ε from 1 to 0.05 over half the budget, one Adam step (batch 32) every 4
+    /// steps, the target network refreshed every 250 (default budget 200,000 steps). Its
+    /// network is saved beside the policy (network.safetensors). Expect a few hundred steps
+    /// a second on two cores: the network, not the simulator, sets its pace.
+    ///
     /// The policy is checked exactly by the referee at growing intervals (or after each
     /// round; not counted as learning time); the run directory holds baseline.json,
     /// case.toml, policy.json and summary.json, which `learner eval` and `learner playback`
@@ -99,6 +106,8 @@ pub enum Command {
     /// Example: learner baseline csrl cases/sequential_delivery_2.toml --slip 0.8 --seconds 10
     ///
     /// Example: learner baseline model cases/office_world.toml --slip 0.8 --horizon 150
+    ///
+    /// Example: learner baseline dqn cases/craft_world_1.toml --slip 1 --seconds 120
     Baseline(BaselineArgs),
     /// Re-evaluate a saved run (ours or a baseline's), exactly and by sampled runs, at other horizons.
     ///
@@ -234,6 +243,8 @@ pub enum MethodArg {
     Crm,
     /// Certainty-equivalence planning on a model estimated from simulator calls.
     Model,
+    /// Deep Q-learning (double DQN) with our encoding and network trunk.
+    Dqn,
 }
 
 /// `learner playback`'s flags.
@@ -276,7 +287,7 @@ pub struct PaperArgs {
     #[arg(long, default_value = "cases")]
     pub cases: PathBuf,
     /// A few cases only (sequential delivery 0 and 4, craft task 3; p = 1 and 0.8), no
-    /// published budgets: a few minutes. Checks what must hold and fails otherwise.
+    /// published budgets: about ten minutes. Checks what must hold and fails otherwise.
     #[arg(long)]
     pub quick: bool,
     /// Seed of every run.
@@ -289,6 +300,9 @@ pub struct PaperArgs {
     /// Budget of each of our runs, in seconds.
     #[arg(long, default_value_t = 60.0)]
     pub max_seconds: f64,
+    /// Budget of each DQN run, in seconds of learning (it stops sooner at the target).
+    #[arg(long, default_value_t = 30.0)]
+    pub dqn_seconds: f64,
     /// Forget finished cells and run everything again.
     #[arg(long)]
     pub fresh: bool,
@@ -518,6 +532,20 @@ pub enum BenchCommand {
         /// Timed repetitions.
         #[arg(long, default_value_t = 200)]
         repeat: usize,
+    },
+    /// The deep Q-learning peer's training loop: simulator steps and training (Adam) steps
+    /// per second of learning, medians over seeds, at the case's slip and horizon.
+    ///
+    /// Example: RAYON_NUM_THREADS=1 learner bench dqn --case cases/sequential_delivery_4.toml
+    Dqn {
+        #[arg(long, default_value = "cases/sequential_delivery_4.toml")]
+        case: PathBuf,
+        /// Simulator steps of each run (the first 1000 fill the replay buffer untrained).
+        #[arg(long, default_value_t = 5000)]
+        steps: u64,
+        /// Runs, with seeds 0, 1, ...
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
     },
     /// Transport throughput and one-way latency: iceoryx2 against the gRPC data plane on
     /// loopback, 10 KB and 1 MB messages, medians over repeated runs.

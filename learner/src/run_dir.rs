@@ -6,12 +6,13 @@
 //! | `config.json` | [`RunConfig`]: the case's name, overrides, preset and every constant (ours) |
 //! | `baseline.json` | [`BaselineConfig`]: the method, budget and constants (a baseline's run) |
 //! | `case.toml` | the case file as it was read |
-//! | `network.safetensors` | the network's weights (ours) |
+//! | `network.safetensors` | the network's weights (ours, and DQN's Q network) |
 //! | `policy.json` | [`SavedPolicy`]: the extracted policy, one row per visited node (ours), or the greedy move of every product state a run can be in (a baseline's) |
 //! | `metrics.jsonl` | one `EpisodeRecord` per line (ours) |
 //! | `summary.json` | [`Summary`] (ours) or [`BaselineSummary`] |
 
 use anyhow::Context;
+use ltlzero::baseline::dqn::QPolicy;
 use ltlzero::baseline::{BaselineConfig, BaselineOutcome, BaselineStop, Budget, Check, Method};
 use ltlzero::encoding::Encoder;
 use ltlzero::method::config::Preset;
@@ -21,7 +22,7 @@ use ltlzero::method::policy::{
 };
 use ltlzero::method::search::SearchTree;
 use ltlzero::method::training::TrainingOutcome;
-use ltlzero::network::PolicyValueNet;
+use ltlzero::network::{PolicyValueNet, QNetwork};
 use ltlzero::product::{Product, Semantics};
 use ltlzero::world::Case;
 use rand::SeedableRng;
@@ -116,13 +117,18 @@ pub fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> anyhow
 
 /// The text of `path`, refused past `cap` bytes without reading more than that.
 fn read_capped(path: &Path, cap: u64) -> anyhow::Result<String> {
+    String::from_utf8(read_bytes_capped(path, cap)?).with_context(|| format!("{}: not UTF-8 text", path.display()))
+}
+
+/// The whole of `path`, refused by name past `cap` bytes.
+fn read_bytes_capped(path: &Path, cap: u64) -> anyhow::Result<Vec<u8>> {
     use std::io::Read;
-    let mut text = String::new();
+    let mut bytes = Vec::new();
     std::fs::File::open(path)
-        .and_then(|file| file.take(cap + 1).read_to_string(&mut text))
+        .and_then(|file| file.take(cap + 1).read_to_end(&mut bytes))
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    anyhow::ensure!(text.len() as u64 <= cap, "{}: longer than {cap} bytes", path.display());
-    Ok(text)
+    anyhow::ensure!(bytes.len() as u64 <= cap, "{}: longer than {cap} bytes", path.display());
+    Ok(bytes)
 }
 
 /// What a finished training leaves behind, whoever played its episodes.
@@ -246,6 +252,9 @@ pub struct BaselineSummary {
     /// succeed), beside the referee's exact `success_exact`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimated_value: Option<f64>,
+    /// A deep learner's Adam steps (DQN).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_steps: Option<u64>,
     /// Every check of the greedy policy, in order.
     pub checks: Vec<Check>,
 }
@@ -266,6 +275,10 @@ pub fn write_baseline_run(
     std::fs::write(dir.join("case.toml"), &case.source)
         .with_context(|| format!("{}: cannot write case.toml", dir.display()))?;
     write_json(dir, "baseline.json", config)?;
+    if let Some(network) = &outcome.network {
+        std::fs::write(dir.join("network.safetensors"), &network.weights)
+            .with_context(|| format!("{}: cannot write network.safetensors", dir.display()))?;
+    }
     let table = &outcome.table;
     write_json(
         dir,
@@ -296,6 +309,7 @@ pub fn write_baseline_run(
         simulator_calls: outcome.steps,
         peak_memory_bytes: crate::memory::peak_resident_bytes(),
         estimated_value: outcome.estimated_value,
+        training_steps: outcome.network.as_ref().map(|n| n.training_steps),
         checks: outcome.checks.clone(),
     };
     write_json(dir, "summary.json", &summary)?;
@@ -308,8 +322,11 @@ pub fn write_baseline_run(
 pub enum SavedMethod {
     /// Ours: the extracted table with the network as fallback.
     Ours { table: PolicyTable, net: PolicyValueNet, encoder: Encoder, train_horizon: usize },
-    /// A baseline's stationary greedy table.
+    /// A tabular baseline's greedy table: stationary, or the planner's time-indexed plan.
     Baseline { method: Method, table: PolicyTable },
+    /// DQN: the greedy policy of its Q network (policy.json lists its moves where the
+    /// referee's last check went).
+    Dqn { net: QNetwork, encoder: Encoder, train_horizon: usize },
 }
 
 /// A run directory read back: the case, its product and the policy.
@@ -358,14 +375,22 @@ impl LoadedRun {
             .with_context(|| format!("{}: policy.json names states this case does not have", dir.display()))?;
         let method = match (baseline, ours) {
             (Some(b), _) => {
-                let slots = if b.method == Method::Model { horizon } else { 1 };
+                let slots = if matches!(b.method, Method::Model | Method::Dqn) { horizon } else { 1 };
                 anyhow::ensure!(
                     saved.time_slots == slots,
                     "{}: a {} run's policy.json has time_slots {slots}",
                     dir.display(),
                     b.method.name()
                 );
-                SavedMethod::Baseline { method: b.method, table }
+                if b.method == Method::Dqn {
+                    let encoder = Encoder::new(&product, true);
+                    let mut net = QNetwork::new(encoder.shape(), &b.dqn.network, 0)?;
+                    let bytes = read_bytes_capped(&dir.join("network.safetensors"), MAX_RUN_FILE_BYTES)?;
+                    net.load_bytes(&bytes).with_context(|| format!("{}: network.safetensors", dir.display()))?;
+                    SavedMethod::Dqn { net, encoder, train_horizon: horizon }
+                } else {
+                    SavedMethod::Baseline { method: b.method, table }
+                }
             }
             (None, Some(config)) => {
                 let encoder = Encoder::new(&product, config.training.search.time_aware);
@@ -384,6 +409,7 @@ impl LoadedRun {
         match &self.method {
             SavedMethod::Ours { .. } => "ours".to_string(),
             SavedMethod::Baseline { method, .. } => method.name().to_string(),
+            SavedMethod::Dqn { .. } => Method::Dqn.name().to_string(),
         }
     }
 
@@ -394,6 +420,9 @@ impl LoadedRun {
                 Box::new(ExtractedPolicy::new(table, net, encoder, &self.product, *train_horizon))
             }
             SavedMethod::Baseline { table, .. } => Box::new(TablePolicy::new(&self.product, table)),
+            SavedMethod::Dqn { net, encoder, train_horizon } => {
+                Box::new(QPolicy::new(&self.product, encoder, net, *train_horizon))
+            }
         }
     }
 }

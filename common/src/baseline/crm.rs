@@ -48,9 +48,7 @@ pub struct Crm<'a> {
 
 impl<'a> Crm<'a> {
     pub fn new(product: &'a Product, semantics: Semantics, config: CrmConfig) -> Crm<'a> {
-        let live = (0..product.dfa().states() as u32)
-            .filter(|&q| product.status(ProductState { world: 0, dfa: q }, semantics) == Status::Running)
-            .collect();
+        let live = super::live_automaton_states(product, semantics);
         let q = QTable::new(product.states(), config.initial_value);
         Crm { product, semantics, config, q, live }
     }

@@ -5,6 +5,7 @@
 //! - [`csrl`]: Q-learning on the product with CSRL's reward and schedules (Bozkurt et al.).
 //! - [`crm`]: tabular Q-learning with counterfactual experiences for every automaton state
 //!   (Toro Icarte et al.'s CRM).
+//! - [`dqn`]: deep Q-learning with our encoding and trunk, the deep model-free peer.
 //! - [`model`]: certainty-equivalence planning on a model estimated from samples, the
 //!   strongest peer where the world can be enumerated.
 //!
@@ -22,9 +23,11 @@
 
 pub mod crm;
 pub mod csrl;
+pub mod dqn;
 pub mod model;
 
-use crate::method::policy::{PolicyTable, StationaryPolicy, evaluate_exact};
+use crate::method::policy::{Policy, PolicyTable, StationaryPolicy, evaluate_exact};
+use crate::network::NetworkError;
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::referee::judge;
 use crate::solver;
@@ -42,6 +45,8 @@ pub enum Method {
     Crm,
     /// Certainty-equivalence planning ([`model`]).
     Model,
+    /// Deep Q-learning ([`dqn`]).
+    Dqn,
 }
 
 impl Method {
@@ -50,16 +55,19 @@ impl Method {
             Method::Csrl => "csrl",
             Method::Crm => "crm",
             Method::Model => "model",
+            Method::Dqn => "dqn",
         }
     }
 
     /// The budget behind the published numbers: CSRL 3 million episodes, CRM 100,000 steps;
-    /// the planner, unpublished, 10 million simulator calls (its own rule stops it sooner).
+    /// the planner, unpublished, 10 million simulator calls (its own rule stops it sooner);
+    /// DQN, unpublished here, 200,000 steps (Mnih et al. used 50 million frames on Atari).
     pub fn published_budget(self) -> Budget {
         match self {
             Method::Csrl => Budget::Episodes(3_000_000),
             Method::Crm => Budget::Steps(100_000),
             Method::Model => Budget::Steps(10_000_000),
+            Method::Dqn => Budget::Steps(200_000),
         }
     }
 }
@@ -82,6 +90,8 @@ pub struct BaselineConfig {
     pub crm: crm::CrmConfig,
     #[serde(default)]
     pub model: model::ModelConfig,
+    #[serde(default)]
+    pub dqn: dqn::DqnConfig,
 }
 
 impl BaselineConfig {
@@ -106,23 +116,25 @@ impl BaselineConfig {
             csrl: csrl::CsrlConfig::default(),
             crm: crm::CrmConfig::default(),
             model: model::ModelConfig::default(),
+            dqn: dqn::DqnConfig::default(),
         }
     }
 
     /// Learns on `product` (built with this configuration's slip), calling `on_check`
-    /// after every check of the greedy policy.
-    pub fn run(&self, product: &Product, on_check: &mut dyn FnMut(&Check)) -> BaselineOutcome {
+    /// after every check of the greedy policy. Only DQN's network can fail.
+    pub fn run(&self, product: &Product, on_check: &mut dyn FnMut(&Check)) -> Result<BaselineOutcome, NetworkError> {
         let (horizon, semantics) = (self.horizon, self.semantics);
         match self.method {
             Method::Csrl => {
                 let mut learner = csrl::Csrl::new(product, semantics, self.csrl.clone());
-                learn(product, horizon, semantics, &self.settings, &mut learner, on_check)
+                Ok(learn(product, horizon, semantics, &self.settings, &mut learner, on_check))
             }
             Method::Crm => {
                 let mut learner = crm::Crm::new(product, semantics, self.crm.clone());
-                learn(product, horizon, semantics, &self.settings, &mut learner, on_check)
+                Ok(learn(product, horizon, semantics, &self.settings, &mut learner, on_check))
             }
-            Method::Model => model::plan(product, horizon, semantics, &self.settings, &self.model, on_check),
+            Method::Model => Ok(model::plan(product, horizon, semantics, &self.settings, &self.model, on_check)),
+            Method::Dqn => dqn::learn(product, horizon, semantics, &self.settings, &self.dqn, on_check),
         }
     }
 }
@@ -213,7 +225,7 @@ fn yes() -> bool {
 }
 
 /// One check of the greedy policy.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Check {
     pub episodes: u64,
     pub steps: u64,
@@ -259,6 +271,17 @@ pub struct BaselineOutcome {
     /// The planner's own estimate of its policy's success (mean over the starts it
     /// believes can succeed); `None` for learners without a model.
     pub estimated_value: Option<f64>,
+    /// A deep learner's network; `None` for the tabular ones.
+    pub network: Option<TrainedNetwork>,
+}
+
+/// A deep learner's network at the end of its run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainedNetwork {
+    /// The weights, as safetensors bytes.
+    pub weights: Vec<u8>,
+    /// Adam steps taken.
+    pub training_steps: u64,
 }
 
 /// A tabular learner: how it picks a move and what it learns from one simulated step. The
@@ -335,6 +358,14 @@ pub(crate) fn explore(q: &QTable, index: usize, epsilon: f64, random_ties: bool,
     }
 }
 
+/// The automaton states a run can be in, i.e. not ended (a status depends on the automaton
+/// state alone): where counterfactual experiences replay a world step from.
+pub(crate) fn live_automaton_states(product: &Product, semantics: Semantics) -> Vec<u32> {
+    (0..product.dfa().states() as u32)
+        .filter(|&q| product.status(ProductState { world: 0, dfa: q }, semantics) == Status::Running)
+        .collect()
+}
+
 /// Runs `learner` on `product` at `horizon` until the target or the budget, calling
 /// `on_check` after every check of the greedy policy.
 pub fn learn(
@@ -386,8 +417,8 @@ pub fn learn(
         if episodes >= next_check {
             next_check = (episodes as f64 * settings.check_growth).ceil().max(episodes as f64 + 1.0) as u64;
             actions = learner.greedy();
-            let check =
-                referee.check(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact: 0.0 });
+            let check = referee
+                .check_table(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() });
             on_check(&check);
             if settings.stop_at_target && met(check.success_exact) {
                 break BaselineStop::Target;
@@ -396,8 +427,8 @@ pub fn learn(
     };
     if referee.checks.last().is_none_or(|c| c.episodes != episodes) {
         actions = learner.greedy();
-        let check =
-            referee.check(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact: 0.0 });
+        let check = referee
+            .check_table(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() });
         on_check(&check);
     }
     let checks = referee.checks;
@@ -414,10 +445,11 @@ pub fn learn(
         solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
         checks,
         estimated_value: None,
+        network: None,
     }
 }
 
-/// The referee's checks of a Q-learner's greedy policy.
+/// The referee's checks of a learner's greedy policy.
 struct Referee<'a> {
     product: &'a Product,
     horizon: usize,
@@ -429,18 +461,20 @@ struct Referee<'a> {
 }
 
 impl Referee<'_> {
-    /// Scores the greedy `actions` exactly into `check` and records it.
-    fn check(&mut self, actions: &[Action], mut check: Check) -> Check {
+    /// Scores `policy` exactly into `check` and records it.
+    fn check<'a>(&mut self, policy: &mut dyn Policy<'a>, mut check: Check) -> Result<Check, NetworkError> {
         let started = Instant::now();
-        let mut policy = StationaryPolicy::new(self.product, actions.to_vec());
-        check.success_exact = judge(|| {
-            evaluate_exact(&mut policy, self.horizon, self.semantics, self.valid)
-                .expect("a table policy cannot fail")
-                .mean_over(self.valid)
-        });
-        self.checks.push(check);
+        let values = judge(|| evaluate_exact(policy, self.horizon, self.semantics, self.valid));
         self.seconds += started.elapsed().as_secs_f64();
-        check
+        check.success_exact = values?.mean_over(self.valid);
+        self.checks.push(check);
+        Ok(check)
+    }
+
+    /// Scores the stationary greedy `actions` of a tabular learner.
+    fn check_table(&mut self, actions: &[Action], check: Check) -> Check {
+        let mut policy = StationaryPolicy::new(self.product, actions.to_vec());
+        self.check(&mut policy, check).expect("a table policy cannot fail")
     }
 }
 

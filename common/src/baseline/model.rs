@@ -339,6 +339,7 @@ pub fn plan(
             solved_at: None,
             checks: vec![check],
             estimated_value: None,
+            network: None,
         };
     }
     let call_limit = match settings.budget {
@@ -422,6 +423,7 @@ pub fn plan(
         solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
         checks,
         estimated_value: Some(estimated),
+        network: None,
     }
 }
 

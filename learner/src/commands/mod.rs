@@ -60,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             bench::search(&cases, simulations, repeat)
         }
         Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
+        Command::Bench(BenchCommand::Dqn { case, steps, seeds }) => bench::dqn::run(&case, steps, seeds),
         Command::Bench(BenchCommand::Transport { repeat, json }) => bench::transport(repeat, json),
         Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => bench::ingest(episodes, actors, repeat),
         Command::Bench(BenchCommand::Scaling { case, warm_up, seconds, repeat, settings }) => {

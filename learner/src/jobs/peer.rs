@@ -1,4 +1,4 @@
-//! Training a peer — CSRL, CRM or the model planner — on a case, evaluating it and saving
+//! Training a peer — CSRL, CRM, the model planner or DQN — on a case, evaluating it and saving
 //! the run. `learner baseline` and the paper suite run it.
 
 use super::cases::load_case;
@@ -29,6 +29,7 @@ impl BaselineRequest {
             MethodArg::Csrl => Method::Csrl,
             MethodArg::Crm => Method::Crm,
             MethodArg::Model => Method::Model,
+            MethodArg::Dqn => Method::Dqn,
         };
         ensure!(
             !(method == Method::Model && episodes.is_some()),
@@ -78,7 +79,7 @@ pub fn train(case: &Case, config: &BaselineConfig, out: &Path, show_progress: bo
             100.0 * check.success_exact
         ));
         bar.tick();
-    });
+    })?;
     bar.finish_and_clear();
     write_baseline_run(out, case, config, &product, &outcome)
 }

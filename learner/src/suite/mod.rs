@@ -47,10 +47,12 @@ pub enum Contender {
     CrmPublished,
     /// Certainty-equivalence planning on a sampled model, until its own rule stops it.
     Model,
+    /// Deep Q-learning, until the target or `--dqn-seconds`.
+    Dqn,
 }
 
 impl Contender {
-    pub const ALL: [Contender; 7] = [
+    pub const ALL: [Contender; 8] = [
         Contender::OursBest,
         Contender::OursPaper,
         Contender::Csrl,
@@ -58,6 +60,7 @@ impl Contender {
         Contender::CsrlPublished,
         Contender::CrmPublished,
         Contender::Model,
+        Contender::Dqn,
     ];
 
     /// The name in file names and the CSV.
@@ -70,6 +73,7 @@ impl Contender {
             Contender::CsrlPublished => "csrl-published",
             Contender::CrmPublished => "crm-published",
             Contender::Model => "model",
+            Contender::Dqn => "dqn",
         }
     }
 
@@ -83,6 +87,7 @@ impl Contender {
             Contender::CsrlPublished => "CSRL (3M episodes)",
             Contender::CrmPublished => "CRM (1e5 steps)",
             Contender::Model => "Model-based (CE)",
+            Contender::Dqn => "DQN",
         }
     }
 
@@ -91,6 +96,7 @@ impl Contender {
             Contender::Csrl | Contender::CsrlPublished => Some(Method::Csrl),
             Contender::Crm | Contender::CrmPublished => Some(Method::Crm),
             Contender::Model => Some(Method::Model),
+            Contender::Dqn => Some(Method::Dqn),
             Contender::OursBest | Contender::OursPaper => None,
         }
     }
@@ -194,6 +200,11 @@ const QUICK_CASES: [&str; 3] = ["sequential_delivery_0", "sequential_delivery_4"
 pub fn run(args: &PaperArgs) -> anyhow::Result<()> {
     let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     anyhow::ensure!(args.max_seconds > 0.0, "--max-seconds {}: must be positive", args.max_seconds);
+    anyhow::ensure!(
+        args.dqn_seconds > 0.0 && args.dqn_seconds.is_finite(),
+        "--dqn-seconds {}: must be positive",
+        args.dqn_seconds
+    );
     let mut cells = Vec::new();
     for path in crate::jobs::cases::case_paths(&args.cases)? {
         let case = crate::jobs::cases::load_case(&path)?;
@@ -355,6 +366,10 @@ fn play_cell(
             let budget = if published(contender) || contender == Contender::Model {
                 // The planner's own rule stops it long before its budget of calls.
                 method.published_budget()
+            } else if contender == Contender::Dqn {
+                // Its network trains at a few hundred steps a second: our time would be
+                // a few thousand steps, too few to judge it by.
+                Budget::Seconds(args.dqn_seconds)
             } else {
                 let ours = done
                     .iter()
@@ -368,8 +383,9 @@ fn play_cell(
                 Budget::Seconds(ours.train_seconds)
             };
             // Like the published baselines, spend the whole budget; the first time the target
-            // was met is recorded.
-            let settings = RunSettings { stop_at_target: false, ..RunSettings::new(args.seed, budget, cell.slip) };
+            // was met is recorded. DQN, without a published budget, stops there, as ours does.
+            let stop_at_target = contender == Contender::Dqn;
+            let settings = RunSettings { stop_at_target, ..RunSettings::new(args.seed, budget, cell.slip) };
             let config = BaselineConfig::new(&cell.case, method, cell.slip, cell.train_horizon, settings, 0.98);
             let summary = baseline::train(&cell.case, &config, &run_dir, false)?;
             let rate = Some(summary.steps_per_second);

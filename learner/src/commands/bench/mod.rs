@@ -1,5 +1,7 @@
 //! `learner bench`: speed figures as medians of repeated runs, printed, never asserted.
 
+pub mod dqn;
+
 use crate::cli::PresetArg;
 use crate::jobs::cases::{load_case, load_case_dir};
 use crate::stats::median;

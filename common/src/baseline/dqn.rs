@@ -1,0 +1,468 @@
+//! Deep Q-learning on the product (Mnih et al. 2015, with van Hasselt et al.'s double Q
+//! targets): the deep model-free peer, the one that can follow us to worlds no table holds.
+//!
+//! It sees what ours sees: the same encoding of a product state, time-aware (the moves left
+//! are an input plane), and the same trunk ([`QNetwork`]), with a Q head in place of the
+//! policy and value heads. A move's value is the probability of success from there: reward
+//! 1 on acceptance, 0 on failure, no discount, because the moves left are part of the state
+//! and every run ends within the horizon.
+//!
+//! The loop: episodes from uniformly random candidate starts, moves ε-greedy with ε falling
+//! linearly from 1 to `epsilon_end` over the first `exploration` of the budget; every step
+//! enters a replay buffer as an n-step transition (the outcome when the run ends within n
+//! moves, else the state n moves later); after `warmup` transitions, one Adam step on a
+//! uniform minibatch every `train_every` moves, towards `target = Q_target(s', argmax_a
+//! Q(s', a))`; the target network copies the online one every `target_every` training steps.
+//! The referee scores the greedy policy exactly at growing intervals, as for the tabular
+//! peers.
+
+use super::{BaselineOutcome, BaselineStop, Budget, Check, Referee, RunSettings, TrainedNetwork};
+use crate::encoding::Encoder;
+use crate::method::policy::{Policy, PolicyTable};
+use crate::network::{ACTIONS, NetworkConfig, NetworkError, QNetwork};
+use crate::product::{Product, ProductState, Semantics, Status};
+use crate::referee::judge;
+use crate::solver;
+use crate::world::Action;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rustc_hash::FxHashMap as HashMap;
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// DQN's constants: the usual ones (Mnih et al., scaled to these worlds) where they worked,
+/// else what was measured to work on deterministic sequential delivery (docs/measurements.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DqnConfig {
+    /// The trunk's layer sizes (ours by default) and Adam's settings: a learning rate of
+    /// 3·10⁻³ and no L2 penalty. With ours (10⁻³, 10⁻⁴) every action value sank towards 0
+    /// and the greedy policy solved no start; the penalty alone made the difference between
+    /// 0% and 94% of the starts after 20,000 steps.
+    pub network: NetworkConfig,
+    pub batch: usize,
+    /// Transitions the replay buffer keeps (the oldest go first).
+    pub replay: usize,
+    /// Transitions collected before the first training step.
+    pub warmup: usize,
+    /// Moves between training steps.
+    pub train_every: usize,
+    /// Training steps between copies of the online network into the target network.
+    pub target_every: usize,
+    /// Moves summed before bootstrapping along the run (1: one-step Q-learning).
+    pub n_step: usize,
+    /// Also replay every world step from every other automaton state a run can be in
+    /// (CRM's counterfactual experiences, Toro Icarte et al. 2022, one-step): without them
+    /// ε-greedy runs almost never meet a sparse task's reward (none in 400 random episodes of
+    /// deterministic sequential delivery).
+    pub counterfactual: bool,
+    /// The fraction of the budget over which ε falls from 1 to `epsilon_end`.
+    pub exploration: f64,
+    pub epsilon_end: f64,
+    /// Checks of the greedy policy: after episode e the next is at e × this.
+    pub check_growth: f64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            network: NetworkConfig { learning_rate: 3e-3, l2: 0.0, ..NetworkConfig::default() },
+            batch: 32,
+            replay: 50_000,
+            warmup: 1_000,
+            train_every: 4,
+            target_every: 250,
+            n_step: 5,
+            counterfactual: true,
+            exploration: 0.5,
+            epsilon_end: 0.05,
+            check_growth: 1.5,
+        }
+    }
+}
+
+impl DqnConfig {
+    /// Refuses constants the loop cannot run with, naming the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("batch", self.batch),
+            ("replay", self.replay),
+            ("train_every", self.train_every),
+            ("target_every", self.target_every),
+            ("n_step", self.n_step),
+        ];
+        if let Some((name, _)) = positive.iter().find(|(_, v)| *v == 0) {
+            return Err(format!("dqn.{name} must be at least 1"));
+        }
+        if self.batch > 4096 || self.replay > 10_000_000 {
+            return Err("dqn.batch is at most 4096 and dqn.replay at most 10,000,000".into());
+        }
+        if !(self.exploration > 0.0 && self.exploration <= 1.0) {
+            return Err(format!("dqn.exploration {}: a fraction of the budget in (0, 1]", self.exploration));
+        }
+        if !(0.0..=1.0).contains(&self.epsilon_end) {
+            return Err(format!("dqn.epsilon_end {}: a probability", self.epsilon_end));
+        }
+        if !(self.check_growth > 1.0 && self.check_growth.is_finite()) {
+            return Err(format!("dqn.check_growth {}: must be above 1", self.check_growth));
+        }
+        Ok(())
+    }
+
+    /// ε with `used` of the budget spent.
+    fn epsilon(&self, used: f64) -> f64 {
+        let fraction = (used / self.exploration).min(1.0);
+        1.0 - (1.0 - self.epsilon_end) * fraction
+    }
+}
+
+/// One replayed n-step transition: from `state` with `remaining` moves left, `action`, then
+/// either the run's outcome (`next` is `None`) or the state it was in n moves later.
+#[derive(Clone, Copy, Debug)]
+struct Transition {
+    state: ProductState,
+    remaining: u32,
+    action: u8,
+    outcome: f32,
+    next: Option<(ProductState, u32)>,
+}
+
+/// The greedy policy of a Q network: the move of highest value (the first among equals),
+/// with the moves left on the network's time scale, each answer computed once.
+pub struct QPolicy<'a> {
+    product: &'a Product,
+    encoder: &'a Encoder,
+    net: &'a QNetwork,
+    /// The horizon the network learned at; more moves left than that read as its full horizon.
+    train_horizon: usize,
+    memo: HashMap<(u32, u32), Action>,
+    input: Vec<f32>,
+}
+
+impl<'a> QPolicy<'a> {
+    pub fn new(product: &'a Product, encoder: &'a Encoder, net: &'a QNetwork, train_horizon: usize) -> QPolicy<'a> {
+        let input = vec![0.0; encoder.shape().len()];
+        QPolicy { product, encoder, net, train_horizon, memo: HashMap::default(), input }
+    }
+
+    /// Every answer given so far, as a time-indexed table (what a run saves).
+    pub fn table(&self) -> PolicyTable {
+        let rows = self
+            .memo
+            .iter()
+            .map(|(&(index, remaining), &a)| (self.product.state_at(index as usize), remaining as usize, a));
+        PolicyTable::from_actions(self.product, self.train_horizon, rows)
+    }
+}
+
+impl<'a> Policy<'a> for QPolicy<'a> {
+    fn product(&self) -> &'a Product {
+        self.product
+    }
+
+    fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
+        let remaining = remaining.min(self.train_horizon.saturating_sub(1));
+        let key = (self.product.index(state) as u32, remaining as u32);
+        if let Some(&a) = self.memo.get(&key) {
+            return Ok(a);
+        }
+        self.encoder.encode(self.product, state, (remaining, self.train_horizon), &mut self.input);
+        let action = Action::ALL[argmax(&self.net.q_values(&self.input, 1)?[0])];
+        self.memo.insert(key, action);
+        Ok(action)
+    }
+}
+
+/// The first index of the highest value.
+fn argmax(q: &[f32; ACTIONS]) -> usize {
+    (1..ACTIONS).fold(0, |best, a| if q[a] > q[best] { a } else { best })
+}
+
+/// The learner's state: the two networks, the replay buffer and the counters.
+struct Dqn<'a> {
+    product: &'a Product,
+    horizon: usize,
+    semantics: Semantics,
+    config: &'a DqnConfig,
+    encoder: Encoder,
+    online: QNetwork,
+    target: QNetwork,
+    replay: Vec<Transition>,
+    /// The automaton states a run can be in (not ended), for counterfactual experiences.
+    live: Vec<u32>,
+    /// Where the next transition goes once the buffer is full.
+    replay_next: usize,
+    training_steps: u64,
+    /// Input buffers for one state and for a minibatch.
+    input: Vec<f32>,
+    batch_inputs: Vec<f32>,
+}
+
+impl<'a> Dqn<'a> {
+    fn new(
+        product: &'a Product,
+        horizon: usize,
+        semantics: Semantics,
+        config: &'a DqnConfig,
+        seed: u64,
+    ) -> Result<Dqn<'a>, NetworkError> {
+        let encoder = Encoder::new(product, true);
+        let shape = encoder.shape();
+        let online = QNetwork::new(shape, &config.network, seed)?;
+        let target = QNetwork::new(shape, &config.network, seed)?;
+        Ok(Dqn {
+            product,
+            horizon,
+            semantics,
+            config,
+            input: vec![0.0; shape.len()],
+            batch_inputs: Vec::new(),
+            encoder,
+            online,
+            target,
+            replay: Vec::new(),
+            live: super::live_automaton_states(product, semantics),
+            replay_next: 0,
+            training_steps: 0,
+        })
+    }
+
+    /// The ε-greedy move in `state` with `remaining` moves left.
+    fn choose(
+        &mut self,
+        state: ProductState,
+        remaining: usize,
+        epsilon: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Action, NetworkError> {
+        if rng.random::<f64>() < epsilon {
+            return Ok(Action::ALL[rng.random_range(0..ACTIONS)]);
+        }
+        self.encoder.encode(self.product, state, (remaining, self.horizon), &mut self.input);
+        Ok(Action::ALL[argmax(&self.online.q_values(&self.input, 1)?[0])])
+    }
+
+    /// Enters a finished episode: `states[t]` with `horizon − 1 − t` moves left, `actions[t]`
+    /// taken there, `success` its outcome; the run as n-step transitions and, if configured,
+    /// each step from the other live automaton states as one-step ones.
+    fn remember(&mut self, states: &[ProductState], actions: &[Action], success: bool) {
+        let last = states.len() - 1;
+        for (t, &action) in actions.iter().enumerate() {
+            let ahead = t + self.config.n_step;
+            let remaining = (self.horizon - 1 - t) as u32;
+            let next = (ahead < last).then(|| (states[ahead], (self.horizon - 1 - ahead) as u32));
+            let (state, outcome) = (states[t], f32::from(u8::from(success)));
+            self.push(Transition { state, remaining, action: action as u8, outcome, next });
+            if !self.config.counterfactual {
+                continue;
+            }
+            for i in 0..self.live.len() {
+                let q = self.live[i];
+                if q == state.dfa {
+                    continue;
+                }
+                let from = ProductState { world: state.world, dfa: q };
+                let to = self.product.advance(from, states[t + 1].world);
+                let left = remaining - 1;
+                let (outcome, next) = match self.status(to) {
+                    Status::Succeeded => (1.0, None),
+                    Status::Failed => (0.0, None),
+                    Status::Running if left == 0 => (f32::from(u8::from(self.product.succeeds_at_horizon(to))), None),
+                    Status::Running => (0.0, Some((to, left))),
+                };
+                self.push(Transition { state: from, remaining, action: action as u8, outcome, next });
+            }
+        }
+    }
+
+    fn push(&mut self, transition: Transition) {
+        if self.replay.len() < self.config.replay {
+            self.replay.push(transition);
+        } else {
+            self.replay[self.replay_next] = transition;
+            self.replay_next = (self.replay_next + 1) % self.config.replay;
+        }
+    }
+
+    /// One training step on a uniform minibatch, with double-Q targets.
+    fn train(&mut self, rng: &mut ChaCha8Rng) -> Result<(), NetworkError> {
+        let n = self.config.batch;
+        let len = self.encoder.shape().len();
+        let picked: Vec<Transition> = (0..n).map(|_| self.replay[rng.random_range(0..self.replay.len())]).collect();
+        let bootstrapped: Vec<(ProductState, u32)> = picked.iter().filter_map(|t| t.next).collect();
+        let mut next_values = Vec::with_capacity(bootstrapped.len());
+        if !bootstrapped.is_empty() {
+            self.batch_inputs.resize(bootstrapped.len() * len, 0.0);
+            for (chunk, &(state, remaining)) in self.batch_inputs.chunks_mut(len).zip(&bootstrapped) {
+                self.encoder.encode(self.product, state, (remaining as usize, self.horizon), chunk);
+            }
+            let chosen = self.online.q_values(&self.batch_inputs, bootstrapped.len())?;
+            let valued = self.target.q_values(&self.batch_inputs, bootstrapped.len())?;
+            next_values.extend(chosen.iter().zip(&valued).map(|(c, v)| v[argmax(c)]));
+        }
+        let mut next_values = next_values.into_iter();
+        let targets: Vec<f32> = picked
+            .iter()
+            .map(|t| if t.next.is_some() { next_values.next().unwrap_or(0.0) } else { t.outcome })
+            .collect();
+        self.batch_inputs.resize(n * len, 0.0);
+        for (chunk, t) in self.batch_inputs.chunks_mut(len).zip(&picked) {
+            self.encoder.encode(self.product, t.state, (t.remaining as usize, self.horizon), chunk);
+        }
+        let actions: Vec<usize> = picked.iter().map(|t| t.action as usize).collect();
+        self.online.train_step(&self.batch_inputs, &actions, &targets)?;
+        self.training_steps += 1;
+        if self.training_steps % self.config.target_every as u64 == 0 {
+            self.target.copy_weights_from(&self.online)?;
+        }
+        Ok(())
+    }
+
+    fn status(&self, state: ProductState) -> Status {
+        self.product.status(state, self.semantics)
+    }
+}
+
+/// Runs DQN on `product` at `horizon` until the target or the budget, calling `on_check`
+/// after every check of the greedy policy.
+pub fn learn(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    settings: &RunSettings,
+    config: &DqnConfig,
+    on_check: &mut dyn FnMut(&Check),
+) -> Result<BaselineOutcome, NetworkError> {
+    assert!(horizon >= 1, "a trajectory has at least one state");
+    config.validate().map_err(NetworkError::Incompatible)?;
+    let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
+    let valid = optimum.valid();
+    let best = optimum.mean_over_valid();
+    let met = |success: f64| settings.target_met(success, best);
+    let mut referee = Referee { product, horizon, semantics, valid: &valid, checks: Vec::new(), seconds: 0.0 };
+    let mut dqn = Dqn::new(product, horizon, semantics, config, settings.seed)?;
+    let candidates = product.world().starts();
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let (mut episodes, mut steps) = (0u64, 0u64);
+    let mut learning = Duration::ZERO;
+    let mut next_check = 1u64;
+    let mut last_table = None;
+    let (mut states, mut actions) = (Vec::with_capacity(horizon), Vec::with_capacity(horizon));
+    let mut check = |dqn: &Dqn, episodes, steps, learning: Duration, referee: &mut Referee| {
+        let mut policy = QPolicy::new(product, &dqn.encoder, &dqn.online, horizon);
+        let at = Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact: 0.0 };
+        let check = referee.check(&mut policy, at)?;
+        on_check(&check);
+        Ok::<_, NetworkError>((check, policy.table()))
+    };
+    let stop = loop {
+        if valid.is_empty() {
+            break BaselineStop::NoValidStart;
+        }
+        let started = Instant::now();
+        let used = settings.budget.used(episodes, steps, learning.as_secs_f64());
+        if used >= 1.0 {
+            break BaselineStop::Budget;
+        }
+        let epsilon = config.epsilon(used);
+        let mut state = product.start(candidates[rng.random_range(0..candidates.len())]);
+        states.clear();
+        actions.clear();
+        states.push(state);
+        while states.len() < horizon && dqn.status(state) == Status::Running {
+            let remaining = horizon - states.len();
+            let action = dqn.choose(state, remaining, epsilon, &mut rng)?;
+            state = product.advance(state, product.world().sample(state.world, action, &mut rng));
+            states.push(state);
+            actions.push(action);
+            steps += 1;
+            if dqn.replay.len() >= config.warmup.max(1) && steps % config.train_every as u64 == 0 {
+                dqn.train(&mut rng)?;
+            }
+            if matches!(settings.budget, Budget::Steps(n) if steps >= n) {
+                break;
+            }
+        }
+        let success = match dqn.status(state) {
+            Status::Succeeded => true,
+            Status::Failed => false,
+            Status::Running => states.len() == horizon && product.succeeds_at_horizon(state),
+        };
+        dqn.remember(&states, &actions, success);
+        episodes += 1;
+        learning += started.elapsed();
+        if episodes >= next_check {
+            next_check = (episodes as f64 * config.check_growth).ceil().max(episodes as f64 + 1.0) as u64;
+            let (done, table) = check(&dqn, episodes, steps, learning, &mut referee)?;
+            last_table = Some(table);
+            if settings.stop_at_target && met(done.success_exact) {
+                break BaselineStop::Target;
+            }
+        }
+    };
+    if referee.checks.last().is_none_or(|c| c.episodes != episodes) {
+        let (_, table) = check(&dqn, episodes, steps, learning, &mut referee)?;
+        last_table = Some(table);
+    }
+    let checks = referee.checks;
+    let network = TrainedNetwork { weights: dqn.online.to_bytes()?, training_steps: dqn.training_steps };
+    Ok(BaselineOutcome {
+        table: last_table.expect("checked at least once"),
+        episodes,
+        steps,
+        seconds: learning.as_secs_f64(),
+        seconds_checking: referee.seconds,
+        success_exact: checks.last().expect("checked at least once").success_exact,
+        optimum: best,
+        valid_starts: valid.clone(),
+        stop,
+        solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
+        checks,
+        estimated_value: None,
+        network: Some(network),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::baseline::tests::corridor;
+
+    #[test]
+    fn dqn_learns_a_deterministic_corridor_and_repeats_from_its_seed() {
+        let product = corridor(6, 1.0);
+        let settings = RunSettings { stop_at_target: false, ..RunSettings::new(3, Budget::Steps(4_000), 1.0) };
+        let config = DqnConfig { warmup: 200, ..DqnConfig::default() };
+        let run = || learn(&product, 8, Semantics::FirstAcceptance, &settings, &config, &mut |_| {}).unwrap();
+        let (a, b) = (run(), run());
+        assert_eq!(a.success_exact, 1.0, "{:?}", a.checks);
+        assert!(a.network.as_ref().is_some_and(|n| n.training_steps > 500));
+        let table = a.table.clone();
+        assert_eq!(table.get(&product, product.start(0), 7), Some(Action::Right), "the greedy move, saved");
+        let seen = |checks: &[Check]| checks.iter().map(|c| (c.episodes, c.steps, c.success_exact)).collect::<Vec<_>>();
+        assert_eq!(seen(&a.checks), seen(&b.checks), "the same seed, the same run");
+        assert_eq!(a.network, b.network, "the same seed, the same weights");
+    }
+
+    #[test]
+    fn n_step_transitions_bootstrap_only_inside_the_episode() {
+        let product = corridor(4, 1.0);
+        let config = DqnConfig { n_step: 2, counterfactual: false, ..DqnConfig::default() };
+        let mut dqn = Dqn::new(&product, 6, Semantics::FirstAcceptance, &config, 0).unwrap();
+        let states: Vec<ProductState> = (0..4).map(|c| product.start(c)).collect();
+        dqn.remember(&states, &[Action::Right; 3], true);
+        let nexts: Vec<Option<u32>> = dqn.replay.iter().map(|t| t.next.map(|(_, r)| r)).collect();
+        // From t = 0 the state two moves on (t = 2, 3 left); later ones end with the outcome.
+        assert_eq!(nexts, vec![Some(3), None, None]);
+        assert!(dqn.replay.iter().all(|t| t.outcome == 1.0));
+        assert_eq!(dqn.replay.iter().map(|t| t.remaining).collect::<Vec<_>>(), vec![5, 4, 3]);
+    }
+
+    #[test]
+    fn bad_constants_are_refused_by_name() {
+        let bad = DqnConfig { train_every: 0, ..DqnConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("train_every"));
+        let bad = DqnConfig { exploration: 0.0, ..DqnConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("exploration"));
+    }
+}

@@ -1,0 +1,118 @@
+//! The deep Q-learning peer's network: the same trunk as ours with a Q head, one output per
+//! move. The head ends in a sigmoid because a move's value here is a probability of
+//! success (reward 1 on acceptance, 0 otherwise, no discount needed within a horizon).
+
+use super::{ACTIONS, Adam, NetworkConfig, NetworkError, Trunk};
+use crate::encoding::EncodingShape;
+use candle_core::{Module, Tensor};
+use candle_nn::Linear;
+
+/// A Q network with its own Adam state.
+pub struct QNetwork {
+    trunk: Trunk,
+    head: Linear,
+    optimizer: Adam,
+    l2: f64,
+}
+
+impl QNetwork {
+    /// A freshly initialised network for inputs of `shape`.
+    pub fn new(shape: EncodingShape, config: &NetworkConfig, seed: u64) -> Result<QNetwork, NetworkError> {
+        let (trunk, head) = Trunk::new(shape, config, seed, |width, vb| candle_nn::linear(width, ACTIONS, vb.pp("q")))?;
+        let optimizer = Adam::new(&trunk, config.learning_rate)?;
+        Ok(QNetwork { trunk, head, optimizer, l2: config.l2 })
+    }
+
+    pub fn shape(&self) -> EncodingShape {
+        self.trunk.shape
+    }
+
+    /// Q logits `[B, 4]` for inputs `[B, C, H, W]`.
+    fn forward(&self, input: &Tensor) -> Result<Tensor, NetworkError> {
+        Ok(self.head.forward(&self.trunk.forward(input)?)?)
+    }
+
+    /// The value of each move, in (0, 1), for `count` encoded states laid end to end.
+    pub fn q_values(&self, inputs: &[f32], count: usize) -> Result<Vec<[f32; ACTIONS]>, NetworkError> {
+        let q: Vec<Vec<f32>> = candle_nn::ops::sigmoid(&self.forward(&self.trunk.batch(inputs, count)?)?)?.to_vec2()?;
+        Ok(q.into_iter().map(|q| [q[0], q[1], q[2], q[3]]).collect())
+    }
+
+    /// One Adam step on `(Q(s, a) − target)² + c‖θ‖²` for a minibatch of encoded states,
+    /// their moves and their targets; returns the loss before the step.
+    pub fn train_step(&mut self, inputs: &[f32], actions: &[usize], targets: &[f32]) -> Result<f32, NetworkError> {
+        let n = actions.len();
+        if targets.len() != n || actions.iter().any(|&a| a >= ACTIONS) {
+            return Err(NetworkError::Incompatible(format!(
+                "{n} moves (each < {ACTIONS}) for {} targets",
+                targets.len()
+            )));
+        }
+        let device = &self.trunk.device;
+        let mut chosen = vec![0f32; n * ACTIONS];
+        for (i, &a) in actions.iter().enumerate() {
+            chosen[i * ACTIONS + a] = 1.0;
+        }
+        let chosen = Tensor::from_vec(chosen, (n, ACTIONS), device)?;
+        let targets = Tensor::from_slice(targets, n, device)?;
+        let q = candle_nn::ops::sigmoid(&self.forward(&self.trunk.batch(inputs, n)?)?)?;
+        let q = (q * chosen)?.sum(1)?;
+        let loss = ((q - targets)?.sqr()?.mean_all()? + self.trunk.l2_penalty(self.l2)?)?;
+        self.optimizer.backward_step(&loss)?;
+        Ok(loss.to_scalar::<f32>()?)
+    }
+
+    /// Makes this network's weights those of `other` (a target network's refresh).
+    pub fn copy_weights_from(&self, other: &QNetwork) -> Result<(), NetworkError> {
+        self.trunk.copy_from(&other.trunk)
+    }
+
+    /// The weights as safetensors bytes (bit-exact round trip through [`Self::load_bytes`]).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, NetworkError> {
+        self.trunk.to_bytes()
+    }
+
+    /// Replaces the weights with safetensors bytes from a Q network of the same shape.
+    pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
+        self.trunk.load_bytes(bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shape() -> EncodingShape {
+        EncodingShape { channels: 2, height: 3, width: 4 }
+    }
+
+    #[test]
+    fn training_fits_the_value_of_the_chosen_move_only() {
+        let config = NetworkConfig { learning_rate: 1e-2, ..NetworkConfig::default() };
+        let mut net = QNetwork::new(shape(), &config, 3).unwrap();
+        let inputs: Vec<f32> = [vec![1.0; shape().len()], vec![-1.0; shape().len()]].concat();
+        let before = net.q_values(&inputs, 2).unwrap();
+        for _ in 0..300 {
+            net.train_step(&inputs, &[2, 0], &[1.0, 0.0]).unwrap();
+        }
+        let after = net.q_values(&inputs, 2).unwrap();
+        assert!(after[0][2] > 0.9 && after[1][0] < 0.1, "{after:?}");
+        assert!(after.iter().flatten().all(|q| *q > 0.0 && *q < 1.0));
+        assert_ne!(before, after);
+        assert!(net.train_step(&inputs, &[4, 0], &[1.0, 0.0]).is_err(), "a move past the four is refused");
+    }
+
+    #[test]
+    fn a_copy_predicts_as_its_source_and_the_same_seed_gives_the_same_network() {
+        let a = QNetwork::new(shape(), &NetworkConfig::default(), 7).unwrap();
+        let b = QNetwork::new(shape(), &NetworkConfig::default(), 8).unwrap();
+        assert_eq!(
+            a.to_bytes().unwrap(),
+            QNetwork::new(shape(), &NetworkConfig::default(), 7).unwrap().to_bytes().unwrap()
+        );
+        let input = vec![0.5; shape().len()];
+        assert_ne!(a.q_values(&input, 1).unwrap(), b.q_values(&input, 1).unwrap());
+        b.copy_weights_from(&a).unwrap();
+        assert_eq!(a.q_values(&input, 1).unwrap(), b.q_values(&input, 1).unwrap());
+    }
+}
