@@ -404,23 +404,9 @@ pub fn learn(
         let (_, table) = check(&dqn, episodes, steps, learning, &mut referee)?;
         last_table = Some(table);
     }
-    let checks = referee.checks;
     let network = TrainedNetwork { weights: dqn.online.to_bytes()?, training_steps: dqn.training_steps };
-    Ok(BaselineOutcome {
-        table: last_table.expect("checked at least once"),
-        episodes,
-        steps,
-        seconds: learning.as_secs_f64(),
-        seconds_checking: referee.seconds,
-        success_exact: checks.last().expect("checked at least once").success_exact,
-        optimum: best,
-        valid_starts: valid.clone(),
-        stop,
-        solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
-        checks,
-        estimated_value: None,
-        network: Some(network),
-    })
+    let table = last_table.expect("checked at least once");
+    Ok(referee.outcome(table, (episodes, steps, learning), stop, best, &met, Some(network)))
 }
 
 #[cfg(test)]

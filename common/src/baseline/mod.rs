@@ -431,22 +431,8 @@ pub fn learn(
             .check_table(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() });
         on_check(&check);
     }
-    let checks = referee.checks;
-    BaselineOutcome {
-        table: StationaryPolicy::new(product, actions).table(semantics),
-        episodes,
-        steps,
-        seconds: learning.as_secs_f64(),
-        seconds_checking: referee.seconds,
-        success_exact: checks.last().expect("checked at least once").success_exact,
-        optimum: best,
-        valid_starts: valid.clone(),
-        stop,
-        solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
-        checks,
-        estimated_value: None,
-        network: None,
-    }
+    let table = StationaryPolicy::new(product, actions).table(semantics);
+    referee.outcome(table, (episodes, steps, learning), stop, best, &met, None)
 }
 
 /// The referee's checks of a learner's greedy policy.
@@ -469,6 +455,36 @@ impl Referee<'_> {
         check.success_exact = values?.mean_over(self.valid);
         self.checks.push(check);
         Ok(check)
+    }
+
+    /// The outcome of a learner's run after its last check: `counts` are its episodes, steps
+    /// and learning time, `met` the target test against `optimum`.
+    fn outcome(
+        self,
+        table: PolicyTable,
+        counts: (u64, u64, Duration),
+        stop: BaselineStop,
+        optimum: f64,
+        met: &dyn Fn(f64) -> bool,
+        network: Option<TrainedNetwork>,
+    ) -> BaselineOutcome {
+        let (episodes, steps, learning) = counts;
+        let checks = self.checks;
+        BaselineOutcome {
+            table,
+            episodes,
+            steps,
+            seconds: learning.as_secs_f64(),
+            seconds_checking: self.seconds,
+            success_exact: checks.last().expect("checked at least once").success_exact,
+            optimum,
+            valid_starts: self.valid.to_vec(),
+            stop,
+            solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
+            checks,
+            estimated_value: None,
+            network,
+        }
     }
 
     /// Scores the stationary greedy `actions` of a tabular learner.
