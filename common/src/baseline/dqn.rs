@@ -19,11 +19,11 @@
 use super::{BaselineOutcome, BaselineStop, Budget, Check, Referee, RunSettings, TrainedNetwork};
 use crate::encoding::Encoder;
 use crate::method::policy::{Policy, PolicyTable};
-use crate::network::{ACTIONS, NetworkConfig, NetworkError, QNetwork};
+use crate::network::{ACTIONS, NetworkConfig, NetworkError, QNetwork, success_probability};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::referee::judge;
 use crate::solver;
-use crate::world::Action;
+use crate::world::{Action, WorldState};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rustc_hash::FxHashMap as HashMap;
@@ -167,7 +167,7 @@ impl<'a> Policy<'a> for QPolicy<'a> {
             return Ok(a);
         }
         self.encoder.encode(self.product, state, (remaining, self.train_horizon), &mut self.input);
-        let action = Action::ALL[argmax(&self.net.q_values(&self.input, 1)?[0])];
+        let action = Action::ALL[argmax(&self.net.q_logits(&self.input, 1)?[0])];
         self.memo.insert(key, action);
         Ok(action)
     }
@@ -239,40 +239,51 @@ impl<'a> Dqn<'a> {
             return Ok(Action::ALL[rng.random_range(0..ACTIONS)]);
         }
         self.encoder.encode(self.product, state, (remaining, self.horizon), &mut self.input);
-        Ok(Action::ALL[argmax(&self.online.q_values(&self.input, 1)?[0])])
+        Ok(Action::ALL[argmax(&self.online.q_logits(&self.input, 1)?[0])])
     }
 
-    /// Enters a finished episode: `states[t]` with `horizon − 1 − t` moves left, `actions[t]`
-    /// taken there, `success` its outcome; the run as n-step transitions and, if configured,
-    /// each step from the other live automaton states as one-step ones.
-    fn remember(&mut self, states: &[ProductState], actions: &[Action], success: bool) {
-        let last = states.len() - 1;
+    /// Enters a finished (or budget-cut) episode: `states[t]` with `horizon − 1 − t` moves
+    /// left, `actions[t]` taken there; every step as an n-step transition along the run's
+    /// world states and, if configured, the same from every other live automaton state.
+    fn remember(&mut self, states: &[ProductState], actions: &[Action]) {
+        let worlds: Vec<_> = states.iter().map(|s| s.world).collect();
+        let others = if self.config.counterfactual { self.live.clone() } else { Vec::new() };
         for (t, &action) in actions.iter().enumerate() {
-            let ahead = t + self.config.n_step;
-            let remaining = (self.horizon - 1 - t) as u32;
-            let next = (ahead < last).then(|| (states[ahead], (self.horizon - 1 - ahead) as u32));
-            let (state, outcome) = (states[t], f32::from(u8::from(success)));
-            self.push(Transition { state, remaining, action: action as u8, outcome, next });
-            if !self.config.counterfactual {
-                continue;
-            }
-            for i in 0..self.live.len() {
-                let q = self.live[i];
-                if q == state.dfa {
-                    continue;
-                }
-                let from = ProductState { world: state.world, dfa: q };
-                let to = self.product.advance(from, states[t + 1].world);
-                let left = remaining - 1;
-                let (outcome, next) = match self.status(to) {
-                    Status::Succeeded => (1.0, None),
-                    Status::Failed => (0.0, None),
-                    Status::Running if left == 0 => (f32::from(u8::from(self.product.succeeds_at_horizon(to))), None),
-                    Status::Running => (0.0, Some((to, left))),
-                };
+            let real = states[t].dfa;
+            for q in std::iter::once(real).chain(others.iter().copied().filter(|&q| q != real)) {
+                let from = ProductState { world: worlds[t], dfa: q };
+                let remaining = (self.horizon - 1 - t) as u32;
+                // Counterfactual runs bootstrap after one move: their moves were chosen for
+                // another automaton state, and n of them would value a worse policy than the
+                // greedy one (n-step counterfactuals: 0% on sequential delivery 4 at 60k steps).
+                let n = if q == real { self.config.n_step } else { 1 };
+                let ahead = &worlds[t + 1..(t + 1 + n).min(worlds.len())];
+                let (outcome, next) = self.walk(from, remaining, ahead);
                 self.push(Transition { state: from, remaining, action: action as u8, outcome, next });
             }
         }
+    }
+
+    /// Follows the automaton from `from` (with `remaining` moves left) along the world states
+    /// `ahead`: the outcome if the run ends on the way (acceptance, rejection, or the
+    /// horizon), else the state to bootstrap from. For the run's own automaton state this
+    /// retraces the run; for another it is a counterfactual run.
+    fn walk(&self, from: ProductState, remaining: u32, ahead: &[WorldState]) -> (f32, Option<(ProductState, u32)>) {
+        let mut state = from;
+        let mut left = remaining;
+        for &world in ahead {
+            state = self.product.advance(state, world);
+            left -= 1;
+            match self.status(state) {
+                Status::Succeeded => return (1.0, None),
+                Status::Failed => return (0.0, None),
+                Status::Running if left == 0 => {
+                    return (f32::from(u8::from(self.product.succeeds_at_horizon(state))), None);
+                }
+                Status::Running => {}
+            }
+        }
+        (0.0, Some((state, left)))
     }
 
     fn push(&mut self, transition: Transition) {
@@ -296,9 +307,9 @@ impl<'a> Dqn<'a> {
             for (chunk, &(state, remaining)) in self.batch_inputs.chunks_mut(len).zip(&bootstrapped) {
                 self.encoder.encode(self.product, state, (remaining as usize, self.horizon), chunk);
             }
-            let chosen = self.online.q_values(&self.batch_inputs, bootstrapped.len())?;
-            let valued = self.target.q_values(&self.batch_inputs, bootstrapped.len())?;
-            next_values.extend(chosen.iter().zip(&valued).map(|(c, v)| v[argmax(c)]));
+            let chosen = self.online.q_logits(&self.batch_inputs, bootstrapped.len())?;
+            let valued = self.target.q_logits(&self.batch_inputs, bootstrapped.len())?;
+            next_values.extend(chosen.iter().zip(&valued).map(|(c, v)| success_probability(v[argmax(c)])));
         }
         let mut next_values = next_values.into_iter();
         let targets: Vec<f32> = picked
@@ -383,12 +394,7 @@ pub fn learn(
                 break;
             }
         }
-        let success = match dqn.status(state) {
-            Status::Succeeded => true,
-            Status::Failed => false,
-            Status::Running => states.len() == horizon && product.succeeds_at_horizon(state),
-        };
-        dqn.remember(&states, &actions, success);
+        dqn.remember(&states, &actions);
         episodes += 1;
         learning += started.elapsed();
         if episodes >= next_check {
@@ -413,6 +419,8 @@ pub fn learn(
 mod tests {
     use super::*;
     use crate::baseline::tests::corridor;
+    use crate::ltlf::parse;
+    use crate::world::{CellSpec, World};
 
     #[test]
     fn dqn_learns_a_deterministic_corridor_and_repeats_from_its_seed() {
@@ -436,12 +444,36 @@ mod tests {
         let config = DqnConfig { n_step: 2, counterfactual: false, ..DqnConfig::default() };
         let mut dqn = Dqn::new(&product, 6, Semantics::FirstAcceptance, &config, 0).unwrap();
         let states: Vec<ProductState> = (0..4).map(|c| product.start(c)).collect();
-        dqn.remember(&states, &[Action::Right; 3], true);
+        dqn.remember(&states, &[Action::Right; 3]);
         let nexts: Vec<Option<u32>> = dqn.replay.iter().map(|t| t.next.map(|(_, r)| r)).collect();
         // From t = 0 the state two moves on (t = 2, 3 left); later ones end with the outcome.
         assert_eq!(nexts, vec![Some(3), None, None]);
-        assert!(dqn.replay.iter().all(|t| t.outcome == 1.0));
+        assert_eq!(dqn.replay.iter().map(|t| t.outcome).collect::<Vec<_>>(), vec![0.0, 1.0, 1.0]);
         assert_eq!(dqn.replay.iter().map(|t| t.remaining).collect::<Vec<_>>(), vec![5, 4, 3]);
+    }
+
+    #[test]
+    fn counterfactual_runs_bootstrap_after_one_move_and_the_run_itself_after_n() {
+        // 1×5: `a` at cell 1, `b` at cell 4; a run from cell 2 walks right to 4 without `a`.
+        let mut cells = vec![CellSpec::default(); 5];
+        cells[1].labels = vec![0];
+        cells[4].labels = vec![1];
+        let world = World::new(1, 5, cells, vec!["a".into(), "b".into()], vec![], 1.0, vec![2]);
+        let product = Product::new(world, &parse("F (a & F b)").unwrap()).unwrap();
+        let config = DqnConfig { n_step: 5, ..DqnConfig::default() };
+        let mut dqn = Dqn::new(&product, 10, Semantics::FirstAcceptance, &config, 0).unwrap();
+        let start = product.start(2);
+        let states = [start, product.advance(start, 3), product.advance(product.advance(start, 3), 4)];
+        dqn.remember(&states, &[Action::Right; 2]);
+        let entered: Vec<(u32, u32, f32, Option<u32>)> =
+            dqn.replay.iter().map(|t| (t.remaining, t.state.dfa, t.outcome, t.next.map(|(_, r)| r))).collect();
+        let seen_a = product.advance(start, 1).dfa;
+        assert_ne!(seen_a, start.dfa);
+        // The run is cut off still running: it bootstraps from its last state, two moves on.
+        assert!(entered.contains(&(9, start.dfa, 0.0, Some(7))), "{entered:?}");
+        // Having seen `a`, one move, then `b` on the next.
+        assert!(entered.contains(&(9, seen_a, 0.0, Some(8))), "{entered:?}");
+        assert!(entered.contains(&(8, seen_a, 1.0, None)), "{entered:?}");
     }
 
     #[test]

@@ -13,7 +13,7 @@ mod policy_value;
 mod q;
 
 pub use policy_value::{Example, PolicyValueNet, Prediction};
-pub use q::QNetwork;
+pub use q::{QNetwork, success_probability};
 
 use crate::encoding::EncodingShape;
 use candle_core::{DType, Device, Module, Tensor, Var};

@@ -1,6 +1,7 @@
 //! The deep Q-learning peer's network: the same trunk as ours with a Q head, one output per
-//! move. The head ends in a sigmoid because a move's value here is a probability of
-//! success (reward 1 on acceptance, 0 otherwise, no discount needed within a horizon).
+//! move. The head's outputs are logits of a sigmoid because a move's value here is a
+//! probability of success (reward 1 on acceptance, 0 otherwise, no discount needed within
+//! a horizon).
 
 use super::{ACTIONS, Adam, NetworkConfig, NetworkError, Trunk};
 use crate::encoding::EncodingShape;
@@ -32,14 +33,19 @@ impl QNetwork {
         Ok(self.head.forward(&self.trunk.forward(input)?)?)
     }
 
-    /// The value of each move, in (0, 1), for `count` encoded states laid end to end.
-    pub fn q_values(&self, inputs: &[f32], count: usize) -> Result<Vec<[f32; ACTIONS]>, NetworkError> {
-        let q: Vec<Vec<f32>> = candle_nn::ops::sigmoid(&self.forward(&self.trunk.batch(inputs, count)?)?)?.to_vec2()?;
+    /// The logit of each move's value for `count` encoded states laid end to end: moves
+    /// are compared on logits, which do not round to equal where probabilities would
+    /// (σ of 17 is 1 in f32); [`success_probability`] turns one into a value.
+    pub fn q_logits(&self, inputs: &[f32], count: usize) -> Result<Vec<[f32; ACTIONS]>, NetworkError> {
+        let q: Vec<Vec<f32>> = self.forward(&self.trunk.batch(inputs, count)?)?.to_vec2()?;
         Ok(q.into_iter().map(|q| [q[0], q[1], q[2], q[3]]).collect())
     }
 
-    /// One Adam step on `(Q(s, a) − target)² + c‖θ‖²` for a minibatch of encoded states,
-    /// their moves and their targets; returns the loss before the step.
+    /// One Adam step on the cross-entropy between Q(s, a) and its target (a probability)
+    /// plus `c‖θ‖²`, for a minibatch of encoded states, their moves and their targets;
+    /// returns the loss before the step. Cross-entropy on the logit, not the squared error
+    /// of the sigmoid: the latter's gradient vanishes where the sigmoid saturates, and
+    /// every value that sank to 0 stayed there (the office world: 0% after 100,000 steps).
     pub fn train_step(&mut self, inputs: &[f32], actions: &[usize], targets: &[f32]) -> Result<f32, NetworkError> {
         let n = actions.len();
         if targets.len() != n || actions.iter().any(|&a| a >= ACTIONS) {
@@ -55,9 +61,11 @@ impl QNetwork {
         }
         let chosen = Tensor::from_vec(chosen, (n, ACTIONS), device)?;
         let targets = Tensor::from_slice(targets, n, device)?;
-        let q = candle_nn::ops::sigmoid(&self.forward(&self.trunk.batch(inputs, n)?)?)?;
-        let q = (q * chosen)?.sum(1)?;
-        let loss = ((q - targets)?.sqr()?.mean_all()? + self.trunk.l2_penalty(self.l2)?)?;
+        let z = (self.forward(&self.trunk.batch(inputs, n)?)? * chosen)?.sum(1)?;
+        // −[y log σ(z) + (1 − y) log(1 − σ(z))] = softplus(z) − y·z, softplus computed stably.
+        let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+        let cross_entropy = (softplus - (z * targets)?)?.mean_all()?;
+        let loss = (cross_entropy + self.trunk.l2_penalty(self.l2)?)?;
         self.optimizer.backward_step(&loss)?;
         Ok(loss.to_scalar::<f32>()?)
     }
@@ -78,6 +86,11 @@ impl QNetwork {
     }
 }
 
+/// A move's value, in [0, 1], from its logit (the Q head's sigmoid).
+pub fn success_probability(logit: f32) -> f32 {
+    1.0 / (1.0 + (-logit).exp())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -91,13 +104,13 @@ mod tests {
         let config = NetworkConfig { learning_rate: 1e-2, ..NetworkConfig::default() };
         let mut net = QNetwork::new(shape(), &config, 3).unwrap();
         let inputs: Vec<f32> = [vec![1.0; shape().len()], vec![-1.0; shape().len()]].concat();
-        let before = net.q_values(&inputs, 2).unwrap();
+        let before = net.q_logits(&inputs, 2).unwrap();
         for _ in 0..300 {
-            net.train_step(&inputs, &[2, 0], &[1.0, 0.0]).unwrap();
+            net.train_step(&inputs, &[2, 0], &[0.9, 0.2]).unwrap();
         }
-        let after = net.q_values(&inputs, 2).unwrap();
-        assert!(after[0][2] > 0.9 && after[1][0] < 0.1, "{after:?}");
-        assert!(after.iter().flatten().all(|q| *q > 0.0 && *q < 1.0));
+        let after = net.q_logits(&inputs, 2).unwrap();
+        let (fitted, other) = (success_probability(after[0][2]), success_probability(after[1][0]));
+        assert!((fitted - 0.9).abs() < 0.05 && (other - 0.2).abs() < 0.05, "{after:?}");
         assert_ne!(before, after);
         assert!(net.train_step(&inputs, &[4, 0], &[1.0, 0.0]).is_err(), "a move past the four is refused");
     }
@@ -111,8 +124,8 @@ mod tests {
             QNetwork::new(shape(), &NetworkConfig::default(), 7).unwrap().to_bytes().unwrap()
         );
         let input = vec![0.5; shape().len()];
-        assert_ne!(a.q_values(&input, 1).unwrap(), b.q_values(&input, 1).unwrap());
+        assert_ne!(a.q_logits(&input, 1).unwrap(), b.q_logits(&input, 1).unwrap());
         b.copy_weights_from(&a).unwrap();
-        assert_eq!(a.q_values(&input, 1).unwrap(), b.q_values(&input, 1).unwrap());
+        assert_eq!(a.q_logits(&input, 1).unwrap(), b.q_logits(&input, 1).unwrap());
     }
 }
