@@ -120,9 +120,49 @@ fn check_accepts_every_shipped_case() {
     assert_eq!(String::from_utf8(out.stdout).unwrap().matches(": ok").count(), 18);
 }
 
+/// A generated world is a case file like any other: the same command prints the same text,
+/// `--out` writes it, and the solver finds every candidate start valid at p = 1.
+#[test]
+fn generated_worlds_are_reproducible_case_files_whose_every_start_can_succeed() {
+    let dir = ltlzero_tests::scratch_dir("generate");
+    std::fs::create_dir_all(&dir).unwrap();
+    for family in ["warehouse", "rooms", "maze"] {
+        let args = ["generate", family, "--size", "13", "--seed", "4"];
+        let printed = learner(&args);
+        assert!(printed.status.success(), "{}", String::from_utf8_lossy(&printed.stderr));
+        assert_eq!(printed.stdout, learner(&args).stdout, "{family}: the same seed, the same world");
+        let path = dir.join(format!("{family}.toml"));
+        let written = learner(&[&args[..], &["--out", path.to_str().unwrap()]].concat());
+        assert!(String::from_utf8_lossy(&written.stderr).contains("candidate starts"));
+        assert_eq!(std::fs::read(&path).unwrap(), printed.stdout);
+        let solved = stdout_json(&learner(&["solve", path.to_str().unwrap(), "--slip", "1", "--json"]));
+        let result = &solved["results"][0];
+        assert_eq!(result["valid_starts"], result["candidate_starts"], "{family}: {solved}");
+        assert_eq!(result["optimum"], 1.0, "{family}: {solved}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn generate_refuses_what_it_cannot_honour_by_flag() {
+    for (args, said) in [
+        (vec!["generate", "maze", "--size", "3"], "--size 3"),
+        (vec!["generate", "rooms", "--size", "20", "--targets", "9"], "--targets 9"),
+        (vec!["generate", "rooms", "--size", "20", "--movers", "2"], "--movers 2"),
+        (vec!["generate", "maze", "--size", "10", "--hazards", "90"], "--hazards 90"),
+    ] {
+        let out = learner(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(said) && !stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
+
 #[test]
 fn help_teaches_with_examples() {
-    for sub in ["dfa", "solve", "train", "baseline", "eval", "playback", "experiment", "check", "serve", "ctl"] {
+    for sub in
+        ["dfa", "solve", "train", "baseline", "eval", "playback", "experiment", "check", "generate", "serve", "ctl"]
+    {
         let out = learner(&[sub, "--help"]);
         let text = String::from_utf8(out.stdout).unwrap();
         let example = text.lines().find(|l| l.trim_start().starts_with("Example:"));

@@ -9,7 +9,9 @@ use ltlzero::product::ProductState;
 use ltlzero::transport::grpc::{ClientOptions, LearnerClient};
 use ltlzero::transport::protocol::{EpisodeOrigin, EpisodeReport, JoinRequest, StartRequest, ToActor};
 use ltlzero::world::CellIndex;
-use ltlzero_tests::{Spawned, binary, case_path, command, free_port, scratch_dir, tls_material, wait_until};
+use ltlzero_tests::{
+    Spawned, binary, case_path, command, free_port, logged_reports, scratch_dir, tls_material, wait_until,
+};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -196,19 +198,9 @@ fn a_killed_actor_leaves_training_going_and_a_new_one_rejoins() {
     std::fs::remove_dir_all(&data).unwrap();
 }
 
-/// The (actor run, sequence) of every whole record of an episode log (docs/formats.md): a
-/// u32 length (top bit: not trained on), a CRC-32, the protobuf episode.
+/// The (actor run, sequence) of every whole record of an episode log.
 fn logged_episodes(log: &Path) -> Vec<(String, u64)> {
-    let bytes = std::fs::read(log).unwrap();
-    let (mut at, mut found) = (0, Vec::new());
-    while at + 8 <= bytes.len() {
-        let len = (u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) & !(1 << 31)) as usize;
-        let Some(record) = bytes.get(at + 8..at + 8 + len) else { break }; // a record being written
-        let report = ltlzero::transport::wire::decode_episode(record).unwrap();
-        found.push((report.origin.actor_run_id, report.origin.sequence));
-        at += 8 + len;
-    }
-    found
+    logged_reports(log).into_iter().map(|report| (report.origin.actor_run_id, report.origin.sequence)).collect()
 }
 
 /// The test's own client of the learner on `port`, joined to experiment `id` as actor run

@@ -149,3 +149,18 @@ pub fn tls_material(dir: &Path, names: &[&str]) -> (PathBuf, PathBuf, PathBuf) {
     std::fs::write(&paths.2, key.serialize_pem()).unwrap();
     paths
 }
+
+/// The episodes in an experiment's log (docs/formats.md), read by the format rather than by
+/// the learner's code: the whole records, a record being written at the end left out.
+pub fn logged_reports(log: &Path) -> Vec<ltlzero::transport::protocol::EpisodeReport> {
+    let bytes = std::fs::read(log).unwrap();
+    let (mut at, mut found) = (0, Vec::new());
+    while at + 8 <= bytes.len() {
+        // The low 30 bits of the length word: the top two are flags.
+        let len = (u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) & ((1 << 30) - 1)) as usize;
+        let Some(record) = bytes.get(at + 8..at + 8 + len) else { break };
+        found.push(ltlzero::transport::wire::decode_episode(record).unwrap());
+        at += 8 + len;
+    }
+    found
+}

@@ -7,7 +7,7 @@ use ltlzero::method::policy::{evaluate_online, evaluate_sampled};
 use ltlzero::method::training::{StopReason, train};
 use ltlzero::product::Product;
 use ltlzero::world::Case;
-use ltlzero_tests::{Spawned, case_path, command, wait_until};
+use ltlzero_tests::{Spawned, case_path, command, logged_reports, wait_until};
 use rand::SeedableRng;
 use serde_json::Value;
 use std::process::Stdio;
@@ -116,6 +116,13 @@ fn train_and_eval(actors: &str) {
     }
     let lines = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
     assert_eq!(lines.lines().count() as u64, summary["episodes"].as_u64().unwrap());
+    if joined > 0 {
+        // What only a resume needs is gone, and the log keeps every episode, compacted.
+        assert!(!out.join("checkpoint").exists(), "a train run never resumes: no checkpoint");
+        let logged = logged_reports(&out.join("episodes.log"));
+        assert_eq!(logged.len() as u64, summary["episodes"].as_u64().unwrap());
+        assert!(logged.iter().all(|r| r.statistics.is_empty() && !r.episode.steps.is_empty()));
+    }
 
     let eval = command("learner").arg("eval").arg(&out).args(["--horizon", "40,50", "--json"]).output().unwrap();
     assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));

@@ -7,6 +7,7 @@
 //!   JSON/Graphviz exports.
 //! - [`world`]: grid worlds and the case files that describe them (map, legend, traps,
 //!   slip, horizon, unlocks such as the craft world's bridge).
+//! - [`generate`]: warehouses, rooms and mazes of any size, written as case files.
 //! - [`product`]: the product MDP of a world and a DFA, and the success semantics.
 //! - [`solver`]: exact finite-horizon backward induction: the optimum, valid starts, and
 //!   exact evaluation of any policy.
@@ -27,6 +28,7 @@
 pub mod baseline;
 pub mod dfa;
 pub mod encoding;
+pub mod generate;
 pub mod letter;
 pub mod ltlf;
 pub mod method;

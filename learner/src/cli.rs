@@ -145,6 +145,18 @@ pub enum Command {
     /// Example: learner experiment paper --quick --out /tmp/paper-quick
     #[command(subcommand)]
     Experiment(ExperimentCommand),
+    /// Generate a world and task as a case file: a warehouse, office-like rooms or a maze.
+    ///
+    /// The map is N×N with hazards (label `hazard`, never to be touched) and 2–4 targets
+    /// (`t1`…`t4`) to visit in order or in any order. Deterministic for a seed, and valid
+    /// by construction: every free cell that is not a hazard is reachable, and the horizon
+    /// is the longest shortest tour from any start plus half again, so every candidate
+    /// start can succeed. Choices left out are drawn from the seed; the file's first line
+    /// is the command that reproduces it with every choice spelled out. The output is a
+    /// case file like any other: train, solve, check or play it back.
+    ///
+    /// Example: learner generate warehouse --size 25 --seed 1 --out /tmp/w25.toml
+    Generate(GenerateArgs),
     /// Validate case files and summarise them: map, labels, automaton, starts.
     ///
     /// Example: learner check cases/*.toml
@@ -235,6 +247,55 @@ pub struct BaselineArgs {
     pub json: bool,
 }
 
+/// `learner generate`'s flags.
+#[derive(Args, Debug)]
+pub struct GenerateArgs {
+    /// The kind of map.
+    #[arg(value_enum)]
+    pub family: FamilyArg,
+    /// The map is N×N cells (8 to 128).
+    #[arg(long)]
+    pub size: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Targets to visit, 2 to 4 (default: drawn from the seed).
+    #[arg(long)]
+    pub targets: Option<usize>,
+    /// Whether the targets must be visited in order (default: drawn from the seed).
+    #[arg(long, value_enum)]
+    pub order: Option<OrderArg>,
+    /// Hazard cells (default: one free cell in 20, as many as keep every cell reachable).
+    #[arg(long)]
+    pub hazards: Option<usize>,
+    /// Probability that the intended move happens (the paper's p), in (0, 1].
+    #[arg(long, default_value_t = 0.8)]
+    pub slip: f64,
+    /// Moving people: reserved for the world model's movers; only 0 for now.
+    #[arg(long, default_value_t = 0)]
+    pub movers: usize,
+    /// Write the case file here (and a summary on stderr) instead of to stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum FamilyArg {
+    /// Shelves in columns, aisles between them and cross-aisles.
+    Warehouse,
+    /// Rooms of 3–5 cells a side with doors, like the office world.
+    Rooms,
+    /// A maze with loops.
+    Maze,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum OrderArg {
+    /// t1, then t2, then …
+    Ordered,
+    /// Every target, in any order.
+    Unordered,
+}
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum MethodArg {
     /// CSRL-style Q-learning on the product (Bozkurt et al.).
@@ -271,7 +332,8 @@ pub struct PlaybackArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum ExperimentCommand {
-    /// The paper's case studies, ours against CSRL and CRM, with the optimum as ceiling.
+    /// The paper's case studies, ours against CSRL, CRM, the model-based planner and DQN, with
+    /// the optimum as ceiling.
     ///
     /// Example: learner experiment paper --out results/paper
     Paper(PaperArgs),

@@ -99,6 +99,21 @@ pub struct Summary {
     pub peak_memory_bytes: u64,
 }
 
+/// Removes the files or directories `names` of `dir` that are there.
+pub fn remove_present(dir: &Path, names: &[&str]) -> anyhow::Result<()> {
+    for name in names {
+        let path = dir.join(name);
+        let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+        match removed {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e).with_context(|| format!("{}: cannot remove", path.display()));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 pub fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> anyhow::Result<()> {
     let path = dir.join(name);
     std::fs::write(&path, serde_json::to_string_pretty(value)? + "\n")

@@ -547,6 +547,11 @@ pub fn run(options: &ChaosOptions) -> anyhow::Result<()> {
         if now - last_poll >= 1.0 {
             last_poll = now;
             soak.sample_memory();
+            // The learner gives space back too (its episode log shrinks as it is compacted):
+            // a full disk is kept full until it is freed.
+            if restores.iter().any(|(_, undo)| matches!(undo, Undo::Disk)) {
+                soak.disk.as_ref().expect("filled").fill()?;
+            }
             // An actor records an acknowledgement after it arrives: audit a little later.
             let (due, later): (Vec<_>, Vec<_>) = soak.ended.drain(..).partition(|(_, at)| now - at >= 5.0);
             soak.ended = later;
@@ -576,7 +581,8 @@ pub fn run(options: &ChaosOptions) -> anyhow::Result<()> {
                         soak.problems.push(ended);
                     }
                     experiment = None;
-                    if now >= seconds {
+                    // Not while a fault is still to be undone: its recovery is part of the soak.
+                    if now >= seconds && restores.is_empty() {
                         break;
                     }
                     solved_last = false;

@@ -9,6 +9,7 @@ mod check;
 mod ctl;
 mod dfa;
 mod eval;
+mod generate;
 mod playback;
 mod serve;
 mod solve;
@@ -26,6 +27,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(&crate::jobs::train::TrainRequest::new(&args)?),
         Command::Eval { run, horizon, runs, json } => eval::run(&run, &horizon, runs, json),
         Command::Check { cases } => check::run(&cases),
+        Command::Generate(args) => generate::run(&args),
         Command::Baseline(args) => baseline::run(&crate::jobs::peer::BaselineRequest::new(&args)?),
         Command::Playback(args) => playback::run(&args),
         Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::run(&args),
@@ -61,10 +63,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
         Command::Bench(BenchCommand::Dqn { case, steps, seeds }) => bench::dqn::run(&case, steps, seeds),
-        Command::Bench(BenchCommand::Transport { repeat, json }) => bench::transport(repeat, json),
-        Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => bench::ingest(episodes, actors, repeat),
+        Command::Bench(BenchCommand::Transport { repeat, json }) => bench::service::transport(repeat, json),
+        Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => {
+            bench::service::ingest(episodes, actors, repeat)
+        }
         Command::Bench(BenchCommand::Scaling { case, warm_up, seconds, repeat, settings }) => {
-            bench::scaling(&case, warm_up, seconds, repeat, &settings)
+            bench::service::scaling(&case, warm_up, seconds, repeat, &settings)
         }
         Command::Serve(args) => serve::run(&args),
         Command::Actor(args) => actor::run(&args),

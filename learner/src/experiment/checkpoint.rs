@@ -9,7 +9,9 @@
 //! | `statistics.bin` | the merged search statistics (protobuf `Statistics`) |
 //! | `buffer.json` | the replay buffer's samples |
 //!
-//! Episodes after the checkpoint's log offset are replayed from the log on resume.
+//! Episodes after the checkpoint's first `log_records` records are replayed from the log on
+//! resume; the log's records before that are compacted (their statistics dropped) once the
+//! checkpoint is in place.
 
 use anyhow::Context;
 use ltlzero::method::episode::Sample;
@@ -24,8 +26,8 @@ use std::path::{Path, PathBuf};
 pub struct CheckpointState {
     pub learning: LearningState,
     pub weights_version: u64,
-    /// Bytes of the episode log this checkpoint includes.
-    pub log_offset: u64,
+    /// Records of the episode log this checkpoint includes (the log's first records).
+    pub log_records: u64,
     /// Training time before this checkpoint (seconds), so that budgets span restarts.
     pub seconds: f64,
     pub dropped_episodes: u64,
@@ -84,6 +86,10 @@ impl Checkpoint {
             std::fs::rename(&current, &old)?;
         }
         std::fs::rename(fresh, &current)?;
+        // Durable before the log is compacted: the compacted records' statistics are here.
+        std::fs::File::open(dir)
+            .and_then(|d| d.sync_all())
+            .with_context(|| format!("{}: cannot sync the directory", dir.display()))?;
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
     }

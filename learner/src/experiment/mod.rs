@@ -289,7 +289,7 @@ struct Engine {
     /// trainer's excludes writing its files).
     ended_seconds: Option<f64>,
     last_checkpoint: Instant,
-    /// The episode log's length the last checkpoint covers.
+    /// The episode log records the last checkpoint covers.
     checkpointed_log: Option<u64>,
     /// The experiment has ended; its checkpoint and run files are still to be written.
     end_unwritten: bool,
@@ -345,10 +345,10 @@ impl Engine {
             if !(s.seconds.is_finite() && s.seconds >= 0.0) {
                 anyhow::bail!("{}: checkpoint: {} seconds of training", dir.display(), s.seconds);
             }
-            engine_state = (s.weights_version, s.seconds, s.dropped_episodes, s.state, s.reason, s.log_offset);
+            engine_state = (s.weights_version, s.seconds, s.dropped_episodes, s.state, s.reason, s.log_records);
         }
-        let (weights_version, seconds_before, dropped, state, reason, log_offset) = engine_state;
-        let (log, replay) = EpisodeLog::open(&dir.join("episodes.log"), log_offset)?;
+        let (weights_version, seconds_before, dropped, state, reason, log_records) = engine_state;
+        let (log, replay) = EpisodeLog::open(&dir.join("episodes.log"), log_records)?;
         if !replay.is_empty() {
             tracing::info!(experiment = %spec.experiment_id, episodes = replay.len(), "replaying the log after the checkpoint");
         }
@@ -395,11 +395,11 @@ impl Engine {
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
         };
-        if engine.log.len() < log_offset {
+        if engine.log.records() < log_records {
             anyhow::bail!(
-                "{}: the checkpoint includes {log_offset} bytes of the episode log, which has only {}",
+                "{}: the checkpoint includes {log_records} records of the episode log, which has only {}",
                 dir.display(),
-                engine.log.len()
+                engine.log.records()
             );
         }
         // Replayed records were checked before they were logged; a log from elsewhere is
@@ -488,7 +488,7 @@ impl Engine {
         }
         // An ended experiment was checkpointed as it ended: nothing has changed since,
         // unless episodes were logged after the end.
-        let unchanged = self.state != ExperimentState::Running && self.checkpointed_log == Some(self.log.len());
+        let unchanged = self.state != ExperimentState::Running && self.checkpointed_log == Some(self.log.records());
         if let Err(e) = if unchanged { Ok(()) } else { self.checkpoint() } {
             tracing::error!(experiment = %self.id, error = format!("{e:#}"), "cannot write the final checkpoint");
         }
@@ -897,7 +897,7 @@ impl Engine {
             state: CheckpointState {
                 learning: self.learning.state.clone(),
                 weights_version: self.weights_version,
-                log_offset: self.log.len(),
+                log_records: self.log.records(),
                 seconds: self.seconds(),
                 dropped_episodes: self.dropped,
                 state: self.state,
@@ -910,7 +910,12 @@ impl Engine {
         };
         checkpoint.write(&self.dir).with_context(|| format!("experiment {}: checkpoint", self.id))?;
         self.last_checkpoint = Instant::now();
-        self.checkpointed_log = Some(self.log.len());
+        self.checkpointed_log = Some(self.log.records());
+        // The log stays whole without compaction, only larger: a failure is not the
+        // checkpoint's.
+        if let Err(e) = self.log.compact(self.log.records()) {
+            tracing::warn!(experiment = %self.id, error = format!("{e:#}"), "cannot compact the episode log");
+        }
         Ok(())
     }
 
@@ -1329,7 +1334,7 @@ pub(crate) mod tests {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
         let (handle, dir) = experiment("last-weights", true);
         let link = handle.link.clone();
-        let log = || std::fs::metadata(dir.join("episodes.log")).unwrap().len();
+        let log = || EpisodeLog::read(&dir.join("episodes.log")).unwrap().len();
         let mut a = runtime.block_on(Actor::join(&link, "a"));
         assert!(!runtime.block_on(a.play(&link, Vec::new())).stop);
         assert!(!link.weights.borrow().last, "running: not the last weights");

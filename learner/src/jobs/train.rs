@@ -5,7 +5,7 @@
 use super::cases::load_case;
 use crate::cli::{TaskArgs, TrainArgs};
 use crate::experiment::{self, LoopOptions, SpecFile};
-use crate::run_dir::{RunConfig, RunParts, Summary, read_json, write_json, write_run};
+use crate::run_dir::{RunConfig, RunParts, Summary, read_json, remove_present, write_json, write_run};
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use ltlzero::method::training::{EpisodeRecord, train};
@@ -269,10 +269,7 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     let TrainRequest { case, config, out, actors, quiet, .. } = request;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     // A fresh run: no log or checkpoint of an earlier run in this directory.
-    for stale in ["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json"] {
-        let path = out.join(stale);
-        let _ = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
-    }
+    remove_present(out, &["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json"])?;
     let experiment_id = format!("{}-{:08x}", case.name.replace('_', "-"), rand::random::<u32>());
     let spec = SpecFile {
         experiment_id: experiment_id.clone(),
@@ -309,6 +306,9 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     run.finish(Duration::from_secs(5))?;
     let status = result?;
     anyhow::ensure!(status.state != ExperimentState::Failed, "training failed: {}", status.reason);
+    // A train run never resumes (it starts afresh), so its checkpoint (the merged statistics,
+    // tens of MB on a 50×50 map) is dead weight; the compacted episode log stays.
+    remove_present(out, &["checkpoint", "checkpoint.old"])?;
     read_json(out, "summary.json")
 }
 

@@ -301,22 +301,6 @@ fn write_atomically(path: &Path, result: &CellResult) -> anyhow::Result<()> {
     std::fs::rename(dir.join(&tmp), path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
-/// Removes what only resuming a run needs (the episode log, its statistics included, and the
-/// checkpoints: gigabytes over a suite) from a finished run of ours.
-fn prune_service_files(run_dir: &Path) -> anyhow::Result<()> {
-    for name in ["episodes.log", "checkpoint", "checkpoint.old"] {
-        let path = run_dir.join(name);
-        let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
-        match removed {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(e).with_context(|| format!("{}: cannot remove", path.display()));
-            }
-            _ => {}
-        }
-    }
-    Ok(())
-}
-
 /// Trains `contender` on `cell` and evaluates its policy at the cell's horizons.
 fn play_cell(
     args: &PaperArgs,
@@ -352,7 +336,6 @@ fn play_cell(
             })?
             .quiet();
             let summary = train_and_save(&request)?;
-            prune_service_files(&run_dir)?;
             let reached = summary.stop_reason.met().then_some(summary.train_seconds);
             let budget = match paper_budget {
                 true => format!("{PAPER_STOCHASTIC_EPISODES} episodes or {} s", args.max_seconds),

@@ -187,7 +187,7 @@ impl Suite<'_> {
             let total: f64 = cells.iter().map(|r| r.train_seconds).sum();
             let mut rates: Vec<f64> = cells.iter().filter_map(|r| r.steps_per_second).collect();
             rates.sort_by(f64::total_cmp);
-            let rate = rates.get(rates.len() / 2).map_or("—".to_string(), |r| format!("{:.1} M", r / 1e6));
+            let rate = rates.get(rates.len() / 2).map_or("—".to_string(), |&r| calls(Some(r as u64)));
             let _ = writeln!(out, "| {} | {} | {met} / {possible} | {total:.1} s | {rate} |", c.label(), cells.len());
         }
         let _ = writeln!(out);
