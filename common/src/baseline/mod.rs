@@ -249,6 +249,18 @@ pub enum BaselineStop {
     NoValidStart,
 }
 
+impl BaselineStop {
+    /// Why the learner stopped, in words (for the terminal).
+    pub fn describe(self) -> &'static str {
+        match self {
+            BaselineStop::Target => "the target was reached",
+            BaselineStop::Budget => "the budget ran out",
+            BaselineStop::Converged => "its estimate stopped moving",
+            BaselineStop::NoValidStart => "no start can succeed at this horizon",
+        }
+    }
+}
+
 /// The result of a baseline run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BaselineOutcome {

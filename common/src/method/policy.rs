@@ -252,15 +252,60 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
         if let Some(&action) = self.fallback.get(&key) {
             return Ok(action);
         }
-        let mut input = vec![0.0; self.encoder.shape().len()];
-        let full = self.train_horizon.saturating_sub(1);
-        self.encoder.encode(self.product, state, (full, self.train_horizon), &mut input);
-        let p = self.net.predict(&input, 1)?[0].policy;
-        let best = (0..4).max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a))).expect("four actions");
-        let action = Action::ALL[best];
+        let action = greedy_moves(self.product, self.net, self.encoder, self.train_horizon, &[state])?[0];
         self.fallback.insert(key, action);
         Ok(action)
     }
+}
+
+/// The network's most probable move in each of `states`, asked as if the whole horizon
+/// were left; ties go to the first action.
+fn greedy_moves(
+    product: &Product,
+    net: &PolicyValueNet,
+    encoder: &Encoder,
+    train_horizon: usize,
+    states: &[ProductState],
+) -> Result<Vec<Action>, NetworkError> {
+    let len = encoder.shape().len();
+    let mut inputs = vec![0.0; len * states.len()];
+    let full = train_horizon.saturating_sub(1);
+    for (state, input) in states.iter().zip(inputs.chunks_mut(len)) {
+        encoder.encode(product, *state, (full, train_horizon), input);
+    }
+    Ok(net
+        .predict(&inputs, states.len())?
+        .iter()
+        .map(|prediction| {
+            let p = prediction.policy;
+            Action::ALL[(0..4).max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a))).expect("four actions")]
+        })
+        .collect())
+}
+
+/// States the network is asked about at once by [`network_greedy`].
+const GREEDY_BATCH: usize = 256;
+
+/// The network's own policy, with no search and no table: in every product state its most
+/// probable move, as the extracted policy's fallback plays it. Scored beside the extracted
+/// policy, it measures what the network learned on its own.
+pub fn network_greedy<'a>(
+    product: &'a Product,
+    net: &PolicyValueNet,
+    encoder: &Encoder,
+    train_horizon: usize,
+) -> Result<StationaryPolicy<'a>, NetworkError> {
+    let world = product.world();
+    let mut actions = vec![Action::Up; product.states()];
+    let occupied: Vec<usize> =
+        (0..product.states()).filter(|&i| !world.is_wall(world.cell_of(product.state_at(i).world))).collect();
+    for batch in occupied.chunks(GREEDY_BATCH) {
+        let states: Vec<ProductState> = batch.iter().map(|&i| product.state_at(i)).collect();
+        for (&i, action) in batch.iter().zip(greedy_moves(product, net, encoder, train_horizon, &states)?) {
+            actions[i] = action;
+        }
+    }
+    Ok(StationaryPolicy::new(product, actions))
 }
 
 /// The search constants of the online mode: the paper's code tests with c = 0.1 and τ = 0.05.
@@ -413,5 +458,28 @@ mod tests {
         let tie = PolicyTable::new(p.states() * 10, 10, tie);
         assert_eq!(tie.get(&p, state, 4), Some(Action::Down), "a tie goes to more time left");
         assert_eq!(tie.get(&p, state, 0), Some(Action::Right));
+    }
+
+    /// The network's own policy, asked in batches, plays what the extracted policy's
+    /// fallback plays one state at a time: it is that fallback with an empty table.
+    #[test]
+    fn the_network_alone_plays_the_extracted_policys_fallback() {
+        let mut cells = vec![CellSpec::default(); 12];
+        cells[11].labels = vec![0];
+        cells[5].wall = true;
+        let world = World::new(3, 4, cells, vec!["g".into()], vec![], 0.8, vec![0, 4]);
+        let product = Product::new(world, &parse("F g").unwrap()).unwrap();
+        let encoder = Encoder::new(&product, true);
+        let net = PolicyValueNet::new(encoder.shape(), &crate::network::NetworkConfig::default(), 3).unwrap();
+        let empty = PolicyTable::new(product.states() * 8, 8, std::iter::empty());
+        let mut fallback = ExtractedPolicy::new(&empty, &net, &encoder, &product, 8);
+        let mut alone = network_greedy(&product, &net, &encoder, 8).unwrap();
+        for i in 0..product.states() {
+            let state = product.state_at(i);
+            if product.world().is_wall(product.world().cell_of(state.world)) {
+                continue;
+            }
+            assert_eq!(alone.action(state, 3).unwrap(), fallback.action(state, 3).unwrap(), "state {i}");
+        }
     }
 }

@@ -88,6 +88,18 @@ pub enum StopReason {
 }
 
 impl StopReason {
+    /// Why training stopped, in words (for the terminal).
+    pub fn describe(self) -> &'static str {
+        match self {
+            StopReason::Solved => "solved (every valid start succeeds)",
+            StopReason::TargetReached => "the target was reached",
+            StopReason::EpisodeBudget => "the episode budget ran out",
+            StopReason::TimeBudget => "the time budget ran out",
+            StopReason::Impossible => "no start can succeed at this horizon",
+            StopReason::Stopped => "stopped by request",
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             StopReason::Solved => "solved",

@@ -24,12 +24,12 @@ pub fn run(request: &BaselineRequest) -> anyhow::Result<()> {
     let reached = summary.seconds_to_target.map_or("never".to_string(), |s| format!("after {s:.2} s"));
     let unit = if summary.method == Method::Model { "rounds of planning" } else { "episodes" };
     println!(
-        "  learned {} {unit} ({} simulator calls, {:.1} M/s) in {:.2} s; target reached {reached}; stopped: {:?}",
+        "  learned {} {unit} ({} simulator calls, {:.1} M/s) in {:.2} s; target reached {reached}; stopped: {}",
         summary.episodes,
         summary.simulator_calls,
         summary.steps_per_second / 1e6,
         summary.train_seconds,
-        summary.stop
+        summary.stop.describe()
     );
     println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
     if let Some(estimated) = summary.estimated_value {

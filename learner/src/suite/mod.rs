@@ -181,6 +181,10 @@ pub struct CellResult {
     pub calls_to_target: Option<u64>,
     /// The budget, in words.
     pub budget: String,
+    /// Ours: exact success of the network's own greedy policy (no search, no table) at the
+    /// training horizon, mean over the valid starts.
+    #[serde(default)]
+    pub network_alone: Option<f64>,
     /// The policy at every evaluated horizon, exactly and by sampled runs.
     pub evaluations: Vec<HorizonEvaluation>,
     /// The run directory, relative to OUT.
@@ -301,6 +305,18 @@ fn write_atomically(path: &Path, result: &CellResult) -> anyhow::Result<()> {
     std::fs::rename(dir.join(&tmp), path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
+/// What training a contender on a cell gave, before its policy is evaluated.
+struct Trained {
+    train_seconds: f64,
+    seconds_to_target: Option<f64>,
+    episodes: u64,
+    steps_per_second: Option<f64>,
+    budget: String,
+    simulator_calls: u64,
+    calls_to_target: Option<u64>,
+    network_alone: Option<f64>,
+}
+
 /// Trains `contender` on `cell` and evaluates its policy at the cell's horizons.
 fn play_cell(
     args: &PaperArgs,
@@ -311,7 +327,7 @@ fn play_cell(
 ) -> anyhow::Result<CellResult> {
     let run_rel = format!("runs/{}-{}", cell.id(), contender.name());
     let run_dir = args.out.join(&run_rel);
-    let (train_seconds, seconds_to_target, episodes, steps_per_second, budget, calls) = match contender.baseline() {
+    let trained = match contender.baseline() {
         None => {
             let preset = if contender == Contender::OursBest { PresetArg::Best } else { PresetArg::Paper };
             let paper_budget = preset == PresetArg::Paper && cell.slip < 1.0;
@@ -341,9 +357,17 @@ fn play_cell(
                 true => format!("{PAPER_STOCHASTIC_EPISODES} episodes or {} s", args.max_seconds),
                 false => format!("{} s", args.max_seconds),
             };
-            // Ours stops at the target, so every call it made was spent reaching it.
-            let calls = (summary.simulator_calls, reached.map(|_| summary.simulator_calls));
-            (summary.train_seconds, reached, summary.episodes as u64, None, budget, calls)
+            Trained {
+                train_seconds: summary.train_seconds,
+                seconds_to_target: reached,
+                episodes: summary.episodes as u64,
+                steps_per_second: None,
+                budget,
+                simulator_calls: summary.simulator_calls,
+                // Ours stops at the target, so every call it made was spent reaching it.
+                calls_to_target: reached.map(|_| summary.simulator_calls),
+                network_alone: summary.success_network,
+            }
         }
         Some(method) => {
             let budget = if published(contender) || contender == Contender::Model {
@@ -371,9 +395,16 @@ fn play_cell(
             let settings = RunSettings { stop_at_target, ..RunSettings::new(args.seed, budget, cell.slip) };
             let config = BaselineConfig::new(&cell.case, method, cell.slip, cell.train_horizon, settings, 0.98);
             let summary = baseline::train(&cell.case, &config, &run_dir, false)?;
-            let rate = Some(summary.steps_per_second);
-            let calls = (summary.simulator_calls, summary.calls_to_target);
-            (summary.train_seconds, summary.seconds_to_target, summary.episodes, rate, budget.to_string(), calls)
+            Trained {
+                train_seconds: summary.train_seconds,
+                seconds_to_target: summary.seconds_to_target,
+                episodes: summary.episodes,
+                steps_per_second: Some(summary.steps_per_second),
+                budget: budget.to_string(),
+                simulator_calls: summary.simulator_calls,
+                calls_to_target: summary.calls_to_target,
+                network_alone: None,
+            }
         }
     };
     let run = LoadedRun::load(&run_dir)?;
@@ -390,13 +421,14 @@ fn play_cell(
         train_horizon: cell.train_horizon,
         sweep: cell.sweep,
         seed: args.seed,
-        train_seconds,
-        seconds_to_target,
-        episodes,
-        steps_per_second,
-        simulator_calls: Some(calls.0),
-        calls_to_target: calls.1,
-        budget,
+        train_seconds: trained.train_seconds,
+        seconds_to_target: trained.seconds_to_target,
+        episodes: trained.episodes,
+        steps_per_second: trained.steps_per_second,
+        simulator_calls: Some(trained.simulator_calls),
+        calls_to_target: trained.calls_to_target,
+        budget: trained.budget,
+        network_alone: trained.network_alone,
         evaluations,
         run: run_rel,
     })
