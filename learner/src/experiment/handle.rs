@@ -1,0 +1,130 @@
+//! An experiment as the hub holds it: the handle to its loop's thread (status, stop,
+//! shutdown) and the launch that opens the engine and starts the thread.
+
+use super::*;
+
+/// The request to end an experiment's loop, which also wakes it from waiting for messages.
+#[derive(Default)]
+pub(super) struct Shutdown {
+    flag: AtomicBool,
+    /// Also a stop request's wake-up.
+    pub(super) wake: tokio::sync::Notify,
+}
+
+impl Shutdown {
+    pub(super) fn request(&self) {
+        self.flag.store(true, Ordering::SeqCst);
+        // A permit is kept if the loop is not waiting yet, so the wake-up is never lost.
+        self.wake.notify_one();
+    }
+
+    pub(super) fn requested(&self) -> bool {
+        self.flag.load(Ordering::SeqCst)
+    }
+}
+
+/// The loop's latest status, and a wake-up for whoever waits for the experiment to end.
+pub(super) struct StatusBoard {
+    status: Mutex<ExperimentStatus>,
+    ended: std::sync::Condvar,
+}
+
+impl StatusBoard {
+    pub(super) fn post(&self, status: ExperimentStatus) {
+        let ended = status.state != ExperimentState::Running;
+        *self.status.lock().expect("status lock") = status;
+        if ended {
+            self.ended.notify_all();
+        }
+    }
+}
+
+/// A running (or ended) experiment, as the hub holds it.
+pub struct ExperimentHandle {
+    pub link: ExperimentLink,
+    /// (product state, time) entries its tables hold: what it weighs in the learner's
+    /// memory budget.
+    pub table_entries: usize,
+    status: Arc<StatusBoard>,
+    stop: Arc<AtomicBool>,
+    shutdown: Arc<Shutdown>,
+    thread: Mutex<Option<std::thread::JoinHandle<()>>>,
+}
+
+impl ExperimentHandle {
+    pub fn status(&self) -> ExperimentStatus {
+        let mut status = self.status.status.lock().expect("status lock").clone();
+        let ended = self.thread.lock().expect("thread lock").as_ref().is_none_or(|t| t.is_finished());
+        if ended && status.state == ExperimentState::Running && !self.shutdown.requested() {
+            status.state = ExperimentState::Failed;
+            status.reason = "the experiment loop ended unexpectedly (see the learner's log)".into();
+        }
+        status
+    }
+
+    /// The status as soon as the experiment has ended, or after `timeout` while it runs.
+    /// The loop signals its end; a loop that died without ending the experiment is seen
+    /// within a tenth of a second.
+    pub fn status_within(&self, timeout: Duration) -> ExperimentStatus {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let status = self.status();
+            let left = deadline.saturating_duration_since(Instant::now());
+            if status.state != ExperimentState::Running || left.is_zero() {
+                return status;
+            }
+            let running = self.status.status.lock().expect("status lock");
+            let slice = left.min(Duration::from_millis(100));
+            let waited = self.status.ended.wait_timeout_while(running, slice, |s| s.state == ExperimentState::Running);
+            drop(waited.expect("status lock"));
+        }
+    }
+
+    /// Asks the loop to end the experiment (state `stopped`), waking it if it waits.
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+        self.shutdown.wake.notify_one();
+    }
+
+    /// Asks the loop to checkpoint and end, without waiting: a learner with many
+    /// experiments asks them all first, so that they end together.
+    pub fn request_shutdown(&self) {
+        self.shutdown.request();
+    }
+
+    /// Checkpoints and ends the loop without ending the experiment (it resumes when the
+    /// learner restarts).
+    pub fn shutdown(&self) {
+        self.shutdown.request();
+        if let Some(thread) = self.thread.lock().expect("thread lock").take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Starts (or resumes, when `dir` holds a log or checkpoint) the experiment in `dir`.
+pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Result<ExperimentHandle> {
+    let (inbound_tx, inbound) = mpsc::channel(INBOUND_CAPACITY);
+    let budget = InboundBudget::new(options.inbound_bytes);
+    let mut engine = Engine::open(dir, spec, options)?;
+    let table_entries = engine.product.states().saturating_mul(engine.spec.config.horizon);
+    let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
+    engine.weights_tx = Some(weights_tx);
+    let status = Arc::new(StatusBoard { status: Mutex::new(engine.status()), ended: std::sync::Condvar::new() });
+    let stop = Arc::new(AtomicBool::new(false));
+    let shutdown = Arc::new(Shutdown::default());
+    let link = ExperimentLink {
+        experiment_id: engine.id.clone(),
+        inbound: inbound_tx,
+        budget,
+        weights: weights_rx,
+        mailboxes: engine.mailboxes.clone(),
+    };
+    let thread = {
+        let (status, stop, shutdown) = (status.clone(), stop.clone(), shutdown.clone());
+        std::thread::Builder::new()
+            .name(format!("experiment-{}", engine.id))
+            .spawn(move || engine.run(inbound, &status, &stop, &shutdown))?
+    };
+    Ok(ExperimentHandle { link, table_entries, status, stop, shutdown, thread: Mutex::new(Some(thread)) })
+}
