@@ -103,8 +103,7 @@ fn train_and_eval(actors: &str) {
         .unwrap();
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
     let summary: Value = serde_json::from_slice(&status.stdout).unwrap();
-    for key in ["success_exact", "success_sampled", "success_network", "optimum", "ratio", "episodes", "train_seconds"]
-    {
+    for key in ["success_exact", "success_sampled", "optimum", "ratio", "episodes", "train_seconds"] {
         assert!(summary[key].is_number(), "summary.json lacks {key}: {summary}");
     }
     assert_eq!(summary["success_exact"], 1.0);

@@ -64,6 +64,11 @@ impl Encoder {
         }
     }
 
+    /// Whether the time left is part of the input.
+    pub fn time_aware(&self) -> bool {
+        self.time_aware
+    }
+
     pub fn shape(&self) -> EncodingShape {
         self.shape
     }

@@ -18,14 +18,12 @@ use ltlzero::encoding::Encoder;
 use ltlzero::method::config::Preset;
 pub use ltlzero::method::config::RunConfig;
 use ltlzero::method::policy::{
-    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy, evaluate_exact, evaluate_online, evaluate_sampled,
-    network_greedy,
+    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy, evaluate_online, evaluate_sampled,
 };
 use ltlzero::method::search::SearchTree;
 use ltlzero::method::training::TrainingOutcome;
 use ltlzero::network::{PolicyValueNet, QNetwork};
 use ltlzero::product::{Product, Semantics};
-use ltlzero::referee::judge;
 use ltlzero::world::Case;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -68,10 +66,6 @@ pub struct Summary {
     pub success_sampled: f64,
     /// The online mode of Alg. 1 over `--online-runs` sampled runs, when asked for.
     pub success_online: Option<f64>,
-    /// Exact success of the network's own greedy policy (no search, no table), mean over
-    /// valid starts: what the network learned on its own.
-    #[serde(default)]
-    pub success_network: Option<f64>,
     /// The exact optimum, mean over valid starts.
     pub optimum: f64,
     /// success_exact / optimum.
@@ -194,9 +188,6 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
     } else {
         None
     };
-    let mut alone = network_greedy(product, net, encoder, horizon)?;
-    let valid = &outcome.valid_starts;
-    let success_network = Some(judge(|| evaluate_exact(&mut alone, horizon, semantics, valid))?.mean_over(valid));
     std::fs::write(dir.join("case.toml"), &case.source)
         .with_context(|| format!("{}: cannot write case.toml", dir.display()))?;
     write_json(dir, "config.json", config)?;
@@ -216,7 +207,6 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
         success_exact: outcome.success_exact,
         success_sampled,
         success_online,
-        success_network,
         optimum: outcome.optimum,
         ratio: if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 },
         episodes: outcome.episodes,

@@ -252,29 +252,29 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
         if let Some(&action) = self.fallback.get(&key) {
             return Ok(action);
         }
-        let action = greedy_moves(self.product, self.net, self.encoder, self.train_horizon, &[state])?[0];
+        let full = self.train_horizon.saturating_sub(1);
+        let action = greedy_moves(self.product, self.net, self.encoder, self.train_horizon, &[(state, full)])?[0];
         self.fallback.insert(key, action);
         Ok(action)
     }
 }
 
-/// The network's most probable move in each of `states`, asked as if the whole horizon
-/// were left; ties go to the first action.
+/// The network's most probable move in each (state, moves left) of `queries`; ties go to
+/// the first action.
 fn greedy_moves(
     product: &Product,
     net: &PolicyValueNet,
     encoder: &Encoder,
     train_horizon: usize,
-    states: &[ProductState],
+    queries: &[(ProductState, usize)],
 ) -> Result<Vec<Action>, NetworkError> {
     let len = encoder.shape().len();
-    let mut inputs = vec![0.0; len * states.len()];
-    let full = train_horizon.saturating_sub(1);
-    for (state, input) in states.iter().zip(inputs.chunks_mut(len)) {
-        encoder.encode(product, *state, (full, train_horizon), input);
+    let mut inputs = vec![0.0; len * queries.len()];
+    for (&(state, remaining), input) in queries.iter().zip(inputs.chunks_mut(len)) {
+        encoder.encode(product, state, (remaining, train_horizon), input);
     }
     Ok(net
-        .predict(&inputs, states.len())?
+        .predict(&inputs, queries.len())?
         .iter()
         .map(|prediction| {
             let p = prediction.policy;
@@ -283,29 +283,42 @@ fn greedy_moves(
         .collect())
 }
 
-/// States the network is asked about at once by [`network_greedy`].
+/// Queries the network is asked at once by [`network_greedy`].
 const GREEDY_BATCH: usize = 256;
 
-/// The network's own policy, with no search and no table: in every product state its most
-/// probable move, as the extracted policy's fallback plays it. Scored beside the extracted
-/// policy, it measures what the network learned on its own.
-pub fn network_greedy<'a>(
-    product: &'a Product,
+/// The work past which [`network_greedy`] declines: queries × map cells (about a minute of
+/// inference on two cores; the office world at T = 150 is a ninth of it, 5 s).
+pub const NETWORK_GREEDY_MAX_WORK: usize = 1 << 27;
+
+/// The network's own policy, with no search and no table: in every product state, with
+/// every number of moves up to `horizon` left (once per state for a network without time),
+/// its most probable move. Scored beside the extracted policy, it measures what the network
+/// learned on its own. `None` when that takes more than [`NETWORK_GREEDY_MAX_WORK`].
+pub fn network_greedy(
+    product: &Product,
     net: &PolicyValueNet,
     encoder: &Encoder,
+    horizon: usize,
     train_horizon: usize,
-) -> Result<StationaryPolicy<'a>, NetworkError> {
+) -> Result<Option<PolicyTable>, NetworkError> {
     let world = product.world();
-    let mut actions = vec![Action::Up; product.states()];
-    let occupied: Vec<usize> =
-        (0..product.states()).filter(|&i| !world.is_wall(world.cell_of(product.state_at(i).world))).collect();
-    for batch in occupied.chunks(GREEDY_BATCH) {
-        let states: Vec<ProductState> = batch.iter().map(|&i| product.state_at(i)).collect();
-        for (&i, action) in batch.iter().zip(greedy_moves(product, net, encoder, train_horizon, &states)?) {
-            actions[i] = action;
-        }
+    let times = if encoder.time_aware() { horizon.max(1) } else { 1 };
+    let occupied: Vec<ProductState> =
+        (0..product.states()).map(|i| product.state_at(i)).filter(|s| !world.is_wall(world.cell_of(s.world))).collect();
+    let cells = world.rows() * world.cols();
+    if occupied.len().saturating_mul(times).saturating_mul(cells) > NETWORK_GREEDY_MAX_WORK {
+        return Ok(None);
     }
-    Ok(StationaryPolicy::new(product, actions))
+    // Without time the moves left are not read: ask once, as the fallback does.
+    let full = train_horizon.saturating_sub(1);
+    let queries: Vec<(ProductState, usize)> =
+        occupied.iter().flat_map(|&s| (0..times).map(move |r| (s, if times > 1 { r } else { full }))).collect();
+    let mut rows = Vec::with_capacity(queries.len());
+    for batch in queries.chunks(GREEDY_BATCH) {
+        let moves = greedy_moves(product, net, encoder, train_horizon, batch)?;
+        rows.extend(batch.iter().zip(moves).map(|(&(state, remaining), action)| (state, remaining, action)));
+    }
+    Ok(Some(PolicyTable::from_actions(product, times, rows)))
 }
 
 /// The search constants of the online mode: the paper's code tests with c = 0.1 and τ = 0.05.
@@ -461,25 +474,35 @@ mod tests {
     }
 
     /// The network's own policy, asked in batches, plays what the extracted policy's
-    /// fallback plays one state at a time: it is that fallback with an empty table.
+    /// fallback plays one state at a time, which asks with the whole horizon left; a
+    /// time-aware network is asked with every number of moves left.
     #[test]
-    fn the_network_alone_plays_the_extracted_policys_fallback() {
+    fn the_network_alone_plays_the_extracted_policys_fallback_at_each_time() {
         let mut cells = vec![CellSpec::default(); 12];
         cells[11].labels = vec![0];
         cells[5].wall = true;
         let world = World::new(3, 4, cells, vec!["g".into()], vec![], 0.8, vec![0, 4]);
         let product = Product::new(world, &parse("F g").unwrap()).unwrap();
-        let encoder = Encoder::new(&product, true);
-        let net = PolicyValueNet::new(encoder.shape(), &crate::network::NetworkConfig::default(), 3).unwrap();
-        let empty = PolicyTable::new(product.states() * 8, 8, std::iter::empty());
-        let mut fallback = ExtractedPolicy::new(&empty, &net, &encoder, &product, 8);
-        let mut alone = network_greedy(&product, &net, &encoder, 8).unwrap();
-        for i in 0..product.states() {
-            let state = product.state_at(i);
-            if product.world().is_wall(product.world().cell_of(state.world)) {
-                continue;
+        for time_aware in [false, true] {
+            let encoder = Encoder::new(&product, time_aware);
+            let net = PolicyValueNet::new(encoder.shape(), &crate::network::NetworkConfig::default(), 3).unwrap();
+            let empty = PolicyTable::new(product.states() * 8, 8, std::iter::empty());
+            let mut fallback = ExtractedPolicy::new(&empty, &net, &encoder, &product, 8);
+            let alone = network_greedy(&product, &net, &encoder, 8, 8).unwrap().expect("small enough");
+            assert_eq!(alone.time_slots(), if time_aware { 8 } else { 1 });
+            for i in 0..product.states() {
+                let state = product.state_at(i);
+                if product.world().is_wall(product.world().cell_of(state.world)) {
+                    continue;
+                }
+                let whole = fallback.action(state, 0).unwrap();
+                assert_eq!(alone.get(&product, state, 7), Some(whole), "state {i}, the whole horizon left");
+                for remaining in 0..8 {
+                    let asked = greedy_moves(&product, &net, &encoder, 8, &[(state, remaining)]).unwrap()[0];
+                    let expected = if time_aware { asked } else { whole };
+                    assert_eq!(alone.get(&product, state, remaining), Some(expected), "state {i}, {remaining} left");
+                }
             }
-            assert_eq!(alone.action(state, 3).unwrap(), fallback.action(state, 3).unwrap(), "state {i}");
         }
     }
 }

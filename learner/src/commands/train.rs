@@ -31,10 +31,6 @@ fn report(request: &TrainRequest, summary: &Summary) -> anyhow::Result<()> {
         summary.stop_reason.describe()
     );
     println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
-    if let Some(alone) = summary.success_network {
-        let ratio = if summary.optimum > 0.0 { alone / summary.optimum } else { 0.0 };
-        println!("  the network alone (its greedy move, no search): {:.2}% exact; ratio {ratio:.3}", 100.0 * alone);
-    }
     if let Some(online) = summary.success_online {
         println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);
     }

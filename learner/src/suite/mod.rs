@@ -10,7 +10,7 @@ pub mod published;
 mod report;
 
 use crate::cli::{PaperArgs, PresetArg, TaskArgs, TrainArgs};
-use crate::jobs::evaluate::{HorizonEvaluation, evaluate_at};
+use crate::jobs::evaluate::{HorizonEvaluation, evaluate_at, network_alone};
 use crate::jobs::peer as baseline;
 use crate::jobs::train::{TrainRequest, train_and_save};
 use crate::run_dir::{LoadedRun, SAMPLED_RUNS, write_json};
@@ -314,7 +314,6 @@ struct Trained {
     budget: String,
     simulator_calls: u64,
     calls_to_target: Option<u64>,
-    network_alone: Option<f64>,
 }
 
 /// Trains `contender` on `cell` and evaluates its policy at the cell's horizons.
@@ -366,7 +365,6 @@ fn play_cell(
                 simulator_calls: summary.simulator_calls,
                 // Ours stops at the target, so every call it made was spent reaching it.
                 calls_to_target: reached.map(|_| summary.simulator_calls),
-                network_alone: summary.success_network,
             }
         }
         Some(method) => {
@@ -403,7 +401,6 @@ fn play_cell(
                 budget: budget.to_string(),
                 simulator_calls: summary.simulator_calls,
                 calls_to_target: summary.calls_to_target,
-                network_alone: None,
             }
         }
     };
@@ -428,7 +425,8 @@ fn play_cell(
         simulator_calls: Some(trained.simulator_calls),
         calls_to_target: trained.calls_to_target,
         budget: trained.budget,
-        network_alone: trained.network_alone,
+        // At the training horizon only: scoring it is a network query per state and time.
+        network_alone: if cell.sweep { None } else { network_alone(&run)? },
         evaluations,
         run: run_rel,
     })
