@@ -30,6 +30,9 @@ pub struct EpisodeLog {
     /// Bytes of whole records.
     len: u64,
     records: u64,
+    /// The leading records already compacted: a compaction with no more to do is skipped
+    /// rather than rewriting the log (an idle experiment checkpoints every 30 s).
+    compacted: u64,
     /// A failed append may have left part of its batch (never acknowledged) after the
     /// whole records; it is cut off before the next append, so that no whole record ever
     /// follows a broken one (which a reopen would refuse as damage).
@@ -74,10 +77,12 @@ fn read_record(reader: &mut impl Read, at: u64, size: u64) -> std::io::Result<Re
     Ok(if checksum(&bytes) == header[4..8] { Record::Whole { bytes, word } } else { Record::Broken { len: Some(len) } })
 }
 
-/// Where the whole records of a log end: a torn tail may follow.
+/// Where the whole records of a log end (a torn tail may follow), and how many of them
+/// are compacted (they lead: compaction only ever rewrites a prefix).
 struct WholeRecords {
     bytes: u64,
     count: u64,
+    compacted: u64,
 }
 
 /// The bytes of one record: its length word (with `flags`), checksum and content.
@@ -99,12 +104,14 @@ fn scan(
     reader.seek(SeekFrom::Start(0))?;
     let mut offset = 0u64;
     let mut count = 0u64;
+    let mut compacted = 0u64;
     let damaged = loop {
         match read_record(&mut reader, offset, size)? {
             Record::Whole { bytes, word } => {
                 let next = offset + 8 + bytes.len() as u64;
-                visit(count, word & !(MAX_RECORD_BYTES as u32), bytes)
-                    .with_context(|| format!("{}: record at byte {offset}", path.display()))?;
+                let flags = word & !(MAX_RECORD_BYTES as u32);
+                compacted += u64::from(flags & COMPACTED != 0);
+                visit(count, flags, bytes).with_context(|| format!("{}: record at byte {offset}", path.display()))?;
                 offset = next;
                 count += 1;
             }
@@ -125,7 +132,7 @@ fn scan(
             }
         }
     }
-    Ok(WholeRecords { bytes: offset, count })
+    Ok(WholeRecords { bytes: offset, count, compacted })
 }
 
 /// Reads the records of `file` from index `from` on, each with whether it was trained on.
@@ -166,7 +173,14 @@ impl EpisodeLog {
             file.set_len(whole.bytes)?;
         }
         file.seek(SeekFrom::End(0))?;
-        let log = EpisodeLog { path: path.to_path_buf(), file, len: whole.bytes, records: whole.count, torn: false };
+        let log = EpisodeLog {
+            path: path.to_path_buf(),
+            file,
+            len: whole.bytes,
+            records: whole.count,
+            compacted: whole.compacted,
+            torn: false,
+        };
         Ok((log, replay))
     }
 
@@ -180,8 +194,11 @@ impl EpisodeLog {
     /// Rewrites the first `records` records without their statistics (a checkpoint holds
     /// them merged), leaving the rest as they are. On failure the log is as it was.
     pub fn compact(&mut self, records: u64) -> anyhow::Result<()> {
-        self.cut_torn()?;
         let records = records.min(self.records);
+        if records <= self.compacted {
+            return Ok(());
+        }
+        self.cut_torn()?;
         let fresh = compaction_path(&self.path);
         let compacted = self.write_compacted(records, &fresh);
         let compacted = compacted.and_then(|file| {
@@ -195,6 +212,7 @@ impl EpisodeLog {
                 return Err(e);
             }
         };
+        self.compacted = records;
         // The rename must be durable before anything is appended to the new file.
         if let Some(dir) = self.path.parent().filter(|d| !d.as_os_str().is_empty()) {
             File::open(dir)
@@ -400,16 +418,20 @@ mod tests {
         log.compact(2).unwrap();
         let after = size(&path);
         assert!(after * 2 < before, "two of three records lost their statistics: {before} → {after} bytes");
+        let inode = || std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(&path).unwrap());
+        let compacted = inode();
         log.compact(2).unwrap();
-        assert_eq!(size(&path), after, "compacting again changes nothing");
+        assert_eq!((size(&path), inode()), (after, compacted), "compacting again rewrites nothing");
         log.append(&[(&searched(3), true)]).unwrap();
         drop(log);
         let bare = |s| EpisodeReport { statistics: vec![], ..searched(s) };
         let every = EpisodeLog::read(&path).unwrap();
         assert_eq!(every, vec![(bare(0), true), (bare(1), false), (searched(2), true), (searched(3), true)]);
-        let (log, tail) = EpisodeLog::open(&path, 2).unwrap();
+        let (mut log, tail) = EpisodeLog::open(&path, 2).unwrap();
         assert_eq!(tail, vec![(searched(2), true), (searched(3), true)], "after the checkpoint: whole");
         assert_eq!(log.records(), 4);
+        log.compact(2).unwrap();
+        assert_eq!(inode(), compacted, "a reopened log knows what is compacted already");
         assert!(!compaction_path(&path).exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
