@@ -203,3 +203,51 @@ fn a_dqn_run_saves_its_network_and_eval_and_playback_play_its_greedy_policy() {
     assert!(!damaged.status.success());
     assert!(String::from_utf8_lossy(&damaged.stderr).contains("network.safetensors"), "refused by name");
 }
+
+#[test]
+fn scale_suite_scores_every_contender_on_generated_worlds_and_a_rerun_skips_finished_cells() {
+    let out = scratch_dir("scale-small");
+    let suite = || {
+        let mut c = command("learner");
+        c.args(["experiment", "scale", "--sizes", "8,10", "--families", "maze", "--seconds", "3", "--actors", "1"]);
+        c.arg("--out").arg(&out);
+        c
+    };
+    let first = run_ok(suite().output().unwrap(), "experiment scale");
+    assert!(first.contains("10 cells (0 already done)"), "{first}");
+    let rows = csv_rows(&out.join("results.csv"));
+    assert_eq!(rows.len(), 10, "two worlds × five contenders");
+    let number = |row: &std::collections::HashMap<String, String>, key: &str| -> f64 {
+        row[key].parse().unwrap_or_else(|_| panic!("{key} = {}", row[key]))
+    };
+    for row in &rows {
+        assert!(number(row, "success_exact") <= number(row, "optimum") + 1e-9, "above the optimum: {row:?}");
+        assert!(number(row, "peak_memory_bytes") >= 1e7, "a learner in under 10 MB: {row:?}");
+        assert!(number(row, "disk_bytes") > 0.0 && number(row, "simulator_calls") > 0.0, "{row:?}");
+        assert!(number(row, "train_seconds") <= 3.0 + 1.0, "past the 3 s budget: {row:?}");
+    }
+    let states = |size: &str| rows.iter().find(|r| r["size"] == size).map(|r| number(r, "product_states")).unwrap();
+    assert!(states("10") > states("8"), "a bigger map has more product states");
+    for contender in ["ours-best", "csrl", "crm", "model", "dqn"] {
+        assert_eq!(rows.iter().filter(|r| r["contender"] == contender).count(), 2, "{contender}");
+    }
+    for row in rows.iter().filter(|r| r["contender"] == "model") {
+        assert!(number(row, "ratio") >= 0.98, "the model-based peer below 98% of the optimum: {row:?}");
+    }
+    // The generated worlds are case files every tool reads.
+    for name in ["maze-8-s0.toml", "maze-10-s0.toml"] {
+        let check = command("learner").arg("check").arg(out.join("cases").join(name)).output().unwrap();
+        run_ok(check, name);
+    }
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    for heading in ["## Success", "## What reaching the target costs", "## Memory and disk", "## Against the goals"] {
+        assert!(report.contains(heading), "REPORT.md lacks {heading}");
+    }
+    for chart in ["success-maze.png", "time-to-target.png", "calls-to-target.png"] {
+        assert!(is_png(&out.join(chart)), "{chart}");
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let second = run_ok(suite().output().unwrap(), "the rerun");
+    assert!(second.contains("10 cells (10 already done)"), "{second}");
+    assert!(std::fs::read_to_string(out.join("results.csv")).unwrap() == csv, "a rerun reports other numbers");
+}

@@ -288,6 +288,17 @@ pub enum FamilyArg {
     Maze,
 }
 
+impl FamilyArg {
+    pub fn family(self) -> ltlzero::generate::Family {
+        use ltlzero::generate::Family;
+        match self {
+            FamilyArg::Warehouse => Family::Warehouse,
+            FamilyArg::Rooms => Family::Rooms,
+            FamilyArg::Maze => Family::Maze,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum OrderArg {
     /// t1, then t2, then …
@@ -337,6 +348,42 @@ pub enum ExperimentCommand {
     ///
     /// Example: learner experiment paper --out results/paper
     Paper(PaperArgs),
+    /// Generated worlds of growing size (warehouse, rooms, maze; 10 to 100 cells a side),
+    /// ours against CSRL, CRM, the model-based planner and DQN under equal wall-clock
+    /// budgets, every policy scored exactly beside the optimum.
+    ///
+    /// Example: learner experiment scale --quick
+    Scale(ScaleArgs),
+}
+
+/// `learner experiment scale`'s flags.
+#[derive(Args, Debug)]
+pub struct ScaleArgs {
+    /// Where the generated cases, cells, runs, REPORT.md, results.csv and the plots go.
+    #[arg(long, default_value = "results/scale")]
+    pub out: PathBuf,
+    /// Sides 10 and 25 only: at most about ten minutes.
+    #[arg(long)]
+    pub quick: bool,
+    /// Map sides to generate, 8 to 128 [default: 10,25,50,100; with --quick 10,25].
+    #[arg(long, value_delimiter = ',')]
+    pub sizes: Vec<usize>,
+    /// Families of world [default: all three].
+    #[arg(long, value_delimiter = ',')]
+    pub families: Vec<FamilyArg>,
+    /// Seed of the generated worlds and of every run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Every contender's budget on every world, in seconds [default: by side: 10 s up to 10
+    /// cells, 40 s up to 25, 120 s up to 50, 900 s beyond]. Each stops sooner at the target.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Local actor processes for ours [default: one per core; 0: the single-process trainer].
+    #[arg(long)]
+    pub actors: Option<usize>,
+    /// Forget finished cells and run everything again.
+    #[arg(long)]
+    pub fresh: bool,
 }
 
 /// `learner experiment paper`'s flags.

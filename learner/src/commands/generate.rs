@@ -1,22 +1,17 @@
 //! `learner generate`: a generated world and task, as a case file.
 
-use crate::cli::{FamilyArg, GenerateArgs, OrderArg};
+use crate::cli::{GenerateArgs, OrderArg};
 use anyhow::Context;
-use ltlzero::generate::{Family, GenerateSpec, Order, generate};
+use ltlzero::generate::{GenerateSpec, Order, generate};
 use std::io::Write;
 
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
-    let family = match args.family {
-        FamilyArg::Warehouse => Family::Warehouse,
-        FamilyArg::Rooms => Family::Rooms,
-        FamilyArg::Maze => Family::Maze,
-    };
     let order = args.order.map(|o| match o {
         OrderArg::Ordered => Order::Ordered,
         OrderArg::Unordered => Order::Unordered,
     });
     let spec = GenerateSpec {
-        family,
+        family: args.family.family(),
         size: args.size,
         seed: args.seed,
         targets: args.targets,

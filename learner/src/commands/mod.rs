@@ -30,7 +30,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Generate(args) => generate::run(&args),
         Command::Baseline(args) => baseline::run(&crate::jobs::peer::BaselineRequest::new(&args)?),
         Command::Playback(args) => playback::run(&args),
-        Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::run(&args),
+        Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::paper::run(&args),
+        Command::Experiment(ExperimentCommand::Scale(args)) => crate::suite::scale::run(&args),
         Command::Bench(BenchCommand::Episodes { case, episodes, parallel, repeat, settings }) => {
             bench::episodes(&case, episodes, parallel, repeat, &settings)
         }

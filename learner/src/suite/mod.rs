@@ -1,18 +1,24 @@
-//! `learner experiment paper`: the paper's case studies, ours against the baselines.
+//! The suites: many learners on many worlds, each scored exactly by the referee.
 //!
-//! A *cell* is one case at one p (1 or 0.8), trained at the paper's horizon by one
-//! *contender* and evaluated at the horizons its figures sweep. Each finished cell is a JSON
-//! file under OUT/cells, written atomically, so a rerun skips it; OUT/runs holds the run
-//! directories (for `learner eval` and `learner playback`). [`report`] turns the cells into
-//! REPORT.md, results.csv and the charts.
+//! - [`paper`]: `learner experiment paper`, the paper's case studies.
+//! - [`scale`]: `learner experiment scale`, generated worlds of growing size.
+//!
+//! Both are made of *cells*: one world and task at one p, trained at one horizon by one
+//! [`Contender`] and evaluated at the horizons the suite reports. Each finished cell is a
+//! JSON file ([`CellResult`]) under OUT/cells, written atomically, so that a rerun skips it;
+//! OUT/runs holds the run directories (for `learner eval` and `learner playback`). This
+//! module plays a cell ([`play`]) and runs a list of them ([`run_cells`]); each suite says
+//! which cells there are, what budget each contender gets, and how its report reads.
 
-pub mod published;
-mod report;
+mod format;
+pub mod paper;
+pub mod scale;
 
-use crate::cli::{PaperArgs, PresetArg, TaskArgs, TrainArgs};
+use crate::cli::{PresetArg, TaskArgs, TrainArgs};
 use crate::jobs::evaluate::{HorizonEvaluation, evaluate_at, network_alone};
 use crate::jobs::peer as baseline;
 use crate::jobs::train::{TrainRequest, train_and_save};
+use crate::memory::PeakWatch;
 use crate::run_dir::{LoadedRun, SAMPLED_RUNS, write_json};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -21,13 +27,6 @@ use ltlzero::world::Case;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-
-/// The stochastic p of the paper's figures.
-pub const STOCHASTIC_SLIP: f64 = 0.8;
-
-/// The paper's code trains 50 episodes in stochastic worlds; so does our paper preset here
-/// (its c, growing 2% per episode, swamps the search over longer runs).
-pub const PAPER_STOCHASTIC_EPISODES: usize = 50;
 
 /// Who plays a cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -47,7 +46,7 @@ pub enum Contender {
     CrmPublished,
     /// Certainty-equivalence planning on a sampled model, until its own rule stops it.
     Model,
-    /// Deep Q-learning, until the target or `--dqn-seconds`.
+    /// Deep Q-learning, until the target or its budget.
     Dqn,
 }
 
@@ -102,57 +101,6 @@ impl Contender {
     }
 }
 
-/// One case at one p: where it is trained and evaluated.
-#[derive(Clone, Debug)]
-pub struct Cell {
-    pub path: PathBuf,
-    pub case: Case,
-    pub slip: f64,
-    pub train_horizon: usize,
-    pub eval_horizons: Vec<usize>,
-    /// A sweep cell: ours (best) retrained at another T of a published sweep.
-    pub sweep: bool,
-}
-
-impl Cell {
-    /// The paper's cells of a case: p = 1 at its deterministic claim's horizon, and p = 0.8
-    /// at its training horizon, evaluated at the horizons its figures sweep; with `sweeps`,
-    /// also one cell per other T of a published table, where our time-aware policy is
-    /// trained again (the stationary contenders are re-evaluated from the main cell).
-    fn of_case(path: &Path, case: &Case, sweeps: bool) -> Vec<Cell> {
-        let deterministic = case.paper.deterministic_horizon.unwrap_or(case.horizon);
-        let eval = if case.paper.horizons.is_empty() { vec![case.horizon] } else { case.paper.horizons.clone() };
-        let cell = |slip, train_horizon, eval_horizons, sweep| Cell {
-            path: path.to_path_buf(),
-            case: case.clone(),
-            slip,
-            train_horizon,
-            eval_horizons,
-            sweep,
-        };
-        let mut cells = vec![
-            cell(1.0, deterministic, vec![deterministic], false),
-            cell(STOCHASTIC_SLIP, case.horizon, eval, false),
-        ];
-        if sweeps {
-            let published = case.paper.horizons.iter().filter(|&&t| published::ours(&case.name, t).is_some());
-            cells.extend(published.filter(|&&t| t != case.horizon).map(|&t| cell(STOCHASTIC_SLIP, t, vec![t], true)));
-        }
-        cells
-    }
-
-    /// `case-p0.8` (or `case-p0.8-T60` for a sweep cell): names the cell's files.
-    fn id(&self) -> String {
-        let t = if self.sweep { format!("-T{}", self.train_horizon) } else { String::new() };
-        format!("{}-p{}{t}", self.case.name, self.slip)
-    }
-
-    /// Who plays this cell.
-    fn contenders(&self, all: &[Contender]) -> Vec<Contender> {
-        all.iter().copied().filter(|&c| !self.sweep || c == Contender::OursBest).collect()
-    }
-}
-
 /// What one contender achieved on one cell: a file under OUT/cells.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CellResult {
@@ -185,6 +133,15 @@ pub struct CellResult {
     /// training horizon, mean over the valid starts.
     #[serde(default)]
     pub network_alone: Option<f64>,
+    /// States of the product (world × automaton) the contender learned on.
+    #[serde(default)]
+    pub product_states: Option<usize>,
+    /// Peak resident memory while learning, of this process and its actor processes.
+    #[serde(default)]
+    pub peak_memory_bytes: Option<u64>,
+    /// Bytes the run directory holds once saved.
+    #[serde(default)]
+    pub disk_bytes: Option<u64>,
     /// The policy at every evaluated horizon, exactly and by sampled runs.
     pub evaluations: Vec<HorizonEvaluation>,
     /// The run directory, relative to OUT.
@@ -198,80 +155,215 @@ impl CellResult {
     }
 }
 
-/// The quick suite's cases.
-const QUICK_CASES: [&str; 3] = ["sequential_delivery_0", "sequential_delivery_4", "craft_world_3"];
+/// Slack of the exact comparisons (the evaluator sums floating-point probabilities).
+const EPS: f64 = 1e-9;
 
-pub fn run(args: &PaperArgs) -> anyhow::Result<()> {
-    let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    anyhow::ensure!(args.max_seconds > 0.0, "--max-seconds {}: must be positive", args.max_seconds);
-    anyhow::ensure!(
-        args.dqn_seconds > 0.0 && args.dqn_seconds.is_finite(),
-        "--dqn-seconds {}: must be positive",
-        args.dqn_seconds
-    );
-    let mut cells = Vec::new();
-    for path in crate::jobs::cases::case_paths(&args.cases)? {
-        let case = crate::jobs::cases::load_case(&path)?;
-        if args.quick && !QUICK_CASES.contains(&case.name.as_str()) {
-            continue;
+/// What no suite may show, whoever plays: a policy whose exact success is above the optimum
+/// (the referee's ceiling), one line per such evaluation.
+fn above_optimum(results: &[CellResult]) -> Vec<String> {
+    let mut broken = Vec::new();
+    for r in results {
+        for e in r.evaluations.iter().filter(|e| e.success_exact > e.optimum + EPS) {
+            broken.push(format!(
+                "{} p = {} T = {}: {} has {} > the optimum {}",
+                r.case,
+                r.slip,
+                e.horizon,
+                r.contender.label(),
+                e.success_exact,
+                e.optimum
+            ));
         }
-        cells.extend(Cell::of_case(&path, &case, !args.quick));
     }
-    anyhow::ensure!(!cells.is_empty(), "{}: none of the paper's cases is there", args.cases.display());
-    let contenders: Vec<Contender> =
-        Contender::ALL.into_iter().filter(|c| !args.quick || c.baseline().is_none() || !published(*c)).collect();
-    std::fs::create_dir_all(args.out.join("cells"))
-        .with_context(|| format!("{}: cannot create the results directory", args.out.display()))?;
-    let tasks: Vec<(&Cell, Contender)> =
-        cells.iter().flat_map(|c| c.contenders(&contenders).into_iter().map(move |k| (c, k))).collect();
+    broken
+}
+
+/// A world and task at one p and training horizon: what a contender plays.
+#[derive(Clone, Debug)]
+pub struct Task {
+    pub path: PathBuf,
+    pub case: Case,
+    pub slip: f64,
+    pub train_horizon: usize,
+    pub eval_horizons: Vec<usize>,
+    /// A sweep cell of the paper suite: ours (best) retrained at another T.
+    pub sweep: bool,
+    /// Names the cell's files: `case-p0.8` (or `case-p0.8-T60` for a sweep cell).
+    pub id: String,
+}
+
+/// How a contender learns on a cell, and when it stops.
+#[derive(Clone, Debug)]
+pub enum Plan {
+    /// Ours: `preset`, for `max_seconds` (and, if set, `max_episodes`), with `actors` local
+    /// actor processes (0: the single-process trainer), until the target.
+    Ours { preset: PresetArg, max_seconds: f64, max_episodes: Option<usize>, actors: usize },
+    /// A peer, for `budget`; with `stop_at_target`, it stops when its policy first meets the
+    /// target (else it spends its whole budget and the first time is recorded).
+    Peer { method: Method, budget: Budget, stop_at_target: bool },
+}
+
+/// Trains `contender` on `task` as `plan` says and evaluates its policy at the task's
+/// horizons, with the run directory under `out`.
+fn play(out: &Path, seed: u64, task: &Task, contender: Contender, plan: &Plan) -> anyhow::Result<CellResult> {
+    let run_rel = format!("runs/{}-{}", task.id, contender.name());
+    let run_dir = out.join(&run_rel);
+    let watch = PeakWatch::start();
+    let trained = match *plan {
+        Plan::Ours { preset, max_seconds, max_episodes, actors } => {
+            let request = TrainRequest::new(&TrainArgs {
+                task: TaskArgs {
+                    case: task.path.clone(),
+                    slip: Some(task.slip),
+                    horizon: Some(task.train_horizon as i64),
+                },
+                seed,
+                preset,
+                max_episodes,
+                max_seconds: Some(max_seconds),
+                target: None,
+                out: Some(run_dir.clone()),
+                online_runs: 0,
+                settings: Vec::new(),
+                json: false,
+                actors: Some(actors),
+            })?
+            .quiet();
+            let summary = train_and_save(&request)?;
+            let reached = summary.stop_reason.met().then_some(summary.train_seconds);
+            Trained {
+                train_seconds: summary.train_seconds,
+                seconds_to_target: reached,
+                episodes: summary.episodes as u64,
+                steps_per_second: None,
+                budget: match max_episodes {
+                    Some(k) => format!("{k} episodes or {max_seconds} s"),
+                    None => format!("{max_seconds} s"),
+                },
+                simulator_calls: summary.simulator_calls,
+                // Ours stops at the target, so every call it made was spent reaching it.
+                calls_to_target: reached.map(|_| summary.simulator_calls),
+            }
+        }
+        Plan::Peer { method, budget, stop_at_target } => {
+            let settings = RunSettings { stop_at_target, ..RunSettings::new(seed, budget, task.slip) };
+            let config = BaselineConfig::new(&task.case, method, task.slip, task.train_horizon, settings, 0.98);
+            let summary = baseline::train(&task.case, &config, &run_dir, false)?;
+            Trained {
+                train_seconds: summary.train_seconds,
+                seconds_to_target: summary.seconds_to_target,
+                episodes: summary.episodes,
+                steps_per_second: Some(summary.steps_per_second),
+                budget: budget.to_string(),
+                simulator_calls: summary.simulator_calls,
+                calls_to_target: summary.calls_to_target,
+            }
+        }
+    };
+    let peak_memory_bytes = watch.finish();
+    let run = LoadedRun::load(&run_dir)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xe7a1);
+    let evaluations = task
+        .eval_horizons
+        .iter()
+        .map(|&horizon| evaluate_at(&run, horizon, SAMPLED_RUNS, &mut rng))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(CellResult {
+        case: task.case.name.clone(),
+        slip: task.slip,
+        contender,
+        train_horizon: task.train_horizon,
+        sweep: task.sweep,
+        seed,
+        train_seconds: trained.train_seconds,
+        seconds_to_target: trained.seconds_to_target,
+        episodes: trained.episodes,
+        steps_per_second: trained.steps_per_second,
+        simulator_calls: Some(trained.simulator_calls),
+        calls_to_target: trained.calls_to_target,
+        budget: trained.budget,
+        // At the training horizon only: scoring it is a network query per state and time.
+        network_alone: if task.sweep { None } else { network_alone(&run)? },
+        product_states: Some(run.product.states()),
+        peak_memory_bytes: Some(peak_memory_bytes),
+        disk_bytes: Some(bytes_under(&run_dir)),
+        evaluations,
+        run: run_rel,
+    })
+}
+
+/// What training a contender on a cell gave, before its policy is evaluated.
+struct Trained {
+    train_seconds: f64,
+    seconds_to_target: Option<f64>,
+    episodes: u64,
+    steps_per_second: Option<f64>,
+    budget: String,
+    simulator_calls: u64,
+    calls_to_target: Option<u64>,
+}
+
+/// The bytes of the files under `dir`, recursively (what a run leaves on disk).
+fn bytes_under(dir: &Path) -> u64 {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    entries
+        .filter_map(Result::ok)
+        .map(|e| match e.file_type() {
+            Ok(t) if t.is_dir() => bytes_under(&e.path()),
+            _ => e.metadata().map_or(0, |m| m.len()),
+        })
+        .sum()
+}
+
+/// Plays every `(task, contender)` in order under `out`, skipping the cells already done
+/// (unless `fresh`); `plan` gives each its budget, knowing the cells finished before it, and
+/// `label` names contenders in the progress. Returns every cell's result and how many were
+/// skipped.
+fn run_cells(
+    out: &Path,
+    seed: u64,
+    fresh: bool,
+    tasks: &[(&Task, Contender)],
+    label: fn(Contender) -> &'static str,
+    plan: impl Fn(&Task, Contender, &[CellResult]) -> anyhow::Result<Plan>,
+) -> anyhow::Result<(Vec<CellResult>, usize)> {
+    std::fs::create_dir_all(out.join("cells"))
+        .with_context(|| format!("{}: cannot create the results directory", out.display()))?;
     let bar = suite_bar(tasks.len());
-    let started = std::time::Instant::now();
     let (mut results, mut skipped) = (Vec::new(), 0);
-    for (cell, contender) in tasks {
+    for &(task, contender) in tasks {
         bar.set_message(format!(
             "{} p = {} T = {}: {}",
-            cell.case.name,
-            cell.slip,
-            cell.train_horizon,
-            contender.label()
+            task.case.name,
+            task.slip,
+            task.train_horizon,
+            label(contender)
         ));
-        let file = args.out.join("cells").join(format!("{}-{}.json", cell.id(), contender.name()));
-        let result = match (args.fresh, read_cell(&file)) {
+        let file = out.join("cells").join(format!("{}-{}.json", task.id, contender.name()));
+        let result = match (fresh, read_cell(&file)) {
             (false, Some(done)) => {
                 skipped += 1;
                 done
             }
             _ => {
-                let result = play_cell(args, actors, cell, contender, &results)
-                    .with_context(|| format!("{}: {}", cell.id(), contender.label()))?;
+                let played = plan(task, contender, &results).and_then(|p| play(out, seed, task, contender, &p));
+                let result = played.with_context(|| format!("{}: {}", task.id, label(contender)))?;
                 write_atomically(&file, &result)?;
+                if bar.is_hidden() {
+                    eprintln!("[{}/{}] {}", results.len() + 1, tasks.len(), bar.message());
+                }
                 result
             }
         };
-        if bar.is_hidden() {
-            eprintln!("[{}/{}] {}", results.len() + 1, bar.length().unwrap_or(0), bar.message());
-        }
         results.push(result);
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let violations = report::write(&args.out, &results, args.quick)?;
-    println!(
-        "{} cells ({} already done) in {:.0} s; report in {}",
-        results.len(),
-        skipped,
-        started.elapsed().as_secs_f64(),
-        args.out.join("REPORT.md").display()
-    );
-    anyhow::ensure!(violations.is_empty(), "the results break what must hold:\n  {}", violations.join("\n  "));
-    Ok(())
+    Ok((results, skipped))
 }
 
-fn published(contender: Contender) -> bool {
-    matches!(contender, Contender::CsrlPublished | Contender::CrmPublished)
-}
-
-/// A bar over the whole suite; hidden (and replaced by a line per cell) without a terminal.
+/// A bar over the whole suite; hidden (and replaced by a line per cell played) without a
+/// terminal.
 fn suite_bar(tasks: usize) -> ProgressBar {
     use std::io::IsTerminal;
     let bar = ProgressBar::new(tasks as u64);
@@ -303,131 +395,4 @@ fn write_atomically(path: &Path, result: &CellResult) -> anyhow::Result<()> {
     let tmp = format!(".{name}.tmp");
     write_json(dir, &tmp, result)?;
     std::fs::rename(dir.join(&tmp), path).with_context(|| format!("{}: cannot write", path.display()))
-}
-
-/// What training a contender on a cell gave, before its policy is evaluated.
-struct Trained {
-    train_seconds: f64,
-    seconds_to_target: Option<f64>,
-    episodes: u64,
-    steps_per_second: Option<f64>,
-    budget: String,
-    simulator_calls: u64,
-    calls_to_target: Option<u64>,
-}
-
-/// Trains `contender` on `cell` and evaluates its policy at the cell's horizons.
-fn play_cell(
-    args: &PaperArgs,
-    actors: usize,
-    cell: &Cell,
-    contender: Contender,
-    done: &[CellResult],
-) -> anyhow::Result<CellResult> {
-    let run_rel = format!("runs/{}-{}", cell.id(), contender.name());
-    let run_dir = args.out.join(&run_rel);
-    let trained = match contender.baseline() {
-        None => {
-            let preset = if contender == Contender::OursBest { PresetArg::Best } else { PresetArg::Paper };
-            let paper_budget = preset == PresetArg::Paper && cell.slip < 1.0;
-            let request = TrainRequest::new(&TrainArgs {
-                task: TaskArgs {
-                    case: cell.path.clone(),
-                    slip: Some(cell.slip),
-                    horizon: Some(cell.train_horizon as i64),
-                },
-                seed: args.seed,
-                preset,
-                max_episodes: paper_budget.then_some(PAPER_STOCHASTIC_EPISODES),
-                max_seconds: Some(args.max_seconds),
-                target: None,
-                out: Some(run_dir.clone()),
-                online_runs: 0,
-                settings: Vec::new(),
-                json: false,
-                // The published method runs in one process, as the paper's code does, and so
-                // repeats from its seed.
-                actors: Some(if preset == PresetArg::Paper { 0 } else { actors }),
-            })?
-            .quiet();
-            let summary = train_and_save(&request)?;
-            let reached = summary.stop_reason.met().then_some(summary.train_seconds);
-            let budget = match paper_budget {
-                true => format!("{PAPER_STOCHASTIC_EPISODES} episodes or {} s", args.max_seconds),
-                false => format!("{} s", args.max_seconds),
-            };
-            Trained {
-                train_seconds: summary.train_seconds,
-                seconds_to_target: reached,
-                episodes: summary.episodes as u64,
-                steps_per_second: None,
-                budget,
-                simulator_calls: summary.simulator_calls,
-                // Ours stops at the target, so every call it made was spent reaching it.
-                calls_to_target: reached.map(|_| summary.simulator_calls),
-            }
-        }
-        Some(method) => {
-            let budget = if published(contender) || contender == Contender::Model {
-                // The planner's own rule stops it long before its budget of calls.
-                method.published_budget()
-            } else if contender == Contender::Dqn {
-                // Its network trains at a few hundred steps a second: our time would be
-                // a few thousand steps, too few to judge it by.
-                Budget::Seconds(args.dqn_seconds)
-            } else {
-                let ours = done
-                    .iter()
-                    .find(|r| {
-                        r.contender == Contender::OursBest
-                            && !r.sweep
-                            && r.case == cell.case.name
-                            && r.slip == cell.slip
-                    })
-                    .context("the wall-clock budget is ours: our best preset runs first")?;
-                Budget::Seconds(ours.train_seconds)
-            };
-            // Like the published baselines, spend the whole budget; the first time the target
-            // was met is recorded. DQN, without a published budget, stops there, as ours does.
-            let stop_at_target = contender == Contender::Dqn;
-            let settings = RunSettings { stop_at_target, ..RunSettings::new(args.seed, budget, cell.slip) };
-            let config = BaselineConfig::new(&cell.case, method, cell.slip, cell.train_horizon, settings, 0.98);
-            let summary = baseline::train(&cell.case, &config, &run_dir, false)?;
-            Trained {
-                train_seconds: summary.train_seconds,
-                seconds_to_target: summary.seconds_to_target,
-                episodes: summary.episodes,
-                steps_per_second: Some(summary.steps_per_second),
-                budget: budget.to_string(),
-                simulator_calls: summary.simulator_calls,
-                calls_to_target: summary.calls_to_target,
-            }
-        }
-    };
-    let run = LoadedRun::load(&run_dir)?;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed ^ 0xe7a1);
-    let evaluations = cell
-        .eval_horizons
-        .iter()
-        .map(|&horizon| evaluate_at(&run, horizon, SAMPLED_RUNS, &mut rng))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    Ok(CellResult {
-        case: cell.case.name.clone(),
-        slip: cell.slip,
-        contender,
-        train_horizon: cell.train_horizon,
-        sweep: cell.sweep,
-        seed: args.seed,
-        train_seconds: trained.train_seconds,
-        seconds_to_target: trained.seconds_to_target,
-        episodes: trained.episodes,
-        steps_per_second: trained.steps_per_second,
-        simulator_calls: Some(trained.simulator_calls),
-        calls_to_target: trained.calls_to_target,
-        budget: trained.budget,
-        // At the training horizon only: scoring it is a network query per state and time.
-        network_alone: if cell.sweep { None } else { network_alone(&run)? },
-        evaluations,
-        run: run_rel,
-    })
 }

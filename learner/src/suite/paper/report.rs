@@ -1,16 +1,15 @@
 //! REPORT.md, results.csv and the charts of a suite, from its cells; and the checks of what
 //! must hold (no policy above the optimum; ours solves every deterministic case).
 
+use super::STOCHASTIC_SLIP;
 use super::published;
-use super::{CellResult, Contender, STOCHASTIC_SLIP};
 use crate::jobs::evaluate::HorizonEvaluation;
-use crate::pictures::charts::{Chart, Legend, Look, Series, write_chart};
+use crate::pictures::charts::{Axes, Chart, Legend, Look, Series, write_chart};
+use crate::suite::format::{calls, pct, seconds};
+use crate::suite::{CellResult, Contender, EPS, above_optimum};
 use anyhow::Context;
 use std::fmt::Write as _;
 use std::path::Path;
-
-/// Slack of the exact comparisons (the evaluator sums floating-point probabilities).
-const EPS: f64 = 1e-9;
 
 /// Writes the report, the CSV and the charts into `out`; returns what breaks the rules.
 pub fn write(out: &Path, results: &[CellResult], quick: bool) -> anyhow::Result<Vec<String>> {
@@ -29,30 +28,6 @@ pub fn write(out: &Path, results: &[CellResult], quick: bool) -> anyhow::Result<
 
 struct Suite<'a> {
     results: &'a [CellResult],
-}
-
-fn pct(x: f64) -> String {
-    format!("{:.1}", 100.0 * x)
-}
-
-fn seconds(s: Option<f64>) -> String {
-    match s {
-        Some(s) if s < 0.001 => "<1 ms".to_string(),
-        Some(s) if s < 1.0 => format!("{:.0} ms", 1000.0 * s),
-        Some(s) if s < 10.0 => format!("{s:.2} s"),
-        Some(s) => format!("{s:.0} s"),
-        None => "—".to_string(),
-    }
-}
-
-/// A count of simulator calls: 940, 12.3 k, 4.56 M.
-fn calls(n: Option<u64>) -> String {
-    match n {
-        Some(n) if n < 1000 => n.to_string(),
-        Some(n) if n < 1_000_000 => format!("{:.1} k", n as f64 / 1e3),
-        Some(n) => format!("{:.2} M", n as f64 / 1e6),
-        None => "—".to_string(),
-    }
 }
 
 /// `sequential_delivery_4` → 4 (the number of unsafe zones; the craft task).
@@ -567,6 +542,8 @@ impl Suite<'_> {
             charts.push((
                 "fig5-sequential-delivery.png",
                 Chart {
+                    y_label: "success (%)".into(),
+                    axes: Axes::Percent,
                     title: "Sequential delivery, p = 0.8, T = 50".into(),
                     x_label: "number of unsafe zones".into(),
                     series,
@@ -595,6 +572,8 @@ impl Suite<'_> {
             charts.push((
                 "fig5-office-world.png",
                 Chart {
+                    y_label: "success (%)".into(),
+                    axes: Axes::Percent,
                     title: "Office world, p = 0.8".into(),
                     x_label: "trajectory length T".into(),
                     series,
@@ -615,6 +594,8 @@ impl Suite<'_> {
             charts.push((
                 "fig5-craft-task-9.png",
                 Chart {
+                    y_label: "success (%)".into(),
+                    axes: Axes::Percent,
                     title: "Craft world, task 9, p = 0.8".into(),
                     x_label: "trajectory length T".into(),
                     series,
@@ -627,21 +608,8 @@ impl Suite<'_> {
 
     /// What must hold: no policy above the optimum; ours (best) solves every deterministic cell.
     fn violations(&self) -> Vec<String> {
-        let mut broken = Vec::new();
+        let mut broken = above_optimum(self.results);
         for r in self.results {
-            for e in &r.evaluations {
-                if e.success_exact > e.optimum + EPS {
-                    broken.push(format!(
-                        "{} p = {} T = {}: {} has {} > the optimum {}",
-                        r.case,
-                        r.slip,
-                        e.horizon,
-                        r.contender.label(),
-                        e.success_exact,
-                        e.optimum
-                    ));
-                }
-            }
             if r.contender == Contender::OursBest && r.slip >= 1.0 {
                 let solved = r.at(r.train_horizon).is_some_and(|e| e.success_exact >= e.optimum - EPS);
                 if !solved {

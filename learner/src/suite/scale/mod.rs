@@ -1,0 +1,139 @@
+//! `learner experiment scale`: generated worlds of growing size, every learner under the
+//! same wall-clock budget.
+//!
+//! A cell is one generated world (`learner generate FAMILY --size N --seed S`, p = 0.8, its
+//! own horizon) played by one contender: ours (best preset), CSRL, CRM, the model-based
+//! planner and DQN. Every contender gets the same budget for the world's size and stops at
+//! the target (98% of the optimum), so the time and simulator calls to the target compare
+//! directly; the referee scores each policy exactly. The generated case files are written to
+//! OUT/cases, so that `learner eval`, `learner playback` and a rerun read the same worlds.
+//! [`report`] writes REPORT.md, results.csv and the plots.
+
+mod report;
+
+use super::{Contender, Plan, Task, run_cells};
+use crate::cli::{FamilyArg, PresetArg, ScaleArgs};
+use anyhow::Context;
+use ltlzero::baseline::Budget;
+use ltlzero::generate::{GenerateSpec, generate};
+
+/// Who plays every world.
+const CONTENDERS: [Contender; 5] =
+    [Contender::OursBest, Contender::Csrl, Contender::Crm, Contender::Model, Contender::Dqn];
+
+/// The sides of the full suite and of `--quick`.
+const SIZES: [usize; 4] = [10, 25, 50, 100];
+const QUICK_SIZES: [usize; 2] = [10, 25];
+
+/// Every contender's budget on a world of `size` cells a side, in seconds: the goals' 120 s
+/// at 50 and 15 minutes at 100, and room in proportion below.
+pub fn budget_seconds(size: usize) -> f64 {
+    match size {
+        0..=10 => 10.0,
+        11..=25 => 40.0,
+        26..=50 => 120.0,
+        _ => 900.0,
+    }
+}
+
+/// A generated world of the suite.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub family: &'static str,
+    pub size: usize,
+    pub budget_seconds: f64,
+    pub task: Task,
+}
+
+pub fn run(args: &ScaleArgs) -> anyhow::Result<()> {
+    let sizes = match (args.sizes.is_empty(), args.quick) {
+        (false, _) => args.sizes.clone(),
+        (true, true) => QUICK_SIZES.to_vec(),
+        (true, false) => SIZES.to_vec(),
+    };
+    let families = match args.families.is_empty() {
+        true => vec![FamilyArg::Warehouse, FamilyArg::Rooms, FamilyArg::Maze],
+        false => args.families.clone(),
+    };
+    if let Some(s) = args.seconds {
+        anyhow::ensure!(s > 0.0 && s.is_finite(), "--seconds {s}: must be positive");
+    }
+    let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
+    let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
+    anyhow::ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
+    let cases_dir = args.out.join("cases");
+    std::fs::create_dir_all(&cases_dir).with_context(|| format!("{}: cannot create", cases_dir.display()))?;
+    let mut worlds = Vec::new();
+    for &family in &families {
+        for &size in &sizes {
+            let spec = GenerateSpec::new(family.family(), size, args.seed);
+            let generated = generate(&spec).map_err(|e| anyhow::anyhow!("--{e}"))?;
+            let path = cases_dir.join(format!("{}.toml", generated.name));
+            std::fs::write(&path, &generated.text).with_context(|| format!("{}: cannot write", path.display()))?;
+            let case = generated.case;
+            let slip = case.world.slip();
+            worlds.push(World {
+                family: spec.family.name(),
+                size,
+                budget_seconds: args.seconds.unwrap_or_else(|| budget_seconds(size)),
+                task: Task {
+                    id: format!("{}-p{slip}", case.name),
+                    path,
+                    slip,
+                    train_horizon: case.horizon,
+                    eval_horizons: vec![case.horizon],
+                    sweep: false,
+                    case,
+                },
+            });
+        }
+    }
+    let tasks: Vec<(&Task, Contender)> =
+        worlds.iter().flat_map(|w| CONTENDERS.iter().map(move |&c| (&w.task, c))).collect();
+    let budget_of = |task: &Task| {
+        worlds.iter().find(|w| w.task.id == task.id).map_or(args.seconds.unwrap_or(0.0), |w| w.budget_seconds)
+    };
+    let started = std::time::Instant::now();
+    let (results, skipped) =
+        run_cells(&args.out, args.seed, args.fresh, &tasks, report::label, |task, contender, _| {
+            let seconds = budget_of(task);
+            Ok(match contender.baseline() {
+                None => Plan::Ours { preset: PresetArg::Best, max_seconds: seconds, max_episodes: None, actors },
+                Some(method) => Plan::Peer { method, budget: Budget::Seconds(seconds), stop_at_target: true },
+            })
+        })?;
+    let command = command_line(args);
+    let violations = report::write(&args.out, &worlds, &results, &command)?;
+    println!(
+        "{} cells ({} already done) in {:.0} s; report in {}",
+        results.len(),
+        skipped,
+        started.elapsed().as_secs_f64(),
+        args.out.join("REPORT.md").display()
+    );
+    anyhow::ensure!(violations.is_empty(), "the results break what must hold:\n  {}", violations.join("\n  "));
+    Ok(())
+}
+
+/// The command that reproduces this suite's worlds and budgets, for the report.
+fn command_line(args: &ScaleArgs) -> String {
+    let mut command = "learner experiment scale".to_string();
+    if args.quick {
+        command.push_str(" --quick");
+    }
+    if !args.sizes.is_empty() {
+        let sizes: Vec<String> = args.sizes.iter().map(|s| s.to_string()).collect();
+        command.push_str(&format!(" --sizes {}", sizes.join(",")));
+    }
+    if !args.families.is_empty() {
+        let names: Vec<&str> = args.families.iter().map(|f| f.family().name()).collect();
+        command.push_str(&format!(" --families {}", names.join(",")));
+    }
+    if args.seed != 0 {
+        command.push_str(&format!(" --seed {}", args.seed));
+    }
+    if let Some(s) = args.seconds {
+        command.push_str(&format!(" --seconds {s}"));
+    }
+    command
+}
