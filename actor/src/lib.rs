@@ -7,6 +7,7 @@
 //! that local actors always match the learner's version.
 
 mod play;
+mod telemetry;
 
 /// The allocator of both binaries (the learner links this library, and runs its local
 /// actors as copies of itself). candle allocates and frees a buffer for every tensor
@@ -73,6 +74,10 @@ pub struct RunArgs {
     /// acknowledges it), for audits such as `learner bench chaos`.
     #[arg(long, value_name = "FILE")]
     pub acknowledged: Option<PathBuf>,
+    /// Serve Prometheus metrics at /metrics (episodes, search steps, network evaluations,
+    /// reconnects, weights version) here, e.g. 0.0.0.0:9465; off by default.
+    #[arg(long, value_name = "ADDR")]
+    pub http_listen: Option<String>,
 }
 
 /// Sets `RAYON_NUM_THREADS`, when it is unset, to `threads` or else the count candle would
@@ -141,6 +146,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         libc::signal(libc::SIGINT, on_stop_signal as *const () as libc::sighandler_t);
     }
     let target = play::Target::from_args(args)?;
+    if let Some(address) = &args.http_listen {
+        let bound = telemetry::serve(address, None)?;
+        tracing::info!(address = %bound, "serving metrics");
+    }
     let mut audit = match &args.acknowledged {
         Some(path) => Some(play::AckAudit::open(path)?),
         None => None,
@@ -148,12 +157,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     const FIRST_BACKOFF: Duration = Duration::from_millis(200);
     const MAX_BACKOFF: Duration = Duration::from_secs(10);
     let mut backoff = FIRST_BACKOFF;
+    let mut sessions = 0u64;
     loop {
         if stop_requested() {
             tracing::info!("stopping on a signal");
             return Ok(());
         }
         let run_id = format!("a{:016x}", rand::random::<u64>());
+        if sessions > 0 {
+            telemetry::INSTRUMENTS.reconnects.inc();
+        }
+        sessions += 1;
         let began = std::time::Instant::now();
         let ended = play::session(&target, &run_id, audit.as_mut());
         // A session that lasted had reached the learner: the next failure starts afresh.

@@ -14,6 +14,11 @@ spec:
     metadata:
       labels:
         app.kubernetes.io/name: actor
+      # deploy/monitoring/prometheus.yml scrapes pods by these.
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9465"
+        prometheus.io/path: /metrics
     spec:
       securityContext:
         runAsUser: 10001
@@ -25,6 +30,7 @@ spec:
             - run
             - --learner=https://learner:50051
             - --tls-ca=/tls/ca.crt
+            - --http-listen=0.0.0.0:9465
           env:
             - name: LTLZERO_TOKEN
               valueFrom:
@@ -34,6 +40,9 @@ spec:
             # candle reads this once: one core per actor.
             - name: RAYON_NUM_THREADS
               value: "1"
+          ports:
+            - name: metrics
+              containerPort: 9465
           resources:
             requests:
               cpu: "1"

@@ -14,6 +14,11 @@ spec:
     metadata:
       labels:
         app.kubernetes.io/name: learner
+      # deploy/monitoring/prometheus.yml scrapes pods by these.
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9464"
+        prometheus.io/path: /metrics
     spec:
       securityContext:
         runAsUser: 10001
@@ -25,6 +30,8 @@ spec:
             - serve
             - --listen=0.0.0.0:50051
             - --health-listen=0.0.0.0:8081
+            # /metrics (no token) and the dashboard at / (the token).
+            - --http-listen=0.0.0.0:9464
             - --data-dir=/data
             - --tls-cert=/tls/tls.crt
             - --tls-key=/tls/tls.key
@@ -39,6 +46,8 @@ spec:
               containerPort: 50051
             - name: health
               containerPort: 8081
+            - name: http
+              containerPort: 9464
           # The standard gRPC health service, on a plain-text port of its own (kubelet's
           # gRPC probes speak no TLS).
           readinessProbe:

@@ -439,6 +439,11 @@ pub struct ServeArgs {
     /// speak no TLS, such as kubelet's), e.g. 0.0.0.0:8081.
     #[arg(long)]
     pub health_listen: Option<String>,
+    /// Serve Prometheus metrics at /metrics and the live dashboard at / here, e.g.
+    /// 127.0.0.1:9464 (off by default; 0.0.0.0:9464 to accept other machines). With
+    /// --token, the dashboard's API needs it (the page, which holds no data, asks for it once).
+    #[arg(long)]
+    pub http_listen: Option<String>,
     /// Seconds between checkpoints of each running experiment.
     #[arg(long, default_value_t = 30.0)]
     pub checkpoint_seconds: f64,
@@ -681,6 +686,10 @@ pub enum BenchCommand {
         actors: usize,
         #[arg(long, default_value_t = 3)]
         repeat: usize,
+        /// Also run every round with `/metrics` fetched over HTTP this many times a second
+        /// (Prometheus scrapes every 15 s by default), and print the ratio of the rates.
+        #[arg(long, default_value_t = 0.0)]
+        scrape_hz: f64,
     },
     /// Episodes/s with 1 and 2 local actors over shared memory (and the ratio), on a case
     /// that keeps training for the whole measurement.

@@ -10,7 +10,7 @@
 //! refuses by name (`RESOURCE_EXHAUSTED`); a case it cannot use is refused as
 //! `INVALID_ARGUMENT`. Neither touches a running experiment.
 
-use crate::experiment::{self, ExperimentHandle, LoopOptions, SpecFile};
+use crate::experiment::{self, CoursePoint, EpisodeView, ExperimentHandle, LoopOptions, SpecFile};
 use crate::run_dir::{RunConfig, read_json, write_json};
 use anyhow::Context;
 use ltlzero::transport::grpc::{Hub, HubError};
@@ -102,6 +102,32 @@ impl LearnerHub {
             .get(id)
             .cloned()
             .ok_or_else(|| HubError::NotFound(format!("no experiment `{id}` on this learner")))
+    }
+
+    /// Every experiment, oldest first, with its directory: what the metrics and the
+    /// dashboard read.
+    pub fn experiments(&self) -> Vec<(PathBuf, Arc<ExperimentHandle>)> {
+        let experiments = self.experiments.lock().expect("experiments lock");
+        experiments.iter().map(|(id, handle)| (self.root.join(id), handle.clone())).collect()
+    }
+
+    /// The newest episode experiment `id` took in since this learner launched it.
+    pub fn newest_episode(&self, id: &str) -> Result<Option<EpisodeView>, HubError> {
+        Ok(self.get(id)?.newest_episode())
+    }
+
+    /// The case experiment `id` plays, as its spec.json holds it.
+    pub fn case(&self, id: &str) -> Result<Case, HubError> {
+        self.get(id)?;
+        let internal = |e: String| HubError::Internal(format!("experiment `{id}`: {e}"));
+        let spec: SpecFile = read_json(&self.root.join(id), "spec.json").map_err(|e| internal(format!("{e:#}")))?;
+        Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name)
+            .map_err(|e| internal(e.to_string()))
+    }
+
+    /// The course of experiment `id` since this learner launched it.
+    pub fn course(&self, id: &str) -> Result<Vec<CoursePoint>, HubError> {
+        Ok(self.get(id)?.course())
     }
 
     /// Ends the shared-memory servers, then checkpoints every experiment and ends their loops.

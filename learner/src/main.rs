@@ -9,6 +9,7 @@ mod children;
 mod cli;
 mod commands;
 mod experiment;
+mod http;
 mod hub;
 mod jobs;
 mod memory;
@@ -17,6 +18,7 @@ mod run_dir;
 mod signals;
 mod stats;
 mod suite;
+mod telemetry;
 
 use clap::Parser;
 use std::process::ExitCode;

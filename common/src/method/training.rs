@@ -137,6 +137,7 @@ pub struct EpisodeRecord {
     pub loss: Option<f32>,
     /// The extracted policy's exact success at the training horizon, when evaluated.
     pub success_exact: Option<f64>,
+    /// The learner's seconds so far (the referee's excluded).
     pub seconds: f64,
 }
 
@@ -161,9 +162,11 @@ impl TrainedModel {
 pub struct TrainingOutcome {
     pub episodes: usize,
     pub successful_episodes: usize,
+    /// The learner's seconds: the run's, less the referee's (its optimum and evaluations).
     pub train_seconds: f64,
     pub search_steps: u64,
-    /// Where the time went: generating episodes, training the network, evaluating.
+    /// Where the time went: generating episodes, training the network, the referee's
+    /// evaluations (not in `train_seconds`).
     pub seconds_episodes: f64,
     pub seconds_training: f64,
     pub seconds_evaluation: f64,
@@ -249,6 +252,10 @@ pub struct Learning {
     in_flight: Vec<u32>,
     /// The seed of the one-process trainer's search (see [`Learning::new`]).
     search_seed: u64,
+    /// Seconds the referee took in this process (the optimum at the start, every exact
+    /// evaluation): not the learner's time, so no budget or time to the target counts
+    /// them, as no peer's does.
+    referee_seconds: f64,
     pub trainer: Trainer,
     pub state: LearningState,
 }
@@ -268,7 +275,9 @@ impl Learning {
     ) -> Result<Learning, NetworkError> {
         let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
         let search_seed = seeds.random();
+        let clock = Instant::now();
         let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
+        let referee_seconds = clock.elapsed().as_secs_f64();
         let starts = product.world().starts().to_vec();
         let valid = optimum.valid();
         let encoder = Encoder::new(product, config.search.time_aware);
@@ -295,6 +304,7 @@ impl Learning {
             encoder,
             in_flight: vec![0; starts.len()],
             search_seed,
+            referee_seconds,
             optimum: optimum.mean_over_valid(),
             deterministic: product.world().slip() >= 1.0,
             starts,
@@ -438,7 +448,9 @@ impl Learning {
         let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
         let values = judge(|| evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid))?;
         self.state.success_exact = values.mean_over(&self.valid);
-        self.state.seconds_evaluation += clock.elapsed().as_secs_f64();
+        let seconds = clock.elapsed().as_secs_f64();
+        self.state.seconds_evaluation += seconds;
+        self.referee_seconds += seconds;
         Ok(if self.deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
             Some(StopReason::Solved)
         } else if !self.deterministic && self.state.success_exact >= self.config.target_fraction * self.optimum {
@@ -446,6 +458,12 @@ impl Learning {
         } else {
             None
         })
+    }
+
+    /// The learner's seconds out of `elapsed` seconds of this process: without the
+    /// referee's.
+    pub fn learning_seconds(&self, elapsed: f64) -> f64 {
+        (elapsed - self.referee_seconds).max(0.0)
     }
 
     /// Why to stop before the next episode, if a budget is spent (or nothing can be learned).
@@ -507,8 +525,9 @@ pub fn train(
         EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), learning.search_seed());
     let mut seconds_episodes = 0.0;
     let mut evaluated_last = false;
+    let seconds = |learning: &Learning| learning.learning_seconds(started.elapsed().as_secs_f64());
     let stop_reason = loop {
-        if let Some(reason) = learning.exhausted(started.elapsed().as_secs_f64()) {
+        if let Some(reason) = learning.exhausted(seconds(&learning)) {
             break reason;
         }
         let start = learning.next_start().expect("valid starts exist");
@@ -535,7 +554,7 @@ pub fn train(
             expansions: episode.expansions,
             loss,
             success_exact: record_exact,
-            seconds: started.elapsed().as_secs_f64(),
+            seconds: seconds(&learning),
         });
         if let Some(reason) = done {
             break reason;
@@ -548,7 +567,7 @@ pub fn train(
     let outcome = TrainingOutcome {
         episodes: s.episodes,
         successful_episodes: s.successful_episodes,
-        train_seconds: started.elapsed().as_secs_f64(),
+        train_seconds: seconds(&learning),
         search_steps: s.search_steps,
         seconds_episodes,
         seconds_training: s.seconds_training,

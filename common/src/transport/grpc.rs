@@ -86,6 +86,40 @@ pub struct ServerOptions {
     /// Episode streams open at once; one more is refused with `RESOURCE_EXHAUSTED`, which
     /// an actor retries after its backoff.
     pub max_streams: usize,
+    /// Told of every call's method and answer (for the learner's metrics).
+    pub observer: Option<std::sync::Arc<dyn CallObserver>>,
+}
+
+/// Hears how every call to the server was answered: its method (`Join`, `Play`, `Start`,
+/// `Stop`, `Status`, `List`; `unknown` for one refused before it was routed, such as a
+/// call without the token) and its gRPC code in snake case (`ok`, `not_found`, …). A
+/// `Play` stream counts once, as it opens.
+pub trait CallObserver: Send + Sync + std::fmt::Debug {
+    fn call(&self, method: &'static str, code: &'static str);
+}
+
+/// A gRPC code's name in snake case, as metrics label it.
+pub fn code_name(code: tonic::Code) -> &'static str {
+    use tonic::Code::*;
+    match code {
+        Ok => "ok",
+        Cancelled => "cancelled",
+        Unknown => "unknown",
+        InvalidArgument => "invalid_argument",
+        DeadlineExceeded => "deadline_exceeded",
+        NotFound => "not_found",
+        AlreadyExists => "already_exists",
+        PermissionDenied => "permission_denied",
+        ResourceExhausted => "resource_exhausted",
+        FailedPrecondition => "failed_precondition",
+        Aborted => "aborted",
+        OutOfRange => "out_of_range",
+        Unimplemented => "unimplemented",
+        Internal => "internal",
+        Unavailable => "unavailable",
+        DataLoss => "data_loss",
+        Unauthenticated => "unauthenticated",
+    }
 }
 
 impl Default for ServerOptions {
@@ -96,6 +130,7 @@ impl Default for ServerOptions {
             health: None,
             max_message_bytes: MAX_MESSAGE_BYTES,
             max_streams: MAX_STREAMS,
+            observer: None,
         }
     }
 }
@@ -107,6 +142,17 @@ struct Service<H> {
     /// Turns true when the server shuts down: episode streams end then, so that a
     /// graceful shutdown does not wait for actors to hang up.
     closing: tokio::sync::watch::Receiver<bool>,
+    observer: Option<std::sync::Arc<dyn CallObserver>>,
+}
+
+impl<H> Service<H> {
+    /// Tells the observer how `method` was answered, and passes the answer on.
+    fn observed<T>(&self, method: &'static str, answer: Result<T, Status>) -> Result<T, Status> {
+        if let Some(observer) = &self.observer {
+            observer.call(method, code_name(answer.as_ref().map_or_else(|s| s.code(), |_| tonic::Code::Ok)));
+        }
+        answer
+    }
 }
 
 fn checked<T>(result: Result<T, wire::WireError>, what: &str) -> Result<T, Status> {
@@ -127,9 +173,9 @@ fn hub_error(e: HubError) -> Status {
 
 type Outgoing = Pin<Box<dyn Stream<Item = Result<pb::LearnerMessage, Status>> + Send>>;
 
-#[tonic::async_trait]
-impl<H: Hub> Learner for Service<H> {
-    async fn join(&self, request: Request<pb::JoinRequest>) -> Result<Response<pb::JoinReply>, Status> {
+/// The answers, before the observer hears of them.
+impl<H: Hub> Service<H> {
+    async fn answer_join(&self, request: Request<pb::JoinRequest>) -> Result<Response<pb::JoinReply>, Status> {
         let join = wire::join_from_pb(request.into_inner());
         let link = self.hub.route(join.experiment_id.as_deref()).map_err(hub_error)?;
         let (reply, answer) = oneshot::channel();
@@ -139,9 +185,7 @@ impl<H: Hub> Learner for Service<H> {
         Ok(Response::new(wire::welcome_to_pb(&welcome)))
     }
 
-    type PlayStream = Outgoing;
-
-    async fn play(&self, request: Request<Streaming<pb::Episode>>) -> Result<Response<Outgoing>, Status> {
+    async fn answer_play(&self, request: Request<Streaming<pb::Episode>>) -> Result<Response<Outgoing>, Status> {
         let open = self.streams.clone().try_acquire_owned().map_err(|_| {
             tracing::warn!("refused an episode stream: every stream is taken");
             Status::resource_exhausted("the learner has as many episode streams open as it takes; retry later")
@@ -256,7 +300,7 @@ impl<H: Hub> Learner for Service<H> {
         Ok(Response::new(Box::pin(tokio_stream::wrappers::ReceiverStream::new(out_rx))))
     }
 
-    async fn start(&self, request: Request<pb::StartRequest>) -> Result<Response<pb::StartReply>, Status> {
+    async fn answer_start(&self, request: Request<pb::StartRequest>) -> Result<Response<pb::StartReply>, Status> {
         let r = request.into_inner();
         let request = StartRequest {
             case_toml: r.case_toml,
@@ -272,20 +316,49 @@ impl<H: Hub> Learner for Service<H> {
         Ok(Response::new(pb::StartReply { experiment_id: id }))
     }
 
-    async fn stop(&self, request: Request<pb::StopRequest>) -> Result<Response<pb::StopReply>, Status> {
+    async fn answer_stop(&self, request: Request<pb::StopRequest>) -> Result<Response<pb::StopReply>, Status> {
         let status = self.hub.stop(&request.into_inner().experiment_id).await.map_err(hub_error)?;
         Ok(Response::new(pb::StopReply { status: Some(wire::status_to_pb(&status)) }))
     }
 
-    async fn status(&self, request: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
+    async fn answer_status(&self, request: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
         let id = request.into_inner().experiment_id;
         let all = self.hub.status(Some(id.as_str()).filter(|id| !id.is_empty())).map_err(hub_error)?;
         Ok(Response::new(pb::StatusReply { experiments: all.iter().map(wire::status_to_pb).collect() }))
     }
 
-    async fn list(&self, _: Request<pb::ListRequest>) -> Result<Response<pb::StatusReply>, Status> {
+    async fn answer_list(&self) -> Result<Response<pb::StatusReply>, Status> {
         let all = self.hub.status(None).map_err(hub_error)?;
         Ok(Response::new(pb::StatusReply { experiments: all.iter().map(wire::status_to_pb).collect() }))
+    }
+}
+
+#[tonic::async_trait]
+impl<H: Hub> Learner for Service<H> {
+    type PlayStream = Outgoing;
+
+    async fn join(&self, request: Request<pb::JoinRequest>) -> Result<Response<pb::JoinReply>, Status> {
+        self.observed("Join", self.answer_join(request).await)
+    }
+
+    async fn play(&self, request: Request<Streaming<pb::Episode>>) -> Result<Response<Outgoing>, Status> {
+        self.observed("Play", self.answer_play(request).await)
+    }
+
+    async fn start(&self, request: Request<pb::StartRequest>) -> Result<Response<pb::StartReply>, Status> {
+        self.observed("Start", self.answer_start(request).await)
+    }
+
+    async fn stop(&self, request: Request<pb::StopRequest>) -> Result<Response<pb::StopReply>, Status> {
+        self.observed("Stop", self.answer_stop(request).await)
+    }
+
+    async fn status(&self, request: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
+        self.observed("Status", self.answer_status(request).await)
+    }
+
+    async fn list(&self, _: Request<pb::ListRequest>) -> Result<Response<pb::StatusReply>, Status> {
+        self.observed("List", self.answer_list().await)
     }
 }
 
@@ -297,20 +370,25 @@ pub async fn serve<H: Hub>(
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
     let token = options.token.map(|t| format!("Bearer {t}"));
+    let observer = options.observer.clone();
     let authorise = move |request: Request<()>| -> Result<Request<()>, Status> {
         let Some(expected) = &token else { return Ok(request) };
-        match request.metadata().get("authorization").map(|v| v.as_bytes()) {
+        let refused = match request.metadata().get("authorization").map(|v| v.as_bytes()) {
             // In constant time: how long a guess matched must not show in the answer's time.
-            Some(given) if bool::from(given.ct_eq(expected.as_bytes())) => Ok(request),
+            Some(given) if bool::from(given.ct_eq(expected.as_bytes())) => return Ok(request),
             Some(_) => {
                 tracing::warn!("refused a call with a wrong token");
-                Err(Status::unauthenticated("wrong bearer token"))
+                Status::unauthenticated("wrong bearer token")
             }
             None => {
                 tracing::warn!("refused a call without a token");
-                Err(Status::unauthenticated("this learner needs `authorization: Bearer <token>`"))
+                Status::unauthenticated("this learner needs `authorization: Bearer <token>`")
             }
+        };
+        if let Some(observer) = &observer {
+            observer.call("unknown", code_name(refused.code()));
         }
+        Err(refused)
     };
     let (closing_tx, closing) = tokio::sync::watch::channel(false);
     let shutdown = async move {
@@ -319,7 +397,7 @@ pub async fn serve<H: Hub>(
     };
     let health_closing = closing.clone();
     let streams = std::sync::Arc::new(tokio::sync::Semaphore::new(options.max_streams));
-    let learner = LearnerServer::new(Service { hub, streams, closing })
+    let learner = LearnerServer::new(Service { hub, streams, closing, observer: options.observer })
         .max_decoding_message_size(options.max_message_bytes)
         .max_encoding_message_size(options.max_message_bytes);
     // Every service on this port needs the token; only the probe listener below answers

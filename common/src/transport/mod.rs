@@ -1,5 +1,5 @@
-//! Transports between actors and learners. Only this module knows about the wire format
-//! (prost types), tonic and iceoryx2.
+//! Transports between actors and learners, and to the people and scrapers that watch them.
+//! Only this module knows about the wire format (prost types), tonic, iceoryx2 and axum.
 //!
 //! - [`protocol`]: the messages, as plain Rust types.
 //! - [`wire`]: the messages to and from protobuf, with every check a receiver must make.
@@ -8,10 +8,13 @@
 //! - [`grpc`]: the `Learner` gRPC service (data and control plane) across machines: a
 //!   server over any [`grpc::Hub`], and clients for actors and `learner ctl`.
 //! - [`shm`]: the same data plane over iceoryx2 shared memory on one machine.
+//! - [`http`]: the HTTP listener of a learner or an actor: Prometheus metrics, health, and
+//!   the routes a process adds (the learner's dashboard).
 //! - [`bench`]: throughput and latency of both, for `learner bench transport`.
 
 pub mod bench;
 pub mod grpc;
+pub mod http;
 pub mod mailbox;
 pub mod protocol;
 pub mod shm;

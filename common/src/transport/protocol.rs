@@ -260,6 +260,11 @@ impl InboundBudget {
     pub fn available(&self) -> usize {
         self.bytes.available_permits()
     }
+
+    /// Bytes held now by episodes the loop has not yet let go of.
+    pub fn held(&self) -> usize {
+        (self.capacity as usize).saturating_sub(self.available())
+    }
 }
 
 impl EpisodeReport {

@@ -65,8 +65,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(BenchCommand::Network { case, repeat }) => bench::network(&case, repeat),
         Command::Bench(BenchCommand::Dqn { case, steps, seeds }) => bench::dqn::run(&case, steps, seeds),
         Command::Bench(BenchCommand::Transport { repeat, json }) => bench::service::transport(repeat, json),
-        Command::Bench(BenchCommand::Ingest { episodes, actors, repeat }) => {
-            bench::service::ingest(episodes, actors, repeat)
+        Command::Bench(BenchCommand::Ingest { episodes, actors, repeat, scrape_hz }) => {
+            bench::service::ingest(episodes, actors, repeat, scrape_hz)
         }
         Command::Bench(BenchCommand::Scaling { case, warm_up, seconds, repeat, settings }) => {
             bench::service::scaling(&case, warm_up, seconds, repeat, &settings)

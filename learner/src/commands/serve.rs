@@ -47,10 +47,34 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         println!("listening on {address}");
         std::io::stdout().flush()?;
         tracing::info!(%address, tls = tls.is_some(), token = args.token.is_some(), data_dir = %args.data_dir.display(), "learner serving");
-        let shutdown = async {
+        // One stop signal ends both listeners.
+        let (stopping_tx, stopping) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
             crate::signals::stop_signal().await;
             tracing::info!("shutting down: checkpointing every experiment");
+            let _ = stopping_tx.send(true);
+        });
+        let ended = |mut stopping: tokio::sync::watch::Receiver<bool>| async move {
+            let _ = stopping.wait_for(|s| *s).await;
         };
+        if let Some(address) = &args.http_listen {
+            let listener = tokio::net::TcpListener::bind(address)
+                .await
+                .with_context(|| format!("--http-listen {address}: cannot bind"))?;
+            let address = listener.local_addr()?;
+            // The second line on stdout, for scripts and tests.
+            println!("dashboard and metrics on http://{address}");
+            std::io::stdout().flush()?;
+            let router = crate::http::router(hub.clone(), args.token.clone());
+            let shutdown = ended(stopping.clone());
+            // The listener fails alone: the gRPC service and the experiments go on.
+            tokio::spawn(async move {
+                if let Err(e) = ltlzero::transport::http::serve(listener, router, shutdown).await {
+                    tracing::error!(error = %e, "the HTTP listener failed");
+                }
+            });
+        }
+        let shutdown = ended(stopping);
         let health = match &args.health_listen {
             Some(address) => Some(
                 tokio::net::TcpListener::bind(address)
@@ -65,6 +89,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
             health,
             max_message_bytes: (args.max_message_mib as usize) << 20,
             max_streams: args.max_streams as usize,
+            observer: Some(Arc::new(crate::telemetry::CallCounter)),
         };
         grpc::serve(hub.clone(), listener, options, shutdown).await.context("the gRPC server failed")
     });

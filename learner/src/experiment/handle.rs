@@ -23,15 +23,107 @@ impl Shutdown {
     }
 }
 
-/// The loop's latest status, and a wake-up for whoever waits for the experiment to end.
+/// One moment of an experiment's course: what the dashboard's chart draws.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CoursePoint {
+    /// Training seconds so far.
+    pub seconds: f64,
+    pub episodes: u64,
+    /// The extracted policy's exact success at the last evaluation.
+    pub success_exact: f64,
+    pub episodes_per_second: f64,
+}
+
+/// An episode as the dashboard draws it: the cells it visited, in order.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeView {
+    /// (row, column) of the start and of every later cell.
+    pub cells: Vec<[usize; 2]>,
+    pub success: bool,
+    pub actor_run_id: String,
+}
+
+impl EpisodeView {
+    pub fn of(product: &Product, episode: &ltlzero::method::episode::Episode, actor: &str) -> EpisodeView {
+        let world = product.world();
+        let cell = |c| {
+            let p = world.position(c);
+            [p.row, p.col]
+        };
+        let mut cells: Vec<[usize; 2]> = episode.steps.iter().map(|s| cell(world.cell_of(s.state.world))).collect();
+        if cells.is_empty() {
+            cells.push(cell(episode.start));
+        }
+        EpisodeView { cells, success: episode.success, actor_run_id: actor.to_string() }
+    }
+}
+
+/// An experiment's course since this learner started it or resumed it: a point a second
+/// at most, thinned to every other point whenever it reaches [`Course::MAX_POINTS`], so
+/// that it stays small however long the experiment runs.
+#[derive(Default)]
+struct Course {
+    points: Vec<CoursePoint>,
+    last: Option<Instant>,
+    /// Seconds between points, doubled at each thinning.
+    spacing: f64,
+}
+
+impl Course {
+    const MAX_POINTS: usize = 512;
+
+    fn record(&mut self, status: &ExperimentStatus) {
+        let spacing = self.spacing.max(1.0);
+        let due = self.last.is_none_or(|t| t.elapsed().as_secs_f64() >= spacing);
+        let changed =
+            self.points.last().is_none_or(|p| p.episodes != status.episodes || p.success_exact != status.success_exact);
+        // Every change is due once the experiment has ended: its last point is its result.
+        if !changed || !(due || status.state != ExperimentState::Running) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        self.points.push(CoursePoint {
+            seconds: status.seconds,
+            episodes: status.episodes,
+            success_exact: status.success_exact,
+            episodes_per_second: status.episodes_per_second,
+        });
+        if self.points.len() >= Self::MAX_POINTS {
+            let kept: Vec<CoursePoint> = self.points.iter().step_by(2).cloned().collect();
+            self.points = kept;
+            self.spacing = spacing * 2.0;
+        }
+    }
+}
+
+/// The loop's latest status and course, and a wake-up for whoever waits for the
+/// experiment to end.
 pub(super) struct StatusBoard {
     status: Mutex<ExperimentStatus>,
+    course: Mutex<Course>,
+    newest_episode: Mutex<Option<EpisodeView>>,
     ended: std::sync::Condvar,
 }
 
 impl StatusBoard {
+    fn new(status: ExperimentStatus) -> StatusBoard {
+        let mut course = Course::default();
+        course.record(&status);
+        StatusBoard {
+            status: Mutex::new(status),
+            course: Mutex::new(course),
+            newest_episode: Mutex::new(None),
+            ended: std::sync::Condvar::new(),
+        }
+    }
+
+    pub(super) fn post_episode(&self, view: EpisodeView) {
+        *self.newest_episode.lock().expect("episode lock") = Some(view);
+    }
+
     pub(super) fn post(&self, status: ExperimentStatus) {
         let ended = status.state != ExperimentState::Running;
+        self.course.lock().expect("course lock").record(&status);
         *self.status.lock().expect("status lock") = status;
         if ended {
             self.ended.notify_all();
@@ -60,6 +152,16 @@ impl ExperimentHandle {
             status.reason = "the experiment loop ended unexpectedly (see the learner's log)".into();
         }
         status
+    }
+
+    /// The newest episode this learner took in, if any.
+    pub fn newest_episode(&self) -> Option<EpisodeView> {
+        self.status.newest_episode.lock().expect("episode lock").clone()
+    }
+
+    /// The experiment's course since this learner launched it, oldest first.
+    pub fn course(&self) -> Vec<CoursePoint> {
+        self.status.course.lock().expect("course lock").points.clone()
     }
 
     /// The status as soon as the experiment has ended, or after `timeout` while it runs.
@@ -110,7 +212,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     let table_entries = engine.product.states().saturating_mul(engine.spec.config.horizon);
     let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
     engine.weights_tx = Some(weights_tx);
-    let status = Arc::new(StatusBoard { status: Mutex::new(engine.status()), ended: std::sync::Condvar::new() });
+    let status = Arc::new(StatusBoard::new(engine.status()));
     let stop = Arc::new(AtomicBool::new(false));
     let shutdown = Arc::new(Shutdown::default());
     let link = ExperimentLink {

@@ -23,6 +23,7 @@ use ltlzero::transport::wire;
 use std::fs::{File, OpenOptions};
 use std::io::{BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 pub struct EpisodeLog {
     path: PathBuf,
@@ -293,11 +294,13 @@ impl EpisodeLog {
             frame(&bytes, if trained_on { 0 } else { NOT_TRAINED_ON }, &mut buffer);
         }
         // A failed sync is treated as a failed write: what the page cache held may be lost.
+        let started = Instant::now();
         let written = self
             .file
             .write_all(&buffer)
             .with_context(|| format!("{}: cannot append", self.path.display()))
             .and_then(|()| self.file.sync_data().with_context(|| format!("{}: cannot sync", self.path.display())));
+        crate::telemetry::INSTRUMENTS.log_sync_seconds.observe(started.elapsed().as_secs_f64());
         if written.is_err() {
             // Cutting frees space, so it usually works at once on a full disk.
             self.torn = self.file.set_len(self.len).is_err();

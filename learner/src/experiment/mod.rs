@@ -19,7 +19,7 @@ use crate::run_dir::{self, RunConfig};
 use anyhow::Context;
 use checkpoint::{Checkpoint, CheckpointState};
 use disk::{PendingLines, Stall};
-pub use handle::{ExperimentHandle, launch};
+pub use handle::{CoursePoint, EpisodeView, ExperimentHandle, launch};
 use handle::{Shutdown, StatusBoard};
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
@@ -172,6 +172,8 @@ struct Engine {
     checkpointed_log: Option<u64>,
     /// The experiment has ended; its checkpoint and run files are still to be written.
     end_unwritten: bool,
+    /// The newest episode played, until the loop posts it for the dashboard.
+    newest_episode: Option<EpisodeView>,
     last_publish: Instant,
     trained_since_publish: bool,
     /// When the last evaluation ended, and how long it took.
@@ -239,6 +241,7 @@ impl Engine {
             .with_context(|| format!("{}: cannot open", metrics_path.display()))?;
         let now = Instant::now();
         let mut engine = Engine {
+            newest_episode: None,
             metrics: PendingLines::new(metrics),
             held: Vec::new(),
             stall: None,
@@ -293,8 +296,10 @@ impl Engine {
         Ok(engine)
     }
 
+    /// The learner's seconds so far, over every process (the referee's excluded).
     fn seconds(&self) -> f64 {
-        self.ended_seconds.unwrap_or_else(|| self.seconds_before + self.started.elapsed().as_secs_f64())
+        let here = || self.learning.learning_seconds(self.started.elapsed().as_secs_f64());
+        self.ended_seconds.unwrap_or_else(|| self.seconds_before + here())
     }
 
     fn weights(&self) -> anyhow::Result<WeightsUpdate> {
@@ -364,6 +369,9 @@ impl Engine {
                 self.reason = format!("{e:#}");
             }
             status.post(self.status());
+            if let Some(view) = self.newest_episode.take() {
+                status.post_episode(view);
+            }
         }
         // An ended experiment was checkpointed as it ended: nothing has changed since,
         // unless episodes were logged after the end.
@@ -465,9 +473,10 @@ impl Engine {
     fn evaluate(&mut self) -> anyhow::Result<Option<StopReason>> {
         let search = &self.spec.config.training.search;
         if search.backup == Backup::Bellman {
+            // The learner's work (the policy is read off the swept tree), not the referee's.
             let clock = Instant::now();
             self.tree.sweep(search.success_reward, search.failure_value, SWEEP_PASSES);
-            self.learning.state.seconds_evaluation += clock.elapsed().as_secs_f64();
+            self.learning.state.seconds_training += clock.elapsed().as_secs_f64();
         }
         Ok(self.learning.evaluate(&self.product, &self.tree)?)
     }
@@ -626,11 +635,14 @@ impl Engine {
         let statistics = std::mem::take(&mut report.statistics);
         let origin = &report.origin;
         let lag = self.weights_version.saturating_sub(origin.weights_version);
+        let label = crate::telemetry::ExperimentLabel { experiment: self.id.clone() };
+        crate::telemetry::INSTRUMENTS.policy_lag.get_or_create(&label).observe(lag as f64);
         let accepted = self.state == ExperimentState::Running && self.accepts(report);
         if self.state == ExperimentState::Running {
             self.count(report, accepted, &statistics)?;
             self.share(&origin.actor_run_id, statistics);
             self.write_metrics_line(report)?;
+            self.newest_episode = Some(EpisodeView::of(&self.product, &report.episode, &origin.actor_run_id));
         }
         let running = self.state == ExperimentState::Running;
         let next_start = if running { self.learning.next_start() } else { None };
@@ -771,6 +783,7 @@ impl Engine {
     }
 
     fn checkpoint(&mut self) -> anyhow::Result<()> {
+        let started = Instant::now();
         self.flush_metrics()?;
         let checkpoint = Checkpoint {
             state: CheckpointState {
@@ -795,6 +808,7 @@ impl Engine {
         if let Err(e) = self.log.compact(self.log.records()) {
             tracing::warn!(experiment = %self.id, error = format!("{e:#}"), "cannot compact the episode log");
         }
+        crate::telemetry::INSTRUMENTS.checkpoint_seconds.observe(started.elapsed().as_secs_f64());
         Ok(())
     }
 

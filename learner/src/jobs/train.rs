@@ -107,21 +107,31 @@ fn progress_bar(max_episodes: usize) -> ProgressBar {
 struct Progress {
     bar: ProgressBar,
     last_log: f64,
+    max_seconds: f64,
 }
 
 impl Progress {
-    fn new(max_episodes: usize, quiet: bool) -> Progress {
-        let bar = if quiet { ProgressBar::hidden() } else { progress_bar(max_episodes) };
-        Progress { bar, last_log: if quiet { f64::INFINITY } else { 0.0 } }
+    fn new(training: &ltlzero::method::config::TrainingConfig, quiet: bool) -> Progress {
+        let bar = if quiet { ProgressBar::hidden() } else { progress_bar(training.max_episodes) };
+        Progress { bar, last_log: if quiet { f64::INFINITY } else { 0.0 }, max_seconds: training.max_seconds }
     }
 
-    fn show(&mut self, episodes: u64, successful: u64, exact: Option<f64>, seconds: f64) {
+    /// The line: successful episodes, the policy's exact success beside the optimum (where
+    /// known), episodes a second and the time budget left.
+    fn show(&mut self, episodes: u64, successful: u64, exact: Option<f64>, optimum: Option<f64>, seconds: f64) {
         self.bar.set_position(episodes);
-        let exact = exact.map_or(String::new(), |e| format!(", policy {:.1}%", 100.0 * e));
-        self.bar.set_message(format!("{successful} successful episodes{exact}"));
+        let exact = match (exact, optimum) {
+            (Some(e), Some(o)) => format!(", policy {:.1}% (optimum {:.1}%)", 100.0 * e, 100.0 * o),
+            (Some(e), None) => format!(", policy {:.1}%", 100.0 * e),
+            _ => String::new(),
+        };
+        let rate = episodes as f64 / seconds.max(1e-3);
+        let left = (self.max_seconds - seconds).max(0.0);
+        let left = if self.max_seconds.is_finite() { format!(", {left:.0} s left") } else { String::new() };
+        self.bar.set_message(format!("{successful} successful{exact}, {rate:.1} episodes/s{left}"));
         if self.bar.is_hidden() && seconds - self.last_log >= 5.0 {
             self.last_log = seconds;
-            tracing::info!(episode = episodes, successful, seconds = format!("{seconds:.1}"), "training{exact}");
+            tracing::info!(episode = episodes, successful, seconds = format!("{seconds:.1}"), "training{exact}{left}");
         }
     }
 }
@@ -138,13 +148,13 @@ fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
     let mut metrics = std::io::BufWriter::new(
         std::fs::File::create(out.join("metrics.jsonl")).with_context(|| format!("{}: cannot write", out.display()))?,
     );
-    let mut progress = Progress::new(config.training.max_episodes, *quiet);
+    let mut progress = Progress::new(&config.training, *quiet);
     let mut successes = 0;
     let mut write_error = None;
     let (model, outcome) =
         train(&product, config.horizon, config.semantics, &config.training, &mut |record: &EpisodeRecord| {
             successes += u64::from(record.success);
-            progress.show(record.episode as u64, successes, record.success_exact, record.seconds);
+            progress.show(record.episode as u64, successes, record.success_exact, None, record.seconds);
             if let Err(e) = serde_json::to_writer(&mut metrics, record)
                 .map_err(anyhow::Error::from)
                 .and_then(|()| Ok(writeln!(metrics)?))
@@ -285,11 +295,12 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
     if !quiet {
         tracing::info!(experiment = %experiment_id, actors, "training with local actors over shared memory");
     }
-    let mut progress = Progress::new(config.training.max_episodes, *quiet);
+    let mut progress = Progress::new(&config.training, *quiet);
     let started = Instant::now();
     let result = loop {
         let status = handle.status_within(Duration::from_millis(20));
-        progress.show(status.episodes, status.successful_episodes, Some(status.success_exact), status.seconds);
+        let optimum = Some(status.optimum);
+        progress.show(status.episodes, status.successful_episodes, Some(status.success_exact), optimum, status.seconds);
         if status.state != ExperimentState::Running {
             break Ok(status);
         }

@@ -50,13 +50,15 @@ pub fn transport(repeat: usize, json: bool) -> anyhow::Result<()> {
 }
 
 /// Feeds the learner loop small episodes from `actors` simulated actors (each with the
-/// usual credits), training and evaluation off: the ingest path alone.
-pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<()> {
-    use crate::experiment::{self, LoopOptions, SpecFile};
-    use ltlzero::method::config::RunConfig;
-    use ltlzero::method::episode::{Episode, EpisodeStep};
-    use ltlzero::method::search::NodeDelta;
-    use ltlzero::transport::protocol::*;
+/// usual credits), training and evaluation off: the ingest path alone, through a real
+/// hub. With `scrape_hz` > 0, every round runs twice, alone and with `/metrics` fetched
+/// over HTTP that many times a second, and the ratio of the medians is printed: what
+/// watching costs the loop.
+pub fn ingest(episodes: usize, actors: usize, repeat: usize, scrape_hz: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (0.0..=1000.0).contains(&scrape_hz),
+        "--scrape-hz {scrape_hz}: from 0 (no scraping) to 1000 a second"
+    );
     let case = load_case(Path::new("cases/office_world.toml"))?;
     let settings: Vec<(String, String)> = [
         ("slip", "0.8"),
@@ -69,94 +71,156 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize) -> anyhow::Result<(
     .iter()
     .map(|(k, v)| (k.to_string(), v.to_string()))
     .collect();
-    let config = RunConfig::build(&case, &settings).map_err(anyhow::Error::msg)?;
-    let product = config.product(&case)?;
-    let mut rates = Vec::new();
+    let modes: &[bool] = if scrape_hz > 0.0 { &[false, true] } else { &[false] };
+    let (mut alone, mut scraped) = (Vec::new(), Vec::new());
     for round in 0..repeat.max(1) {
-        let dir = std::env::temp_dir().join(format!("ltlzero-ingest-{}-{round}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir)?;
-        let spec = SpecFile {
-            experiment_id: format!("ingest{round}"),
-            case_name: case.name.clone(),
-            case_toml: case.source.clone(),
-            config: config.clone(),
-        };
-        let handle = experiment::launch(&dir, spec, LoopOptions::default())?;
-        let runtime = tokio::runtime::Runtime::new()?;
-        let per_actor = episodes / actors.max(1);
-        let seconds = runtime.block_on(async {
-            let started = Instant::now();
-            let mut tasks = Vec::new();
-            for a in 0..actors.max(1) {
-                let link = handle.link.clone();
-                let first = product.start(0);
-                tasks.push(tokio::spawn(async move {
-                    let run = format!("sim{a}");
-                    let (reply, answer) = tokio::sync::oneshot::channel();
-                    let join = JoinRequest { experiment_id: None, actor_run_id: run.clone() };
-                    link.inbound.send(Inbound::Join { request: join, reply }).await.ok()?;
-                    let welcome = answer.await.ok()?.ok()?;
-                    let mut starts: Vec<usize> = welcome.starts;
-                    let mut pending = std::collections::VecDeque::new();
-                    for sequence in 0..per_actor as u64 {
-                        while starts.is_empty() {
-                            let answer: tokio::sync::oneshot::Receiver<Result<Ack, String>> = pending.pop_front()?;
-                            starts.extend(answer.await.ok()?.ok()?.next_start);
-                        }
-                        let start = starts.pop().expect("a credit");
-                        let state = ltlzero::product::ProductState { world: first.world, dfa: first.dfa };
-                        let step = EpisodeStep { state, remaining: 5, policy: [0.25; 4] };
-                        let delta = NodeDelta {
-                            key: 0,
-                            expansion: Some(ltlzero::method::search::Expansion { prior: [0.25; 4], leaf_value: 0.5 }),
-                            visits: [1, 0, 0, 0],
-                            value_sum: [0.5, 0.0, 0.0, 0.0],
-                            successors: Vec::new(),
-                        };
-                        let report = EpisodeReport {
-                            origin: EpisodeOrigin {
-                                experiment_id: link.experiment_id.clone(),
-                                actor_run_id: run.clone(),
-                                sequence,
-                                weights_version: 0,
-                            },
-                            episode: Episode {
-                                start,
-                                steps: vec![step; 5],
-                                success: false,
-                                search_steps: 100,
-                                expansions: 5,
-                            },
-                            statistics: vec![delta; 5],
-                        };
-                        pending.push_back(link.send_episode(Box::new(report)).await.ok()?);
-                    }
-                    for answer in pending {
-                        answer.await.ok()?.ok()?;
-                    }
-                    Some(())
-                }));
-            }
-            for task in tasks {
-                task.await?.ok_or_else(|| anyhow::anyhow!("a simulated actor was refused"))?;
-            }
-            anyhow::Ok(started.elapsed().as_secs_f64())
-        })?;
-        // After the loop has ended, the status holds its last batch too.
-        handle.shutdown();
-        let done = handle.status().episodes;
-        let _ = std::fs::remove_dir_all(&dir);
-        anyhow::ensure!(done as usize == per_actor * actors.max(1), "{done} episodes counted");
-        let rate = done as f64 / seconds;
-        println!("round {round}: {done} episodes in {seconds:.2} s: {rate:.0} episodes/s");
-        rates.push(rate);
+        for &scrape in modes {
+            let rate = ingest_round(&case, &settings, episodes, actors, scrape.then_some(scrape_hz))?;
+            let how = if scrape { format!(", /metrics scraped {scrape_hz} times a second") } else { String::new() };
+            println!("round {round}: {rate:.0} episodes/s{how}");
+            if scrape { scraped.push(rate) } else { alone.push(rate) }
+        }
     }
     println!(
         "ingest: median {:.0} episodes/s ({actors} simulated actors, 5-step episodes with 5 statistics nodes, log synced per batch)",
-        median(&rates)
+        median(&alone)
     );
+    if !scraped.is_empty() {
+        let with = median(&scraped);
+        println!(
+            "ingest with /metrics scraped {scrape_hz} times a second: median {with:.0} episodes/s, {:.3} of the rate alone",
+            with / median(&alone)
+        );
+    }
     Ok(())
+}
+
+/// One round of [`ingest`]: episodes/s, with a scraper at `scrape_hz` if given.
+fn ingest_round(
+    case: &ltlzero::world::Case,
+    settings: &[(String, String)],
+    episodes: usize,
+    actors: usize,
+    scrape_hz: Option<f64>,
+) -> anyhow::Result<f64> {
+    use crate::experiment::LoopOptions;
+    use crate::hub::{HubLimits, LearnerHub};
+    use ltlzero::method::episode::{Episode, EpisodeStep};
+    use ltlzero::method::search::NodeDelta;
+    use ltlzero::transport::grpc::Hub;
+    use ltlzero::transport::protocol::*;
+    let dir = std::env::temp_dir().join(format!("ltlzero-ingest-{}-{}", std::process::id(), rand::random::<u32>()));
+    let limits = HubLimits { experiments: 1, starting: 1, table_entries: usize::MAX };
+    let hub = std::sync::Arc::new(LearnerHub::open(dir.clone(), LoopOptions::default(), limits)?);
+    let request =
+        StartRequest { case_toml: case.source.clone(), case_name: case.name.clone(), settings: settings.to_vec() };
+    let id = hub.start(request).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let link = hub.route(Some(&id)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let product = ltlzero::product::Product::of_case(case)?;
+    let runtime = tokio::runtime::Runtime::new()?;
+    let per_actor = episodes / actors.max(1);
+    let seconds = runtime.block_on(async {
+        let stop_scraping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let scraper = match scrape_hz {
+            Some(hz) => {
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                let address = listener.local_addr()?;
+                let router = crate::http::router(hub.clone(), None);
+                tokio::spawn(ltlzero::transport::http::serve(listener, router, std::future::pending()));
+                let stop = stop_scraping.clone();
+                Some(std::thread::spawn(move || scrape(address, hz, &stop)))
+            }
+            None => None,
+        };
+        let started = Instant::now();
+        let mut tasks = Vec::new();
+        for a in 0..actors.max(1) {
+            let link = link.clone();
+            let first = product.start(0);
+            tasks.push(tokio::spawn(async move {
+                let run = format!("sim{a}");
+                let (reply, answer) = tokio::sync::oneshot::channel();
+                let join = JoinRequest { experiment_id: None, actor_run_id: run.clone() };
+                link.inbound.send(Inbound::Join { request: join, reply }).await.ok()?;
+                let welcome = answer.await.ok()?.ok()?;
+                let mut starts: Vec<usize> = welcome.starts;
+                let mut pending = std::collections::VecDeque::new();
+                for sequence in 0..per_actor as u64 {
+                    while starts.is_empty() {
+                        let answer: tokio::sync::oneshot::Receiver<Result<Ack, String>> = pending.pop_front()?;
+                        starts.extend(answer.await.ok()?.ok()?.next_start);
+                    }
+                    let start = starts.pop().expect("a credit");
+                    let state = ltlzero::product::ProductState { world: first.world, dfa: first.dfa };
+                    let step = EpisodeStep { state, remaining: 5, policy: [0.25; 4] };
+                    let delta = NodeDelta {
+                        key: 0,
+                        expansion: Some(ltlzero::method::search::Expansion { prior: [0.25; 4], leaf_value: 0.5 }),
+                        visits: [1, 0, 0, 0],
+                        value_sum: [0.5, 0.0, 0.0, 0.0],
+                        successors: Vec::new(),
+                    };
+                    let report = EpisodeReport {
+                        origin: EpisodeOrigin {
+                            experiment_id: link.experiment_id.clone(),
+                            actor_run_id: run.clone(),
+                            sequence,
+                            weights_version: 0,
+                        },
+                        episode: Episode {
+                            start,
+                            steps: vec![step; 5],
+                            success: false,
+                            search_steps: 100,
+                            expansions: 5,
+                        },
+                        statistics: vec![delta; 5],
+                    };
+                    pending.push_back(link.send_episode(Box::new(report)).await.ok()?);
+                }
+                for answer in pending {
+                    answer.await.ok()?.ok()?;
+                }
+                Some(())
+            }));
+        }
+        for task in tasks {
+            task.await?.ok_or_else(|| anyhow::anyhow!("a simulated actor was refused"))?;
+        }
+        let seconds = started.elapsed().as_secs_f64();
+        stop_scraping.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(scraper) = scraper {
+            let scrapes = scraper.join().map_err(|_| anyhow::anyhow!("the scraper panicked"))??;
+            anyhow::ensure!(scrapes > 0, "the scraper fetched /metrics no time");
+        }
+        anyhow::Ok(seconds)
+    })?;
+    // After the loop has ended, the status holds its last batch too.
+    hub.shutdown();
+    let done = hub.status(Some(&id)).map_err(|e| anyhow::anyhow!("{e}"))?[0].episodes;
+    let _ = std::fs::remove_dir_all(&dir);
+    anyhow::ensure!(done as usize == per_actor * actors.max(1), "{done} episodes counted");
+    Ok(done as f64 / seconds)
+}
+
+/// Fetches `/metrics` from `address` `hz` times a second until `stop`; returns how often.
+fn scrape(address: std::net::SocketAddr, hz: f64, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<u64> {
+    use std::io::{Read, Write};
+    let mut scrapes = 0;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let mut stream = std::net::TcpStream::connect(address)?;
+        stream.write_all(b"GET /metrics HTTP/1.1\r\nhost: bench\r\nconnection: close\r\n\r\n")?;
+        let mut answer = Vec::new();
+        stream.read_to_end(&mut answer)?;
+        anyhow::ensure!(
+            answer.starts_with(b"HTTP/1.1 200"),
+            "/metrics answered {:?}",
+            String::from_utf8_lossy(&answer[..answer.len().min(40)])
+        );
+        scrapes += 1;
+        std::thread::sleep(Duration::from_secs_f64(1.0 / hz));
+    }
+    Ok(scrapes)
 }
 
 /// One measurement of `bench scaling`: per second, over the measured window.

@@ -92,7 +92,8 @@ impl Suite<'_> {
              possible at that T), computed **exactly** by the solver's policy evaluation; the estimate from \
              1000 sampled runs follows in parentheses. The optimum is the exact finite-horizon optimum, the \
              ceiling of every policy. \"Time\" is the time until the policy first met the target — every valid \
-             start solved (p = 1) or 98% of the optimum (p = 0.8) — or — when it never did.\n"
+             start solved (p = 1) or 98% of the optimum (p = 0.8) — or — when it never did; no contender's \
+             time counts the referee's work (the optimum, the exact checks of its policy).\n"
         );
         let _ = writeln!(
             out,

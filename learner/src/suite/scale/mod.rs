@@ -16,10 +16,16 @@ use crate::cli::{FamilyArg, PresetArg, ScaleArgs};
 use anyhow::Context;
 use ltlzero::baseline::Budget;
 use ltlzero::generate::{GenerateSpec, generate};
+use ltlzero::product::Product;
 
 /// Who plays every world.
 const CONTENDERS: [Contender; 5] =
     [Contender::OursBest, Contender::Csrl, Contender::Crm, Contender::Model, Contender::Dqn];
+
+/// DQN plays a world only if scoring its greedy policy exactly — one network query per
+/// product state and moves left, at every one of its checks — stays within this many
+/// queries a check (10×10 worlds; at 25×25 a check takes minutes on two cores).
+pub const DQN_MAX_QUERIES: usize = 1 << 17;
 
 /// The sides of the full suite and of `--quick`.
 const SIZES: [usize; 4] = [10, 25, 50, 100];
@@ -88,8 +94,13 @@ pub fn run(args: &ScaleArgs) -> anyhow::Result<()> {
             });
         }
     }
-    let tasks: Vec<(&Task, Contender)> =
-        worlds.iter().flat_map(|w| CONTENDERS.iter().map(move |&c| (&w.task, c))).collect();
+    let mut tasks: Vec<(&Task, Contender)> = Vec::new();
+    for world in &worlds {
+        let product = Product::of_case(&world.task.case)
+            .with_context(|| format!("{}: cannot build its product", world.task.case.name))?;
+        let dqn_fits = product.states().saturating_mul(world.task.train_horizon) <= DQN_MAX_QUERIES;
+        tasks.extend(CONTENDERS.iter().filter(|&&c| c != Contender::Dqn || dqn_fits).map(|&c| (&world.task, c)));
+    }
     let budget_of = |task: &Task| {
         worlds.iter().find(|w| w.task.id == task.id).map_or(args.seconds.unwrap_or(0.0), |w| w.budget_seconds)
     };

@@ -64,8 +64,15 @@ impl Suite<'_> {
              valid starts (those from which success is possible), computed by the solver's policy \
              evaluation; the optimum is the exact finite-horizon optimum. Time and simulator calls are those \
              until the target was first met (— when it never was); our search steps are simulator calls. \
-             Peak memory is the learner process's and its actor processes' (sampled every 100 ms, beside \
-             the process's own exact peak); disk is what the run directory holds once saved.\n"
+             Peak memory is the resident memory of the suite's process and its actor processes while the \
+             contender learned (sampled every 100 ms, beside the process's own exact peak): an upper bound, \
+             since one process plays every cell and its allocator keeps memory that an earlier cell freed. \
+             Disk is what the run directory holds once saved. No contender's time counts the referee's \
+             work (the optimum, the exact checks of its policy): on the 50×50 worlds each check of ours \
+             takes seconds. DQN plays \
+             only the worlds where scoring its greedy policy exactly stays within {} network queries a check \
+             (one per product state and moves left, at each of its checks); elsewhere it is \"not run\".\n",
+            super::DQN_MAX_QUERIES
         );
         self.success_table(&mut out);
         self.cost_table(&mut out);
@@ -104,7 +111,7 @@ impl Suite<'_> {
             let Some(first) = self.any(world) else { continue };
             let mut line = format!("| {} | {} |{}", world.family, world.size, lead(world, first));
             for &c in &CONTENDERS {
-                let _ = write!(line, " {} |", self.get(world, c).map_or(String::new(), cell));
+                let _ = write!(line, " {} |", self.get(world, c).map_or("not run".to_string(), cell));
             }
             let _ = writeln!(out, "{line}");
         }

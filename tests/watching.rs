@@ -1,0 +1,339 @@
+//! Watching a learner as a service is watched: its `/metrics` and dashboard
+//! (`learner serve --http-listen`), the actors' `/metrics` (`actor run --http-listen`), a
+//! real Prometheus scraping them, and a real headless browser loading the page. Prometheus
+//! and Chromium are Debian's packages, which .ci/run installs; elsewhere those tests skip.
+
+use ltlzero_tests::{Spawned, binary, case_path, command, free_port, in_ci, scratch_dir, wait_until, workspace};
+use serde_json::Value;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::Path;
+use std::process::Stdio;
+use std::sync::Mutex;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+const TOKEN: &str = "watch-token";
+
+/// A stochastic case that keeps training until stopped.
+const LONG: &[&str] = &["slip=0.8", "horizon=100", "target_fraction=1", "max_seconds=120"];
+
+/// `learner serve` with the dashboard on: the process, its gRPC port and its HTTP address.
+fn serve(data_dir: &Path) -> (Spawned, u16, String) {
+    let mut learner = Spawned::spawn(
+        command("learner")
+            .args(["serve", "--listen", "127.0.0.1:0", "--http-listen", "127.0.0.1:0", "--data-dir"])
+            .arg(data_dir)
+            .env("LTLZERO_TOKEN", TOKEN)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    );
+    let mut lines = BufReader::new(learner.0.stdout.take().unwrap()).lines();
+    let grpc = lines.next().unwrap().unwrap();
+    let http = lines.next().unwrap().unwrap();
+    let port = grpc.trim().rsplit(':').next().and_then(|p| p.parse().ok()).unwrap_or_else(|| panic!("{grpc:?}"));
+    let address = http.trim().rsplit("http://").next().unwrap().to_string();
+    (learner, port, address)
+}
+
+/// An actor serving its metrics on `metrics_port`.
+fn actor(port: u16, metrics_port: u16) -> Spawned {
+    Spawned::spawn(
+        std::process::Command::new(binary("actor"))
+            .args(["run", "--learner", &format!("http://127.0.0.1:{port}")])
+            .args(["--http-listen", &format!("127.0.0.1:{metrics_port}")])
+            .env("LTLZERO_TOKEN", TOKEN)
+            .env("RAYON_NUM_THREADS", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    )
+}
+
+/// `learner ctl ARGS`'s output, which must succeed.
+fn ctl_text(port: u16, args: &[&str]) -> String {
+    let out = command("learner")
+        .args(["ctl", "--learner", &format!("http://127.0.0.1:{port}")])
+        .args(args)
+        .env("LTLZERO_TOKEN", TOKEN)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// `learner ctl status ID --json`.
+fn status(port: u16, id: &str) -> Value {
+    serde_json::from_str(&ctl_text(port, &["status", id, "--json"])).unwrap()
+}
+
+fn start(port: u16, case: &str) -> String {
+    let mut c = command("learner");
+    c.args(["ctl", "--learner", &format!("http://127.0.0.1:{port}"), "start"]).arg(case_path(case));
+    for s in LONG {
+        c.args(["--set", s]);
+    }
+    let out = c.env("LTLZERO_TOKEN", TOKEN).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().lines().last().unwrap().to_string()
+}
+
+/// One HTTP/1.1 request: the status code and the body.
+fn http(address: &str, method: &str, path: &str, token: Option<&str>, body: &[u8]) -> (u16, String) {
+    request(address, method, path, token, body.len(), body)
+}
+
+/// A request whose header declares `length` bytes of body, of which `body` is sent.
+fn request(address: &str, method: &str, path: &str, token: Option<&str>, length: usize, body: &[u8]) -> (u16, String) {
+    let mut stream = std::net::TcpStream::connect(address).unwrap_or_else(|e| panic!("{address}: {e}"));
+    let auth = token.map_or(String::new(), |t| format!("authorization: Bearer {t}\r\n"));
+    let head = format!(
+        "{method} {path} HTTP/1.1\r\nhost: {address}\r\n{auth}content-type: application/json\r\ncontent-length: {length}\r\nconnection: close\r\n\r\n"
+    );
+    stream.write_all(head.as_bytes()).unwrap();
+    stream.write_all(body).unwrap();
+    let mut answer = Vec::new();
+    let _ = stream.read_to_end(&mut answer);
+    let answer = String::from_utf8_lossy(&answer).to_string();
+    let code = answer.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or_else(|| panic!("{answer:?}"));
+    let body = answer.split_once("\r\n\r\n").map_or(String::new(), |(_, b)| b.to_string());
+    (code, body)
+}
+
+/// The value of the sample `name{labels…}` whose labels contain `with`, from OpenMetrics text.
+fn sample(text: &str, name: &str, with: &str) -> Option<f64> {
+    text.lines()
+        .filter(|l| l.starts_with(&format!("{name}{{")) || l.starts_with(&format!("{name} ")))
+        .find(|l| l.contains(with))
+        .and_then(|l| l.rsplit(' ').next()?.parse().ok())
+}
+
+#[test]
+fn metrics_and_the_dashboard_answer_for_a_served_experiment_and_refuse_bad_requests() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch_dir("watch-api");
+    let (_learner, port, web) = serve(&dir);
+    let id = start(port, "sequential_delivery_0");
+    let actor_ports = [free_port(), free_port()];
+    let _actors: Vec<Spawned> = actor_ports.iter().map(|&p| actor(port, p)).collect();
+    wait_until(60.0, "episodes from both actors", || {
+        let s = status(port, &id);
+        s["episodes"].as_u64().unwrap() >= 10 && s["actors"] == 2
+    });
+
+    // /metrics needs no token and says what ctl status says.
+    let (code, text) = http(&web, "GET", "/metrics", None, b"");
+    assert_eq!(code, 200, "{text}");
+    let with = format!("experiment=\"{id}\"");
+    let episodes = sample(&text, "ltlzero_episodes_total", &with).expect("ltlzero_episodes_total");
+    assert!(episodes >= 10.0, "{episodes}");
+    assert_eq!(sample(&text, "ltlzero_actors", &with), Some(2.0), "{text}");
+    assert!(sample(&text, "ltlzero_optimum_ratio", &with).is_some_and(|v| v > 0.9));
+    assert!(sample(&text, "ltlzero_grpc_requests_total", "method=\"Start\",code=\"ok\"") == Some(1.0), "{text}");
+    assert!(sample(&text, "ltlzero_episode_log_sync_seconds_count", "").is_some_and(|n| n >= 1.0), "{text}");
+    assert!(text.trim_end().ends_with("# EOF"), "OpenMetrics text ends with # EOF");
+    for &p in &actor_ports {
+        let (code, text) = http(&format!("127.0.0.1:{p}"), "GET", "/metrics", None, b"");
+        assert_eq!(code, 200);
+        assert!(sample(&text, "ltlzero_actor_episodes_total", "").is_some_and(|n| n >= 1.0), "{text}");
+        assert!(sample(&text, "ltlzero_actor_search_steps_total", "").is_some_and(|n| n > 0.0), "{text}");
+    }
+
+    // The dashboard's API needs the token.
+    assert_eq!(http(&web, "GET", "/api/experiments", None, b"").0, 401);
+    assert_eq!(http(&web, "GET", "/api/experiments", Some("wrong"), b"").0, 401);
+    let (code, body) = http(&web, "GET", "/api/experiments", Some(TOKEN), b"");
+    assert_eq!(code, 200, "{body}");
+    let all: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(all[0]["experiment_id"], id.as_str(), "{body}");
+    let (code, body) = http(&web, "GET", &format!("/api/experiments/{id}"), Some(TOKEN), b"");
+    assert_eq!(code, 200, "{body}");
+    let one: Value = serde_json::from_str(&body).unwrap();
+    assert!(!one["course"].as_array().unwrap().is_empty(), "{body}");
+    assert!(one["newest_episode"]["cells"].as_array().is_some_and(|c| !c.is_empty()), "{body}");
+    let (code, body) = http(&web, "GET", &format!("/api/experiments/{id}/map"), Some(TOKEN), b"");
+    assert_eq!(code, 200, "{body}");
+    let map: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(map["cells"].as_array().unwrap().len(), map["rows"].as_u64().unwrap() as usize);
+
+    // Bad requests are refused, by the listener alone.
+    assert_eq!(http(&web, "GET", "/no/such/page", Some(TOKEN), b"").0, 404);
+    assert_eq!(http(&web, "GET", "/api/experiments/e0", Some(TOKEN), b"").0, 404);
+    let malformed = http(&web, "POST", "/api/experiments", Some(TOKEN), b"{\"case_toml\": ");
+    assert!((400..500).contains(&malformed.0), "{malformed:?}");
+    let not_a_case = http(&web, "POST", "/api/experiments", Some(TOKEN), br#"{"case_toml": "map = 3"}"#);
+    assert_eq!(not_a_case.0, 400, "{not_a_case:?}");
+    // A body past the 1 MiB limit is refused as soon as the limit is passed, not read whole.
+    let past_the_limit = vec![b' '; (1 << 20) + 1];
+    assert_eq!(request(&web, "POST", "/api/experiments", Some(TOKEN), 2 << 20, &past_the_limit).0, 413);
+    let running = status(port, &id);
+    assert_eq!(running["state"], "running", "the experiment goes on: {running}");
+
+    // Stop from the dashboard's API; ctl status agrees.
+    let (code, body) = http(&web, "POST", &format!("/api/experiments/{id}/stop"), Some(TOKEN), b"");
+    assert_eq!(code, 200, "{body}");
+    assert_eq!(status(port, &id)["state"], "stopped");
+    assert_eq!(http(&web, "GET", "/healthz", None, b"").0, 200);
+}
+
+/// A tool of Debian's that CI installs; `None` (and a note) elsewhere when it is missing.
+fn tool(name: &str) -> Option<std::path::PathBuf> {
+    let found = std::env::var_os("PATH")
+        .and_then(|paths| std::env::split_paths(&paths).map(|p| p.join(name)).find(|p| p.is_file()));
+    if found.is_none() {
+        assert!(!in_ci(), "{name} is missing: .ci/run installs it (apt-get install {name})");
+        eprintln!("skipped: {name} is not installed (apt-get install {name})");
+    }
+    found
+}
+
+/// Prometheus's answer to an instant query: (labels, value) per series.
+fn query(prometheus: &str, expression: &str) -> Vec<(Value, f64)> {
+    let encoded: String = expression
+        .bytes()
+        .map(|b| if b.is_ascii_alphanumeric() || b == b'_' { (b as char).to_string() } else { format!("%{b:02X}") })
+        .collect();
+    // Until Prometheus listens, it has nothing to say.
+    if std::net::TcpStream::connect(prometheus).is_err() {
+        return Vec::new();
+    }
+    let (code, body) = http(prometheus, "GET", &format!("/api/v1/query?query={encoded}"), None, b"");
+    assert_eq!(code, 200, "{body}");
+    let answer: Value = serde_json::from_str(&body).unwrap();
+    answer["data"]["result"]
+        .as_array()
+        .map(|series| {
+            series.iter().map(|s| (s["metric"].clone(), s["value"][1].as_str().unwrap().parse().unwrap())).collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_real_prometheus_scrapes_the_learner_and_its_actors() {
+    let Some(prometheus) = tool("prometheus") else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch_dir("watch-prometheus");
+    let (_learner, port, web) = serve(&dir.join("learner"));
+    let id = start(port, "sequential_delivery_0");
+    let actor_ports = [free_port(), free_port()];
+    let _actors: Vec<Spawned> = actor_ports.iter().map(|&p| actor(port, p)).collect();
+    let targets: Vec<String> = actor_ports.iter().map(|p| format!("'127.0.0.1:{p}'")).collect();
+    let config = format!(
+        "global:\n  scrape_interval: 1s\n  evaluation_interval: 1s\nscrape_configs:\n  - job_name: learner\n    \
+         static_configs:\n      - targets: ['{web}']\n  - job_name: actors\n    static_configs:\n      - targets: [{}]\n",
+        targets.join(", ")
+    );
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("prometheus.yml"), config).unwrap();
+    let listen = format!("127.0.0.1:{}", free_port());
+    let _prometheus = Spawned::spawn(
+        std::process::Command::new(prometheus)
+            .arg(format!("--config.file={}", dir.join("prometheus.yml").display()))
+            .arg(format!("--storage.tsdb.path={}", dir.join("tsdb").display()))
+            .arg(format!("--web.listen-address={listen}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    let episodes = |expression: &str| query(&listen, expression).first().map(|s| s.1);
+    let selector = format!("ltlzero_episodes_total{{experiment=\"{id}\"}}");
+    wait_until(90.0, "Prometheus to scrape episodes", || episodes(&selector).is_some_and(|n| n > 0.0));
+    let first = episodes(&selector).unwrap();
+    wait_until(60.0, "the scraped episodes to grow", || episodes(&selector).is_some_and(|n| n > first));
+    wait_until(30.0, "two actors in the scraped figures", || {
+        episodes(&format!("ltlzero_actors{{experiment=\"{id}\"}}")) == Some(2.0)
+    });
+    wait_until(30.0, "both actors' own metrics", || {
+        query(&listen, "ltlzero_actor_episodes_total").iter().filter(|s| s.1 > 0.0).count() == 2
+    });
+    // Once stopped, the figures stand still: the scraped success is ctl's.
+    ctl_text(port, &["stop", &id]);
+    let stopped = status(port, &id);
+    let exact = stopped["success_exact"].as_f64().unwrap();
+    let success = format!("ltlzero_success_exact_ratio{{experiment=\"{id}\"}}");
+    wait_until(30.0, "the scraped success to be ctl's", || {
+        episodes(&format!("ltlzero_experiment_running{{experiment=\"{id}\"}}")) == Some(0.0)
+            && episodes(&success).is_some_and(|v| (v - exact).abs() < 1e-9)
+    });
+    // Every metric the Grafana dashboard graphs is one the processes expose.
+    let (_, learner_text) = http(&web, "GET", "/metrics", None, b"");
+    let (_, actor_text) = http(&format!("127.0.0.1:{}", actor_ports[0]), "GET", "/metrics", None, b"");
+    let grafana = std::fs::read_to_string(workspace().join("deploy/monitoring/grafana-dashboard.json")).unwrap();
+    let names = metric_names(&grafana);
+    assert!(names.len() >= 8, "{names:?}");
+    for name in names {
+        let exposed = |text: &str| {
+            text.lines().any(|l| l.starts_with(&format!("{name}{{")) || l.starts_with(&format!("{name} ")))
+        };
+        assert!(exposed(&learner_text) || exposed(&actor_text), "the dashboard graphs {name}, which nothing exposes");
+    }
+}
+
+/// The `ltlzero_…` names in a text (the Grafana dashboard's queries), histogram suffixes kept.
+fn metric_names(text: &str) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    let mut rest = text;
+    while let Some(at) = rest.find("ltlzero_") {
+        let tail = &rest[at..];
+        let end = tail.find(|c: char| !(c.is_ascii_alphanumeric() || c == '_')).unwrap_or(tail.len());
+        let name = tail[..end].to_string();
+        if !names.contains(&name) {
+            names.push(name);
+        }
+        rest = &tail[end..];
+    }
+    names
+}
+
+/// The DOM of `url` after its scripts ran for a few seconds, in headless Chromium.
+fn rendered(chromium: &Path, url: &str, screenshot: Option<&Path>) -> String {
+    let mut c = std::process::Command::new(chromium);
+    c.args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--virtual-time-budget=6000"]);
+    c.arg(format!(
+        "--user-data-dir={}",
+        std::env::temp_dir().join(format!("chromium-{}", std::process::id())).display()
+    ));
+    match screenshot {
+        Some(path) => c.arg("--window-size=1300,1000").arg(format!("--screenshot={}", path.display())),
+        None => c.arg("--dump-dom"),
+    };
+    let out = c.arg(url).stderr(Stdio::null()).output().unwrap();
+    assert!(out.status.success(), "chromium failed on {url}");
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// The number in `data-count="N"` of the chart's point counter.
+fn chart_points(dom: &str) -> usize {
+    let at = dom.find("data-count=\"").expect("the chart's point counter") + "data-count=\"".len();
+    dom[at..].split('"').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_headless_browser_shows_the_experiment_its_actors_and_a_growing_chart() {
+    let Some(chromium) = tool("chromium") else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch_dir("watch-browser");
+    let (_learner, port, web) = serve(&dir);
+    let id = start(port, "office_world");
+    let _actors: Vec<Spawned> = [free_port(), free_port()].iter().map(|&p| actor(port, p)).collect();
+    wait_until(60.0, "episodes from both actors", || status(port, &id)["actors"] == 2);
+    let page = format!("http://{web}/#token={TOKEN}");
+    let first = rendered(&chromium, &page, None);
+    assert!(first.contains(&id), "the page lists the experiment");
+    assert_eq!(first.matches("class=\"actor\"").count(), 2, "both actors in the table");
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let second = rendered(&chromium, &page, None);
+    assert!(
+        chart_points(&second) > chart_points(&first),
+        "the chart grows: {} then {}",
+        chart_points(&first),
+        chart_points(&second)
+    );
+    let artifacts = workspace().join("target/test-artifacts");
+    std::fs::create_dir_all(&artifacts).unwrap();
+    let shot = artifacts.join("dashboard.png");
+    rendered(&chromium, &page, Some(&shot));
+    assert!(std::fs::metadata(&shot).is_ok_and(|m| m.len() > 10_000), "a screenshot of the page");
+    // Without the token the page gets no data: it asks for the token instead.
+    let locked = rendered(&chromium, &format!("http://{web}/"), None);
+    assert!(!locked.contains(&id), "the page without the token shows no experiment");
+    assert!(locked.contains("the token is missing or wrong"), "it says why");
+    ctl_text(port, &["stop", &id]);
+}
