@@ -182,6 +182,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 pause(Duration::from_secs(1));
             }
             Err(LinkError::Refused(reason)) => anyhow::bail!("the learner refused this actor: {reason}"),
+            // Joined too late, as a local actor of a short `learner train` run may: done.
+            Err(LinkError::Ended(reason)) if args.exit_when_done || args.experiment.is_some() => {
+                tracing::info!(%reason, "nothing to play");
+                return Ok(());
+            }
+            Err(LinkError::Ended(reason)) => {
+                tracing::info!(%reason, "waiting for the next experiment");
+                pause(Duration::from_secs(1));
+            }
             Err(LinkError::NoExperiment(reason)) if args.exit_when_done => anyhow::bail!("{reason}"),
             Err(LinkError::NoExperiment(reason)) => {
                 tracing::info!(%reason, "waiting for an experiment");

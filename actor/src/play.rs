@@ -66,7 +66,9 @@ fn join(target: &Target, run_id: &str) -> Result<(Box<dyn ActorLink>, Welcome), 
                 let mut link = ShmActorLink::open(&id, run_id)?;
                 match link.join(&request(Some(id.clone()))) {
                     Ok(welcome) => return Ok((Box::new(link), welcome)),
-                    Err(LinkError::Refused(reason)) => tracing::debug!(experiment = %id, %reason, "not joined"),
+                    Err(LinkError::Refused(reason) | LinkError::Ended(reason)) => {
+                        tracing::debug!(experiment = %id, %reason, "not joined")
+                    }
                     Err(e) => return Err(e),
                 }
             }
@@ -237,7 +239,7 @@ fn ends_session(message: &ToActor) -> bool {
     match message {
         ToActor::Ack(ack) => ack.stop,
         ToActor::Weights(update) => update.last,
-        ToActor::Refused(_) => true,
+        ToActor::Refused(_) | ToActor::Ended(_) => true,
         ToActor::Welcome(_) | ToActor::Shared(_) => false,
     }
 }
@@ -335,6 +337,7 @@ impl State {
             }
             ToActor::Weights(update) => self.load(&update),
             ToActor::Refused(reason) => Err(LinkError::Refused(reason)),
+            ToActor::Ended(reason) => Err(LinkError::Ended(reason)),
             ToActor::Shared(_) | ToActor::Welcome(_) => Ok(()),
         }
     }

@@ -181,7 +181,12 @@ impl<H: Hub> Service<H> {
         let (reply, answer) = oneshot::channel();
         let gone = || Status::unavailable("the experiment has ended");
         link.inbound.send(Inbound::Join { request: join, reply }).await.map_err(|_| gone())?;
-        let welcome = answer.await.map_err(|_| gone())?.map_err(Status::failed_precondition)?;
+        let welcome = answer.await.map_err(|_| gone())?.map_err(|refusal| match refusal {
+            // An actor told so stops (or waits for the next experiment).
+            JoinRefusal::Ended(reason) => Status::failed_precondition(reason),
+            // Worth a retry later (room for another actor), as actors retry this code.
+            JoinRefusal::Refused(reason) => Status::resource_exhausted(reason),
+        })?;
         Ok(Response::new(wire::welcome_to_pb(&welcome)))
     }
 
@@ -668,7 +673,7 @@ impl From<ClientError> for super::LinkError {
                 LinkError::NoExperiment(s.message().to_string())
             }
             ClientError::Refused(s) if s.code() == tonic::Code::FailedPrecondition => {
-                LinkError::NoExperiment(s.message().to_string())
+                LinkError::Ended(s.message().to_string())
             }
             _ if e.is_transient() => LinkError::Transient(e.to_string()),
             _ => LinkError::Refused(e.to_string()),

@@ -27,7 +27,12 @@ const OPENMETRICS: &str = "application/openmetrics-text; version=1.0.0; charset=
 
 /// The listener's router: `/metrics` from `registry`, `/healthz`, the `public` routes, and
 /// the `routes` behind the token when there is one.
-pub fn router(registry: Arc<Registry>, public: Option<Router>, routes: Option<Router>, token: Option<String>) -> Router {
+pub fn router(
+    registry: Arc<Registry>,
+    public: Option<Router>,
+    routes: Option<Router>,
+    token: Option<String>,
+) -> Router {
     let open = Router::new()
         .route("/metrics", get(metrics))
         .with_state(registry)

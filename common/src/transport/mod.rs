@@ -35,6 +35,9 @@ pub enum LinkError {
     /// The learner said no (bad token, malformed episode): retrying will not help.
     #[error("the learner refused: {0}")]
     Refused(String),
+    /// The experiment ended before this actor joined it: nothing to play.
+    #[error("{0}")]
+    Ended(String),
 }
 
 /// An actor's end of either transport, as its (synchronous) episode loop uses it.

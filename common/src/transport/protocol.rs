@@ -123,6 +123,19 @@ pub enum ToActor {
     Shared(Vec<Arc<Vec<NodeDelta>>>),
     /// The learner refused a request; the reason.
     Refused(String),
+    /// The experiment had ended when the actor asked to join: nothing to play.
+    Ended(String),
+}
+
+/// Why a learner did not let an actor join.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum JoinRefusal {
+    /// The experiment has ended: not an error for an actor that was to stop with it.
+    #[error("{0}")]
+    Ended(String),
+    /// Anything else (a malformed run id, as many actors as it takes, a failure).
+    #[error("{0}")]
+    Refused(String),
 }
 
 /// `learner ctl start`: a case file's text, a name, and `--set` overrides.
@@ -207,7 +220,7 @@ pub struct ExperimentStatus {
 pub enum Inbound {
     Join {
         request: JoinRequest,
-        reply: tokio::sync::oneshot::Sender<Result<Welcome, String>>,
+        reply: tokio::sync::oneshot::Sender<Result<Welcome, JoinRefusal>>,
     },
     Episode {
         report: Box<EpisodeReport>,

@@ -397,7 +397,8 @@ pub fn serve(
                             actor.mailbox = link.mailboxes.get(&run);
                             ToActor::Welcome(Box::new(welcome))
                         }
-                        Ok(Err(reason)) => ToActor::Refused(reason),
+                        Ok(Err(JoinRefusal::Ended(reason))) => ToActor::Ended(reason),
+                        Ok(Err(JoinRefusal::Refused(reason))) => ToActor::Refused(reason),
                         Err(_) => return Ok(()),
                     };
                     if let Err(e) = actors[&run].sender.send(&wire::encode_to_actor(&run, &message)) {
@@ -636,6 +637,7 @@ impl ShmActorLink {
                     return Ok(*welcome);
                 }
                 Some(ToActor::Refused(reason)) => return Err(LinkError::Refused(reason)),
+                Some(ToActor::Ended(reason)) => return Err(LinkError::Ended(reason)),
                 _ => {}
             }
         }

@@ -483,6 +483,7 @@ pub fn encode_to_actor(actor_run_id: &str, message: &ToActor) -> Vec<u8> {
         ToActor::Weights(weights) => Kind::Weights(weights_to_pb(weights)),
         ToActor::Shared(reports) => Kind::Shared(shared_to_pb(reports)),
         ToActor::Refused(reason) => Kind::Refused(reason.clone()),
+        ToActor::Ended(reason) => Kind::Ended(reason.clone()),
     };
     pb::LearnerEnvelope { actor_run_id: actor_run_id.to_string(), kind: Some(kind) }.encode_to_vec()
 }
@@ -498,6 +499,7 @@ pub fn decode_to_actor(bytes: &[u8]) -> Result<(String, ToActor), WireError> {
         Kind::Weights(weights) => ToActor::Weights(weights_from_pb(weights)?),
         Kind::Shared(shared) => ToActor::Shared(shared_from_pb(shared)),
         Kind::Refused(reason) => ToActor::Refused(reason),
+        Kind::Ended(reason) => ToActor::Ended(reason),
     };
     Ok((message.actor_run_id, decoded))
 }

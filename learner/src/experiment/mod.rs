@@ -535,12 +535,12 @@ impl Engine {
         Ok(())
     }
 
-    fn join(&mut self, request: &JoinRequest) -> Result<Welcome, String> {
-        check_run_id(&request.actor_run_id)?;
+    fn join(&mut self, request: &JoinRequest) -> Result<Welcome, JoinRefusal> {
+        check_run_id(&request.actor_run_id).map_err(JoinRefusal::Refused)?;
         if self.state != ExperimentState::Running {
-            return Err(format!("experiment {} has ended ({})", self.id, self.state.name()));
+            return Err(JoinRefusal::Ended(format!("experiment {} has ended ({})", self.id, self.state.name())));
         }
-        let weights = self.weights().map_err(|e| e.to_string())?;
+        let weights = self.weights().map_err(|e| JoinRefusal::Refused(e.to_string()))?;
         let snapshot = self.snapshot();
         // A repeated join (the shared-memory handshake repeats until welcomed) gets the
         // same starts: the actor plays those of whichever copy reached it. The snapshot is
@@ -552,12 +552,12 @@ impl Engine {
             return Ok(Welcome { spec: self.spec.spec(), weights, starts: actor.starts.clone(), snapshot });
         }
         if self.actors.len() >= MAX_ACTORS {
-            return Err(format!(
+            return Err(JoinRefusal::Refused(format!(
                 "experiment {} already holds {MAX_ACTORS} actor runs, the most it takes (runs silent for {} s \
                  are forgotten)",
                 self.id,
                 FORGOTTEN_ACTOR.as_secs()
-            ));
+            )));
         }
         let starts: Vec<CellIndex> = (0..CREDITS).filter_map(|_| self.learning.next_start()).collect();
         tracing::info!(experiment = %self.id, actor = %request.actor_run_id, "actor joined");

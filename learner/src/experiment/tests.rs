@@ -18,7 +18,7 @@ fn experiment_with(name: &str, settings: &[(&str, &str)]) -> (ExperimentHandle, 
 }
 
 /// Actor run `run` joins the engine's experiment.
-fn join_as(engine: &mut Engine, run: &str) -> Result<Welcome, String> {
+fn join_as(engine: &mut Engine, run: &str) -> Result<Welcome, JoinRefusal> {
     engine.join(&JoinRequest { experiment_id: None, actor_run_id: run.into() })
 }
 
@@ -171,7 +171,10 @@ fn a_flood_of_joins_is_refused_past_the_actor_limit() {
         join(&mut engine, &format!("run-{i}")).unwrap();
     }
     let error = join(&mut engine, "one-more").unwrap_err();
-    assert!(error.contains(&format!("already holds {MAX_ACTORS} actor runs")), "{error}");
+    assert!(
+        matches!(&error, JoinRefusal::Refused(r) if r.contains(&format!("already holds {MAX_ACTORS} actor runs"))),
+        "{error}"
+    );
     join(&mut engine, "run-7").expect("a known run joins again");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -392,6 +395,13 @@ fn an_ended_experiment_keeps_its_time_to_solve() {
     assert_eq!(ended.state, ExperimentState::Stopped);
     std::thread::sleep(Duration::from_millis(50));
     assert_eq!(handle.status().seconds, ended.seconds, "the clock stopped at the end");
+    // An actor that comes too late is told the experiment ended, not refused: a local actor
+    // of a short `learner train` run then exits quietly.
+    let (reply, answer) = tokio::sync::oneshot::channel();
+    let request = JoinRequest { experiment_id: None, actor_run_id: "late".into() };
+    runtime.block_on(link.inbound.send(Inbound::Join { request, reply })).unwrap();
+    let refusal = runtime.block_on(answer).unwrap().unwrap_err();
+    assert!(matches!(&refusal, JoinRefusal::Ended(r) if r.contains("has ended")), "{refusal}");
     let summary = std::fs::read_to_string(dir.join("summary.json")).unwrap();
     let written: serde_json::Value = serde_json::from_str(&summary).unwrap();
     assert_eq!(written["train_seconds"].as_f64(), Some(ended.seconds));

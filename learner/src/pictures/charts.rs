@@ -4,6 +4,7 @@
 
 use super::{FONT, PALETTE, register_font};
 use anyhow::anyhow;
+use plotters::chart::MeshStyle;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -12,6 +13,9 @@ use std::path::Path;
 pub enum Look {
     /// One of our measurements: solid, with dots, in palette colour `i`.
     Measured(usize),
+    /// One of our measurements at unrelated points (several worlds): dots alone, in
+    /// palette colour `i`.
+    Scattered(usize),
     /// A number the paper published: dashed, in palette colour `i`.
     Published(usize),
     /// The exact optimum: thick black.
@@ -76,17 +80,10 @@ pub fn write_chart(chart: &Chart, path: &Path) -> anyhow::Result<()> {
             let mut plot = builder.build_cartesian_2d(lo - pad..hi + pad, 0.0..102.0).map_err(|e| fail(&e))?;
             // Whole-number ticks: x is a count of zones, a horizon or a side.
             let x_ticks = if hi - lo <= 12.0 { (hi - lo) as usize + 1 } else { 12 };
-            plot.configure_mesh()
-                .x_labels(x_ticks)
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| format!("{y:.0}"))
-                .x_desc(&chart.x_label)
-                .y_desc(&chart.y_label)
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 15))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(|e| fail(&e))?;
+            let mut mesh = plot.configure_mesh();
+            mesh.x_labels(x_ticks).x_label_formatter(&|x| format!("{x:.0}")).y_label_formatter(&|y| format!("{y:.0}"));
+            style_mesh(&mut mesh, chart);
+            mesh.draw().map_err(|e| fail(&e))?;
             draw_series(&mut plot, chart).map_err(|e| fail(&e))?;
         }
         Axes::LogLog => {
@@ -101,21 +98,28 @@ pub fn write_chart(chart: &Chart, path: &Path) -> anyhow::Result<()> {
             let x_range = (decade(lo, false)..decade(hi * 1.0001, true)).log_scale();
             let y_range = (decade(y_lo, false)..decade(y_hi * 1.0001, true)).log_scale();
             let mut plot = builder.build_cartesian_2d(x_range, y_range).map_err(|e| fail(&e))?;
-            plot.configure_mesh()
-                .x_label_formatter(&|x| short_number(*x))
-                .y_label_formatter(&|y| short_number(*y))
-                .x_desc(&chart.x_label)
-                .y_desc(&chart.y_label)
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 15))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(|e| fail(&e))?;
+            let mut mesh = plot.configure_mesh();
+            mesh.x_label_formatter(&|x| short_number(*x)).y_label_formatter(&|y| short_number(*y));
+            style_mesh(&mut mesh, chart);
+            mesh.draw().map_err(|e| fail(&e))?;
             draw_series(&mut plot, chart).map_err(|e| fail(&e))?;
         }
     }
     root.present().map_err(|e| fail(&e))?;
     Ok(())
+}
+
+/// What every chart's mesh shares: the axes' names, fonts and light grid lines.
+fn style_mesh<'a, 'b, X, Y>(mesh: &mut MeshStyle<'a, 'b, X, Y, BitMapBackend<'a>>, chart: &'b Chart)
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    mesh.x_desc(&chart.x_label)
+        .y_desc(&chart.y_label)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(235, 235, 235));
 }
 
 /// 0.01, 2.5, 300, 40k, 1.2M: a tick label of a log axis.
@@ -145,6 +149,12 @@ where
                     .label(&series.name)
                     .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
                 plot.draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+            }
+            Look::Scattered(i) => {
+                let colour = PALETTE[i % PALETTE.len()];
+                plot.draw_series(points.iter().map(|&p| Circle::new(p, 5, colour.filled())))?
+                    .label(&series.name)
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
             }
             Look::Published(i) => {
                 let colour = PALETTE[i % PALETTE.len()];

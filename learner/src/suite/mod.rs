@@ -362,6 +362,23 @@ fn run_cells(
     Ok((results, skipped))
 }
 
+/// Says what a suite did, and fails if its results break what must hold.
+fn finish(
+    out: &Path,
+    cells: usize,
+    skipped: usize,
+    started: std::time::Instant,
+    violations: &[String],
+) -> anyhow::Result<()> {
+    println!(
+        "{cells} cells ({skipped} already done) in {:.0} s; report in {}",
+        started.elapsed().as_secs_f64(),
+        out.join("REPORT.md").display()
+    );
+    anyhow::ensure!(violations.is_empty(), "the results break what must hold:\n  {}", violations.join("\n  "));
+    Ok(())
+}
+
 /// A bar over the whole suite; hidden (and replaced by a line per cell played) without a
 /// terminal.
 fn suite_bar(tasks: usize) -> ProgressBar {

@@ -71,9 +71,14 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize, scrape_hz: f64) -> 
     .iter()
     .map(|(k, v)| (k.to_string(), v.to_string()))
     .collect();
-    let modes: &[bool] = if scrape_hz > 0.0 { &[false, true] } else { &[false] };
     let (mut alone, mut scraped) = (Vec::new(), Vec::new());
     for round in 0..repeat.max(1) {
+        // Alone first in even rounds, scraped first in odd ones: a warm-up favours neither.
+        let modes: &[bool] = match (scrape_hz > 0.0, round % 2) {
+            (false, _) => &[false],
+            (true, 0) => &[false, true],
+            (true, _) => &[true, false],
+        };
         for &scrape in modes {
             let rate = ingest_round(&case, &settings, episodes, actors, scrape.then_some(scrape_hz))?;
             let how = if scrape { format!(", /metrics scraped {scrape_hz} times a second") } else { String::new() };

@@ -8,7 +8,7 @@
 pub mod published;
 mod report;
 
-use super::{CellResult, Contender, Plan, Task, run_cells};
+use super::{CellResult, Contender, Plan, Task, finish, run_cells};
 use crate::cli::{PaperArgs, PresetArg};
 use anyhow::Context;
 use ltlzero::baseline::Budget;
@@ -127,15 +127,7 @@ pub fn run(args: &PaperArgs) -> anyhow::Result<()> {
             plan(args, actors, cell, contender, done)
         })?;
     let violations = report::write(&args.out, &results, args.quick)?;
-    println!(
-        "{} cells ({} already done) in {:.0} s; report in {}",
-        results.len(),
-        skipped,
-        started.elapsed().as_secs_f64(),
-        args.out.join("REPORT.md").display()
-    );
-    anyhow::ensure!(violations.is_empty(), "the results break what must hold:\n  {}", violations.join("\n  "));
-    Ok(())
+    finish(&args.out, results.len(), skipped, started, &violations)
 }
 
 fn published(contender: Contender) -> bool {

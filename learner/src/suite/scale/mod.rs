@@ -11,7 +11,7 @@
 
 mod report;
 
-use super::{Contender, Plan, Task, run_cells};
+use super::{Contender, Plan, Task, finish, run_cells};
 use crate::cli::{FamilyArg, PresetArg, ScaleArgs};
 use anyhow::Context;
 use ltlzero::baseline::Budget;
@@ -115,15 +115,7 @@ pub fn run(args: &ScaleArgs) -> anyhow::Result<()> {
         })?;
     let command = command_line(args);
     let violations = report::write(&args.out, &worlds, &results, &command)?;
-    println!(
-        "{} cells ({} already done) in {:.0} s; report in {}",
-        results.len(),
-        skipped,
-        started.elapsed().as_secs_f64(),
-        args.out.join("REPORT.md").display()
-    );
-    anyhow::ensure!(violations.is_empty(), "the results break what must hold:\n  {}", violations.join("\n  "));
-    Ok(())
+    finish(&args.out, results.len(), skipped, started, &violations)
 }
 
 /// The command that reproduces this suite's worlds and budgets, for the report.

@@ -376,7 +376,7 @@ impl Suite<'_> {
                         .filter_map(|r| Some((r.product_states? as f64, value(r)?.max(1e-3))))
                         .collect();
                     points.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    Series { name: label(c).to_string(), points, look: Look::Measured(i) }
+                    Series { name: label(c).to_string(), points, look: Look::Scattered(i) }
                 })
                 .filter(|s| !s.points.is_empty())
                 .collect();
