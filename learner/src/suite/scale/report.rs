@@ -34,6 +34,17 @@ pub(super) fn label(c: Contender) -> &'static str {
     }
 }
 
+/// A goal's line: met, not met, or not run (`None`), with the figures behind the verdict.
+fn goal_line(out: &mut String, text: &str, met: Option<bool>, figures: &[String]) {
+    let verdict = match met {
+        Some(true) => "**met**",
+        Some(false) => "**not met**",
+        None => "not run",
+    };
+    let figures = if figures.is_empty() { String::new() } else { format!(" ({})", figures.join("; ")) };
+    let _ = writeln!(out, "- {text}: {verdict}{figures}.");
+}
+
 struct Suite<'a> {
     worlds: &'a [World],
     results: &'a [CellResult],
@@ -199,11 +210,6 @@ impl Suite<'_> {
         let side = |size: usize, family: Option<&str>| -> Vec<&World> {
             self.worlds.iter().filter(|w| w.size == size && family.is_none_or(|f| w.family == f)).collect()
         };
-        let verdict = |met: Option<bool>| match met {
-            Some(true) => "**met**",
-            Some(false) => "**not met**",
-            None => "not run",
-        };
         let mut goal = |text: &str,
                         worlds: Vec<&World>,
                         holds: &dyn Fn(&CellResult) -> bool,
@@ -211,8 +217,7 @@ impl Suite<'_> {
             let played: Vec<&CellResult> = worlds.iter().filter_map(|w| ours(w)).collect();
             let met = (!played.is_empty()).then(|| played.iter().all(|r| holds(r)));
             let figures: Vec<String> = played.iter().map(|r| format!("{}: {}", r.case, figure(r))).collect();
-            let figures = if figures.is_empty() { String::new() } else { format!(" ({})", figures.join("; ")) };
-            let _ = writeln!(out, "- {text}: {}{figures}.", verdict(met));
+            goal_line(out, text, met, &figures);
         };
         let within = |r: &CellResult, limit: f64, memory: u64| {
             r.seconds_to_target.is_some_and(|s| s <= limit) && r.peak_memory_bytes.is_some_and(|m| m <= memory)
@@ -234,10 +239,10 @@ impl Suite<'_> {
         goal(
             "100×100: ≥ 95% of the optimum within 15 minutes and 4 GB",
             side(100, None),
+            // 95%, below the suite's 98% target: the policy at the end of at most 15
+            // minutes of learning, not the time to the target.
             &|r| {
-                ratio(r) >= 0.95
-                    && r.seconds_to_target.is_some_and(|s| s <= 900.0)
-                    && r.peak_memory_bytes.is_some_and(|m| m <= 4_000_000_000)
+                ratio(r) >= 0.95 && r.train_seconds <= 900.0 && r.peak_memory_bytes.is_some_and(|m| m <= 4_000_000_000)
             },
             &show,
         );
@@ -253,12 +258,12 @@ impl Suite<'_> {
             &|r| alone(r) >= 0.9,
             &|r| format!("{:.3}", alone(r)),
         );
-        let _ = self.calls_goal(out);
+        self.calls_goal(out);
         let _ = writeln!(out);
     }
 
     /// Our calls to the target within 10× the planner's on every world where the planner met it.
-    fn calls_goal(&self, out: &mut String) -> std::fmt::Result {
+    fn calls_goal(&self, out: &mut String) {
         let mut figures = Vec::new();
         let mut met = true;
         for world in self.worlds {
@@ -268,16 +273,8 @@ impl Suite<'_> {
             let ratio = ours.map_or("never".into(), |n| format!("{:.1}×", n as f64 / planner.max(1) as f64));
             figures.push(format!("{} {}: {ratio}", world.family, world.size));
         }
-        let verdict = match (figures.is_empty(), met) {
-            (true, _) => "not run",
-            (false, true) => "**met**",
-            (false, false) => "**not met**",
-        };
-        let figures = if figures.is_empty() { String::new() } else { format!(" ({})", figures.join("; ")) };
-        writeln!(
-            out,
-            "- simulator calls to 98% of the optimum within 10× the model-based planner's: {verdict}{figures}."
-        )
+        let text = "simulator calls to 98% of the optimum within 10× the model-based planner's";
+        goal_line(out, text, (!figures.is_empty()).then_some(met), &figures);
     }
 
     fn csv(&self) -> String {
