@@ -191,10 +191,6 @@ fn query(prometheus: &str, expression: &str) -> Vec<(Value, f64)> {
         .bytes()
         .map(|b| if b.is_ascii_alphanumeric() || b == b'_' { (b as char).to_string() } else { format!("%{b:02X}") })
         .collect();
-    // Until Prometheus listens, it has nothing to say.
-    if std::net::TcpStream::connect(prometheus).is_err() {
-        return Vec::new();
-    }
     let (code, body) = http(prometheus, "GET", &format!("/api/v1/query?query={encoded}"), None, b"");
     assert_eq!(code, 200, "{body}");
     let answer: Value = serde_json::from_str(&body).unwrap();
@@ -232,6 +228,10 @@ fn a_real_prometheus_scrapes_the_learner_and_its_actors() {
             .stdout(Stdio::null())
             .stderr(Stdio::null()),
     );
+    // Prometheus answers 503 while it opens its storage: ask only once it says it is ready.
+    wait_until(60.0, "Prometheus to be ready", || {
+        std::net::TcpStream::connect(&listen).is_ok() && http(&listen, "GET", "/-/ready", None, b"").0 == 200
+    });
     let episodes = |expression: &str| query(&listen, expression).first().map(|s| s.1);
     let selector = format!("ltlzero_episodes_total{{experiment=\"{id}\"}}");
     wait_until(90.0, "Prometheus to scrape episodes", || episodes(&selector).is_some_and(|n| n > 0.0));
