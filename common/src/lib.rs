@@ -18,6 +18,8 @@
 //!   product, simulator and evaluator.
 //! - [`transport`]: what travels between actors and learners (protobuf, checked).
 //!
+//! - [`confidence`]: Wilson intervals for sampled success rates.
+//! - [`saved_run`]: a run directory read back, to play and score its policy.
 //! - [`referee`]: who may read the world's true model (the solver, judging), counted.
 //!
 //! Invariant: only [`solver`] (and evaluation built on it) reads the world's
@@ -26,6 +28,7 @@
 //! an estimated model hands the solver its estimate, a [`solver::Dynamics`]).
 
 pub mod baseline;
+pub mod confidence;
 pub mod dfa;
 pub mod encoding;
 pub mod generate;
@@ -35,6 +38,7 @@ pub mod method;
 pub mod network;
 pub mod product;
 pub mod referee;
+pub mod saved_run;
 pub mod solver;
 pub mod transport;
 pub mod world;

@@ -1,33 +1,30 @@
-//! The run directories `learner train` and `learner baseline` write and `learner eval` and
-//! `learner playback` read ([`LoadedRun`]).
+//! The run directories `learner train` and `learner baseline` write; `learner eval`,
+//! `learner playback` and the Python package read them back through
+//! [`ltlzero::saved_run::LoadedRun`], which defines the format.
+//!
+//! Beside the files that module lists, a run holds:
 //!
 //! | file | content |
 //! |---|---|
-//! | `config.json` | [`RunConfig`]: the case's name, overrides, preset and every constant (ours) |
-//! | `baseline.json` | [`BaselineConfig`]: the method, budget and constants (a baseline's run) |
-//! | `case.toml` | the case file as it was read |
-//! | `network.safetensors` | the network's weights (ours, and DQN's Q network) |
-//! | `policy.json` | [`SavedPolicy`]: the extracted policy, one row per visited node (ours), or the greedy move of every product state a run can be in (a baseline's) |
 //! | `metrics.jsonl` | one `EpisodeRecord` per line (ours) |
 //! | `summary.json` | [`Summary`] (ours) or [`BaselineSummary`] |
 
 use anyhow::Context;
-use ltlzero::baseline::dqn::QPolicy;
 use ltlzero::baseline::{BaselineConfig, BaselineOutcome, BaselineStop, Budget, Check, Method};
 use ltlzero::encoding::Encoder;
 use ltlzero::method::config::Preset;
 pub use ltlzero::method::config::RunConfig;
-use ltlzero::method::policy::{
-    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy, evaluate_online, evaluate_sampled,
-};
+use ltlzero::method::policy::{ExtractedPolicy, PolicyTable, TablePolicy, evaluate_online, evaluate_sampled};
 use ltlzero::method::search::SearchTree;
 use ltlzero::method::training::TrainingOutcome;
-use ltlzero::network::{PolicyValueNet, QNetwork};
+use ltlzero::network::PolicyValueNet;
 use ltlzero::product::{Product, Semantics};
 use ltlzero::world::Case;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+pub use ltlzero::saved_run::{LoadedRun, SavedMethod, SavedPolicy};
 
 /// Sampled runs for the paper's protocol.
 pub const SAMPLED_RUNS: usize = 1000;
@@ -40,15 +37,6 @@ pub fn success_line(exact: f64, sampled: f64, optimum: f64, ratio: f64) -> Strin
         100.0 * sampled,
         100.0 * optimum
     )
-}
-
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct SavedPolicy {
-    /// The horizon the policy was trained for.
-    pub train_horizon: usize,
-    /// 1, or the training horizon when remaining moves are part of the state.
-    pub time_slots: usize,
-    pub entries: Vec<PolicyEntry>,
 }
 
 /// What a run achieved; printed by `learner train --json`.
@@ -120,30 +108,10 @@ pub fn write_json(dir: &Path, name: &str, value: &impl Serialize) -> anyhow::Res
         .with_context(|| format!("{}: cannot write", path.display()))
 }
 
-/// The largest JSON file of a run or experiment directory read back (policy.json of a big
-/// run is the largest by far): past it a file is refused by name before it is read whole.
-pub const MAX_RUN_FILE_BYTES: u64 = 1 << 30;
-
+/// `dir/name` parsed as JSON, for the learner's own files beside the run's (specs,
+/// summaries): the format's reader with the binary's error type.
 pub fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> anyhow::Result<T> {
-    let path = dir.join(name);
-    let text = read_capped(&path, MAX_RUN_FILE_BYTES)?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a valid {name}", path.display()))
-}
-
-/// The text of `path`, refused past `cap` bytes without reading more than that.
-fn read_capped(path: &Path, cap: u64) -> anyhow::Result<String> {
-    String::from_utf8(read_bytes_capped(path, cap)?).with_context(|| format!("{}: not UTF-8 text", path.display()))
-}
-
-/// The whole of `path`, refused by name past `cap` bytes.
-fn read_bytes_capped(path: &Path, cap: u64) -> anyhow::Result<Vec<u8>> {
-    use std::io::Read;
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|file| file.take(cap + 1).read_to_end(&mut bytes))
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    anyhow::ensure!(bytes.len() as u64 <= cap, "{}: longer than {cap} bytes", path.display());
-    Ok(bytes)
+    Ok(ltlzero::saved_run::read_json(dir, name)?)
 }
 
 /// What a finished training leaves behind, whoever played its episodes.
@@ -329,115 +297,4 @@ pub fn write_baseline_run(
     };
     write_json(dir, "summary.json", &summary)?;
     Ok(summary)
-}
-
-/// A saved run's policy, ready to play. One per loaded run, so the size of the network
-/// inline in `Ours` costs nothing worth a box.
-#[allow(clippy::large_enum_variant)]
-pub enum SavedMethod {
-    /// Ours: the extracted table with the network as fallback.
-    Ours { table: PolicyTable, net: PolicyValueNet, encoder: Encoder, train_horizon: usize },
-    /// A tabular baseline's greedy table: stationary, or the planner's time-indexed plan.
-    Baseline { method: Method, table: PolicyTable },
-    /// DQN: the greedy policy of its Q network (policy.json lists its moves where the
-    /// referee's last check went).
-    Dqn { net: QNetwork, encoder: Encoder, train_horizon: usize },
-}
-
-/// A run directory read back: the case, its product and the policy.
-pub struct LoadedRun {
-    pub case: Case,
-    pub product: Product,
-    pub slip: f64,
-    pub horizon: usize,
-    pub semantics: Semantics,
-    pub seed: u64,
-    pub method: SavedMethod,
-}
-
-impl LoadedRun {
-    /// Reads a directory written by `learner train` or `learner baseline`.
-    pub fn load(dir: &Path) -> anyhow::Result<LoadedRun> {
-        let baseline: Option<BaselineConfig> =
-            if dir.join("baseline.json").exists() { Some(read_json(dir, "baseline.json")?) } else { None };
-        let ours: Option<RunConfig> = if baseline.is_none() { Some(read_json(dir, "config.json")?) } else { None };
-        if let Some(config) = &ours {
-            config.validate().map_err(|e| anyhow::anyhow!("{}: config.json: {e}", dir.display()))?;
-        }
-        let (name, slip, horizon, semantics, seed) = match (&baseline, &ours) {
-            (Some(b), _) => (&b.case, b.slip, b.horizon, b.semantics, b.settings.seed),
-            (None, Some(c)) => (&c.case, c.slip, c.horizon, c.semantics, c.training.seed),
-            (None, None) => unreachable!("one of the two was read"),
-        };
-        ltlzero::world::horizon_in_range(horizon as i64)
-            .map_err(|e| anyhow::anyhow!("{}: the configuration's horizon {e}", dir.display()))?;
-        let saved: SavedPolicy = read_json(dir, "policy.json")?;
-        anyhow::ensure!(
-            (1..=ltlzero::world::MAX_HORIZON).contains(&saved.train_horizon)
-                && (saved.time_slots == 1 || saved.time_slots == saved.train_horizon),
-            "{}: policy.json: time_slots must be 1 or train_horizon (from 1 to {})",
-            dir.display(),
-            ltlzero::world::MAX_HORIZON
-        );
-        anyhow::ensure!((0.0..=1.0).contains(&slip), "{}: slip {slip}: not a probability in [0, 1]", dir.display());
-        let case_path = dir.join("case.toml");
-        let text = read_capped(&case_path, ltlzero::world::MAX_CASE_BYTES as u64)?;
-        let case = Case::parse(&text, &case_path.display().to_string(), name)?;
-        let product = Product::new(case.world.clone().with_slip(slip), &case.formula)?;
-        ltlzero::solver::check_table(&product, horizon.max(saved.time_slots))
-            .with_context(|| format!("{}: the run's tables", dir.display()))?;
-        let table = PolicyTable::from_entries(&product, saved.time_slots, &saved.entries)
-            .with_context(|| format!("{}: policy.json names states this case does not have", dir.display()))?;
-        let method = match (baseline, ours) {
-            (Some(b), _) => {
-                let slots = if matches!(b.method, Method::Model | Method::Dqn) { horizon } else { 1 };
-                anyhow::ensure!(
-                    saved.time_slots == slots,
-                    "{}: a {} run's policy.json has time_slots {slots}",
-                    dir.display(),
-                    b.method.name()
-                );
-                if b.method == Method::Dqn {
-                    let encoder = Encoder::new(&product, true);
-                    let mut net = QNetwork::new(encoder.shape(), &b.dqn.network, 0)?;
-                    let bytes = read_bytes_capped(&dir.join("network.safetensors"), MAX_RUN_FILE_BYTES)?;
-                    net.load_bytes(&bytes).with_context(|| format!("{}: network.safetensors", dir.display()))?;
-                    SavedMethod::Dqn { net, encoder, train_horizon: horizon }
-                } else {
-                    SavedMethod::Baseline { method: b.method, table }
-                }
-            }
-            (None, Some(config)) => {
-                let encoder = Encoder::new(&product, config.training.search.time_aware);
-                let mut net = PolicyValueNet::new(encoder.shape(), &config.training.network, 0)?;
-                net.load(&dir.join("network.safetensors"))
-                    .with_context(|| format!("{}: network.safetensors", dir.display()))?;
-                SavedMethod::Ours { table, net, encoder, train_horizon: saved.train_horizon }
-            }
-            (None, None) => unreachable!("one of the two was read"),
-        };
-        Ok(LoadedRun { case, product, slip, horizon, semantics, seed, method })
-    }
-
-    /// A short name of the method: `ours (best)`, `csrl`, ...
-    pub fn method_name(&self) -> String {
-        match &self.method {
-            SavedMethod::Ours { .. } => "ours".to_string(),
-            SavedMethod::Baseline { method, .. } => method.name().to_string(),
-            SavedMethod::Dqn { .. } => Method::Dqn.name().to_string(),
-        }
-    }
-
-    /// The saved policy, to play or evaluate.
-    pub fn policy(&self) -> Box<dyn Policy<'_> + '_> {
-        match &self.method {
-            SavedMethod::Ours { table, net, encoder, train_horizon } => {
-                Box::new(ExtractedPolicy::new(table, net, encoder, &self.product, *train_horizon))
-            }
-            SavedMethod::Baseline { table, .. } => Box::new(TablePolicy::new(&self.product, table)),
-            SavedMethod::Dqn { net, encoder, train_horizon } => {
-                Box::new(QPolicy::new(&self.product, encoder, net, *train_horizon))
-            }
-        }
-    }
 }

@@ -1,0 +1,196 @@
+//! A run directory read back: what `learner train` and `learner baseline` leave, for
+//! `learner eval`, `learner playback` and the Python package to play and score.
+//!
+//! | file | content |
+//! |---|---|
+//! | `config.json` | [`RunConfig`]: the case's name, overrides, preset and every constant (ours) |
+//! | `baseline.json` | [`BaselineConfig`]: the method, budget and constants (a baseline's run) |
+//! | `case.toml` | the case file as it was read |
+//! | `network.safetensors` | the network's weights (ours, and DQN's Q network) |
+//! | `policy.json` | [`SavedPolicy`]: the extracted policy, one row per visited node (ours), or the greedy move of every product state a run can be in (a baseline's) |
+//!
+//! The writers live with the learner (they also write its summaries and logs); the format
+//! is defined here, once, so that every reader plays the same policy.
+
+use crate::baseline::dqn::QPolicy;
+use crate::baseline::{BaselineConfig, Method};
+use crate::encoding::Encoder;
+use crate::method::config::RunConfig;
+use crate::method::policy::{ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy};
+use crate::network::{PolicyValueNet, QNetwork};
+use crate::product::{Product, Semantics};
+use crate::world::{Case, MAX_CASE_BYTES, MAX_HORIZON, horizon_in_range};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The largest file of a run or experiment directory read back (policy.json of a big run
+/// is the largest by far): past it a file is refused by name before it is read whole.
+pub const MAX_RUN_FILE_BYTES: u64 = 1 << 30;
+
+/// What is wrong with a run directory, named by the file (and the field) at fault.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct RunError {
+    pub path: String,
+    pub message: String,
+}
+
+impl RunError {
+    fn at(path: &Path, message: impl std::fmt::Display) -> RunError {
+        RunError { path: path.display().to_string(), message: message.to_string() }
+    }
+}
+
+/// `policy.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SavedPolicy {
+    /// The horizon the policy was trained for.
+    pub train_horizon: usize,
+    /// 1, or the training horizon when remaining moves are part of the state.
+    pub time_slots: usize,
+    pub entries: Vec<PolicyEntry>,
+}
+
+/// `dir/name` parsed as JSON, refused past [`MAX_RUN_FILE_BYTES`].
+pub fn read_json<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str) -> Result<T, RunError> {
+    let path = dir.join(name);
+    let text = read_capped(&path, MAX_RUN_FILE_BYTES)?;
+    serde_json::from_str(&text).map_err(|e| RunError::at(&path, format!("not a valid {name}: {e}")))
+}
+
+/// The text of `path`, refused past `cap` bytes without reading more than that.
+fn read_capped(path: &Path, cap: u64) -> Result<String, RunError> {
+    String::from_utf8(read_bytes_capped(path, cap)?).map_err(|_| RunError::at(path, "not UTF-8 text"))
+}
+
+/// The whole of `path`, refused by name past `cap` bytes.
+fn read_bytes_capped(path: &Path, cap: u64) -> Result<Vec<u8>, RunError> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|file| file.take(cap + 1).read_to_end(&mut bytes))
+        .map_err(|e| RunError::at(path, format!("cannot read: {e}")))?;
+    if bytes.len() as u64 > cap {
+        return Err(RunError::at(path, format!("longer than {cap} bytes")));
+    }
+    Ok(bytes)
+}
+
+/// A saved run's policy, ready to play. One per loaded run, so the size of the network
+/// inline in `Ours` costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
+pub enum SavedMethod {
+    /// Ours: the extracted table with the network as fallback.
+    Ours { table: PolicyTable, net: PolicyValueNet, encoder: Encoder, train_horizon: usize },
+    /// A tabular baseline's greedy table: stationary, or the planner's time-indexed plan.
+    Baseline { method: Method, table: PolicyTable },
+    /// DQN: the greedy policy of its Q network (policy.json lists its moves where the
+    /// referee's last check went).
+    Dqn { net: QNetwork, encoder: Encoder, train_horizon: usize },
+}
+
+/// A run directory read back: the case, its product and the policy.
+pub struct LoadedRun {
+    pub case: Case,
+    pub product: Product,
+    pub slip: f64,
+    pub horizon: usize,
+    pub semantics: Semantics,
+    pub seed: u64,
+    pub method: SavedMethod,
+}
+
+impl LoadedRun {
+    /// Reads a directory written by `learner train` or `learner baseline`.
+    pub fn load(dir: &Path) -> Result<LoadedRun, RunError> {
+        let baseline: Option<BaselineConfig> =
+            if dir.join("baseline.json").exists() { Some(read_json(dir, "baseline.json")?) } else { None };
+        let ours: Option<RunConfig> = if baseline.is_none() { Some(read_json(dir, "config.json")?) } else { None };
+        if let Some(config) = &ours {
+            config.validate().map_err(|e| RunError::at(&dir.join("config.json"), e))?;
+        }
+        let (name, slip, horizon, semantics, seed) = match (&baseline, &ours) {
+            (Some(b), _) => (&b.case, b.slip, b.horizon, b.semantics, b.settings.seed),
+            (None, Some(c)) => (&c.case, c.slip, c.horizon, c.semantics, c.training.seed),
+            (None, None) => unreachable!("one of the two was read"),
+        };
+        horizon_in_range(horizon as i64).map_err(|e| RunError::at(dir, format!("the configuration's horizon {e}")))?;
+        let policy_path = dir.join("policy.json");
+        let saved: SavedPolicy = read_json(dir, "policy.json")?;
+        if !((1..=MAX_HORIZON).contains(&saved.train_horizon)
+            && (saved.time_slots == 1 || saved.time_slots == saved.train_horizon))
+        {
+            return Err(RunError::at(
+                &policy_path,
+                format!("time_slots must be 1 or train_horizon (from 1 to {MAX_HORIZON})"),
+            ));
+        }
+        if !(0.0..=1.0).contains(&slip) {
+            return Err(RunError::at(dir, format!("slip {slip}: not a probability in [0, 1]")));
+        }
+        let case_path = dir.join("case.toml");
+        let text = read_capped(&case_path, MAX_CASE_BYTES as u64)?;
+        let case = Case::parse(&text, &case_path.display().to_string(), name)
+            .map_err(|e| RunError { path: case_path.display().to_string(), message: e.to_string() })?;
+        let product =
+            Product::new(case.world.clone().with_slip(slip), &case.formula).map_err(|e| RunError::at(&case_path, e))?;
+        crate::solver::check_table(&product, horizon.max(saved.time_slots))
+            .map_err(|e| RunError::at(dir, format!("the run's tables: {e}")))?;
+        let table = PolicyTable::from_entries(&product, saved.time_slots, &saved.entries)
+            .ok_or_else(|| RunError::at(&policy_path, "names states this case does not have"))?;
+        let weights = dir.join("network.safetensors");
+        let method = match (baseline, ours) {
+            (Some(b), _) => {
+                let slots = if matches!(b.method, Method::Model | Method::Dqn) { horizon } else { 1 };
+                if saved.time_slots != slots {
+                    return Err(RunError::at(
+                        &policy_path,
+                        format!("a {} run's policy.json has time_slots {slots}", b.method.name()),
+                    ));
+                }
+                if b.method == Method::Dqn {
+                    let encoder = Encoder::new(&product, true);
+                    let mut net =
+                        QNetwork::new(encoder.shape(), &b.dqn.network, 0).map_err(|e| RunError::at(dir, e))?;
+                    let bytes = read_bytes_capped(&weights, MAX_RUN_FILE_BYTES)?;
+                    net.load_bytes(&bytes).map_err(|e| RunError::at(&weights, e))?;
+                    SavedMethod::Dqn { net, encoder, train_horizon: horizon }
+                } else {
+                    SavedMethod::Baseline { method: b.method, table }
+                }
+            }
+            (None, Some(config)) => {
+                let encoder = Encoder::new(&product, config.training.search.time_aware);
+                let mut net = PolicyValueNet::new(encoder.shape(), &config.training.network, 0)
+                    .map_err(|e| RunError::at(dir, e))?;
+                let bytes = read_bytes_capped(&weights, MAX_RUN_FILE_BYTES)?;
+                net.load_bytes(&bytes).map_err(|e| RunError::at(&weights, e))?;
+                SavedMethod::Ours { table, net, encoder, train_horizon: saved.train_horizon }
+            }
+            (None, None) => unreachable!("one of the two was read"),
+        };
+        Ok(LoadedRun { case, product, slip, horizon, semantics, seed, method })
+    }
+
+    /// A short name of the method: `ours`, `csrl`, ...
+    pub fn method_name(&self) -> String {
+        match &self.method {
+            SavedMethod::Ours { .. } => "ours".to_string(),
+            SavedMethod::Baseline { method, .. } => method.name().to_string(),
+            SavedMethod::Dqn { .. } => Method::Dqn.name().to_string(),
+        }
+    }
+
+    /// The saved policy, to play or evaluate.
+    pub fn policy(&self) -> Box<dyn Policy<'_> + '_> {
+        match &self.method {
+            SavedMethod::Ours { table, net, encoder, train_horizon } => {
+                Box::new(ExtractedPolicy::new(table, net, encoder, &self.product, *train_horizon))
+            }
+            SavedMethod::Baseline { table, .. } => Box::new(TablePolicy::new(&self.product, table)),
+            SavedMethod::Dqn { net, encoder, train_horizon } => {
+                Box::new(QPolicy::new(&self.product, encoder, net, *train_horizon))
+            }
+        }
+    }
+}
