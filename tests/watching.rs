@@ -337,3 +337,81 @@ fn a_headless_browser_shows_the_experiment_its_actors_and_a_growing_chart() {
     assert!(locked.contains("the token is missing or wrong"), "it says why");
     ctl_text(port, &["stop", &id]);
 }
+
+/// A W3C WebDriver command to chromedriver at `address` (a body for POST only): its
+/// `value`, which must not be an error. chromedriver keeps the connection open after its
+/// answer, so the answer is read by its Content-Length, not to the end.
+fn webdriver(address: &str, method: &str, path: &str, body: Option<&Value>) -> Value {
+    let body = body.map_or(String::new(), Value::to_string);
+    let mut stream = std::net::TcpStream::connect(address).unwrap();
+    stream.set_read_timeout(Some(std::time::Duration::from_secs(60))).unwrap();
+    let head = format!(
+        "{method} {path} HTTP/1.1\r\nhost: {address}\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n",
+        body.len()
+    );
+    stream.write_all(head.as_bytes()).unwrap();
+    stream.write_all(body.as_bytes()).unwrap();
+    let mut reader = BufReader::new(stream);
+    let mut status = String::new();
+    reader.read_line(&mut status).unwrap();
+    let mut length = 0;
+    loop {
+        let mut line = String::new();
+        reader.read_line(&mut line).unwrap();
+        if line.trim().is_empty() {
+            break;
+        }
+        if let Some((name, value)) = line.split_once(':') {
+            if name.eq_ignore_ascii_case("content-length") {
+                length = value.trim().parse().unwrap();
+            }
+        }
+    }
+    let mut text = vec![0; length];
+    reader.read_exact(&mut text).unwrap();
+    let answer: Value = serde_json::from_slice(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+    assert!(status.split_whitespace().nth(1) == Some("200"), "{method} {path}: {status} {answer}");
+    answer["value"].clone()
+}
+
+#[test]
+fn the_dashboards_stop_button_stops_the_experiment() {
+    let (Some(chromium), Some(chromedriver)) = (tool("chromium"), tool("chromedriver")) else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch_dir("watch-stop-button");
+    let (_learner, port, web) = serve(&dir.join("learner"));
+    let id = start(port, "office_world");
+    let driver_port = free_port();
+    let _driver = Spawned::spawn(
+        std::process::Command::new(chromedriver)
+            .arg(format!("--port={driver_port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    let driver = format!("127.0.0.1:{driver_port}");
+    wait_until(30.0, "chromedriver to listen", || std::net::TcpStream::connect(&driver).is_ok());
+    let options = serde_json::json!({
+        "binary": chromium,
+        "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                 "--disable-background-networking", "--no-first-run",
+                 format!("--user-data-dir={}", dir.join("chromium").display())],
+    });
+    let capabilities = serde_json::json!({"capabilities": {"alwaysMatch": {"goog:chromeOptions": options}}});
+    let session =
+        webdriver(&driver, "POST", "/session", Some(&capabilities))["sessionId"].as_str().unwrap().to_string();
+    let at = |path: &str| format!("/session/{session}{path}");
+    let page = serde_json::json!({"url": format!("http://{web}/#token={TOKEN}")});
+    webdriver(&driver, "POST", &at("/url"), Some(&page));
+    let find = serde_json::json!({"using": "css selector", "value": "#stop"});
+    let button = webdriver(&driver, "POST", &at("/element"), Some(&find));
+    let button = button.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
+    // The page enables Stop once it has polled the experiment and seen it running.
+    let enabled = |d: &str| webdriver(d, "GET", &at(&format!("/element/{button}/enabled")), None) == true;
+    wait_until(30.0, "the Stop button to be enabled", || enabled(&driver));
+    assert_eq!(status(port, &id)["state"], "running");
+    webdriver(&driver, "POST", &at(&format!("/element/{button}/click")), Some(&serde_json::json!({})));
+    wait_until(30.0, "the click to stop the experiment", || status(port, &id)["state"] == "stopped");
+    // The page sees it too: Stop is disabled for an experiment that no longer runs.
+    wait_until(30.0, "the page to disable Stop", || !enabled(&driver));
+    webdriver(&driver, "DELETE", &at(""), None);
+}

@@ -2,8 +2,12 @@
 
 import os
 import subprocess
+import sys
 
 import pytest
+
+# The examples are importable from the tests, so that what they show is tested.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples"))
 
 
 @pytest.fixture(scope="session")

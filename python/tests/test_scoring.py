@@ -9,25 +9,7 @@ import pytest
 
 import ltlzero
 from conftest import run
-
-
-def q_learning(env, episodes, seed):
-    """Plain tabular Q-learning on the observation's `state`, time-blind: the smallest agent."""
-    rng = np.random.default_rng(seed)
-    states = env.observation_space["state"].n
-    q = np.zeros((states, 4))
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))
-        epsilon = max(0.05, 1.0 - episode / (0.6 * episodes))
-        done = False
-        while not done:
-            s = obs["state"]
-            a = int(rng.integers(4)) if rng.random() < epsilon else int(np.argmax(q[s]))
-            obs, reward, terminated, truncated, _ = env.step(a)
-            target = reward if terminated else reward + 0.99 * np.max(q[obs["state"]])
-            q[s, a] += 0.2 * (target - q[s, a])
-            done = terminated or truncated
-    return np.argmax(q, axis=1)
+from tabular_q import q_learning  # the example's agent, python/examples/tabular_q.py
 
 
 def test_a_q_learner_is_scored_exactly_and_its_own_rollouts_agree_within_their_interval():

@@ -16,7 +16,7 @@
 //! The referee scores the greedy policy exactly at growing intervals, as for the tabular
 //! peers.
 
-use super::{BaselineOutcome, BaselineStop, Budget, Check, Referee, RunSettings, TrainedNetwork};
+use super::{BaselineOutcome, BaselineStop, Check, Referee, RunSettings, TrainedNetwork};
 use crate::encoding::Encoder;
 use crate::method::policy::{Policy, PolicyTable};
 use crate::network::{ACTIONS, NetworkConfig, NetworkError, QNetwork, success_probability};
@@ -167,17 +167,13 @@ impl<'a> Policy<'a> for QPolicy<'a> {
             return Ok(a);
         }
         self.encoder.encode(self.product, state, (remaining, self.train_horizon), &mut self.input);
-        let action = Action::ALL[argmax(&self.net.q_logits(&self.input, 1)?[0])];
+        let action = Action::first_best(&self.net.q_logits(&self.input, 1)?[0]);
         self.memo.insert(key, action);
         Ok(action)
     }
 }
 
 /// The first index of the highest value.
-fn argmax(q: &[f32; ACTIONS]) -> usize {
-    (1..ACTIONS).fold(0, |best, a| if q[a] > q[best] { a } else { best })
-}
-
 /// The learner's state: the two networks, the replay buffer and the counters.
 struct Dqn<'a> {
     product: &'a Product,
@@ -239,7 +235,7 @@ impl<'a> Dqn<'a> {
             return Ok(Action::ALL[rng.random_range(0..ACTIONS)]);
         }
         self.encoder.encode(self.product, state, (remaining, self.horizon), &mut self.input);
-        Ok(Action::ALL[argmax(&self.online.q_logits(&self.input, 1)?[0])])
+        Ok(Action::first_best(&self.online.q_logits(&self.input, 1)?[0]))
     }
 
     /// Enters a finished (or budget-cut) episode: `states[t]` with `horizon − 1 − t` moves
@@ -309,7 +305,9 @@ impl<'a> Dqn<'a> {
             }
             let chosen = self.online.q_logits(&self.batch_inputs, bootstrapped.len())?;
             let valued = self.target.q_logits(&self.batch_inputs, bootstrapped.len())?;
-            next_values.extend(chosen.iter().zip(&valued).map(|(c, v)| success_probability(v[argmax(c)])));
+            next_values.extend(
+                chosen.iter().zip(&valued).map(|(c, v)| success_probability(v[Action::first_best(c) as usize])),
+            );
         }
         let mut next_values = next_values.into_iter();
         let targets: Vec<f32> = picked
@@ -390,7 +388,9 @@ pub fn learn(
             if dqn.replay.len() >= config.warmup.max(1) && steps % config.train_every as u64 == 0 {
                 dqn.train(&mut rng)?;
             }
-            if matches!(settings.budget, Budget::Steps(n) if steps >= n) {
+            // Budgets end a run between two moves, not at the episode's end: an episode of
+            // a long horizon with its training steps can take longer than a short budget.
+            if settings.budget.used(episodes, steps, (learning + started.elapsed()).as_secs_f64()) >= 1.0 {
                 break;
             }
         }
@@ -418,6 +418,7 @@ pub fn learn(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::baseline::Budget;
     use crate::baseline::tests::corridor;
     use crate::ltlf::parse;
     use crate::world::{CellSpec, World};
@@ -436,6 +437,18 @@ mod tests {
         let seen = |checks: &[Check]| checks.iter().map(|c| (c.episodes, c.steps, c.success_exact)).collect::<Vec<_>>();
         assert_eq!(seen(&a.checks), seen(&b.checks), "the same seed, the same run");
         assert_eq!(a.network, b.network, "the same seed, the same weights");
+    }
+
+    /// A seconds budget ends the run between two moves: an episode of a long horizon with
+    /// its training steps may take longer than the whole budget (the scale suite's cells
+    /// overran theirs by a second so).
+    #[test]
+    fn a_spent_seconds_budget_stops_the_run_inside_an_episode() {
+        let product = corridor(30, 0.8);
+        let settings = RunSettings { stop_at_target: false, ..RunSettings::new(0, Budget::Seconds(1e-9), 1.0) };
+        let outcome =
+            learn(&product, 200, Semantics::FirstAcceptance, &settings, &DqnConfig::default(), &mut |_| {}).unwrap();
+        assert_eq!((outcome.episodes, outcome.steps), (1, 1), "one move, then the budget is seen spent");
     }
 
     #[test]

@@ -331,9 +331,7 @@ impl QTable {
     /// The first action of highest value (numpy's argmax).
     #[inline]
     pub(crate) fn argmax(&self, index: usize) -> Action {
-        let row = self.row(index);
-        let best = (1..4).fold(0, |b, a| if row[a] > row[b] { a } else { b });
-        Action::ALL[best]
+        Action::first_best(self.row(index))
     }
 
     /// An action of highest value, ties broken uniformly at random.

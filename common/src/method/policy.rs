@@ -273,14 +273,7 @@ fn greedy_moves(
     for (&(state, remaining), input) in queries.iter().zip(inputs.chunks_mut(len)) {
         encoder.encode(product, state, (remaining, train_horizon), input);
     }
-    Ok(net
-        .predict(&inputs, queries.len())?
-        .iter()
-        .map(|prediction| {
-            let p = prediction.policy;
-            Action::ALL[(0..4).max_by(|&a, &b| p[a].total_cmp(&p[b]).then(b.cmp(&a))).expect("four actions")]
-        })
-        .collect())
+    Ok(net.predict(&inputs, queries.len())?.iter().map(|prediction| Action::first_best(&prediction.policy)).collect())
 }
 
 /// Queries the network is asked at once by [`network_greedy`].

@@ -53,6 +53,13 @@ pub enum Action {
 impl Action {
     pub const ALL: [Action; 4] = [Action::Up, Action::Right, Action::Down, Action::Left];
 
+    /// The move of highest value among `values` (by [`Action::ALL`]'s order), the first of
+    /// equals: the one greedy choice that tables, Q networks and policy heads all make.
+    pub fn first_best<T: PartialOrd>(values: &[T]) -> Action {
+        assert_eq!(values.len(), 4, "a value per move");
+        Action::ALL[(1..4).fold(0, |best, a| if values[a] > values[best] { a } else { best })]
+    }
+
     /// The action with this index in [`Action::ALL`].
     pub fn from_index(index: usize) -> Option<Action> {
         Action::ALL.get(index).copied()
