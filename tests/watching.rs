@@ -149,6 +149,16 @@ fn metrics_and_the_dashboard_answer_for_a_served_experiment_and_refuse_bad_reque
     let one: Value = serde_json::from_str(&body).unwrap();
     assert!(!one["course"].as_array().unwrap().is_empty(), "{body}");
     assert!(one["newest_episode"]["cells"].as_array().is_some_and(|c| !c.is_empty()), "{body}");
+    // At an evaluation the learner plays its current policy once, for the map.
+    let playback = || {
+        let (_, body) = http(&web, "GET", &format!("/api/experiments/{id}"), Some(TOKEN), b"");
+        serde_json::from_str::<Value>(&body).unwrap()["policy_playback"].clone()
+    };
+    wait_until(60.0, "a playback of the policy", || !playback().is_null());
+    let played = playback();
+    let cells = played["cells"].as_array().unwrap();
+    assert!(!cells.is_empty() && cells.len() <= 100, "at most T = 100 states: {played}");
+    assert!(played["played_by"].as_str().unwrap().starts_with("the policy after"), "{played}");
     let (code, body) = http(&web, "GET", &format!("/api/experiments/{id}/map"), Some(TOKEN), b"");
     assert_eq!(code, 200, "{body}");
     let map: Value = serde_json::from_str(&body).unwrap();

@@ -116,6 +116,11 @@ impl LearnerHub {
         Ok(self.get(id)?.newest_episode())
     }
 
+    /// A sampled run of experiment `id`'s policy at its newest evaluation.
+    pub fn policy_playback(&self, id: &str) -> Result<Option<EpisodeView>, HubError> {
+        Ok(self.get(id)?.policy_playback())
+    }
+
     /// The case experiment `id` plays, as its spec.json holds it.
     pub fn case(&self, id: &str) -> Result<Case, HubError> {
         self.get(id)?;

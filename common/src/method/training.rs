@@ -12,7 +12,7 @@
 
 use super::config::TrainingConfig;
 use super::episode::{Episode, EpisodeGenerator, Sample};
-use super::policy::{ExtractedPolicy, PolicyTable, evaluate_exact};
+use super::policy::{ExtractedPolicy, PolicyTable, Rollout, evaluate_exact, rollout};
 use super::search::SearchTree;
 use crate::encoding::Encoder;
 use crate::network::{Example, NetworkError, PolicyValueNet};
@@ -256,6 +256,10 @@ pub struct Learning {
     /// evaluation): not the learner's time, so no budget or time to the target counts
     /// them, as no peer's does.
     referee_seconds: f64,
+    /// One sampled run of the policy at the last evaluation, for watching (the dashboard);
+    /// its generator is its own, so watching changes nothing of the run.
+    playback: Option<Rollout>,
+    playback_rng: ChaCha8Rng,
     pub trainer: Trainer,
     pub state: LearningState,
 }
@@ -297,6 +301,8 @@ impl Learning {
             seconds_training: 0.0,
             seconds_evaluation: 0.0,
         };
+        // Drawn last, so that every other seed is what it was before playbacks existed.
+        let playback_rng = ChaCha8Rng::seed_from_u64(seeds.random());
         Ok(Learning {
             horizon,
             semantics,
@@ -309,6 +315,8 @@ impl Learning {
             deterministic: product.world().slip() >= 1.0,
             starts,
             valid,
+            playback: None,
+            playback_rng,
             trainer,
             state,
         })
@@ -448,6 +456,12 @@ impl Learning {
         let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
         let values = judge(|| evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid))?;
         self.state.success_exact = values.mean_over(&self.valid);
+        // The exact evaluation asked the policy about every state a run can reach: this run
+        // asks nothing new of the network.
+        if !self.valid.is_empty() {
+            let start = self.valid[self.playback_rng.random_range(0..self.valid.len())];
+            self.playback = Some(rollout(&mut policy, self.horizon, self.semantics, start, &mut self.playback_rng)?);
+        }
         let seconds = clock.elapsed().as_secs_f64();
         self.state.seconds_evaluation += seconds;
         self.referee_seconds += seconds;
@@ -458,6 +472,11 @@ impl Learning {
         } else {
             None
         })
+    }
+
+    /// One sampled run of the policy as it was at the last evaluation.
+    pub fn playback(&self) -> Option<&Rollout> {
+        self.playback.as_ref()
     }
 
     /// The learner's seconds out of `elapsed` seconds of this process: without the
@@ -580,4 +599,40 @@ pub fn train(
     let (tree, encoder) = generator.into_parts();
     let table = PolicyTable::from_tree(&tree, config.search.extraction);
     Ok((TrainedModel { tree, table, net: learning.trainer.net, encoder, horizon }, outcome))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ltlf::parse;
+    use crate::method::config::Preset;
+    use crate::product::Status;
+    use crate::world::{CellSpec, World};
+
+    /// Each evaluation plays the policy once from a valid start with a generator of its own:
+    /// the same seed gives the same run, and the learner's own draws are untouched by it.
+    #[test]
+    fn an_evaluation_plays_the_policy_once_from_a_valid_start() {
+        let mut cells = vec![CellSpec::default(); 12];
+        cells[11].labels = vec![0];
+        let world = World::new(3, 4, cells, vec!["g".into()], vec![], 0.8, (0..11).collect());
+        let product = Product::new(world, &parse("F g").unwrap()).unwrap();
+        let config = Preset::Best.config(0.8);
+        let tree = SearchTree::new(&product, 10, config.search.time_aware);
+        let played = || {
+            let mut learning = Learning::new(&product, 10, Semantics::FirstAcceptance, &config).unwrap();
+            assert!(learning.playback().is_none(), "nothing played before an evaluation");
+            learning.evaluate(&product, &tree).unwrap();
+            let run = learning.playback().expect("a run at the evaluation").clone();
+            (run, learning.next_start())
+        };
+        let ((run, start), (again, same_start)) = (played(), played());
+        assert_eq!(run, again, "the same seed, the same playback");
+        assert_eq!(start, same_start);
+        let first = product.world().cell_of(run.states[0].world);
+        assert!(product.world().starts().contains(&first), "it starts at a candidate start");
+        assert!(run.states.len() <= 10 && run.actions.len() + 1 == run.states.len());
+        let last = *run.states.last().unwrap();
+        assert_eq!(run.success, product.status(last, Semantics::FirstAcceptance) == Status::Succeeded);
+    }
 }

@@ -34,28 +34,40 @@ pub struct CoursePoint {
     pub episodes_per_second: f64,
 }
 
-/// An episode as the dashboard draws it: the cells it visited, in order.
+/// A run as the dashboard draws it: the cells it visited, in order.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct EpisodeView {
     /// (row, column) of the start and of every later cell.
     pub cells: Vec<[usize; 2]>,
+    pub moves: usize,
     pub success: bool,
-    pub actor_run_id: String,
+    /// The actor's run id, or what else played it.
+    pub played_by: String,
 }
 
 impl EpisodeView {
+    /// An episode an actor played.
     pub fn of(product: &Product, episode: &ltlzero::method::episode::Episode, actor: &str) -> EpisodeView {
-        let world = product.world();
-        let cell = |c| {
-            let p = world.position(c);
-            [p.row, p.col]
-        };
-        let mut cells: Vec<[usize; 2]> = episode.steps.iter().map(|s| cell(world.cell_of(s.state.world))).collect();
+        let mut cells: Vec<[usize; 2]> = episode.steps.iter().map(|s| position(product, s.state.world)).collect();
         if cells.is_empty() {
-            cells.push(cell(episode.start));
+            let p = product.world().position(episode.start);
+            cells.push([p.row, p.col]);
         }
-        EpisodeView { cells, success: episode.success, actor_run_id: actor.to_string() }
+        EpisodeView { cells, moves: episode.steps.len(), success: episode.success, played_by: actor.to_string() }
     }
+
+    /// A sampled run of the extracted policy, played by the learner at an evaluation.
+    pub fn of_rollout(product: &Product, run: &ltlzero::method::policy::Rollout, episodes: usize) -> EpisodeView {
+        let cells = run.states.iter().map(|s| position(product, s.world)).collect();
+        let played_by = format!("the policy after {episodes} episodes");
+        EpisodeView { cells, moves: run.actions.len(), success: run.success, played_by }
+    }
+}
+
+/// (row, column) of a world state's cell.
+fn position(product: &Product, state: ltlzero::world::WorldState) -> [usize; 2] {
+    let p = product.world().position(product.world().cell_of(state));
+    [p.row, p.col]
 }
 
 /// An experiment's course since this learner started it or resumed it: a point a second
@@ -102,6 +114,7 @@ pub(super) struct StatusBoard {
     status: Mutex<ExperimentStatus>,
     course: Mutex<Course>,
     newest_episode: Mutex<Option<EpisodeView>>,
+    policy_playback: Mutex<Option<EpisodeView>>,
     ended: std::sync::Condvar,
 }
 
@@ -113,12 +126,17 @@ impl StatusBoard {
             status: Mutex::new(status),
             course: Mutex::new(course),
             newest_episode: Mutex::new(None),
+            policy_playback: Mutex::new(None),
             ended: std::sync::Condvar::new(),
         }
     }
 
     pub(super) fn post_episode(&self, view: EpisodeView) {
         *self.newest_episode.lock().expect("episode lock") = Some(view);
+    }
+
+    pub(super) fn post_playback(&self, view: EpisodeView) {
+        *self.policy_playback.lock().expect("playback lock") = Some(view);
     }
 
     pub(super) fn post(&self, status: ExperimentStatus) {
@@ -157,6 +175,11 @@ impl ExperimentHandle {
     /// The newest episode this learner took in, if any.
     pub fn newest_episode(&self) -> Option<EpisodeView> {
         self.status.newest_episode.lock().expect("episode lock").clone()
+    }
+
+    /// A sampled run of the policy at the last evaluation, if one has been made.
+    pub fn policy_playback(&self) -> Option<EpisodeView> {
+        self.status.policy_playback.lock().expect("playback lock").clone()
     }
 
     /// The experiment's course since this learner launched it, oldest first.

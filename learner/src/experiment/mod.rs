@@ -174,6 +174,8 @@ struct Engine {
     end_unwritten: bool,
     /// The newest episode played, until the loop posts it for the dashboard.
     newest_episode: Option<EpisodeView>,
+    /// A run of the policy at the newest evaluation, not yet posted.
+    policy_playback: Option<EpisodeView>,
     last_publish: Instant,
     trained_since_publish: bool,
     /// When the last evaluation ended, and how long it took.
@@ -242,6 +244,7 @@ impl Engine {
         let now = Instant::now();
         let mut engine = Engine {
             newest_episode: None,
+            policy_playback: None,
             metrics: PendingLines::new(metrics),
             held: Vec::new(),
             stall: None,
@@ -372,6 +375,9 @@ impl Engine {
             if let Some(view) = self.newest_episode.take() {
                 status.post_episode(view);
             }
+            if let Some(view) = self.policy_playback.take() {
+                status.post_playback(view);
+            }
         }
         // An ended experiment was checkpointed as it ended: nothing has changed since,
         // unless episodes were logged after the end.
@@ -478,7 +484,12 @@ impl Engine {
             self.tree.sweep(search.success_reward, search.failure_value, SWEEP_PASSES);
             self.learning.state.seconds_training += clock.elapsed().as_secs_f64();
         }
-        Ok(self.learning.evaluate(&self.product, &self.tree)?)
+        let done = self.learning.evaluate(&self.product, &self.tree)?;
+        self.policy_playback = self
+            .learning
+            .playback()
+            .map(|run| EpisodeView::of_rollout(&self.product, run, self.learning.state.episodes));
+        Ok(done)
     }
 
     fn handle(&mut self, batch: Vec<Inbound>, may_write: bool) -> anyhow::Result<()> {

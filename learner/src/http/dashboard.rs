@@ -55,7 +55,10 @@ async fn one(State(hub): State<Arc<LearnerHub>>, Path(id): Path<String>) -> Resp
     let answer = hub.status(Some(&id)).and_then(|mut status| {
         let course = hub.course(&id)?;
         let newest = hub.newest_episode(&id)?;
-        Ok(serde_json::json!({ "status": status.remove(0), "course": course, "newest_episode": newest }))
+        let playback = hub.policy_playback(&id)?;
+        Ok(serde_json::json!({
+            "status": status.remove(0), "course": course, "newest_episode": newest, "policy_playback": playback,
+        }))
     });
     match answer {
         Ok(value) => Json(value).into_response(),
