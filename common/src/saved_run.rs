@@ -16,9 +16,12 @@ use crate::baseline::dqn::QPolicy;
 use crate::baseline::{BaselineConfig, Method};
 use crate::encoding::Encoder;
 use crate::method::config::RunConfig;
-use crate::method::policy::{ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy};
+use crate::method::policy::{
+    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy, evaluate_exact, evaluate_sampled,
+};
 use crate::network::{PolicyValueNet, QNetwork};
 use crate::product::{Product, Semantics};
+use crate::referee::judge;
 use crate::world::{Case, MAX_CASE_BYTES, MAX_HORIZON, horizon_in_range};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -74,6 +77,18 @@ fn read_bytes_capped(path: &Path, cap: u64) -> Result<Vec<u8>, RunError> {
         return Err(RunError::at(path, format!("longer than {cap} bytes")));
     }
     Ok(bytes)
+}
+
+/// A saved policy's success at one horizon, exact and sampled, beside the optimum: what
+/// `learner eval` prints.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct HorizonEvaluation {
+    pub horizon: usize,
+    pub success_exact: f64,
+    pub success_sampled: f64,
+    pub optimum: f64,
+    pub ratio: f64,
+    pub valid_starts: usize,
 }
 
 /// A saved run's policy, ready to play. One per loaded run, so the size of the network
@@ -179,6 +194,41 @@ impl LoadedRun {
             SavedMethod::Baseline { method, .. } => method.name().to_string(),
             SavedMethod::Dqn { .. } => Method::Dqn.name().to_string(),
         }
+    }
+
+    /// Scores the saved policy at `horizon` from the starts valid there, as the referee:
+    /// exactly, and over `runs` sampled runs.
+    pub fn evaluate_at(
+        &self,
+        horizon: usize,
+        runs: usize,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<HorizonEvaluation, RunError> {
+        let failed = |e: &dyn std::fmt::Display| RunError { path: self.case.name.clone(), message: e.to_string() };
+        crate::solver::check_table(&self.product, horizon).map_err(|e| failed(&format!("horizon {horizon}: {e}")))?;
+        let optimum =
+            judge(|| crate::solver::solve(&self.product, horizon, self.semantics).start_values(&self.product));
+        let valid = optimum.valid();
+        let mut policy = self.policy();
+        let exact = judge(|| evaluate_exact(&mut *policy, horizon, self.semantics, &valid))
+            .map_err(|e| failed(&e))?
+            .mean_over(&valid);
+        let sampled =
+            evaluate_sampled(&mut *policy, horizon, self.semantics, &valid, runs, rng).map_err(|e| failed(&e))?;
+        let best = optimum.mean_over_valid();
+        Ok(HorizonEvaluation {
+            horizon,
+            success_exact: exact,
+            success_sampled: sampled,
+            optimum: best,
+            ratio: if best > 0.0 { exact / best } else { 0.0 },
+            valid_starts: valid.len(),
+        })
+    }
+
+    /// `learner eval`'s generator of sampled runs for this run.
+    pub fn evaluation_rng(&self) -> rand_chacha::ChaCha8Rng {
+        rand::SeedableRng::seed_from_u64(self.seed ^ 0xe7a1)
     }
 
     /// The saved policy, to play or evaluate.

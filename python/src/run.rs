@@ -3,10 +3,7 @@
 
 use crate::case::Case;
 use crate::error;
-use ltlzero::method::policy::{evaluate_exact, evaluate_sampled};
-use ltlzero::referee::judge;
 use ltlzero::saved_run::LoadedRun;
-use ltlzero::solver;
 use pyo3::prelude::*;
 use rand::SeedableRng;
 
@@ -68,16 +65,9 @@ impl Run {
             Some(t) => ltlzero::world::horizon_in_range(t).map_err(|e| error(format!("horizon {e}")))?,
             None => run.horizon,
         };
-        solver::check_table(&run.product, horizon).map_err(error)?;
-        let optimum = judge(|| solver::solve(&run.product, horizon, run.semantics).start_values(&run.product));
-        let valid = optimum.valid();
-        let mut policy = run.policy();
-        let exact =
-            judge(|| evaluate_exact(&mut *policy, horizon, run.semantics, &valid)).map_err(error)?.mean_over(&valid);
-        // `learner eval`'s seed, unless told otherwise.
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed.unwrap_or(run.seed ^ 0xe7a1));
-        let sampled =
-            evaluate_sampled(&mut *policy, horizon, run.semantics, &valid, sampled, &mut rng).map_err(error)?;
-        Ok((exact, sampled, optimum.mean_over_valid(), valid.len()))
+        // `learner eval`'s generator, unless told otherwise.
+        let mut rng = seed.map_or_else(|| run.evaluation_rng(), rand_chacha::ChaCha8Rng::seed_from_u64);
+        let e = run.evaluate_at(horizon, sampled, &mut rng).map_err(error)?;
+        Ok((e.success_exact, e.success_sampled, e.optimum, e.valid_starts))
     }
 }

@@ -1,18 +1,16 @@
 //! `learner eval`: re-evaluate a saved run (ours or a baseline's) at other horizons.
 
-use crate::jobs::evaluate::evaluate_at;
 use crate::run_dir::LoadedRun;
-use rand::SeedableRng;
 use std::path::Path;
 
 pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool) -> anyhow::Result<()> {
     let listed = horizons.iter().map(|&t| crate::cli::horizon_flag(t)).collect::<anyhow::Result<Vec<usize>>>()?;
     let run = LoadedRun::load(dir)?;
     let horizons = if listed.is_empty() { vec![run.horizon] } else { listed };
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run.seed ^ 0xe7a1);
+    let mut rng = run.evaluation_rng();
     let mut results = Vec::new();
     for horizon in horizons {
-        results.push(evaluate_at(&run, horizon, runs, &mut rng)?);
+        results.push(run.evaluate_at(horizon, runs, &mut rng)?);
     }
     if json {
         println!("{}", serde_json::to_string_pretty(&results)?);

@@ -15,7 +15,7 @@ pub mod paper;
 pub mod scale;
 
 use crate::cli::{PresetArg, TaskArgs, TrainArgs};
-use crate::jobs::evaluate::{HorizonEvaluation, evaluate_at, network_alone};
+use crate::jobs::evaluate::{HorizonEvaluation, network_alone};
 use crate::jobs::peer as baseline;
 use crate::jobs::train::{TrainRequest, train_and_save};
 use crate::memory::PeakWatch;
@@ -266,8 +266,8 @@ fn play(out: &Path, seed: u64, task: &Task, contender: Contender, plan: &Plan) -
     let evaluations = task
         .eval_horizons
         .iter()
-        .map(|&horizon| evaluate_at(&run, horizon, SAMPLED_RUNS, &mut rng))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .map(|&horizon| run.evaluate_at(horizon, SAMPLED_RUNS, &mut rng))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(CellResult {
         case: task.case.name.clone(),
         slip: task.slip,
