@@ -3,7 +3,9 @@
 //! real Prometheus scraping them, and a real headless browser loading the page. Prometheus
 //! and Chromium are Debian's packages, which .ci/run installs; elsewhere those tests skip.
 
-use ltlzero_tests::{Spawned, binary, case_path, command, free_port, in_ci, scratch_dir, wait_until, workspace};
+use ltlzero_tests::{
+    Spawned, binary, case_path, command, free_port, in_ci, scratch_dir, tls_material, wait_until, workspace,
+};
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
@@ -19,10 +21,18 @@ const LONG: &[&str] = &["slip=0.8", "horizon=100", "target_fraction=1", "max_sec
 
 /// `learner serve` with the dashboard on: the process, its gRPC port and its HTTP address.
 fn serve(data_dir: &Path) -> (Spawned, u16, String) {
+    let (learner, port, url) = serve_with(data_dir, &[]);
+    (learner, port, url.strip_prefix("http://").unwrap_or_else(|| panic!("{url}")).to_string())
+}
+
+/// `learner serve` with the dashboard on and `extra` arguments: the process, its gRPC port
+/// and the URL its second line gives for the HTTP listener.
+fn serve_with(data_dir: &Path, extra: &[&std::ffi::OsStr]) -> (Spawned, u16, String) {
     let mut learner = Spawned::spawn(
         command("learner")
             .args(["serve", "--listen", "127.0.0.1:0", "--http-listen", "127.0.0.1:0", "--data-dir"])
             .arg(data_dir)
+            .args(extra)
             .env("LTLZERO_TOKEN", TOKEN)
             .stdout(Stdio::piped())
             .stderr(Stdio::null()),
@@ -31,8 +41,8 @@ fn serve(data_dir: &Path) -> (Spawned, u16, String) {
     let grpc = lines.next().unwrap().unwrap();
     let http = lines.next().unwrap().unwrap();
     let port = grpc.trim().rsplit(':').next().and_then(|p| p.parse().ok()).unwrap_or_else(|| panic!("{grpc:?}"));
-    let address = http.trim().rsplit("http://").next().unwrap().to_string();
-    (learner, port, address)
+    let url = http.trim().rsplit(' ').next().unwrap().to_string();
+    (learner, port, url)
 }
 
 /// An actor serving its metrics on `metrics_port`.
@@ -83,15 +93,47 @@ fn http(address: &str, method: &str, path: &str, token: Option<&str>, body: &[u8
 
 /// A request whose header declares `length` bytes of body, of which `body` is sent.
 fn request(address: &str, method: &str, path: &str, token: Option<&str>, length: usize, body: &[u8]) -> (u16, String) {
-    let mut stream = std::net::TcpStream::connect(address).unwrap_or_else(|e| panic!("{address}: {e}"));
+    let stream = std::net::TcpStream::connect(address).unwrap_or_else(|e| panic!("{address}: {e}"));
+    exchange(stream, address, method, path, token, length, body)
+}
+
+/// One HTTP/1.1 exchange on `stream`: the status code and the body. The answer is read up
+/// to its content-length (chromedriver keeps the connection open after it), else to the
+/// end; a connection the server resets after answering (as past the body limit) keeps what
+/// it had sent.
+fn exchange(
+    mut stream: impl Read + Write,
+    host: &str,
+    method: &str,
+    path: &str,
+    token: Option<&str>,
+    length: usize,
+    body: &[u8],
+) -> (u16, String) {
     let auth = token.map_or(String::new(), |t| format!("authorization: Bearer {t}\r\n"));
     let head = format!(
-        "{method} {path} HTTP/1.1\r\nhost: {address}\r\n{auth}content-type: application/json\r\ncontent-length: {length}\r\nconnection: close\r\n\r\n"
+        "{method} {path} HTTP/1.1\r\nhost: {host}\r\n{auth}content-type: application/json\r\ncontent-length: {length}\r\nconnection: close\r\n\r\n"
     );
     stream.write_all(head.as_bytes()).unwrap();
     stream.write_all(body).unwrap();
-    let mut answer = Vec::new();
-    let _ = stream.read_to_end(&mut answer);
+    stream.flush().unwrap();
+    let (mut answer, mut chunk) = (Vec::new(), [0; 8192]);
+    loop {
+        let text = String::from_utf8_lossy(&answer);
+        if let Some((head, rest)) = text.split_once("\r\n\r\n") {
+            let declared = head.lines().find_map(|l| {
+                let (name, value) = l.split_once(':')?;
+                name.eq_ignore_ascii_case("content-length").then(|| value.trim().parse::<usize>().ok())?
+            });
+            if declared.is_some_and(|n| rest.len() >= n) {
+                break;
+            }
+        }
+        match stream.read(&mut chunk) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => answer.extend_from_slice(&chunk[..n]),
+        }
+    }
     let answer = String::from_utf8_lossy(&answer).to_string();
     let code = answer.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or_else(|| panic!("{answer:?}"));
     let body = answer.split_once("\r\n\r\n").map_or(String::new(), |(_, b)| b.to_string());
@@ -353,34 +395,11 @@ fn a_headless_browser_shows_the_experiment_its_actors_and_a_growing_chart() {
 /// answer, so the answer is read by its Content-Length, not to the end.
 fn webdriver(address: &str, method: &str, path: &str, body: Option<&Value>) -> Value {
     let body = body.map_or(String::new(), Value::to_string);
-    let mut stream = std::net::TcpStream::connect(address).unwrap();
+    let stream = std::net::TcpStream::connect(address).unwrap();
     stream.set_read_timeout(Some(std::time::Duration::from_secs(60))).unwrap();
-    let head = format!(
-        "{method} {path} HTTP/1.1\r\nhost: {address}\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n",
-        body.len()
-    );
-    stream.write_all(head.as_bytes()).unwrap();
-    stream.write_all(body.as_bytes()).unwrap();
-    let mut reader = BufReader::new(stream);
-    let mut status = String::new();
-    reader.read_line(&mut status).unwrap();
-    let mut length = 0;
-    loop {
-        let mut line = String::new();
-        reader.read_line(&mut line).unwrap();
-        if line.trim().is_empty() {
-            break;
-        }
-        if let Some((name, value)) = line.split_once(':') {
-            if name.eq_ignore_ascii_case("content-length") {
-                length = value.trim().parse().unwrap();
-            }
-        }
-    }
-    let mut text = vec![0; length];
-    reader.read_exact(&mut text).unwrap();
-    let answer: Value = serde_json::from_slice(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
-    assert!(status.split_whitespace().nth(1) == Some("200"), "{method} {path}: {status} {answer}");
+    let (code, text) = exchange(stream, address, method, path, None, body.len(), body.as_bytes());
+    let answer: Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+    assert!(code == 200, "{method} {path}: {code} {answer}");
     answer["value"].clone()
 }
 
@@ -424,4 +443,57 @@ fn the_dashboards_stop_button_stops_the_experiment() {
     // The page sees it too: Stop is disabled for an experiment that no longer runs.
     wait_until(30.0, "the page to disable Stop", || !enabled(&driver));
     webdriver(&driver, "DELETE", &at(""), None);
+}
+
+/// One HTTPS request to `address`, trusting only the CA in `ca`, for the name localhost.
+fn https(address: &str, ca: &Path, path: &str, token: Option<&str>) -> (u16, String) {
+    use tokio_rustls::rustls::pki_types::{CertificateDer, ServerName, pem::PemObject};
+    use tokio_rustls::rustls::{ClientConfig, ClientConnection, RootCertStore, StreamOwned};
+    let mut roots = RootCertStore::empty();
+    for cert in CertificateDer::pem_file_iter(ca).unwrap() {
+        roots.add(cert.unwrap()).unwrap();
+    }
+    let config = ClientConfig::builder_with_provider(ltlzero::transport::http::crypto_provider())
+        .with_safe_default_protocol_versions()
+        .unwrap()
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    let name = ServerName::try_from("localhost").unwrap();
+    let connection = ClientConnection::new(std::sync::Arc::new(config), name).unwrap();
+    let tcp = std::net::TcpStream::connect(address).unwrap();
+    // Under the handshake's own limit (10 s): a listener that finished one handshake before
+    // starting the next would keep this one waiting behind a silent client until then.
+    tcp.set_read_timeout(Some(std::time::Duration::from_secs(5))).unwrap();
+    exchange(StreamOwned::new(connection, tcp), address, "GET", path, token, 0, b"")
+}
+
+#[test]
+fn with_a_certificate_the_http_listener_speaks_only_https() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch_dir("watch-tls");
+    let (ca, cert, key) = tls_material(&dir.join("tls"), &["localhost"]);
+    let tls = [std::ffi::OsStr::new("--tls-cert"), cert.as_os_str(), "--tls-key".as_ref(), key.as_os_str()];
+    let (_learner, _port, url) = serve_with(&dir.join("learner"), &tls);
+    let web = url.strip_prefix("https://").unwrap_or_else(|| panic!("the learner printed {url}, not https://"));
+
+    // A client that connects and says nothing holds up no one: handshakes run side by side.
+    let _silent = std::net::TcpStream::connect(web).unwrap();
+
+    let (code, text) = https(web, &ca, "/metrics", None);
+    assert_eq!(code, 200, "{text}");
+    assert!(text.contains("# TYPE ltlzero_episode_log_sync_seconds histogram"), "{text}");
+    assert_eq!(https(web, &ca, "/api/experiments", None).0, 401);
+    let (code, text) = https(web, &ca, "/api/experiments", Some(TOKEN));
+    assert_eq!(code, 200, "{text}");
+    assert!(serde_json::from_str::<Value>(&text).unwrap().is_array(), "{text}");
+
+    // Plain HTTP gets no HTTP answer: the token would have crossed in the clear.
+    let mut plain = std::net::TcpStream::connect(web).unwrap();
+    plain.set_read_timeout(Some(std::time::Duration::from_secs(30))).unwrap();
+    plain.write_all(b"GET /metrics HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n").unwrap();
+    let mut answer = Vec::new();
+    let _ = plain.read_to_end(&mut answer);
+    assert!(!answer.starts_with(b"HTTP/"), "{}", String::from_utf8_lossy(&answer));
+    // And the listener still serves after it.
+    assert_eq!(https(web, &ca, "/healthz", None).0, 200);
 }

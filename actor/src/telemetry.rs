@@ -65,7 +65,9 @@ pub fn serve(address: &str, token: Option<String>) -> anyhow::Result<std::net::S
     let bound = listener.local_addr()?;
     let router = ltlzero::transport::http::router(std::sync::Arc::new(registry()), None, None, token);
     std::thread::Builder::new().name("http".into()).spawn(move || {
-        if let Err(e) = runtime.block_on(ltlzero::transport::http::serve(listener, router, std::future::pending())) {
+        if let Err(e) =
+            runtime.block_on(ltlzero::transport::http::serve(listener, router, None, std::future::pending()))
+        {
             tracing::error!(error = %e, "the HTTP listener failed");
         }
     })?;

@@ -19,6 +19,8 @@ spec:
         prometheus.io/scrape: "true"
         prometheus.io/port: "9464"
         prometheus.io/path: /metrics
+        # The learner serves TLS (--tls-cert), on this port too.
+        prometheus.io/scheme: https
     spec:
       securityContext:
         runAsUser: 10001
@@ -30,7 +32,8 @@ spec:
             - serve
             - --listen=0.0.0.0:50051
             - --health-listen=0.0.0.0:8081
-            # /metrics (no token) and the dashboard at / (the token).
+            # /metrics (no token) and the dashboard at / (the token), over HTTPS with the
+            # same certificate as gRPC.
             - --http-listen=0.0.0.0:9464
             - --data-dir=/data
             - --tls-cert=/tls/tls.crt

@@ -15,3 +15,11 @@ spec:
     - port: http
       path: /metrics
       interval: 15s
+      # The learner serves TLS (--tls-cert) on this port too; trust the CA actors trust.
+      scheme: https
+      tlsConfig:
+        serverName: learner
+        ca:
+          secret:
+            name: ltlzero-tls
+            key: ca.crt

@@ -441,7 +441,8 @@ pub struct ServeArgs {
     pub health_listen: Option<String>,
     /// Serve Prometheus metrics at /metrics and the live dashboard at / here, e.g.
     /// 127.0.0.1:9464 (off by default; 0.0.0.0:9464 to accept other machines). With
-    /// --token, the dashboard's API needs it (the page, which holds no data, asks for it once).
+    /// --token, the dashboard's API needs it (the page, which holds no data, asks for it once);
+    /// with --tls-cert and --tls-key, it serves HTTPS only, with the same certificate.
     #[arg(long)]
     pub http_listen: Option<String>,
     /// Seconds between checkpoints of each running experiment.

@@ -23,6 +23,14 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         }),
         _ => None,
     };
+    // The HTTP listener serves the same certificate: HTTPS whenever gRPC is TLS.
+    let http_tls = match (&tls, &args.tls_cert) {
+        (Some(tls), Some(cert)) => Some(
+            ltlzero::transport::http::ListenerTls::from_pem(&tls.cert_pem, &tls.key_pem)
+                .with_context(|| format!("--tls-cert {} / --tls-key", cert.display()))?,
+        ),
+        _ => None,
+    };
     if let Some(token) = &args.token {
         anyhow::ensure!(!token.is_empty() && token.is_ascii(), "--token: must be non-empty ASCII");
     }
@@ -63,13 +71,14 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("--http-listen {address}: cannot bind"))?;
             let address = listener.local_addr()?;
             // The second line on stdout, for scripts and tests.
-            println!("dashboard and metrics on http://{address}");
+            let scheme = if http_tls.is_some() { "https" } else { "http" };
+            println!("dashboard and metrics on {scheme}://{address}");
             std::io::stdout().flush()?;
             let router = crate::http::router(hub.clone(), args.token.clone());
             let shutdown = ended(stopping.clone());
             // The listener fails alone: the gRPC service and the experiments go on.
             tokio::spawn(async move {
-                if let Err(e) = ltlzero::transport::http::serve(listener, router, shutdown).await {
+                if let Err(e) = ltlzero::transport::http::serve(listener, router, http_tls, shutdown).await {
                     tracing::error!(error = %e, "the HTTP listener failed");
                 }
             });

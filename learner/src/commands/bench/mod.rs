@@ -1,6 +1,7 @@
 //! `learner bench`: speed figures as medians of repeated runs, printed, never asserted.
 
 pub mod dqn;
+mod scrape;
 pub mod service;
 
 use crate::cli::PresetArg;

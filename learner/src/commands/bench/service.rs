@@ -96,8 +96,28 @@ pub fn ingest(episodes: usize, actors: usize, repeat: usize, scrape_hz: f64) -> 
             "ingest with /metrics scraped {scrape_hz} times a second: median {with:.0} episodes/s, {:.3} of the rate alone",
             with / median(&alone)
         );
+        super::scrape::cost(&case, &settings, scrape_hz)?;
     }
     Ok(())
+}
+
+/// A hub in a fresh temporary directory with one experiment of `case` started: the hub,
+/// the experiment's id and the directory (the caller removes it).
+pub(super) fn bench_hub(
+    case: &ltlzero::world::Case,
+    settings: &[(String, String)],
+) -> anyhow::Result<(std::sync::Arc<crate::hub::LearnerHub>, String, std::path::PathBuf)> {
+    use crate::experiment::LoopOptions;
+    use crate::hub::{HubLimits, LearnerHub};
+    use ltlzero::transport::grpc::Hub;
+    use ltlzero::transport::protocol::StartRequest;
+    let dir = std::env::temp_dir().join(format!("ltlzero-ingest-{}-{}", std::process::id(), rand::random::<u32>()));
+    let limits = HubLimits { experiments: 1, starting: 1, table_entries: usize::MAX };
+    let hub = std::sync::Arc::new(LearnerHub::open(dir.clone(), LoopOptions::default(), limits)?);
+    let request =
+        StartRequest { case_toml: case.source.clone(), case_name: case.name.clone(), settings: settings.to_vec() };
+    let id = hub.start(request).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((hub, id, dir))
 }
 
 /// One round of [`ingest`]: episodes/s, with a scraper at `scrape_hz` if given.
@@ -108,18 +128,11 @@ fn ingest_round(
     actors: usize,
     scrape_hz: Option<f64>,
 ) -> anyhow::Result<f64> {
-    use crate::experiment::LoopOptions;
-    use crate::hub::{HubLimits, LearnerHub};
     use ltlzero::method::episode::{Episode, EpisodeStep};
     use ltlzero::method::search::NodeDelta;
     use ltlzero::transport::grpc::Hub;
     use ltlzero::transport::protocol::*;
-    let dir = std::env::temp_dir().join(format!("ltlzero-ingest-{}-{}", std::process::id(), rand::random::<u32>()));
-    let limits = HubLimits { experiments: 1, starting: 1, table_entries: usize::MAX };
-    let hub = std::sync::Arc::new(LearnerHub::open(dir.clone(), LoopOptions::default(), limits)?);
-    let request =
-        StartRequest { case_toml: case.source.clone(), case_name: case.name.clone(), settings: settings.to_vec() };
-    let id = hub.start(request).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (hub, id, dir) = bench_hub(case, settings)?;
     let link = hub.route(Some(&id)).map_err(|e| anyhow::anyhow!("{e}"))?;
     let product = ltlzero::product::Product::of_case(case)?;
     let runtime = tokio::runtime::Runtime::new()?;
@@ -131,9 +144,9 @@ fn ingest_round(
                 let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
                 let address = listener.local_addr()?;
                 let router = crate::http::router(hub.clone(), None);
-                tokio::spawn(ltlzero::transport::http::serve(listener, router, std::future::pending()));
+                tokio::spawn(ltlzero::transport::http::serve(listener, router, None, std::future::pending()));
                 let stop = stop_scraping.clone();
-                Some(std::thread::spawn(move || scrape(address, hz, &stop)))
+                Some(std::thread::spawn(move || super::scrape::scrape(address, hz, &stop)))
             }
             None => None,
         };
@@ -206,26 +219,6 @@ fn ingest_round(
     let _ = std::fs::remove_dir_all(&dir);
     anyhow::ensure!(done as usize == per_actor * actors.max(1), "{done} episodes counted");
     Ok(done as f64 / seconds)
-}
-
-/// Fetches `/metrics` from `address` `hz` times a second until `stop`; returns how often.
-fn scrape(address: std::net::SocketAddr, hz: f64, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<u64> {
-    use std::io::{Read, Write};
-    let mut scrapes = 0;
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-        let mut stream = std::net::TcpStream::connect(address)?;
-        stream.write_all(b"GET /metrics HTTP/1.1\r\nhost: bench\r\nconnection: close\r\n\r\n")?;
-        let mut answer = Vec::new();
-        stream.read_to_end(&mut answer)?;
-        anyhow::ensure!(
-            answer.starts_with(b"HTTP/1.1 200"),
-            "/metrics answered {:?}",
-            String::from_utf8_lossy(&answer[..answer.len().min(40)])
-        );
-        scrapes += 1;
-        std::thread::sleep(Duration::from_secs_f64(1.0 / hz));
-    }
-    Ok(scrapes)
 }
 
 /// One measurement of `bench scaling`: per second, over the measured window.
