@@ -20,6 +20,7 @@
 //!
 //! - [`confidence`]: Wilson intervals for sampled success rates.
 //! - [`saved_run`]: a run directory read back, to play and score its policy.
+//! - [`setting`]: a configuration's field replaced by its dotted name (`--set`).
 //! - [`referee`]: who may read the world's true model (the solver, judging), counted.
 //!
 //! Invariant: only [`solver`] (and evaluation built on it) reads the world's
@@ -39,6 +40,7 @@ pub mod network;
 pub mod product;
 pub mod referee;
 pub mod saved_run;
+pub mod setting;
 pub mod solver;
 pub mod transport;
 pub mod world;

@@ -164,7 +164,7 @@ impl LoadedRun {
                     ));
                 }
                 if b.method == Method::Dqn {
-                    let encoder = Encoder::new(&product, true);
+                    let encoder = Encoder::new(&product, b.dqn.time_aware);
                     let mut net =
                         QNetwork::new(encoder.shape(), &b.dqn.network, 0).map_err(|e| RunError::at(dir, e))?;
                     let bytes = read_bytes_capped(&weights, MAX_RUN_FILE_BYTES)?;

@@ -91,8 +91,10 @@ pub enum Command {
     /// million calls).
     /// It refuses, by name, worlds whose tables do not fit.
     ///
-    /// `dqn` is double DQN on our encoding (time-aware) with our network's trunk and a Q
-    /// head: a replay buffer of 50,000 five-step transitions plus CRM's counterfactual
+    /// `dqn` is double DQN on our encoding with our network's trunk and a Q head, blind to
+    /// the time left and discounting by 0.9 a move (`--set dqn.time_aware=true --set
+    /// dqn.discount=1` for ours' view of time, which never learned the office world at
+    /// p = 1): a replay buffer of 50,000 five-step transitions plus CRM's counterfactual
     /// experiences, ε from 1 to 0.05 over half the budget, one Adam step (batch 32) every 4
     /// steps, the target network refreshed every 250 (default budget 200,000 steps). Its
     /// network is saved beside the policy (network.safetensors). Expect a few hundred steps
@@ -101,7 +103,8 @@ pub enum Command {
     /// The policy is checked exactly by the referee at growing intervals (or after each
     /// round; not counted as learning time); the run directory holds baseline.json,
     /// case.toml, policy.json and summary.json, which `learner eval` and `learner playback`
-    /// read.
+    /// read. Every constant a peer has is in baseline.json, and `--set` changes it by that
+    /// name (`dqn.discount`, `crm.exploration`, `model.tolerance`, ...).
     ///
     /// Example: learner baseline csrl cases/sequential_delivery_2.toml --slip 0.8 --seconds 10
     ///
@@ -242,6 +245,10 @@ pub struct BaselineArgs {
     /// Run directory (default: runs/<case>-<method>-p<slip>-T<horizon>-s<seed>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Override one of the peers' constants, by its name in baseline.json, e.g.
+    /// `--set dqn.discount=0.99` or `--set crm.learning_rate=0.1`; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+    pub settings: Vec<(String, String)>,
     /// Print summary.json on stdout instead of a report.
     #[arg(long)]
     pub json: bool,
@@ -819,7 +826,7 @@ fn positive_minutes(flag: &str) -> Result<f64, String> {
 
 /// A `--set KEY=VALUE` flag, trimmed.
 fn setting(flag: &str) -> Result<(String, String), String> {
-    let (key, value) = flag.split_once('=').ok_or("expected KEY=VALUE, e.g. search.simulations=400")?;
+    let (key, value) = flag.split_once('=').ok_or("expected KEY=VALUE, a name and its value joined by =")?;
     Ok((key.trim().to_string(), value.trim().to_string()))
 }
 

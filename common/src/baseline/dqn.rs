@@ -1,11 +1,14 @@
 //! Deep Q-learning on the product (Mnih et al. 2015, with van Hasselt et al.'s double Q
 //! targets): the deep model-free peer, the one that can follow us to worlds no table holds.
 //!
-//! It sees what ours sees: the same encoding of a product state, time-aware (the moves left
-//! are an input plane), and the same trunk ([`QNetwork`]), with a Q head in place of the
-//! policy and value heads. A move's value is the probability of success from there: reward
-//! 1 on acceptance, 0 on failure, no discount, because the moves left are part of the state
-//! and every run ends within the horizon.
+//! It sees what ours sees: the same encoding of a product state and the same trunk
+//! ([`QNetwork`]), with a Q head in place of the policy and value heads. A move's value is
+//! the discounted chance of success from there: reward 1 on acceptance, 0 on failure, γ per
+//! move. By default its input does not hold the moves left and γ = 0.9 (CRM's): with the
+//! time as an input and no discount — a move valued by its success probability alone, as
+//! ours values it — it never learned the office world at p = 1 (0% after 100,000 steps in
+//! every variant tried); blind to time with γ = 0.9, it solves it in the default budget
+//! (docs/measurements.md, "DQN, third pass").
 //!
 //! The loop: episodes from uniformly random candidate starts, moves ε-greedy with ε falling
 //! linearly from 1 to `epsilon_end` over the first `exploration` of the budget; every step
@@ -51,6 +54,14 @@ pub struct DqnConfig {
     pub target_every: usize,
     /// Moves summed before bootstrapping along the run (1: one-step Q-learning).
     pub n_step: usize,
+    /// Whether the moves left are an input plane, as in ours (see [`crate::encoding`]).
+    /// Without them the network values a state for any time left, and `discount` should be
+    /// below 1.
+    pub time_aware: bool,
+    /// γ: a success k moves away is worth γ^(k−1). At 1 moves are valued by their success
+    /// probability alone, so that, with time to spare, a move into a wall ties with one that
+    /// makes progress.
+    pub discount: f64,
     /// Also replay every world step from every other automaton state a run can be in
     /// (CRM's counterfactual experiences, Toro Icarte et al. 2022, one-step): without them
     /// ε-greedy runs almost never meet a sparse task's reward (none in 400 random episodes of
@@ -73,6 +84,8 @@ impl Default for DqnConfig {
             train_every: 4,
             target_every: 250,
             n_step: 5,
+            time_aware: false,
+            discount: 0.9,
             counterfactual: true,
             exploration: 0.5,
             epsilon_end: 0.05,
@@ -100,6 +113,9 @@ impl DqnConfig {
         if !(self.exploration > 0.0 && self.exploration <= 1.0) {
             return Err(format!("dqn.exploration {}: a fraction of the budget in (0, 1]", self.exploration));
         }
+        if !(self.discount > 0.0 && self.discount <= 1.0) {
+            return Err(format!("dqn.discount {}: must be in (0, 1]", self.discount));
+        }
         if !(0.0..=1.0).contains(&self.epsilon_end) {
             return Err(format!("dqn.epsilon_end {}: a probability", self.epsilon_end));
         }
@@ -117,7 +133,8 @@ impl DqnConfig {
 }
 
 /// One replayed n-step transition: from `state` with `remaining` moves left, `action`, then
-/// either the run's outcome (`next` is `None`) or the state it was in n moves later.
+/// either the run's outcome (`next` is `None`) or the state it was in n moves later; the
+/// target is `scale` times that outcome or that state's value (the discount of the moves).
 #[derive(Clone, Copy, Debug)]
 struct Transition {
     state: ProductState,
@@ -125,6 +142,17 @@ struct Transition {
     action: u8,
     outcome: f32,
     next: Option<(ProductState, u32)>,
+    scale: f32,
+}
+
+/// Where following the automaton along a run's world states led (see [`Dqn::walk`]).
+struct Walked {
+    /// The run's outcome, if it ended on the way.
+    outcome: f32,
+    /// Else the state to bootstrap from, with the moves left there.
+    next: Option<(ProductState, u32)>,
+    /// Moves taken.
+    moves: u32,
 }
 
 /// The greedy policy of a Q network: the move of highest value (the first among equals),
@@ -145,12 +173,14 @@ impl<'a> QPolicy<'a> {
         QPolicy { product, encoder, net, train_horizon, memo: HashMap::default(), input }
     }
 
-    /// Every answer given so far, as a time-indexed table (what a run saves).
+    /// Every answer given so far, as a time-indexed table (what a run saves); a network
+    /// blind to time answers for every time left at once.
     pub fn table(&self) -> PolicyTable {
-        let rows = self
-            .memo
-            .iter()
-            .map(|(&(index, remaining), &a)| (self.product.state_at(index as usize), remaining as usize, a));
+        let times = if self.encoder.time_aware() { 1 } else { self.train_horizon.max(1) };
+        let rows = self.memo.iter().flat_map(|(&(index, remaining), &a)| {
+            let state = self.product.state_at(index as usize);
+            (0..times).map(move |shift| (state, remaining as usize + shift, a))
+        });
         PolicyTable::from_actions(self.product, self.train_horizon, rows)
     }
 }
@@ -161,7 +191,8 @@ impl<'a> Policy<'a> for QPolicy<'a> {
     }
 
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
-        let remaining = remaining.min(self.train_horizon.saturating_sub(1));
+        // Blind to time, one answer serves every time left.
+        let remaining = if self.encoder.time_aware() { remaining.min(self.train_horizon.saturating_sub(1)) } else { 0 };
         let key = (self.product.index(state) as u32, remaining as u32);
         if let Some(&a) = self.memo.get(&key) {
             return Ok(a);
@@ -173,7 +204,6 @@ impl<'a> Policy<'a> for QPolicy<'a> {
     }
 }
 
-/// The first index of the highest value.
 /// The learner's state: the two networks, the replay buffer and the counters.
 struct Dqn<'a> {
     product: &'a Product,
@@ -202,7 +232,7 @@ impl<'a> Dqn<'a> {
         config: &'a DqnConfig,
         seed: u64,
     ) -> Result<Dqn<'a>, NetworkError> {
-        let encoder = Encoder::new(product, true);
+        let encoder = Encoder::new(product, config.time_aware);
         let shape = encoder.shape();
         let online = QNetwork::new(shape, &config.network, seed)?;
         let target = QNetwork::new(shape, &config.network, seed)?;
@@ -254,8 +284,10 @@ impl<'a> Dqn<'a> {
                 // greedy one (n-step counterfactuals: 0% on sequential delivery 4 at 60k steps).
                 let n = if q == real { self.config.n_step } else { 1 };
                 let ahead = &worlds[t + 1..(t + 1 + n).min(worlds.len())];
-                let (outcome, next) = self.walk(from, remaining, ahead);
-                self.push(Transition { state: from, remaining, action: action as u8, outcome, next });
+                let Walked { outcome, next, moves } = self.walk(from, remaining, ahead);
+                // A success on the k-th move is worth γ^(k−1); a state k moves on, γ^k of its value.
+                let scale = self.config.discount.powi(moves as i32 - i32::from(next.is_none())) as f32;
+                self.push(Transition { state: from, remaining, action: action as u8, outcome, next, scale });
             }
         }
     }
@@ -264,22 +296,21 @@ impl<'a> Dqn<'a> {
     /// `ahead`: the outcome if the run ends on the way (acceptance, rejection, or the
     /// horizon), else the state to bootstrap from. For the run's own automaton state this
     /// retraces the run; for another it is a counterfactual run.
-    fn walk(&self, from: ProductState, remaining: u32, ahead: &[WorldState]) -> (f32, Option<(ProductState, u32)>) {
+    fn walk(&self, from: ProductState, remaining: u32, ahead: &[WorldState]) -> Walked {
         let mut state = from;
         let mut left = remaining;
-        for &world in ahead {
+        for (moved, &world) in (1..).zip(ahead) {
             state = self.product.advance(state, world);
             left -= 1;
+            let ended = |outcome: bool| Walked { outcome: f32::from(u8::from(outcome)), next: None, moves: moved };
             match self.status(state) {
-                Status::Succeeded => return (1.0, None),
-                Status::Failed => return (0.0, None),
-                Status::Running if left == 0 => {
-                    return (f32::from(u8::from(self.product.succeeds_at_horizon(state))), None);
-                }
+                Status::Succeeded => return ended(true),
+                Status::Failed => return ended(false),
+                Status::Running if left == 0 => return ended(self.product.succeeds_at_horizon(state)),
                 Status::Running => {}
             }
         }
-        (0.0, Some((state, left)))
+        Walked { outcome: 0.0, next: Some((state, left)), moves: remaining - left }
     }
 
     fn push(&mut self, transition: Transition) {
@@ -312,7 +343,7 @@ impl<'a> Dqn<'a> {
         let mut next_values = next_values.into_iter();
         let targets: Vec<f32> = picked
             .iter()
-            .map(|t| if t.next.is_some() { next_values.next().unwrap_or(0.0) } else { t.outcome })
+            .map(|t| t.scale * if t.next.is_some() { next_values.next().unwrap_or(0.0) } else { t.outcome })
             .collect();
         self.batch_inputs.resize(n * len, 0.0);
         for (chunk, t) in self.batch_inputs.chunks_mut(len).zip(&picked) {
@@ -463,6 +494,20 @@ mod tests {
         assert_eq!(nexts, vec![Some(3), None, None]);
         assert_eq!(dqn.replay.iter().map(|t| t.outcome).collect::<Vec<_>>(), vec![0.0, 1.0, 1.0]);
         assert_eq!(dqn.replay.iter().map(|t| t.remaining).collect::<Vec<_>>(), vec![5, 4, 3]);
+    }
+
+    #[test]
+    fn a_discount_values_a_success_by_the_moves_it_takes() {
+        let product = corridor(4, 1.0);
+        let config = DqnConfig { n_step: 2, counterfactual: false, discount: 0.5, ..DqnConfig::default() };
+        let mut dqn = Dqn::new(&product, 6, Semantics::FirstAcceptance, &config, 0).unwrap();
+        let states: Vec<ProductState> = (0..4).map(|c| product.start(c)).collect();
+        dqn.remember(&states, &[Action::Right; 3]);
+        // t = 0: two moves, then the state's value (γ²); t = 1: success on the second move
+        // (γ); t = 2: on the first (1).
+        assert_eq!(dqn.replay.iter().map(|t| t.scale).collect::<Vec<_>>(), vec![0.25, 0.5, 1.0]);
+        let bad = DqnConfig { discount: 0.0, ..DqnConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("discount"));
     }
 
     #[test]

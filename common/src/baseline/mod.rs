@@ -120,6 +120,54 @@ impl BaselineConfig {
         }
     }
 
+    /// The configuration with one of a peer's constants replaced, named by its dotted path
+    /// as in baseline.json (`dqn.discount`, `crm.learning_rate`, `model.tolerance`); the
+    /// value is read as JSON. Only the constants are settable: the task and the budget have
+    /// flags of their own.
+    pub fn with(&self, path: &str, value: &str) -> Result<BaselineConfig, String> {
+        let names = "those under csrl, crm, model and dqn in a baseline run's baseline.json";
+        if !["csrl.", "crm.", "model.", "dqn."].iter().any(|peer| path.starts_with(peer)) {
+            return Err(format!("`{path}`: no such setting (the names are {names})"));
+        }
+        crate::setting::replaced(self, path, value, names)
+    }
+
+    /// Refuses constants a peer cannot learn with, naming the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        let unit = |name: &str, v: f64, zero: bool| {
+            let ok = if zero { (0.0..=1.0).contains(&v) } else { v > 0.0 && v <= 1.0 };
+            if ok { Ok(()) } else { Err(format!("{name} {v}: must be in {}, 1]", if zero { "[0" } else { "(0" })) }
+        };
+        let (c, r, m) = (&self.csrl, &self.crm, &self.model);
+        unit("csrl.discount", c.discount, false)?;
+        unit("csrl.discount_accepting", c.discount_accepting, false)?;
+        unit("csrl.rate_floor", c.rate_floor, false)?;
+        unit("csrl.exploration_floor", c.exploration_floor, true)?;
+        if !(c.decay.is_finite() && c.decay >= 0.0) {
+            return Err(format!("csrl.decay {}: must be finite and at least 0", c.decay));
+        }
+        unit("crm.learning_rate", r.learning_rate, false)?;
+        unit("crm.exploration", r.exploration, true)?;
+        unit("crm.discount", r.discount, false)?;
+        if !r.initial_value.is_finite() {
+            return Err(format!("crm.initial_value {}: must be finite", r.initial_value));
+        }
+        if !(1..=model::MAX_INITIAL_SAMPLES).contains(&m.initial_samples) {
+            return Err(format!(
+                "model.initial_samples {}: must be in 1..={}",
+                m.initial_samples,
+                model::MAX_INITIAL_SAMPLES
+            ));
+        }
+        if !(m.tolerance > 0.0 && m.tolerance < 1.0) {
+            return Err(format!("model.tolerance {}: must be in (0, 1)", m.tolerance));
+        }
+        if !(m.confidence > 0.0 && m.confidence < 1.0) {
+            return Err(format!("model.confidence {}: must be in (0, 1)", m.confidence));
+        }
+        self.dqn.validate()
+    }
+
     /// Learns on `product` (built with this configuration's slip), calling `on_check`
     /// after every check of the greedy policy. Only DQN's network can fail.
     pub fn run(&self, product: &Product, on_check: &mut dyn FnMut(&Check)) -> Result<BaselineOutcome, NetworkError> {
@@ -517,6 +565,29 @@ pub(crate) mod tests {
         let world = World::new(1, n, cells, vec!["g".into()], vec![], slip, (0..n - 1).collect());
         Product::new(world, &parse("F g").unwrap()).unwrap()
     }
+
+    #[test]
+    fn peer_constants_are_replaced_by_name_and_checked() {
+        let case = crate::world::Case::parse(CORRIDOR_CASE, "c.toml", "c").unwrap();
+        let settings = RunSettings::new(0, Budget::Steps(10), 1.0);
+        let config = BaselineConfig::new(&case, Method::Dqn, 1.0, 5, settings, 0.98);
+        assert!(config.validate().is_ok());
+        let changed = config.with("dqn.discount", "0.9").unwrap();
+        assert_eq!(changed.dqn.discount, 0.9);
+        assert_eq!(config.with("crm.learning_rate", "0.25").unwrap().crm.learning_rate, 0.25);
+        assert!(config.with("dqn.discont", "0.9").unwrap_err().contains("no such setting"));
+        assert!(config.with("horizon", "9").unwrap_err().contains("no such setting"), "the task has flags");
+        assert!(config.with("dqn.batch", "many").unwrap_err().contains("dqn.batch"));
+        let refused = |path, value| config.with(path, value).unwrap().validate().unwrap_err();
+        assert!(refused("dqn.discount", "1.5").contains("dqn.discount"));
+        assert!(refused("crm.discount", "0").contains("crm.discount"));
+        assert!(refused("csrl.exploration_floor", "-1").contains("csrl.exploration_floor"));
+        assert!(refused("model.initial_samples", "0").contains("model.initial_samples"));
+        assert!(refused("model.tolerance", "1").contains("model.tolerance"));
+    }
+
+    const CORRIDOR_CASE: &str =
+        "name = \"c\"\nformula = \"F g\"\nhorizon = 5\nslip = 1.0\nmap = \". g\"\n[legend]\ng = \"g\"\n";
 
     #[test]
     fn budgets_report_the_fraction_used() {

@@ -41,6 +41,10 @@ use rustc_hash::FxHashMap as HashMap;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
+/// The most samples per (world state, action) a planner may start with: the first round's
+/// calls are this times the pairs it meets.
+pub const MAX_INITIAL_SAMPLES: u32 = 1 << 16;
+
 /// The planner's constants.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

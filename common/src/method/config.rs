@@ -372,16 +372,9 @@ impl TrainingConfig {
     /// config.json (`search.simulations`, `network.learning_rate`, `batch_size`); the value
     /// is read as JSON, or as a string if it is not JSON.
     pub fn with(&self, path: &str, value: &str) -> Result<TrainingConfig, String> {
-        let mut tree = serde_json::to_value(self).map_err(|e| e.to_string())?;
-        let mut slot = &mut tree;
         // config.json nests these under `training`: its full names are taken too.
-        for part in path.strip_prefix("training.").unwrap_or(path).split('.') {
-            slot = slot.as_object_mut().and_then(|o| o.get_mut(part)).ok_or_else(|| {
-                format!("`{path}`: no such setting (the names are those under `training` in a run's config.json)")
-            })?;
-        }
-        *slot = serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
-        serde_json::from_value(tree).map_err(|e| format!("`{path} = {value}`: {e}"))
+        let names = "those under `training` in a run's config.json";
+        crate::setting::replaced(self, path.strip_prefix("training.").unwrap_or(path), value, names)
     }
 }
 

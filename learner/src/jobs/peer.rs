@@ -22,7 +22,8 @@ pub struct BaselineRequest {
 
 impl BaselineRequest {
     pub fn new(args: &BaselineArgs) -> anyhow::Result<BaselineRequest> {
-        let BaselineArgs { method, task, seed, episodes, steps, seconds, target, whole_budget, out, json } = args;
+        let BaselineArgs { method, task, seed, episodes, steps, seconds, target, whole_budget, out, settings, json } =
+            args;
         task.check()?;
         ensure!(*target > 0.0 && *target <= 1.0, "--target {target}: a fraction of the optimum in (0, 1]");
         let method = match method {
@@ -49,8 +50,12 @@ impl BaselineRequest {
         let case = load_case(&task.case)?;
         let slip = task.slip.unwrap_or(case.world.slip());
         let horizon = task.horizon.map_or(case.horizon, |t| t as usize);
-        let settings = RunSettings { stop_at_target: !whole_budget, ..RunSettings::new(*seed, budget, slip) };
-        let config = BaselineConfig::new(&case, method, slip, horizon, settings, *target);
+        let run = RunSettings { stop_at_target: !whole_budget, ..RunSettings::new(*seed, budget, slip) };
+        let mut config = BaselineConfig::new(&case, method, slip, horizon, run, *target);
+        for (key, value) in settings {
+            config = config.with(key, value).map_err(|e| anyhow::anyhow!("--set: {e}"))?;
+        }
+        config.validate().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
         let out = out.clone().unwrap_or_else(|| {
             PathBuf::from("runs").join(format!("{}-{}-p{slip}-T{horizon}-s{seed}", case.name, method.name()))
         });

@@ -23,8 +23,9 @@ const CONTENDERS: [Contender; 5] =
     [Contender::OursBest, Contender::Csrl, Contender::Crm, Contender::Model, Contender::Dqn];
 
 /// DQN plays a world only if scoring its greedy policy exactly — one network query per
-/// product state and moves left, at every one of its checks — stays within this many
-/// queries a check (10×10 worlds; at 25×25 a check takes minutes on two cores).
+/// product state (and per moves left, if its input holds the time), at every one of its
+/// checks — stays within this many queries a check (a time-aware network's checks fit
+/// 10×10 worlds; at 25×25 one takes minutes on two cores).
 pub const DQN_MAX_QUERIES: usize = 1 << 17;
 
 /// The sides of the full suite and of `--quick`.
@@ -98,7 +99,8 @@ pub fn run(args: &ScaleArgs) -> anyhow::Result<()> {
     for world in &worlds {
         let product = Product::of_case(&world.task.case)
             .with_context(|| format!("{}: cannot build its product", world.task.case.name))?;
-        let dqn_fits = product.states().saturating_mul(world.task.train_horizon) <= DQN_MAX_QUERIES;
+        let times = if ltlzero::baseline::dqn::DqnConfig::default().time_aware { world.task.train_horizon } else { 1 };
+        let dqn_fits = product.states().saturating_mul(times) <= DQN_MAX_QUERIES;
         tasks.extend(CONTENDERS.iter().filter(|&&c| c != Contender::Dqn || dqn_fits).map(|&c| (&world.task, c)));
     }
     let budget_of = |task: &Task| {

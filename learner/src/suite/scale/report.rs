@@ -82,7 +82,7 @@ impl Suite<'_> {
              work (the optimum, the exact checks of its policy): on the 50×50 worlds each check of ours \
              takes seconds. DQN plays \
              only the worlds where scoring its greedy policy exactly stays within {} network queries a check \
-             (one per product state and moves left, at each of its checks); elsewhere it is \"not run\".\n",
+             (one per product state, and per moves left when its input holds the time, at each of its checks); elsewhere it is \"not run\".\n",
             super::DQN_MAX_QUERIES
         );
         self.success_table(&mut out);
