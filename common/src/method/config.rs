@@ -26,6 +26,11 @@ pub struct SearchConfig {
     pub visit_cap: Option<u32>,
     /// The value of a new leaf until the first satisfying episode.
     pub unknown_leaf_value: f32,
+    /// Whether leaves are evaluated by the network before the first satisfying episode
+    /// too (the paper's method). Until then the value is `unknown_leaf_value` whatever the
+    /// network says, and off, the prior is uniform: no forward pass, which on a 50×50 map is
+    /// most of an episode's cost.
+    pub network_before_success: bool,
     /// The value backed up by an accepted trace (≥ 1).
     pub success_reward: f32,
     /// The value backed up at the depth limit unaccepted or at the rejecting sink.
@@ -75,6 +80,7 @@ impl Default for SearchConfig {
             confident_threshold: None,
             visit_cap: None,
             unknown_leaf_value: 0.6,
+            network_before_success: true,
             success_reward: 1.0,
             failure_value: -0.5,
             temperature: 0.2,

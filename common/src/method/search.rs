@@ -688,7 +688,11 @@ impl<'a> Search<'a> {
         if let Some(slot) = tree.slot(key) {
             return Ok((slot, None));
         }
-        let (prior, value) = evaluator.evaluate(state, remaining)?;
+        let (prior, value) = if self.seen_success || self.config.network_before_success {
+            evaluator.evaluate(state, remaining)?
+        } else {
+            ([1.0 / ACTIONS as f32; ACTIONS], 0.0)
+        };
         self.expansions += 1;
         let value = if self.seen_success { value } else { self.config.unknown_leaf_value };
         Ok((tree.insert(key, prior, value), Some(value)))
@@ -901,6 +905,32 @@ mod tests {
             // Right from cell 1 reaches cell 2, a node never seen.
             assert_eq!(tree.nodes[slot].visits[1], 1);
             assert_eq!(tree.nodes[slot].value_sum[1], expected, "seen_success = {seen}");
+        }
+    }
+
+    /// A leaf evaluator that counts its calls.
+    struct CountingLeaf(usize);
+
+    impl LeafEvaluator for CountingLeaf {
+        fn evaluate(&mut self, _: ProductState, _: usize) -> Result<([f32; ACTIONS], f32), NetworkError> {
+            self.0 += 1;
+            Ok(([0.7, 0.1, 0.1, 0.1], 0.25))
+        }
+    }
+
+    #[test]
+    fn without_the_network_before_success_new_leaves_cost_no_evaluation_until_one() {
+        let p = corridor();
+        let config = SearchConfig { network_before_success: false, ..SearchConfig::default() };
+        for (seen, prior) in [(false, 0.25), (true, 0.7)] {
+            let mut search = Search { seen_success: seen, ..Search::new(&p, Semantics::FirstAcceptance, &config) };
+            let mut tree = SearchTree::new(&p, 10, false);
+            let mut leaf = CountingLeaf(0);
+            let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+            search.simulate(&mut tree, p.start(1), 5, &mut leaf, &mut rng).unwrap();
+            assert_eq!(leaf.0 > 0, seen, "evaluations: {}, seen_success = {seen}", leaf.0);
+            let root = tree.get(tree.key(&p, p.start(1), 5)).unwrap();
+            assert_eq!(root.prior[0], prior, "uniform priors before a success, the network's after");
         }
     }
 
