@@ -691,7 +691,7 @@ impl<'a> Search<'a> {
         let (prior, value) = if self.seen_success || self.config.network_before_success {
             evaluator.evaluate(state, remaining)?
         } else {
-            ([1.0 / ACTIONS as f32; ACTIONS], 0.0)
+            UniformLeaf(0.0).evaluate(state, remaining)?
         };
         self.expansions += 1;
         let value = if self.seen_success { value } else { self.config.unknown_leaf_value };

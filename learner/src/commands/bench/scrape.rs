@@ -8,14 +8,26 @@
 //! the rate times that CPU bounds the share of a core scraping takes.
 
 use super::service::bench_hub;
+use crate::hub::LearnerHub;
 use crate::stats::median;
 use std::net::SocketAddr;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Rounds of back-to-back scrapes, and scrapes per round, in [`cost`].
 const ROUNDS: usize = 5;
 const SCRAPES_PER_ROUND: usize = 1000;
+
+/// Serves `hub`'s metrics and dashboard over HTTP on a free loopback port, on the current
+/// runtime, until it ends; the address.
+pub(super) async fn serve_metrics(hub: Arc<LearnerHub>) -> anyhow::Result<SocketAddr> {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let address = listener.local_addr()?;
+    let router = crate::http::router(hub, None);
+    tokio::spawn(ltlzero::transport::http::serve(listener, router, None, std::future::pending()));
+    Ok(address)
+}
 
 /// Fetches `/metrics` from `address` `hz` times a second until `stop`; returns how often.
 pub(super) fn scrape(address: SocketAddr, hz: f64, stop: &AtomicBool) -> anyhow::Result<u64> {
@@ -48,10 +60,7 @@ fn fetch(address: SocketAddr) -> anyhow::Result<usize> {
 pub(super) fn cost(case: &ltlzero::world::Case, settings: &[(String, String)], hz: f64) -> anyhow::Result<()> {
     let (hub, _id, dir) = bench_hub(case, settings)?;
     let runtime = tokio::runtime::Runtime::new()?;
-    let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
-    let address = listener.local_addr()?;
-    let router = crate::http::router(hub.clone(), None);
-    runtime.spawn(ltlzero::transport::http::serve(listener, router, None, std::future::pending()));
+    let address = runtime.block_on(serve_metrics(hub.clone()))?;
     for _ in 0..SCRAPES_PER_ROUND / 10 {
         fetch(address)?;
     }

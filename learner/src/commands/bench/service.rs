@@ -141,10 +141,7 @@ fn ingest_round(
         let stop_scraping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let scraper = match scrape_hz {
             Some(hz) => {
-                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-                let address = listener.local_addr()?;
-                let router = crate::http::router(hub.clone(), None);
-                tokio::spawn(ltlzero::transport::http::serve(listener, router, None, std::future::pending()));
+                let address = super::scrape::serve_metrics(hub.clone()).await?;
                 let stop = stop_scraping.clone();
                 Some(std::thread::spawn(move || super::scrape::scrape(address, hz, &stop)))
             }
