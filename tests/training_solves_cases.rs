@@ -250,3 +250,47 @@ fn bench_train_compares_actor_counts_seed_by_seed() {
     assert_eq!(text.lines().filter(|l| l.starts_with("all cases, actors")).count(), 2, "{text}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The value-iteration network learns what the paper's network does not on its own: on a
+/// generated warehouse (made here, never tuned for), a deterministic single-process run of
+/// 400 episodes leaves a network whose greedy move alone, with no search and no table,
+/// scores at least 80% of the optimum, and the run reads back like any other.
+#[test]
+fn the_value_iteration_network_alone_plays_a_generated_warehouse() {
+    let dir = std::env::temp_dir().join(format!("ltlzero-vi-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let world = dir.join("warehouse.toml");
+    let generated = command("learner")
+        .args(["generate", "warehouse", "--size", "12", "--seed", "3", "--out"])
+        .arg(&world)
+        .output()
+        .unwrap();
+    assert!(generated.status.success(), "{}", String::from_utf8_lossy(&generated.stderr));
+    let out = dir.join("run");
+    let trained = command("learner")
+        .arg("train")
+        .arg(&world)
+        .args(["--actors", "0", "--max-episodes", "400", "--target", "1", "--json", "--out"])
+        .arg(&out)
+        .args(["--set", "network.architecture=value-iteration", "--set", "train_steps_per_episode=4"])
+        .args(["--set", "network.learning_rate=0.01"])
+        .output()
+        .unwrap();
+    assert!(trained.status.success(), "{}", String::from_utf8_lossy(&trained.stderr));
+    let summary: Value = serde_json::from_slice(&trained.stdout).unwrap();
+    let optimum = summary["optimum"].as_f64().unwrap();
+    assert!(summary["ratio"].as_f64().unwrap() >= 0.98, "{summary}");
+    let config: Value = serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["training"]["network"]["architecture"], "value-iteration");
+    let eval = command("learner").arg("eval").arg(&out).arg("--network-alone").output().unwrap();
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    let text = String::from_utf8_lossy(&eval.stdout);
+    let alone: f64 = text
+        .lines()
+        .find_map(|line| line.strip_prefix("the network alone at T = ").and_then(|rest| rest.split(": ").nth(1)))
+        .and_then(|figure| figure.split('%').next())
+        .and_then(|figure| figure.parse().ok())
+        .unwrap_or_else(|| panic!("no figure for the network alone in:\n{text}"));
+    assert!(alone / 100.0 >= 0.8 * optimum, "the network alone {alone}% against the optimum {optimum}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

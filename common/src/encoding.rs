@@ -23,6 +23,8 @@ pub struct EncodingShape {
     pub channels: usize,
     pub height: usize,
     pub width: usize,
+    /// Whether the last channel is the time left (a time-aware encoder's).
+    pub time: bool,
 }
 
 impl EncodingShape {
@@ -33,7 +35,24 @@ impl EncodingShape {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// Values in one channel's plane: the map's cells.
+    pub fn plane(&self) -> usize {
+        self.height * self.width
+    }
+
+    /// The channels that describe the map and the automaton rather than the robot or the
+    /// clock: all but the agent's (the first) and the time's (the last, if any). They are
+    /// the same for every cell the robot could be on.
+    pub fn context_channels(&self) -> std::ops::Range<usize> {
+        AGENT_CHANNEL + 1..self.channels - usize::from(self.time)
+    }
 }
+
+/// The channel with a 1 at the robot's cell.
+pub const AGENT_CHANNEL: usize = 0;
+/// The channel with a 1 at every wall.
+pub const WALL_CHANNEL: usize = 1;
 
 /// Encodes product states of one product.
 #[derive(Clone, Debug)]
@@ -56,7 +75,7 @@ impl Encoder {
         let dfa_base = unlock_base + unlock_planes;
         let channels = dfa_base + product.dfa().states() + usize::from(time_aware);
         Encoder {
-            shape: EncodingShape { channels, height: world.rows(), width: world.cols() },
+            shape: EncodingShape { channels, height: world.rows(), width: world.cols(), time: time_aware },
             time_aware,
             atom_base,
             unlock_base,
@@ -85,10 +104,10 @@ impl Encoder {
         let fill =
             |out: &mut [f32], channel: usize, value: f32| out[channel * plane..(channel + 1) * plane].fill(value);
 
-        out[world.cell_of(state.world)] = 1.0;
+        out[AGENT_CHANNEL * plane + world.cell_of(state.world)] = 1.0;
         for cell in 0..world.cells() {
             if world.is_wall(cell) {
-                out[plane + cell] = 1.0;
+                out[WALL_CHANNEL * plane + cell] = 1.0;
                 continue;
             }
             if world.is_trap(cell) {

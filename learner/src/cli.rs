@@ -127,6 +127,10 @@ pub enum Command {
         /// Print JSON on stdout.
         #[arg(long)]
         json: bool,
+        /// Also score our network alone at the run's horizon (its greedy move in every
+        /// state, no search, no table): what it learned on its own. Text output only.
+        #[arg(long)]
+        network_alone: bool,
     },
     /// Draw one rollout of a saved run's policy: an animated GIF and a PNG strip.
     ///

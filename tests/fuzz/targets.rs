@@ -84,6 +84,7 @@ const SETTINGS: &[&str] = &[
     "slip=0.8\nhorizon=30\nsemantics=end-of-horizon",
     "preset=paper\nsearch.simulations=8\nbatch_size=16",
     "network.dense=[32, 16]\nnetwork.conv_filters=[8, 8]\nnetwork.learning_rate=0.001",
+    "network.architecture=value-iteration\nnetwork.vi_iterations=6\nnetwork.vi_channels=5",
     "samples_per_insert=2.0\nmax_policy_lag=4\nreplay_capacity=1000",
     "search.c_puct=1.5\nsearch.time_aware=true\nstatistics_every=8\nstatistics_max_seconds=0.5",
     "max_seconds=10\nmax_episodes=100\ntarget_fraction=0.98\ntrain_steps_per_episode=0.25",

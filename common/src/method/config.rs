@@ -4,7 +4,7 @@
 //! ours. The differences, and why, are listed on [`Preset::Best`].
 
 use crate::dfa::TranslateError;
-use crate::network::NetworkConfig;
+use crate::network::{ACTIONS, NetworkConfig};
 use crate::product::Product;
 use serde::{Deserialize, Serialize};
 
@@ -319,13 +319,14 @@ pub const MAX_SAMPLES_PER_INSERT: f64 = 1024.0;
 pub const MAX_SIMULATIONS: usize = 100_000;
 pub const MAX_FILTERS: usize = 256;
 pub const MAX_DENSE: usize = 4096;
+pub const MAX_VI_ITERATIONS: usize = 10_000;
 
 impl TrainingConfig {
     /// Refuses settings the training loop cannot run with, naming the setting.
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
         let n = &self.network;
-        let checks: [(bool, &str); 17] = [
+        let checks: [(bool, &str); 19] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
@@ -367,6 +368,14 @@ impl TrainingConfig {
                 "network.conv_filters must each be from 1 to 256",
             ),
             (n.dense.iter().all(|d| (1..=MAX_DENSE).contains(d)), "network.dense widths must each be from 1 to 4096"),
+            (
+                (1..=MAX_DENSE).contains(&n.vi_hidden)
+                    && (ACTIONS..=MAX_FILTERS).contains(&n.vi_channels)
+                    && n.vi_iterations <= MAX_VI_ITERATIONS,
+                "network.vi_hidden must be from 1 to 4096, network.vi_channels from 4 to 256 and \
+                 network.vi_iterations from 0 (rows + columns) to 10000",
+            ),
+            (n.vi_discount > 0.0 && n.vi_discount < 1.0, "network.vi_discount must be in (0, 1)"),
         ];
         match checks.iter().find(|(ok, _)| !ok) {
             Some((_, message)) => Err(message.to_string()),
@@ -400,6 +409,14 @@ mod tests {
         assert!(config.validate().is_ok());
         assert!(config.with("batch_size", "0").unwrap().validate().unwrap_err().contains("batch_size"));
         assert!(config.with("search.temperature", "0").unwrap().validate().unwrap_err().contains("temperature"));
+        let vi = config.with("network.architecture", "value-iteration").unwrap();
+        assert_eq!(vi.network.architecture, crate::network::Architecture::ValueIteration);
+        assert!(config.with("network.architecture", "transformer").unwrap_err().contains("network.architecture"));
+        for (name, bad) in [("vi_discount", "1"), ("vi_channels", "3"), ("vi_iterations", "10001"), ("vi_hidden", "0")]
+        {
+            let refused = vi.with(&format!("network.{name}"), bad).unwrap().validate().unwrap_err();
+            assert!(refused.contains(&format!("network.{name}")), "{name} = {bad}: {refused}");
+        }
     }
 
     #[test]

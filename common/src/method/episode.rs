@@ -6,6 +6,7 @@
 //! holds.
 
 use super::config::{Backup, SearchConfig};
+use super::predictor::Predictor;
 use super::search::{LeafEvaluator, SWEEP_PASSES, Search, SearchTree, visit_policy};
 use crate::encoding::Encoder;
 use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
@@ -92,24 +93,9 @@ impl Sample {
 }
 
 /// The network as the search's leaf evaluator.
-pub struct NetworkLeaf<'a> {
-    pub net: &'a PolicyValueNet,
-    pub encoder: &'a Encoder,
-    pub product: &'a Product,
-    pub horizon: usize,
-    buffer: Vec<f32>,
-}
-
-impl<'a> NetworkLeaf<'a> {
-    pub fn new(net: &'a PolicyValueNet, encoder: &'a Encoder, product: &'a Product, horizon: usize) -> Self {
-        NetworkLeaf { net, encoder, product, horizon, buffer: vec![0.0; encoder.shape().len()] }
-    }
-}
-
-impl LeafEvaluator for NetworkLeaf<'_> {
+impl LeafEvaluator for Predictor<'_> {
     fn evaluate(&mut self, state: ProductState, remaining: usize) -> Result<([f32; ACTIONS], f32), NetworkError> {
-        self.encoder.encode(self.product, state, (remaining, self.horizon), &mut self.buffer);
-        let prediction = self.net.predict(&self.buffer, 1)?[0];
+        let prediction = self.predict(state, remaining)?;
         Ok((prediction.policy, prediction.value))
     }
 }
@@ -238,7 +224,7 @@ impl<'a> EpisodeGenerator<'a> {
         net: &PolicyValueNet,
         between_moves: &mut dyn FnMut(&mut SearchTree) -> bool,
     ) -> Result<Option<Episode>, NetworkError> {
-        let mut leaf = NetworkLeaf::new(net, &self.encoder, self.product, self.horizon);
+        let mut leaf = Predictor::new(net, &self.encoder, self.product, self.horizon);
         let mut search = Search {
             c_puct: self.c_puct,
             seen_success: self.seen_success,

@@ -5,9 +5,11 @@
 //! - [`episode`]: Alg. 1 — one episode from a start, the actor's job.
 //! - [`training`]: smart starts, the replay buffer and training, the stopping rule.
 //! - [`policy`]: policy extraction (Eq. 4.2) and its exact and sampled evaluation.
+//! - [`predictor`]: the network's answers about states, once per context where it can.
 
 pub mod config;
 pub mod episode;
 pub mod policy;
+pub mod predictor;
 pub mod search;
 pub mod training;

@@ -8,6 +8,7 @@
 
 use super::config::{Extraction, SearchConfig};
 use super::episode::EpisodeGenerator;
+use super::predictor::Predictor;
 use super::search::{NodeKey, SearchTree, node_key};
 use crate::encoding::Encoder;
 use crate::network::{NetworkError, PolicyValueNet};
@@ -216,12 +217,9 @@ impl<'a> Policy<'a> for TablePolicy<'a> {
 
 /// The policy read off the search statistics, with the network as fallback.
 pub struct ExtractedPolicy<'a> {
-    pub table: &'a PolicyTable,
-    pub net: &'a PolicyValueNet,
-    pub encoder: &'a Encoder,
-    pub product: &'a Product,
-    /// The horizon the tree was built for (the network's time scale).
-    pub train_horizon: usize,
+    table: &'a PolicyTable,
+    /// The network, asked on the time scale of the horizon the tree was built for.
+    network: Predictor<'a>,
     fallback: HashMap<u64, Action>,
 }
 
@@ -233,27 +231,32 @@ impl<'a> ExtractedPolicy<'a> {
         product: &'a Product,
         train_horizon: usize,
     ) -> Self {
-        ExtractedPolicy { table, net, encoder, product, train_horizon, fallback: HashMap::default() }
+        ExtractedPolicy {
+            table,
+            network: Predictor::new(net, encoder, product, train_horizon),
+            fallback: HashMap::default(),
+        }
     }
 }
 
 impl<'a> Policy<'a> for ExtractedPolicy<'a> {
     fn product(&self) -> &'a Product {
-        self.product
+        self.network.product()
     }
 
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
-        if let Some(action) = self.table.get(self.product, state, remaining) {
+        let product = self.network.product();
+        if let Some(action) = self.table.get(product, state, remaining) {
             return Ok(action);
         }
         // The network decides once per product state, as if the whole horizon were left, so
         // that the answer does not depend on the order of the questions.
-        let key = self.product.index(state) as NodeKey;
+        let key = product.index(state) as NodeKey;
         if let Some(&action) = self.fallback.get(&key) {
             return Ok(action);
         }
-        let full = self.train_horizon.saturating_sub(1);
-        let action = greedy_moves(self.product, self.net, self.encoder, self.train_horizon, &[(state, full)])?[0];
+        let full = self.network.horizon().saturating_sub(1);
+        let action = greedy_moves(&mut self.network, &[(state, full)])?[0];
         self.fallback.insert(key, action);
         Ok(action)
     }
@@ -261,26 +264,16 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
 
 /// The network's most probable move in each (state, moves left) of `queries`; ties go to
 /// the first action.
-fn greedy_moves(
-    product: &Product,
-    net: &PolicyValueNet,
-    encoder: &Encoder,
-    train_horizon: usize,
-    queries: &[(ProductState, usize)],
-) -> Result<Vec<Action>, NetworkError> {
-    let len = encoder.shape().len();
-    let mut inputs = vec![0.0; len * queries.len()];
-    for (&(state, remaining), input) in queries.iter().zip(inputs.chunks_mut(len)) {
-        encoder.encode(product, state, (remaining, train_horizon), input);
-    }
-    Ok(net.predict(&inputs, queries.len())?.iter().map(|prediction| Action::first_best(&prediction.policy)).collect())
+fn greedy_moves(network: &mut Predictor, queries: &[(ProductState, usize)]) -> Result<Vec<Action>, NetworkError> {
+    Ok(network.predict_all(queries)?.iter().map(|prediction| Action::first_best(&prediction.policy)).collect())
 }
 
 /// Queries the network is asked at once by [`network_greedy`].
 const GREEDY_BATCH: usize = 256;
 
-/// The work past which [`network_greedy`] declines: queries × map cells (about a minute of
-/// inference on two cores; the office world at T = 150 is a ninth of it, 5 s).
+/// The work past which [`network_greedy`] declines for the paper's network: queries × map
+/// cells (about a minute of inference on two cores; the office world at T = 150 is a ninth
+/// of it, 5 s). A network that answers every cell at once is asked once per context.
 pub const NETWORK_GREEDY_MAX_WORK: usize = 1 << 27;
 
 /// The network's own policy, with no search and no table: in every product state, with
@@ -295,20 +288,22 @@ pub fn network_greedy(
     train_horizon: usize,
 ) -> Result<Option<PolicyTable>, NetworkError> {
     let world = product.world();
-    let times = if encoder.time_aware() { horizon.max(1) } else { 1 };
+    let times = if net.reads_time() { horizon.max(1) } else { 1 };
     let occupied: Vec<ProductState> =
         (0..product.states()).map(|i| product.state_at(i)).filter(|s| !world.is_wall(world.cell_of(s.world))).collect();
     let cells = world.rows() * world.cols();
-    if occupied.len().saturating_mul(times).saturating_mul(cells) > NETWORK_GREEDY_MAX_WORK {
+    if !net.answers_every_cell() && occupied.len().saturating_mul(times).saturating_mul(cells) > NETWORK_GREEDY_MAX_WORK
+    {
         return Ok(None);
     }
+    let mut network = Predictor::new(net, encoder, product, train_horizon);
     // Without time the moves left are not read: ask once, as the fallback does.
     let full = train_horizon.saturating_sub(1);
     let queries: Vec<(ProductState, usize)> =
         occupied.iter().flat_map(|&s| (0..times).map(move |r| (s, if times > 1 { r } else { full }))).collect();
     let mut rows = Vec::with_capacity(queries.len());
     for batch in queries.chunks(GREEDY_BATCH) {
-        let moves = greedy_moves(product, net, encoder, train_horizon, batch)?;
+        let moves = greedy_moves(&mut network, batch)?;
         rows.extend(batch.iter().zip(moves).map(|(&(state, remaining), action)| (state, remaining, action)));
     }
     Ok(Some(PolicyTable::from_actions(product, times, rows)))
@@ -491,7 +486,8 @@ mod tests {
                 let whole = fallback.action(state, 0).unwrap();
                 assert_eq!(alone.get(&product, state, 7), Some(whole), "state {i}, the whole horizon left");
                 for remaining in 0..8 {
-                    let asked = greedy_moves(&product, &net, &encoder, 8, &[(state, remaining)]).unwrap()[0];
+                    let mut network = Predictor::new(&net, &encoder, &product, 8);
+                    let asked = greedy_moves(&mut network, &[(state, remaining)]).unwrap()[0];
                     let expected = if time_aware { asked } else { whole };
                     assert_eq!(alone.get(&product, state, remaining), Some(expected), "state {i}, {remaining} left");
                 }

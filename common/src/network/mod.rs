@@ -4,13 +4,17 @@
 //!
 //! The trunk, the paper's by default: Conv2D(32, 2×2, same) → Conv2D(8, 2×2, same) →
 //! Dense(32) → Dense(16), ReLU between layers. Input: the [`encoding`](crate::encoding) of a
-//! product state.
+//! product state. Its dense layers tie the weights to one map's size, and it answers for one
+//! state per forward pass; for big maps ours can instead be a
+//! [value-iteration network](value_iteration) (`network.architecture = "value-iteration"`),
+//! whose weights fit every map and which answers for every cell of a map at once.
 //!
 //! candle's CPU random generator cannot be seeded, so weights are initialised here from a
 //! seeded generator: the same seed gives the same network.
 
 mod policy_value;
 mod q;
+mod value_iteration;
 
 pub use policy_value::{Example, PolicyValueNet, Prediction};
 pub use q::{QNetwork, success_probability};
@@ -36,10 +40,22 @@ pub fn cpu_threads() -> usize {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
-    /// Filters of the first and second 2×2 convolution.
+    /// Which network ours is (the peers always use the paper's trunk).
+    pub architecture: Architecture,
+    /// Filters of the first and second 2×2 convolution (the paper's trunk).
     pub conv_filters: [usize; 2],
-    /// Widths of the two dense layers.
+    /// Widths of the two dense layers (the paper's trunk).
     pub dense: [usize; 2],
+    /// Value iteration: width of the per-cell layer that reads the map into a reward.
+    pub vi_hidden: usize,
+    /// Value iteration: Q channels, each a learned move (a distribution over the 3×3
+    /// neighbourhood); the first four start as the four moves, so at least 4.
+    pub vi_channels: usize,
+    /// Value iteration: the sweeps over the map; 0 means rows + columns, enough for a
+    /// value to cross it.
+    pub vi_iterations: usize,
+    /// Value iteration: the discount of each sweep, below 1 so that the sweeps contract.
+    pub vi_discount: f64,
     /// Adam's learning rate.
     pub learning_rate: f64,
     /// c in Eq. 4.1: the L2 penalty on every weight.
@@ -48,8 +64,29 @@ pub struct NetworkConfig {
 
 impl Default for NetworkConfig {
     fn default() -> Self {
-        NetworkConfig { conv_filters: [32, 8], dense: [32, 16], learning_rate: 1e-3, l2: 1e-4 }
+        NetworkConfig {
+            architecture: Architecture::Paper,
+            conv_filters: [32, 8],
+            dense: [32, 16],
+            vi_hidden: 32,
+            vi_channels: 4,
+            vi_iterations: 0,
+            vi_discount: 0.98,
+            learning_rate: 1e-3,
+            l2: 1e-4,
+        }
     }
+}
+
+/// Our network's architecture.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Architecture {
+    /// The paper's: two small convolutions and two dense layers over the whole encoding.
+    #[default]
+    Paper,
+    /// A value-iteration network over the map (see [`value_iteration`]).
+    ValueIteration,
 }
 
 /// A network failure: shapes that do not fit, or weights that cannot be read.
@@ -63,62 +100,46 @@ pub enum NetworkError {
     Io(#[from] std::io::Error),
 }
 
-/// The layers every network here shares, with its variables: two "same" 2×2 convolutions
-/// and two dense layers, from an encoded state to `dense[1]` features.
-struct Trunk {
+/// A network's variables, named, on the CPU, for inputs of one shape: what is saved,
+/// loaded, copied, penalised and optimised, whatever the layers.
+struct Variables {
     shape: EncodingShape,
     varmap: VarMap,
-    conv: [Conv2d; 2],
-    dense: [Linear; 2],
     device: Device,
 }
 
-impl Trunk {
-    /// A trunk for inputs of `shape` whose variables are named as in the paper's network;
-    /// `heads` adds the caller's output layers (on the last features' width) to the same
-    /// variables before they are all drawn from `seed`.
-    fn new<H>(
+impl Variables {
+    /// Variables for inputs of `shape`: `layers` declares them (through the builder) and
+    /// returns the layers that use them; then every one is drawn from `seed`.
+    fn new<L>(
         shape: EncodingShape,
-        config: &NetworkConfig,
         seed: u64,
-        heads: impl FnOnce(usize, &VarBuilder) -> candle_core::Result<H>,
-    ) -> Result<(Trunk, H), NetworkError> {
+        layers: impl FnOnce(&VarBuilder) -> candle_core::Result<L>,
+    ) -> Result<(Variables, L), NetworkError> {
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        // Only the kernels and biases of these layers are used: `same_conv` applies them.
-        let conv_config = Conv2dConfig::default();
-        let [f1, f2] = config.conv_filters;
-        let [d1, d2] = config.dense;
-        let conv = [
-            candle_nn::conv2d(shape.channels, f1, 2, conv_config, vb.pp("conv1"))?,
-            candle_nn::conv2d(f1, f2, 2, conv_config, vb.pp("conv2"))?,
-        ];
-        let flat = f2 * shape.height * shape.width;
-        let dense = [candle_nn::linear(flat, d1, vb.pp("dense1"))?, candle_nn::linear(d1, d2, vb.pp("dense2"))?];
-        let heads = heads(d2, &vb)?;
+        let layers = layers(&vb)?;
         reinitialise(&varmap, seed)?;
-        Ok((Trunk { shape, varmap, conv, dense, device }, heads))
+        Ok((Variables { shape, varmap, device }, layers))
     }
 
-    /// Features `[B, dense[1]]` for inputs `[B, C, H, W]`.
-    fn forward(&self, input: &Tensor) -> candle_core::Result<Tensor> {
-        let x = same_conv(&self.conv[0], input)?.relu()?;
-        let x = same_conv(&self.conv[1], &x)?.relu()?;
-        let x = x.flatten_from(1)?;
-        let x = self.dense[0].forward(&x)?.relu()?;
-        self.dense[1].forward(&x)?.relu()
-    }
-
-    /// `count` encoded states laid end to end in `inputs`, as a `[B, C, H, W]` tensor.
-    fn batch(&self, inputs: &[f32], count: usize) -> Result<Tensor, NetworkError> {
-        let EncodingShape { channels, height, width } = self.shape;
+    /// Checks that `inputs` holds `count` encoded states of this shape.
+    fn check(&self, inputs: &[f32], count: usize) -> Result<(), NetworkError> {
+        let EncodingShape { channels, height, width, .. } = self.shape;
         if inputs.len() != count * self.shape.len() {
             return Err(NetworkError::Incompatible(format!(
                 "{} input values for {count} states of {channels}×{height}×{width}",
                 inputs.len()
             )));
         }
+        Ok(())
+    }
+
+    /// `count` encoded states laid end to end in `inputs`, as a `[B, C, H, W]` tensor.
+    fn batch(&self, inputs: &[f32], count: usize) -> Result<Tensor, NetworkError> {
+        self.check(inputs, count)?;
+        let EncodingShape { channels, height, width, .. } = self.shape;
         Ok(Tensor::from_slice(inputs, (count, channels, height, width), &self.device)?)
     }
 
@@ -167,8 +188,8 @@ impl Trunk {
         Ok(())
     }
 
-    /// Copies every weight of `other`, a trunk of the same shape and heads.
-    fn copy_from(&self, other: &Trunk) -> Result<(), NetworkError> {
+    /// Copies every weight of `other`, variables of the same shape and layers.
+    fn copy_from(&self, other: &Variables) -> Result<(), NetworkError> {
         for ((name, var), (_, theirs)) in self.named_vars().into_iter().zip(other.named_vars()) {
             if var.dims() != theirs.dims() {
                 return Err(NetworkError::Incompatible(format!("`{name}` differs in shape")));
@@ -176,6 +197,39 @@ impl Trunk {
             var.set(theirs.as_tensor())?;
         }
         Ok(())
+    }
+}
+
+/// The paper's layers, shared by ours and the Q network: two "same" 2×2 convolutions and
+/// two dense layers, from an encoded state to `dense[1]` features.
+struct Trunk {
+    conv: [Conv2d; 2],
+    dense: [Linear; 2],
+}
+
+impl Trunk {
+    /// The layers for inputs of `shape`, their variables named as in the paper's network.
+    fn new(shape: EncodingShape, config: &NetworkConfig, vb: &VarBuilder) -> candle_core::Result<Trunk> {
+        // Only the kernels and biases of these layers are used: `same_conv` applies them.
+        let conv_config = Conv2dConfig::default();
+        let [f1, f2] = config.conv_filters;
+        let [d1, d2] = config.dense;
+        let conv = [
+            candle_nn::conv2d(shape.channels, f1, 2, conv_config, vb.pp("conv1"))?,
+            candle_nn::conv2d(f1, f2, 2, conv_config, vb.pp("conv2"))?,
+        ];
+        let flat = f2 * shape.height * shape.width;
+        let dense = [candle_nn::linear(flat, d1, vb.pp("dense1"))?, candle_nn::linear(d1, d2, vb.pp("dense2"))?];
+        Ok(Trunk { conv, dense })
+    }
+
+    /// Features `[B, dense[1]]` for inputs `[B, C, H, W]`.
+    fn forward(&self, input: &Tensor) -> candle_core::Result<Tensor> {
+        let x = same_conv(&self.conv[0], input)?.relu()?;
+        let x = same_conv(&self.conv[1], &x)?.relu()?;
+        let x = x.flatten_from(1)?;
+        let x = self.dense[0].forward(&x)?.relu()?;
+        self.dense[1].forward(&x)?.relu()
     }
 }
 
@@ -240,9 +294,9 @@ impl Adam {
     const BETA2: f64 = 0.999;
     const EPSILON: f64 = 1e-8;
 
-    /// Zero moments for every variable of `trunk`.
-    fn new(trunk: &Trunk, learning_rate: f64) -> Result<Adam, NetworkError> {
-        let moments = trunk
+    /// Zero moments for every one of `variables`.
+    fn new(variables: &Variables, learning_rate: f64) -> Result<Adam, NetworkError> {
+        let moments = variables
             .named_vars()
             .into_iter()
             .map(|(name, var)| {

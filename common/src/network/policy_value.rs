@@ -1,8 +1,10 @@
 //! Ours: the policy/value network of the paper (Sec. 4.1), the trunk with a policy head
 //! (softmax over the four moves) and a value head (sigmoid). Loss (Eq. 4.1):
-//! `(r − v)² − πᵀ log p + c‖θ‖²`, minimised with Adam.
+//! `(r − v)² − πᵀ log p + c‖θ‖²`, minimised with Adam. On big maps the trunk and heads
+//! can be a [value-iteration network](super::value_iteration) instead, with the same loss.
 
-use super::{ACTIONS, Adam, NetworkConfig, NetworkError, Trunk};
+use super::value_iteration::ValueIteration;
+use super::{ACTIONS, Adam, Architecture, NetworkConfig, NetworkError, Trunk, Variables};
 use crate::encoding::EncodingShape;
 use candle_core::{Module, Tensor};
 use candle_nn::Linear;
@@ -22,11 +24,21 @@ pub struct Example {
     pub reward: f32,
 }
 
+/// The layers between an encoded state and its policy and value.
+enum Body {
+    /// The paper's trunk with a policy and a value head.
+    Paper {
+        trunk: Trunk,
+        policy: Linear,
+        value: Linear,
+    },
+    ValueIteration(ValueIteration),
+}
+
 /// The policy/value network with its own Adam state.
 pub struct PolicyValueNet {
-    trunk: Trunk,
-    policy: Linear,
-    value: Linear,
+    vars: Variables,
+    body: Body,
     optimizer: Adam,
     l2: f64,
 }
@@ -34,33 +46,63 @@ pub struct PolicyValueNet {
 impl PolicyValueNet {
     /// A freshly initialised network for inputs of `shape`.
     pub fn new(shape: EncodingShape, config: &NetworkConfig, seed: u64) -> Result<PolicyValueNet, NetworkError> {
-        let (trunk, (policy, value)) = Trunk::new(shape, config, seed, |width, vb| {
-            Ok((candle_nn::linear(width, ACTIONS, vb.pp("policy"))?, candle_nn::linear(width, 1, vb.pp("value"))?))
+        let (vars, body) = Variables::new(shape, seed, |vb| {
+            Ok(match config.architecture {
+                Architecture::Paper => Body::Paper {
+                    trunk: Trunk::new(shape, config, vb)?,
+                    policy: candle_nn::linear(config.dense[1], ACTIONS, vb.pp("policy"))?,
+                    value: candle_nn::linear(config.dense[1], 1, vb.pp("value"))?,
+                },
+                Architecture::ValueIteration => Body::ValueIteration(ValueIteration::new(shape, config, vb)?),
+            })
         })?;
-        let optimizer = Adam::new(&trunk, config.learning_rate)?;
-        Ok(PolicyValueNet { trunk, policy, value, optimizer, l2: config.l2 })
+        if let Body::ValueIteration(network) = &body {
+            network.start_as_moves()?;
+        }
+        let optimizer = Adam::new(&vars, config.learning_rate)?;
+        Ok(PolicyValueNet { vars, body, optimizer, l2: config.l2 })
     }
 
     pub fn shape(&self) -> EncodingShape {
-        self.trunk.shape
+        self.vars.shape
     }
 
-    /// Policy logits `[B, 4]` and value logits `[B]` for inputs `[B, C, H, W]`.
-    fn forward(&self, input: &Tensor) -> Result<(Tensor, Tensor), NetworkError> {
-        let x = self.trunk.forward(input)?;
-        Ok((self.policy.forward(&x)?, self.value.forward(&x)?.squeeze(1)?))
+    /// Whether one forward pass answers for every cell of a map ([`Self::predict_every_cell`]).
+    pub fn answers_every_cell(&self) -> bool {
+        matches!(self.body, Body::ValueIteration(_))
+    }
+
+    /// Whether the answers depend on the time left (a time-aware input the network reads).
+    pub fn reads_time(&self) -> bool {
+        self.vars.shape.time && !self.answers_every_cell()
+    }
+
+    /// Policy logits `[B, 4]` and value logits `[B]` for `count` encoded states.
+    fn forward(&self, inputs: &[f32], count: usize) -> Result<(Tensor, Tensor), NetworkError> {
+        match &self.body {
+            Body::Paper { trunk, policy, value } => {
+                let x = trunk.forward(&self.vars.batch(inputs, count)?)?;
+                Ok((policy.forward(&x)?, value.forward(&x)?.squeeze(1)?))
+            }
+            Body::ValueIteration(network) => network.forward(&self.vars, inputs, count),
+        }
     }
 
     /// Predictions for `count` encoded states laid end to end in `inputs`.
     pub fn predict(&self, inputs: &[f32], count: usize) -> Result<Vec<Prediction>, NetworkError> {
-        let (policy, value) = self.forward(&self.trunk.batch(inputs, count)?)?;
-        let policy: Vec<Vec<f32>> = candle_nn::ops::softmax(&policy, 1)?.to_vec2()?;
-        let value: Vec<f32> = candle_nn::ops::sigmoid(&value)?.to_vec1()?;
-        Ok(policy
-            .into_iter()
-            .zip(value)
-            .map(|(p, value)| Prediction { policy: [p[0], p[1], p[2], p[3]], value })
-            .collect())
+        let (policy, value) = self.forward(inputs, count)?;
+        predictions(&policy, &value)
+    }
+
+    /// For a network that [answers every cell](Self::answers_every_cell): the prediction
+    /// at every cell of the map (index `row · width + column`) in the context of the encoded
+    /// state `input`, as if the robot stood there.
+    pub fn predict_every_cell(&self, input: &[f32]) -> Result<Vec<Prediction>, NetworkError> {
+        let Body::ValueIteration(network) = &self.body else {
+            return Err(NetworkError::Incompatible("the paper's network answers one state at a time".into()));
+        };
+        let outputs = network.every_cell(&self.vars, input)?;
+        predictions(&outputs.narrow(1, 0, ACTIONS)?, &outputs.narrow(1, ACTIONS, 1)?.squeeze(1)?)
     }
 
     /// The loss of Eq. 4.1 on a minibatch, as a scalar tensor.
@@ -69,13 +111,13 @@ impl PolicyValueNet {
         let inputs: Vec<f32> = examples.iter().flat_map(|e| e.input.iter().copied()).collect();
         let targets: Vec<f32> = examples.iter().flat_map(|e| e.policy).collect();
         let rewards: Vec<f32> = examples.iter().map(|e| e.reward).collect();
-        let (policy, value) = self.forward(&self.trunk.batch(&inputs, n)?)?;
-        let device = &self.trunk.device;
+        let (policy, value) = self.forward(&inputs, n)?;
+        let device = &self.vars.device;
         let targets = Tensor::from_vec(targets, (n, ACTIONS), device)?;
         let rewards = Tensor::from_vec(rewards, n, device)?;
         let value_loss = (candle_nn::ops::sigmoid(&value)? - rewards)?.sqr()?.mean_all()?;
         let policy_loss = (candle_nn::ops::log_softmax(&policy, 1)? * targets)?.sum(1)?.mean_all()?.neg()?;
-        Ok(((value_loss + policy_loss)? + self.trunk.l2_penalty(self.l2)?)?)
+        Ok(((value_loss + policy_loss)? + self.vars.l2_penalty(self.l2)?)?)
     }
 
     /// One Adam step on a minibatch; returns the loss before the step.
@@ -92,17 +134,17 @@ impl PolicyValueNet {
 
     /// Restores Adam's state written by [`Self::optimizer_bytes`] of a network of this shape.
     pub fn load_optimizer_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
-        self.optimizer.load_bytes(bytes, &self.trunk.device)
+        self.optimizer.load_bytes(bytes, &self.vars.device)
     }
 
     /// The weights as safetensors bytes (bit-exact round trip through [`Self::load_bytes`]).
     pub fn to_bytes(&self) -> Result<Vec<u8>, NetworkError> {
-        self.trunk.to_bytes()
+        self.vars.to_bytes()
     }
 
     /// Replaces the weights with safetensors bytes from a network of the same shape.
     pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
-        self.trunk.load_bytes(bytes)
+        self.vars.load_bytes(bytes)
     }
 
     pub fn save(&self, path: &std::path::Path) -> Result<(), NetworkError> {
@@ -114,12 +156,20 @@ impl PolicyValueNet {
     }
 }
 
+/// Move probabilities and values from policy logits `[B, 4]` and value logits `[B]`.
+fn predictions(policy: &Tensor, value: &Tensor) -> Result<Vec<Prediction>, NetworkError> {
+    let policy: Vec<Vec<f32>> = candle_nn::ops::softmax(policy, 1)?.to_vec2()?;
+    let value: Vec<f32> = candle_nn::ops::sigmoid(value)?.to_vec1()?;
+    Ok(policy.into_iter().zip(value).map(|(p, value)| Prediction { policy: [p[0], p[1], p[2], p[3]], value }).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::Action;
 
     fn shape() -> EncodingShape {
-        EncodingShape { channels: 3, height: 4, width: 5 }
+        EncodingShape { channels: 3, height: 4, width: 5, time: false }
     }
 
     #[test]
@@ -203,6 +253,74 @@ mod tests {
         for (name, _, m, v) in &net.optimizer.moments {
             assert!(!m.track_op() && !v.track_op(), "the moments of `{name}` hold a graph");
         }
+    }
+
+    fn value_iteration(learning_rate: f64) -> NetworkConfig {
+        NetworkConfig { architecture: Architecture::ValueIteration, learning_rate, ..Default::default() }
+    }
+
+    /// A one-row map of `width` cells encoded as the encoder lays it out: the robot's
+    /// plane, the walls' (none), the goal's.
+    fn corridor(width: usize, goal: usize, robot: usize) -> Vec<f32> {
+        let mut input = vec![0.0; 3 * width];
+        input[robot] = 1.0;
+        input[2 * width + goal] = 1.0;
+        input
+    }
+
+    fn corridor_shape(width: usize) -> EncodingShape {
+        EncodingShape { channels: 3, height: 1, width, time: false }
+    }
+
+    /// What makes it the network for big maps and for many maps: its weights do not
+    /// depend on the map's size, and one pass answers what a pass per cell would.
+    #[test]
+    fn value_iteration_weights_fit_every_map_size_and_answer_every_cell_at_once() {
+        let small = PolicyValueNet::new(shape(), &value_iteration(1e-3), 7).unwrap();
+        let mut big = PolicyValueNet::new(corridor_shape(11), &value_iteration(1e-3), 8).unwrap();
+        big.load_bytes(&small.to_bytes().unwrap()).expect("the same weights for another size");
+        assert_eq!(big.to_bytes().unwrap(), small.to_bytes().unwrap());
+        let every = big.predict_every_cell(&corridor(11, 3, 0)).unwrap();
+        assert_eq!(every.len(), 11);
+        let each: Vec<f32> = (0..11).flat_map(|robot| corridor(11, 3, robot)).collect();
+        for (cell, (one, all)) in big.predict(&each, 11).unwrap().iter().zip(&every).enumerate() {
+            assert!((one.policy.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+            assert!(one.policy.iter().zip(all.policy).all(|(a, b)| (a - b).abs() < 1e-5), "cell {cell}");
+            assert!((one.value - all.value).abs() < 1e-5, "cell {cell}");
+        }
+        let paper = PolicyValueNet::new(shape(), &NetworkConfig::default(), 7).unwrap();
+        assert!(paper.predict_every_cell(&vec![0.0; shape().len()]).is_err());
+    }
+
+    /// The generalisation the paper's network lacks: trained to head for the goal on two
+    /// corridors of 8 cells, it heads for the goal on a corridor of 13 it never saw.
+    #[test]
+    fn value_iteration_heads_for_the_goal_on_a_map_it_never_saw() {
+        let mut net = PolicyValueNet::new(corridor_shape(8), &value_iteration(2e-2), 3).unwrap();
+        let (right, left) = (Action::Right as usize, Action::Left as usize);
+        let mut examples = Vec::new();
+        for (goal, robots, action) in [(7, 0..7, right), (0, 1..8, left), (4, 0..4, right), (4, 5..8, left)] {
+            for robot in robots {
+                let mut policy = [0.0; ACTIONS];
+                policy[action] = 1.0;
+                examples.push(Example { input: corridor(8, goal, robot), policy, reward: 1.0 });
+            }
+        }
+        let batch: Vec<&Example> = examples.iter().collect();
+        for _ in 0..400 {
+            net.train_step(&batch).unwrap();
+        }
+        let mut unseen = PolicyValueNet::new(corridor_shape(13), &value_iteration(2e-2), 4).unwrap();
+        unseen.load_bytes(&net.to_bytes().unwrap()).unwrap();
+        let answers = unseen.predict_every_cell(&corridor(13, 9, 0)).unwrap();
+        let wrong: Vec<usize> = (0..13)
+            .filter(|&cell| cell != 9)
+            .filter(|&cell| {
+                let toward = if cell < 9 { Action::Right } else { Action::Left };
+                Action::first_best(&answers[cell].policy) != toward
+            })
+            .collect();
+        assert!(wrong.is_empty(), "cells that do not head for the goal: {wrong:?}");
     }
 
     #[test]

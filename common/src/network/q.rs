@@ -3,13 +3,14 @@
 //! probability of success (reward 1 on acceptance, 0 otherwise, no discount needed within
 //! a horizon).
 
-use super::{ACTIONS, Adam, NetworkConfig, NetworkError, Trunk};
+use super::{ACTIONS, Adam, NetworkConfig, NetworkError, Trunk, Variables};
 use crate::encoding::EncodingShape;
 use candle_core::{Module, Tensor};
 use candle_nn::Linear;
 
 /// A Q network with its own Adam state.
 pub struct QNetwork {
+    vars: Variables,
     trunk: Trunk,
     head: Linear,
     optimizer: Adam,
@@ -19,13 +20,15 @@ pub struct QNetwork {
 impl QNetwork {
     /// A freshly initialised network for inputs of `shape`.
     pub fn new(shape: EncodingShape, config: &NetworkConfig, seed: u64) -> Result<QNetwork, NetworkError> {
-        let (trunk, head) = Trunk::new(shape, config, seed, |width, vb| candle_nn::linear(width, ACTIONS, vb.pp("q")))?;
-        let optimizer = Adam::new(&trunk, config.learning_rate)?;
-        Ok(QNetwork { trunk, head, optimizer, l2: config.l2 })
+        let (vars, (trunk, head)) = Variables::new(shape, seed, |vb| {
+            Ok((Trunk::new(shape, config, vb)?, candle_nn::linear(config.dense[1], ACTIONS, vb.pp("q"))?))
+        })?;
+        let optimizer = Adam::new(&vars, config.learning_rate)?;
+        Ok(QNetwork { vars, trunk, head, optimizer, l2: config.l2 })
     }
 
     pub fn shape(&self) -> EncodingShape {
-        self.trunk.shape
+        self.vars.shape
     }
 
     /// Q logits `[B, 4]` for inputs `[B, C, H, W]`.
@@ -37,7 +40,7 @@ impl QNetwork {
     /// are compared on logits, which do not round to equal where probabilities would
     /// (σ of 17 is 1 in f32); [`success_probability`] turns one into a value.
     pub fn q_logits(&self, inputs: &[f32], count: usize) -> Result<Vec<[f32; ACTIONS]>, NetworkError> {
-        let q: Vec<Vec<f32>> = self.forward(&self.trunk.batch(inputs, count)?)?.to_vec2()?;
+        let q: Vec<Vec<f32>> = self.forward(&self.vars.batch(inputs, count)?)?.to_vec2()?;
         Ok(q.into_iter().map(|q| [q[0], q[1], q[2], q[3]]).collect())
     }
 
@@ -54,35 +57,35 @@ impl QNetwork {
                 targets.len()
             )));
         }
-        let device = &self.trunk.device;
+        let device = &self.vars.device;
         let mut chosen = vec![0f32; n * ACTIONS];
         for (i, &a) in actions.iter().enumerate() {
             chosen[i * ACTIONS + a] = 1.0;
         }
         let chosen = Tensor::from_vec(chosen, (n, ACTIONS), device)?;
         let targets = Tensor::from_slice(targets, n, device)?;
-        let z = (self.forward(&self.trunk.batch(inputs, n)?)? * chosen)?.sum(1)?;
+        let z = (self.forward(&self.vars.batch(inputs, n)?)? * chosen)?.sum(1)?;
         // −[y log σ(z) + (1 − y) log(1 − σ(z))] = softplus(z) − y·z, softplus computed stably.
         let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
         let cross_entropy = (softplus - (z * targets)?)?.mean_all()?;
-        let loss = (cross_entropy + self.trunk.l2_penalty(self.l2)?)?;
+        let loss = (cross_entropy + self.vars.l2_penalty(self.l2)?)?;
         self.optimizer.backward_step(&loss)?;
         Ok(loss.to_scalar::<f32>()?)
     }
 
     /// Makes this network's weights those of `other` (a target network's refresh).
     pub fn copy_weights_from(&self, other: &QNetwork) -> Result<(), NetworkError> {
-        self.trunk.copy_from(&other.trunk)
+        self.vars.copy_from(&other.vars)
     }
 
     /// The weights as safetensors bytes (bit-exact round trip through [`Self::load_bytes`]).
     pub fn to_bytes(&self) -> Result<Vec<u8>, NetworkError> {
-        self.trunk.to_bytes()
+        self.vars.to_bytes()
     }
 
     /// Replaces the weights with safetensors bytes from a Q network of the same shape.
     pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<(), NetworkError> {
-        self.trunk.load_bytes(bytes)
+        self.vars.load_bytes(bytes)
     }
 }
 
@@ -96,7 +99,7 @@ mod tests {
     use super::*;
 
     fn shape() -> EncodingShape {
-        EncodingShape { channels: 2, height: 3, width: 4 }
+        EncodingShape { channels: 2, height: 3, width: 4, time: false }
     }
 
     #[test]

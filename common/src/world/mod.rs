@@ -73,7 +73,8 @@ impl Action {
         }
     }
 
-    fn offset(self) -> (isize, isize) {
+    /// (rows, columns) the move goes by.
+    pub(crate) fn offset(self) -> (isize, isize) {
         match self {
             Action::Up => (-1, 0),
             Action::Right => (0, 1),

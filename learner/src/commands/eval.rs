@@ -3,7 +3,7 @@
 use crate::run_dir::LoadedRun;
 use std::path::Path;
 
-pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool) -> anyhow::Result<()> {
+pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -> anyhow::Result<()> {
     let listed = horizons.iter().map(|&t| crate::cli::horizon_flag(t)).collect::<anyhow::Result<Vec<usize>>>()?;
     let run = LoadedRun::load(dir)?;
     let horizons = if listed.is_empty() { vec![run.horizon] } else { listed };
@@ -28,6 +28,12 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool) -> anyhow::Res
             r.ratio,
             r.valid_starts
         );
+    }
+    if alone {
+        match crate::jobs::evaluate::network_alone(&run)? {
+            Some(success) => println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success),
+            None => println!("the network alone: not scored (a peer's run, or too much work for the paper's network)"),
+        }
     }
     Ok(())
 }

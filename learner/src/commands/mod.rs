@@ -25,7 +25,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             solve::run(&request, json)
         }
         Command::Train(args) => train::run(&crate::jobs::train::TrainRequest::new(&args)?),
-        Command::Eval { run, horizon, runs, json } => eval::run(&run, &horizon, runs, json),
+        Command::Eval { run, horizon, runs, json, network_alone } => {
+            eval::run(&run, &horizon, runs, json, network_alone)
+        }
         Command::Check { cases } => check::run(&cases),
         Command::Generate(args) => generate::run(&args),
         Command::Baseline(args) => baseline::run(&crate::jobs::peer::BaselineRequest::new(&args)?),

@@ -8,11 +8,11 @@ use crate::cli::PresetArg;
 use crate::jobs::cases::{load_case, load_case_dir};
 use crate::stats::median;
 use ltlzero::dfa::Dfa;
-use ltlzero::encoding::Encoder;
+use ltlzero::encoding::{Encoder, EncodingShape};
 use ltlzero::method::config::{Preset, SearchConfig};
 use ltlzero::method::search::{Search, SearchTree, UniformLeaf};
 use ltlzero::method::training;
-use ltlzero::network::{ACTIONS, Example, NetworkConfig, PolicyValueNet};
+use ltlzero::network::{ACTIONS, Architecture, Example, NetworkConfig, PolicyValueNet};
 use ltlzero::product::Product;
 use rand::SeedableRng;
 use std::path::Path;
@@ -106,7 +106,6 @@ pub fn network(case: &Path, repeat: usize) -> anyhow::Result<()> {
     let product = Product::of_case(&case)?;
     let encoder = Encoder::new(&product, true);
     let shape = encoder.shape();
-    let mut net = PolicyValueNet::new(shape, &NetworkConfig::default(), 0)?;
     println!(
         "network forward on {} ({}×{}×{} input), {} threads, {repeat} runs; µs (median / p90)",
         case.name,
@@ -115,6 +114,23 @@ pub fn network(case: &Path, repeat: usize) -> anyhow::Result<()> {
         shape.width,
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into())
     );
+    for architecture in [Architecture::Paper, Architecture::ValueIteration] {
+        println!("{architecture:?}:");
+        network_with(shape, &NetworkConfig { architecture, ..NetworkConfig::default() }, repeat)?;
+    }
+    Ok(())
+}
+
+/// [`network`]'s figures for one configuration.
+fn network_with(shape: EncodingShape, config: &NetworkConfig, repeat: usize) -> anyhow::Result<()> {
+    let mut net = PolicyValueNet::new(shape, config, 0)?;
+    if net.answers_every_cell() {
+        let input = vec![0.5f32; shape.len()];
+        let (median, p90) = time_us(repeat, || {
+            std::hint::black_box(net.predict_every_cell(&input).expect("shapes fit"));
+        });
+        println!("  every cell of one context: {median:>9.1} / {p90:>9.1}");
+    }
     for batch in [1usize, 64] {
         let input = vec![0.5f32; batch * shape.len()];
         let (median, p90) = time_us(repeat, || {
