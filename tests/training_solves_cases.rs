@@ -251,10 +251,10 @@ fn bench_train_compares_actor_counts_seed_by_seed() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// The value-iteration network learns what the paper's network does not on its own: on a
-/// generated warehouse (made here, never tuned for), a deterministic single-process run of
-/// 400 episodes leaves a network whose greedy move alone, with no search and no table,
-/// scores at least 80% of the optimum, and the run reads back like any other.
+/// The value-iteration network (`--preset map`) learns to play on its own: on a generated
+/// warehouse (made here, never tuned for), a deterministic single-process run of 400
+/// episodes leaves a network whose greedy move alone, with no search and no table, scores
+/// at least 80% of the optimum, and the run reads back like any other.
 #[test]
 fn the_value_iteration_network_alone_plays_a_generated_warehouse() {
     let dir = std::env::temp_dir().join(format!("ltlzero-vi-{}", std::process::id()));
@@ -270,10 +270,8 @@ fn the_value_iteration_network_alone_plays_a_generated_warehouse() {
     let trained = command("learner")
         .arg("train")
         .arg(&world)
-        .args(["--actors", "0", "--max-episodes", "400", "--target", "1", "--json", "--out"])
+        .args(["--preset", "map", "--actors", "0", "--max-episodes", "400", "--target", "1", "--json", "--out"])
         .arg(&out)
-        .args(["--set", "network.architecture=value-iteration", "--set", "train_steps_per_episode=4"])
-        .args(["--set", "network.learning_rate=0.01"])
         .output()
         .unwrap();
     assert!(trained.status.success(), "{}", String::from_utf8_lossy(&trained.stderr));

@@ -548,7 +548,8 @@ pub struct TrainArgs {
     /// Seed: the same seed and configuration give the same run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// `paper`: the published method; `best`: ours (time-aware search).
+    /// `paper`: the published method; `best`: ours (time-aware search); `map`: best with a
+    /// value-iteration network, for big maps.
     #[arg(long, value_enum, default_value_t = PresetArg::Best)]
     pub preset: PresetArg,
     /// Stop after this many episodes.
@@ -818,6 +819,7 @@ pub enum BenchCommand {
 pub enum PresetArg {
     Paper,
     Best,
+    Map,
 }
 
 /// `--minutes`: a positive, finite number.
@@ -844,6 +846,7 @@ impl From<PresetArg> for ltlzero::method::config::Preset {
         match arg {
             PresetArg::Paper => Self::Paper,
             PresetArg::Best => Self::Best,
+            PresetArg::Map => Self::Map,
         }
     }
 }

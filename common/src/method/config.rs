@@ -272,6 +272,11 @@ pub enum Preset {
     /// episode, the policy read off by value, and more exploration: c = 2 on Q values
     /// rescaled to [0, 1] per node.
     Best,
+    /// For big maps: `best` with the value-iteration network (`network.architecture`) and
+    /// the training it needs to learn on its own: Adam at 0.01, minibatches of 512 (a
+    /// step's cost is its sweeps, one per distinct context, whatever the batch) and four
+    /// steps an episode.
+    Map,
 }
 
 impl Preset {
@@ -285,7 +290,7 @@ impl Preset {
                 config.search.c_growth = 1.02;
                 config.search.confident_threshold = deterministic.then_some(0.99);
             }
-            Preset::Best => {
+            Preset::Best | Preset::Map => {
                 config.search.time_aware = true;
                 config.search.confident_threshold = deterministic.then_some(0.99);
                 config.train_steps_per_episode = 1.0 / 32.0;
@@ -299,6 +304,12 @@ impl Preset {
                 }
             }
         }
+        if self == Preset::Map {
+            config.network.architecture = crate::network::Architecture::ValueIteration;
+            config.network.learning_rate = 0.01;
+            config.batch_size = 512;
+            config.train_steps_per_episode = 4.0;
+        }
         config
     }
 
@@ -306,6 +317,7 @@ impl Preset {
         match self {
             Preset::Paper => "paper",
             Preset::Best => "best",
+            Preset::Map => "map",
         }
     }
 }
@@ -432,5 +444,9 @@ mod tests {
         assert!(best.search.time_aware && best.search.normalize_q && best.search.sweep);
         assert_eq!((best.search.backup, best.search.extraction), (Backup::Bellman, Extraction::Value));
         assert_eq!(Preset::Best.config(1.0).search.backup, Backup::Mean);
+        let map = Preset::Map.config(0.8);
+        assert_eq!(map.network.architecture, crate::network::Architecture::ValueIteration);
+        assert_eq!((map.network.learning_rate, map.batch_size, map.train_steps_per_episode), (0.01, 512, 4.0));
+        assert_eq!(map.search, best.search, "the search is best's");
     }
 }
