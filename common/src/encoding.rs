@@ -47,6 +47,12 @@ impl EncodingShape {
     pub fn context_channels(&self) -> std::ops::Range<usize> {
         AGENT_CHANNEL + 1..self.channels - usize::from(self.time)
     }
+
+    /// Where the [context channels](Self::context_channels) lie in one encoded state.
+    pub fn context_values(&self) -> std::ops::Range<usize> {
+        let channels = self.context_channels();
+        channels.start * self.plane()..channels.end * self.plane()
+    }
 }
 
 /// The channel with a 1 at the robot's cell.

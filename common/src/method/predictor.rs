@@ -42,11 +42,6 @@ impl<'a> Predictor<'a> {
         self.horizon
     }
 
-    /// Whether the answers depend on the moves left.
-    pub fn reads_time(&self) -> bool {
-        self.net.reads_time()
-    }
-
     /// The network's answer in `state` with `remaining` moves left.
     pub fn predict(&mut self, state: ProductState, remaining: usize) -> Result<Prediction, NetworkError> {
         let world = self.product.world();

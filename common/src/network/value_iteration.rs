@@ -118,9 +118,8 @@ impl ValueIteration {
         let moves = (candle_nn::ops::softmax(&self.moves, 1)? * self.discount)?.reshape((q, 1, 3, 3))?;
         // Cells the robot can enter; a move's weight on any other neighbour (a wall, or
         // past the edge, where the convolution's padding is 0) stays on the robot's cell.
-        let wall = contexts.narrow(1, self.wall, 1)?;
-        let free = (wall.ones_like()? - wall)?;
-        let stays = (free.ones_like()? * self.discount)?.broadcast_sub(&free.conv2d(&moves, 1, 1, 1, 1)?)?;
+        let free = contexts.narrow(1, self.wall, 1)?.affine(-1.0, 1.0)?;
+        let stays = free.conv2d(&moves, 1, 1, 1, 1)?.affine(-1.0, self.discount)?;
         let iterations = if self.iterations == 0 { height + width } else { self.iterations };
         let mut values = from_reward.clone();
         for _ in 0..iterations {
@@ -143,8 +142,7 @@ impl ValueIteration {
         vars.check(inputs, count)?;
         let shape = vars.shape;
         let plane = shape.plane();
-        let span = shape.context_channels();
-        let span = span.start * plane..span.end * plane;
+        let span = shape.context_values();
         let mut contexts: Vec<&[f32]> = Vec::new();
         let mut rows = Vec::with_capacity(count);
         for input in inputs.chunks(shape.len()).take(count) {
@@ -159,7 +157,7 @@ impl ValueIteration {
         let device = &vars.device;
         let tensor = Tensor::from_vec(
             contexts.concat(),
-            (contexts.len(), span.len() / plane, shape.height, shape.width),
+            (contexts.len(), shape.context_channels().len(), shape.height, shape.width),
             device,
         )?;
         let outputs = self.maps(&tensor)?.transpose(1, 2)?.contiguous()?.reshape((contexts.len() * plane, OUTPUTS))?;
@@ -172,11 +170,9 @@ impl ValueIteration {
     pub(super) fn every_cell(&self, vars: &Variables, input: &[f32]) -> Result<Tensor, NetworkError> {
         vars.check(input, 1)?;
         let shape = vars.shape;
-        let plane = shape.plane();
-        let span = shape.context_channels();
         let context = Tensor::from_slice(
-            &input[span.start * plane..span.end * plane],
-            (1, span.len(), shape.height, shape.width),
+            &input[shape.context_values()],
+            (1, shape.context_channels().len(), shape.height, shape.width),
             &vars.device,
         )?;
         Ok(self.maps(&context)?.squeeze(0)?.transpose(0, 1)?.contiguous()?)
