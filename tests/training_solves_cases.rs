@@ -58,7 +58,7 @@ fn the_same_seed_gives_the_same_run() {
         let (model, outcome) =
             train(&product, 40, case.semantics, &config, &mut |r| log.push((r.start, r.success, r.search_steps)))
                 .unwrap();
-        (log, outcome.episodes, model.table.entries(&product), model.net.to_bytes().unwrap())
+        (log, outcome.episodes, model.table.rows(&product), model.net.to_bytes().unwrap())
     };
     let first = run();
     assert!(first.0.len() > 1);

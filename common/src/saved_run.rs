@@ -7,7 +7,7 @@
 //! | `baseline.json` | [`BaselineConfig`]: the method, budget and constants (a baseline's run) |
 //! | `case.toml` | the case file as it was read |
 //! | `network.safetensors` | the network's weights (ours, and DQN's Q network) |
-//! | `policy.json` | [`SavedPolicy`]: the extracted policy, one row per visited node (ours), or the greedy move of every product state a run can be in (a baseline's) |
+//! | `policy.json` | [`SavedPolicy`]: the extracted policy, a row per visited product state with a move per time slot (ours), or the greedy move of every product state a run can be in (a baseline's) |
 //!
 //! The writers live with the learner (they also write its summaries and logs); the format
 //! is defined here, once, so that every reader plays the same policy.
@@ -17,7 +17,7 @@ use crate::baseline::{BaselineConfig, Method};
 use crate::encoding::Encoder;
 use crate::method::config::RunConfig;
 use crate::method::policy::{
-    ExtractedPolicy, Policy, PolicyEntry, PolicyTable, TablePolicy, evaluate_exact, evaluate_sampled,
+    ExtractedPolicy, Policy, PolicyRow, PolicyTable, TablePolicy, evaluate_exact, evaluate_sampled,
 };
 use crate::network::{PolicyValueNet, QNetwork};
 use crate::product::{Product, Semantics};
@@ -51,7 +51,7 @@ pub struct SavedPolicy {
     pub train_horizon: usize,
     /// 1, or the training horizon when remaining moves are part of the state.
     pub time_slots: usize,
-    pub entries: Vec<PolicyEntry>,
+    pub rows: Vec<PolicyRow>,
 }
 
 /// `dir/name` parsed as JSON, refused past [`MAX_RUN_FILE_BYTES`].
@@ -151,8 +151,8 @@ impl LoadedRun {
             Product::new(case.world.clone().with_slip(slip), &case.formula).map_err(|e| RunError::at(&case_path, e))?;
         crate::solver::check_table(&product, horizon.max(saved.time_slots))
             .map_err(|e| RunError::at(dir, format!("the run's tables: {e}")))?;
-        let table = PolicyTable::from_entries(&product, saved.time_slots, &saved.entries)
-            .ok_or_else(|| RunError::at(&policy_path, "names states this case does not have"))?;
+        let table = PolicyTable::from_rows(&product, saved.time_slots, &saved.rows)
+            .map_err(|e| RunError::at(&policy_path, e))?;
         let weights = dir.join("network.safetensors");
         let method = match (baseline, ours) {
             (Some(b), _) => {

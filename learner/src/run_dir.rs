@@ -163,7 +163,7 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
     write_json(
         dir,
         "policy.json",
-        &SavedPolicy { train_horizon: horizon, time_slots: table.time_slots(), entries: table.entries(product) },
+        &SavedPolicy { train_horizon: horizon, time_slots: table.time_slots(), rows: table.rows(product) },
     )?;
     let summary = Summary {
         case: case.name.clone(),
@@ -266,7 +266,7 @@ pub fn write_baseline_run(
     write_json(
         dir,
         "policy.json",
-        &SavedPolicy { train_horizon: config.horizon, time_slots: table.time_slots(), entries: table.entries(product) },
+        &SavedPolicy { train_horizon: config.horizon, time_slots: table.time_slots(), rows: table.rows(product) },
     )?;
     let summary = BaselineSummary {
         case: case.name.clone(),

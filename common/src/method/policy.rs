@@ -31,19 +31,43 @@ pub struct PolicyTable {
     actions: Vec<Option<Action>>,
 }
 
-/// One row of a saved policy table, readable without the code.
+/// One product state's row of a saved policy table, readable without the code. A row per
+/// state with a letter per time slot, not a row per node: a 50×50 run's table was 52 MB of
+/// JSON as one object per node, and is about 1 MB so.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PolicyEntry {
+pub struct PolicyRow {
     pub row: usize,
     pub col: usize,
     /// Unlock progress (0 when the world has no unlock rules).
     pub progress: u32,
     pub dfa: u32,
-    /// Remaining moves, in time-aware tables (the last slot stands for "this many or more");
-    /// absent otherwise.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub remaining: Option<usize>,
-    pub action: Action,
+    /// The move in each time slot, one letter each (`u`, `r`, `d`, `l`; `.` where the
+    /// table has none), trailing dots dropped. Slot k is k moves left in time-aware tables,
+    /// the last standing for "this many or more"; stationary tables have one slot.
+    pub moves: String,
+}
+
+/// A move's letter in [`PolicyRow::moves`].
+fn move_letter(action: Option<Action>) -> char {
+    match action {
+        Some(Action::Up) => 'u',
+        Some(Action::Right) => 'r',
+        Some(Action::Down) => 'd',
+        Some(Action::Left) => 'l',
+        None => '.',
+    }
+}
+
+/// What a letter of [`PolicyRow::moves`] says: `Err` for a letter that is none of them.
+fn letter_move(letter: char) -> Result<Option<Action>, char> {
+    match letter {
+        'u' => Ok(Some(Action::Up)),
+        'r' => Ok(Some(Action::Right)),
+        'd' => Ok(Some(Action::Down)),
+        'l' => Ok(Some(Action::Left)),
+        '.' => Ok(None),
+        other => Err(other),
+    }
 }
 
 impl PolicyTable {
@@ -103,44 +127,58 @@ impl PolicyTable {
         self.time_slots
     }
 
-    /// The table as readable rows, sorted by key.
-    pub fn entries(&self, product: &Product) -> Vec<PolicyEntry> {
-        let slots = self.time_slots;
+    /// The table as readable rows, a row per product state with a move, sorted.
+    pub fn rows(&self, product: &Product) -> Vec<PolicyRow> {
         let world = product.world();
-        (self.actions.iter().enumerate())
-            .filter_map(|(key, action)| Some((key, (*action)?)))
-            .map(|(key, action)| {
-                let state = product.state_at(key / slots);
+        (self.actions.chunks(self.time_slots).enumerate())
+            .filter(|(_, slots)| slots.iter().any(Option::is_some))
+            .map(|(index, slots)| {
+                let state = product.state_at(index);
                 let position = world.position(world.cell_of(state.world));
-                PolicyEntry {
+                let moves: String = slots.iter().map(|&a| move_letter(a)).collect();
+                PolicyRow {
                     row: position.row,
                     col: position.col,
                     progress: world.progress_of(state.world),
                     dfa: state.dfa,
-                    remaining: (slots > 1).then_some(key % slots),
-                    action,
+                    moves: moves.trim_end_matches('.').to_string(),
                 }
             })
             .collect()
     }
 
-    /// Rebuilds a table from its rows; `None` if a row names no state of `product` (or
-    /// there are no time slots).
-    pub fn from_entries(product: &Product, time_slots: usize, entries: &[PolicyEntry]) -> Option<PolicyTable> {
+    /// Rebuilds a table of `time_slots` per state from its rows, or says which row (by
+    /// its index) and field do not fit `product`.
+    pub fn from_rows(product: &Product, time_slots: usize, rows: &[PolicyRow]) -> Result<PolicyTable, String> {
         if time_slots == 0 {
-            return None;
+            return Err("time_slots: 0, a table needs at least one".to_string());
         }
         let world = product.world();
-        let mut actions = Vec::with_capacity(entries.len());
-        for e in entries {
-            let cell = world.cell_at(crate::world::Position { row: e.row, col: e.col })?;
-            if e.progress >= world.progress_states() || e.dfa as usize >= product.dfa().states() {
-                return None;
+        let mut actions = Vec::new();
+        for (i, r) in rows.iter().enumerate() {
+            let at = |field: &str, why: String| format!("rows[{i}].{field}: {why}");
+            let cell = world
+                .cell_at(crate::world::Position { row: r.row, col: r.col })
+                .ok_or_else(|| at("row", format!("{},{} is not a cell of this case's map", r.row, r.col)))?;
+            if r.progress >= world.progress_states() {
+                return Err(at("progress", format!("{} (this world has {})", r.progress, world.progress_states())));
             }
-            let state = ProductState { world: cell as u32 * world.progress_states() + e.progress, dfa: e.dfa };
-            actions.push((node_key(product, state, e.remaining.unwrap_or(0), time_slots), e.action));
+            if r.dfa as usize >= product.dfa().states() {
+                return Err(at("dfa", format!("{} (the automaton has {} states)", r.dfa, product.dfa().states())));
+            }
+            if r.moves.chars().count() > time_slots {
+                return Err(at("moves", format!("more letters than the table's {time_slots} time slots")));
+            }
+            let state = ProductState { world: cell as u32 * world.progress_states() + r.progress, dfa: r.dfa };
+            for (slot, letter) in r.moves.chars().enumerate() {
+                let action = letter_move(letter)
+                    .map_err(|c| at("moves", format!("`{c}` at {slot}: expected u, r, d, l or .")))?;
+                if let Some(action) = action {
+                    actions.push((node_key(product, state, slot, time_slots), action));
+                }
+            }
         }
-        Some(PolicyTable::new(product.states() * time_slots, time_slots, actions))
+        Ok(PolicyTable::new(product.states() * time_slots, time_slots, actions))
     }
 }
 
@@ -448,13 +486,16 @@ mod tests {
         assert_eq!(table.get(&p, state, 6), Some(Action::Left));
         assert_eq!(table.get(&p, state, 9), Some(Action::Left));
         assert_eq!(table.get(&p, p.start(1), 2), None, "a state never seen");
-        let rows = table.entries(&p);
-        assert_eq!(rows.len(), 2);
-        assert_eq!(rows[0].remaining, Some(2));
-        assert_eq!(PolicyTable::from_entries(&p, 10, &rows), Some(table));
-        let bad = PolicyEntry { row: 5, ..rows[0].clone() };
-        assert_eq!(PolicyTable::from_entries(&p, 10, &[bad]), None);
-        assert_eq!(PolicyTable::from_entries(&p, 0, &rows), None, "no time slots");
+        let rows = table.rows(&p);
+        assert_eq!(rows.len(), 1, "one row per state");
+        assert_eq!(rows[0].moves, "..r....l", "slots 2 and 7, trailing dots dropped");
+        assert_eq!(PolicyTable::from_rows(&p, 10, &rows), Ok(table));
+        let bad = PolicyRow { row: 5, ..rows[0].clone() };
+        assert!(PolicyTable::from_rows(&p, 10, &[bad]).unwrap_err().starts_with("rows[0].row: 5,"));
+        let bad = PolicyRow { moves: "..x".into(), ..rows[0].clone() };
+        assert!(PolicyTable::from_rows(&p, 10, &[bad]).unwrap_err().contains("`x` at 2"));
+        assert!(PolicyTable::from_rows(&p, 4, &rows).unwrap_err().starts_with("rows[0].moves: more letters"));
+        assert!(PolicyTable::from_rows(&p, 0, &rows).is_err(), "no time slots");
         let tie = [(node_key(&p, state, 2, 10), Action::Right), (node_key(&p, state, 6, 10), Action::Down)];
         let tie = PolicyTable::new(p.states() * 10, 10, tie);
         assert_eq!(tie.get(&p, state, 4), Some(Action::Down), "a tie goes to more time left");
