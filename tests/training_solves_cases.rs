@@ -37,7 +37,7 @@ fn both_presets_solve_deterministic_sequential_delivery_with_six_unsafe_zones() 
             &product,
             30,
             case.semantics,
-            &config.search,
+            &config,
             &model.tree,
             &model.net,
             &outcome.valid_starts,
@@ -290,5 +290,45 @@ fn the_value_iteration_network_alone_plays_a_generated_warehouse() {
         .and_then(|figure| figure.parse().ok())
         .unwrap_or_else(|| panic!("no figure for the network alone in:\n{text}"));
     assert!(alone / 100.0 >= 0.8 * optimum, "the network alone {alone}% against the optimum {optimum}");
+
+    // Zero-shot: the same network on a maze it never saw, greedy and online.
+    let maze = dir.join("maze.toml");
+    let generated =
+        command("learner").args(["generate", "maze", "--size", "12", "--seed", "4", "--out"]).arg(&maze).output();
+    assert!(generated.unwrap().status.success());
+    let eval = command("learner")
+        .arg("eval")
+        .arg(&out)
+        .arg("--case")
+        .arg(&maze)
+        .args(["--online-runs", "100", "--json"])
+        .output()
+        .unwrap();
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    let zero_shot: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let optimum = zero_shot["optimum"].as_f64().unwrap();
+    assert!(zero_shot["greedy_ratio"].as_f64().unwrap() >= 0.75, "{zero_shot}");
+    assert!(zero_shot["online"].as_f64().unwrap() >= 0.8 * optimum, "{zero_shot}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Guards the refusal of a network that cannot read another case: the paper's preset
+/// reads one plane per atom of its own formula.
+#[test]
+fn a_network_on_atom_planes_is_refused_on_another_task_by_name() {
+    let dir = std::env::temp_dir().join(format!("ltlzero-refuse-{}", std::process::id()));
+    let trained = command("learner")
+        .args(["train", "cases/sequential_delivery_0.toml", "--slip", "1", "--actors", "0", "--max-episodes", "5"])
+        .arg("--out")
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    assert!(trained.status.success(), "{}", String::from_utf8_lossy(&trained.stderr));
+    let eval =
+        command("learner").arg("eval").arg(dir.join("run")).args(["--case", "cases/craft_world_1.toml"]).output();
+    let eval = eval.unwrap();
+    assert!(!eval.status.success());
+    let message = String::from_utf8_lossy(&eval.stderr);
+    assert!(message.contains("network.safetensors") && message.contains("network.task = effects"), "{message}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -111,8 +111,14 @@ pub fn session(target: &Target, run_id: &str, mut audit: Option<&mut AckAudit>) 
     let case = Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name).map_err(fatal)?;
     let product = config.product(&case).map_err(fatal)?;
     let seed = rand::random::<u64>();
-    let mut generator =
-        EpisodeGenerator::new(&product, config.horizon, config.semantics, config.training.search.clone(), seed);
+    let mut generator = EpisodeGenerator::new(
+        &product,
+        config.horizon,
+        config.semantics,
+        config.training.search.clone(),
+        config.training.network.task,
+        seed,
+    );
     generator.tree_mut().track_deltas(config.training.search.backup);
     let search = &config.training.search;
     let bellman = (search.backup == Backup::Bellman).then_some((search.success_reward, search.failure_value));

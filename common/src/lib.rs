@@ -20,6 +20,7 @@
 //!
 //! - [`confidence`]: Wilson intervals for sampled success rates.
 //! - [`saved_run`]: a run directory read back, to play and score its policy.
+//! - [`transfer`]: a run's network on a world and task it never saw (zero-shot).
 //! - [`setting`]: a configuration's field replaced by its dotted name (`--set`).
 //! - [`referee`]: who may read the world's true model (the solver, judging), counted.
 //!
@@ -42,6 +43,7 @@ pub mod referee;
 pub mod saved_run;
 pub mod setting;
 pub mod solver;
+pub mod transfer;
 pub mod transport;
 pub mod world;
 

@@ -39,7 +39,7 @@ pub struct RunError {
 }
 
 impl RunError {
-    fn at(path: &Path, message: impl std::fmt::Display) -> RunError {
+    pub(crate) fn at(path: &Path, message: impl std::fmt::Display) -> RunError {
         RunError { path: path.display().to_string(), message: message.to_string() }
     }
 }
@@ -164,7 +164,7 @@ impl LoadedRun {
                     ));
                 }
                 if b.method == Method::Dqn {
-                    let encoder = Encoder::new(&product, b.dqn.time_aware);
+                    let encoder = Encoder::new(&product, b.dqn.time_aware, b.dqn.network.task);
                     let mut net =
                         QNetwork::new(encoder.shape(), &b.dqn.network, 0).map_err(|e| RunError::at(dir, e))?;
                     let bytes = read_bytes_capped(&weights, MAX_RUN_FILE_BYTES)?;
@@ -175,7 +175,7 @@ impl LoadedRun {
                 }
             }
             (None, Some(config)) => {
-                let encoder = Encoder::new(&product, config.training.search.time_aware);
+                let encoder = Encoder::new(&product, config.training.search.time_aware, config.training.network.task);
                 let mut net = PolicyValueNet::new(encoder.shape(), &config.training.network, 0)
                     .map_err(|e| RunError::at(dir, e))?;
                 let bytes = read_bytes_capped(&weights, MAX_RUN_FILE_BYTES)?;

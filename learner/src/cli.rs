@@ -112,9 +112,19 @@ pub enum Command {
     ///
     /// Example: learner baseline dqn cases/craft_world_1.toml --slip 1 --seconds 120
     Baseline(BaselineArgs),
-    /// Re-evaluate a saved run (ours or a baseline's), exactly and by sampled runs, at other horizons.
+    /// Re-evaluate a saved run (ours or a baseline's), exactly and by sampled runs, at other
+    /// horizons; or, with --case, score its network on a world and task it never saw.
+    ///
+    /// With --case only the network travels (the extracted policy is a table of the run's own
+    /// states): its greedy move in every state, scored exactly beside the case's optimum, and
+    /// with --online-runs the online mode (a search guided by it at every step), sampled with
+    /// a 95% interval. The network must read the case's input: a value-iteration network
+    /// (`network.architecture = value-iteration`) fits any map size, the effect planes
+    /// (`network.task = effects`) any formula; anything else is refused, saying what differs.
     ///
     /// Example: learner eval runs/office_world-best-p0.8-T100-s0 --horizon 60,100,200
+    ///
+    /// Example: learner eval runs/warehouse-25-s7-map-p0.8-T82-s0 --case maze-25-s8.toml --online-runs 200
     Eval {
         /// A directory written by `learner train`.
         run: PathBuf,
@@ -131,6 +141,16 @@ pub enum Command {
         /// state, no search, no table): what it learned on its own. Text output only.
         #[arg(long)]
         network_alone: bool,
+        /// Score the run's network on this case file instead (zero-shot), at its slip and
+        /// horizon unless --slip or one --horizon is given.
+        #[arg(long)]
+        case: Option<PathBuf>,
+        /// With --case: the probability that the intended move happens, overriding the file.
+        #[arg(long, requires = "case")]
+        slip: Option<f64>,
+        /// With --case: sampled runs of the online mode (search at every step); 0 skips it.
+        #[arg(long, requires = "case", default_value_t = 0)]
+        online_runs: usize,
     },
     /// Draw one rollout of a saved run's policy: an animated GIF and a PNG strip.
     ///

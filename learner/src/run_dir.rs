@@ -146,7 +146,7 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
             product,
             horizon,
             semantics,
-            &training.search,
+            training,
             tree,
             net,
             &outcome.valid_starts,

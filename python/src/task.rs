@@ -8,7 +8,7 @@
 
 use crate::case::Case;
 use crate::error;
-use ltlzero::encoding::Encoder;
+use ltlzero::encoding::{Encoder, TaskEncoding};
 use ltlzero::method::policy::{Policy, evaluate_exact, evaluate_sampled};
 use ltlzero::network::NetworkError;
 use ltlzero::product::{Product, ProductState, Semantics, Status};
@@ -121,7 +121,7 @@ impl Task {
         solver::check_table(&product, horizon).map_err(error)?;
         let optimum = judge(|| solver::solve(&product, horizon, semantics).start_values(&product));
         let valid = optimum.valid();
-        let encoder = Encoder::new(&product, true);
+        let encoder = Encoder::new(&product, true, TaskEncoding::Atoms);
         Ok(Task { data: Arc::new(TaskData { product, encoder, horizon, semantics, optimum, valid }) })
     }
 

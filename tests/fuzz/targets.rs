@@ -121,7 +121,8 @@ impl Fixture {
         let config = RunConfig::build(&case, &settings).expect("a valid config");
         let product = config.product(&case).expect("a small product");
         let search = config.training.search.clone();
-        let mut generator = EpisodeGenerator::new(&product, config.horizon, config.semantics, search, 1);
+        let task = config.training.network.task;
+        let mut generator = EpisodeGenerator::new(&product, config.horizon, config.semantics, search, task, 1);
         generator.tree_mut().track_deltas(config.training.search.backup);
         let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, 1).expect("a network");
         let mut to_learner = Vec::new();
@@ -224,7 +225,11 @@ fn settings(fixture: &Fixture, input: &[u8]) -> bool {
     if config.product(&fixture.case).is_err() {
         return false;
     }
-    let encoder = ltlzero::encoding::Encoder::new(&fixture.product, config.training.search.time_aware);
+    let encoder = ltlzero::encoding::Encoder::new(
+        &fixture.product,
+        config.training.search.time_aware,
+        config.training.network.task,
+    );
     PolicyValueNet::new(encoder.shape(), &config.training.network, 0).is_ok()
 }
 

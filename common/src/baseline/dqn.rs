@@ -232,7 +232,7 @@ impl<'a> Dqn<'a> {
         config: &'a DqnConfig,
         seed: u64,
     ) -> Result<Dqn<'a>, NetworkError> {
-        let encoder = Encoder::new(product, config.time_aware);
+        let encoder = Encoder::new(product, config.time_aware, config.network.task);
         let shape = encoder.shape();
         let online = QNetwork::new(shape, &config.network, seed)?;
         let target = QNetwork::new(shape, &config.network, seed)?;

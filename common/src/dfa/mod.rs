@@ -185,6 +185,30 @@ impl Dfa {
         self.delta[state as usize * self.letters.len() + letter_index]
     }
 
+    /// For every state, the fewest letters of the alphabet (a product's: those its world
+    /// emits) that lead from it to an accepting state (0 for the accepting ones), or `None`
+    /// where no word accepts.
+    pub fn steps_to_acceptance(&self) -> Vec<Option<u32>> {
+        let mut steps: Vec<Option<u32>> = self.accepting.iter().map(|&a| a.then_some(0)).collect();
+        // Relaxed until nothing changes: at most one round per state.
+        for _ in 0..self.states() {
+            let mut changed = false;
+            for q in 0..self.states() {
+                let best = (0..self.letters.len()).filter_map(|l| steps[self.step(q as DfaState, l) as usize]).min();
+                if let Some(next) = best.map(|b| b + 1)
+                    && steps[q].is_none_or(|s| next < s)
+                {
+                    steps[q] = Some(next);
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        steps
+    }
+
     /// The state after reading `trace` from the initial state, or `None` if some letter is
     /// outside the alphabet.
     pub fn run(&self, trace: &[Letter]) -> Option<DfaState> {
@@ -225,6 +249,18 @@ mod tests {
         assert_eq!(d.run(&[Letter(0)]), Some(sink));
         assert!(d.accepts(&[Letter(1), Letter(1)]));
         assert!(!d.accepts(&[Letter(1), Letter(0), Letter(1)]));
+    }
+
+    #[test]
+    fn steps_to_acceptance_count_the_targets_left() {
+        // One atom at a time, as on a map where no cell holds two (with {a, b} one letter would do).
+        let letters = [Letter(0), Letter(1), Letter(2), Letter(4)];
+        let d = Dfa::for_letters(&parse("F (a & F b) & G !c").unwrap(), letters).unwrap();
+        let steps = d.steps_to_acceptance();
+        assert_eq!(steps[d.initial() as usize], Some(2), "a, then b");
+        let after_a = d.run(&[Letter(1)]).unwrap();
+        assert_eq!(steps[after_a as usize], Some(1));
+        assert_eq!(steps[d.rejecting_sink().unwrap() as usize], None, "c was seen: nothing accepts");
     }
 
     #[test]

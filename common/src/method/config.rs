@@ -272,10 +272,11 @@ pub enum Preset {
     /// episode, the policy read off by value, and more exploration: c = 2 on Q values
     /// rescaled to [0, 1] per node.
     Best,
-    /// For big maps: `best` with the value-iteration network (`network.architecture`) and
-    /// the training it needs to learn on its own: Adam at 0.01, minibatches of 512 (a
-    /// step's cost is its sweeps, one per distinct context, whatever the batch) and four
-    /// steps an episode.
+    /// For big maps: `best` with the value-iteration network (`network.architecture`) on
+    /// the effect planes (`network.task`: it starts out planning toward what the automaton
+    /// needs) and the training it needs to learn on its own: Adam at 0.001 (0.01 unlearns
+    /// that start in the first episodes), minibatches of 512 (a step's cost is its sweeps,
+    /// one per distinct context, whatever the batch) and four steps an episode.
     Map,
 }
 
@@ -306,7 +307,8 @@ impl Preset {
         }
         if self == Preset::Map {
             config.network.architecture = crate::network::Architecture::ValueIteration;
-            config.network.learning_rate = 0.01;
+            config.network.task = crate::encoding::TaskEncoding::Effects;
+            config.network.learning_rate = 0.001;
             config.batch_size = 512;
             config.train_steps_per_episode = 4.0;
         }
@@ -446,7 +448,8 @@ mod tests {
         assert_eq!(Preset::Best.config(1.0).search.backup, Backup::Mean);
         let map = Preset::Map.config(0.8);
         assert_eq!(map.network.architecture, crate::network::Architecture::ValueIteration);
-        assert_eq!((map.network.learning_rate, map.batch_size, map.train_steps_per_episode), (0.01, 512, 4.0));
+        assert_eq!((map.network.learning_rate, map.batch_size, map.train_steps_per_episode), (0.001, 512, 4.0));
+        assert_eq!(map.network.task, crate::encoding::TaskEncoding::Effects);
         assert_eq!(map.search, best.search, "the search is best's");
     }
 }

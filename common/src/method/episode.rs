@@ -8,7 +8,7 @@
 use super::config::{Backup, SearchConfig};
 use super::predictor::Predictor;
 use super::search::{LeafEvaluator, SWEEP_PASSES, Search, SearchTree, visit_policy};
-use crate::encoding::Encoder;
+use crate::encoding::{Encoder, TaskEncoding};
 use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, CellIndex};
@@ -114,21 +114,17 @@ pub struct EpisodeGenerator<'a> {
 }
 
 impl<'a> EpisodeGenerator<'a> {
-    pub fn new(product: &'a Product, horizon: usize, semantics: Semantics, config: SearchConfig, seed: u64) -> Self {
-        let tree = SearchTree::new(product, horizon, config.time_aware);
-        Self::with_tree(product, horizon, semantics, config, tree, false, seed)
-    }
-
-    fn with_tree(
+    /// A generator whose network reads the task as `task` says.
+    pub fn new(
         product: &'a Product,
         horizon: usize,
         semantics: Semantics,
         config: SearchConfig,
-        tree: SearchTree,
-        seen_success: bool,
+        task: TaskEncoding,
         seed: u64,
     ) -> Self {
-        let encoder = Encoder::new(product, config.time_aware);
+        let tree = SearchTree::new(product, horizon, config.time_aware);
+        let encoder = Encoder::new(product, config.time_aware, task);
         let c_puct = config.c_puct;
         EpisodeGenerator {
             product,
@@ -138,7 +134,7 @@ impl<'a> EpisodeGenerator<'a> {
             tree,
             encoder,
             c_puct,
-            seen_success,
+            seen_success: false,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -150,13 +146,14 @@ impl<'a> EpisodeGenerator<'a> {
         horizon: usize,
         semantics: Semantics,
         config: SearchConfig,
+        task: TaskEncoding,
         tree: SearchTree,
         seed: u64,
     ) -> Self {
         EpisodeGenerator {
             tree,
             seen_success: true,
-            ..EpisodeGenerator::new(product, horizon, semantics, config, seed)
+            ..EpisodeGenerator::new(product, horizon, semantics, config, task, seed)
         }
     }
 
@@ -296,7 +293,9 @@ mod tests {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
         let case = Case::load(&path).unwrap();
         let product = Product::new(case.world.clone(), &case.formula).unwrap();
-        let generator = || EpisodeGenerator::new(&product, 30, Semantics::default(), SearchConfig::default(), 5);
+        let generator = || {
+            EpisodeGenerator::new(&product, 30, Semantics::default(), SearchConfig::default(), TaskEncoding::Atoms, 5)
+        };
         let net = PolicyValueNet::new(generator().encoder().shape(), &NetworkConfig::default(), 5).unwrap();
         let whole = generator().run(0, &net).unwrap();
         assert!(whole.steps.len() > 3, "a start some moves from the goal");

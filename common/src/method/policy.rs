@@ -6,7 +6,7 @@
 //! evaluation (the number we report) and by sampled runs from uniformly random valid
 //! starts (the paper's protocol), which must agree within sampling error.
 
-use super::config::{Extraction, SearchConfig};
+use super::config::{Extraction, SearchConfig, TrainingConfig};
 use super::episode::EpisodeGenerator;
 use super::predictor::Predictor;
 use super::search::{NodeKey, SearchTree, node_key};
@@ -361,7 +361,7 @@ pub fn evaluate_online(
     product: &Product,
     horizon: usize,
     semantics: Semantics,
-    config: &SearchConfig,
+    config: &TrainingConfig,
     tree: &SearchTree,
     net: &PolicyValueNet,
     starts: &[CellIndex],
@@ -372,8 +372,15 @@ pub fn evaluate_online(
         return Ok(0.0);
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut generator =
-        EpisodeGenerator::resume(product, horizon, semantics, online_config(config), tree.clone(), seed);
+    let mut generator = EpisodeGenerator::resume(
+        product,
+        horizon,
+        semantics,
+        online_config(&config.search),
+        config.network.task,
+        tree.clone(),
+        seed,
+    );
     let mut successes = 0;
     for _ in 0..runs {
         let start = starts[rng.random_range(0..starts.len())];
@@ -513,7 +520,7 @@ mod tests {
         let world = World::new(3, 4, cells, vec!["g".into()], vec![], 0.8, vec![0, 4]);
         let product = Product::new(world, &parse("F g").unwrap()).unwrap();
         for time_aware in [false, true] {
-            let encoder = Encoder::new(&product, time_aware);
+            let encoder = Encoder::new(&product, time_aware, crate::encoding::TaskEncoding::Atoms);
             let net = PolicyValueNet::new(encoder.shape(), &crate::network::NetworkConfig::default(), 3).unwrap();
             let empty = PolicyTable::new(product.states() * 8, 8, std::iter::empty());
             let mut fallback = ExtractedPolicy::new(&empty, &net, &encoder, &product, 8);
@@ -532,6 +539,34 @@ mod tests {
                     let expected = if time_aware { asked } else { whole };
                     assert_eq!(alone.get(&product, state, remaining), Some(expected), "state {i}, {remaining} left");
                 }
+            }
+        }
+    }
+
+    /// Guards the prior of the effect planes: before any training, a value-iteration
+    /// network reading them heads for what the automaton needs and around what it forbids,
+    /// on generated worlds of every family (its weights have never seen a map).
+    #[test]
+    fn an_untrained_value_iteration_network_on_the_effect_planes_plays_unseen_worlds() {
+        use crate::encoding::TaskEncoding;
+        use crate::generate::{Family, GenerateSpec, generate};
+        use crate::network::{Architecture, NetworkConfig};
+        let config = NetworkConfig { architecture: Architecture::ValueIteration, ..NetworkConfig::default() };
+        for family in [Family::Warehouse, Family::Rooms, Family::Maze] {
+            let generated = generate(&GenerateSpec::new(family, 12, 5)).unwrap();
+            let case = &generated.case;
+            for (slip, at_least) in [(1.0, 1.0), (0.8, 0.75)] {
+                let product = Product::new(case.world.clone().with_slip(slip), &case.formula).unwrap();
+                let encoder = Encoder::new(&product, false, TaskEncoding::Effects);
+                let net = PolicyValueNet::new(encoder.shape(), &config, 0).unwrap();
+                let table = network_greedy(&product, &net, &encoder, case.horizon, case.horizon).unwrap().unwrap();
+                let optimum = solver::solve(&product, case.horizon, case.semantics).start_values(&product);
+                let valid = optimum.valid();
+                let mut policy = TablePolicy::new(&product, &table);
+                let alone =
+                    evaluate_exact(&mut policy, case.horizon, case.semantics, &valid).unwrap().mean_over(&valid);
+                let ratio = alone / optimum.mean_over_valid();
+                assert!(ratio >= at_least - 1e-9, "{} at p = {slip}: {ratio:.3} of the optimum", generated.name);
             }
         }
     }

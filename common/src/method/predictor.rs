@@ -78,6 +78,7 @@ impl<'a> Predictor<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encoding::TaskEncoding;
     use crate::ltlf::parse;
     use crate::network::{Architecture, NetworkConfig};
     use crate::world::{CellSpec, World};
@@ -93,7 +94,7 @@ mod tests {
         cells[6].wall = true;
         let world = World::new(4, 5, cells, vec!["a".into(), "b".into()], vec![], 0.8, vec![0]);
         let product = Product::new(world, &parse("F (b & F a)").unwrap()).unwrap();
-        let encoder = Encoder::new(&product, true);
+        let encoder = Encoder::new(&product, true, TaskEncoding::Atoms);
         let config = NetworkConfig { architecture: Architecture::ValueIteration, ..NetworkConfig::default() };
         let net = PolicyValueNet::new(encoder.shape(), &config, 2).unwrap();
         assert!(!net.reads_time(), "the value-iteration network reads no time");

@@ -284,7 +284,7 @@ impl Learning {
         let referee_seconds = clock.elapsed().as_secs_f64();
         let starts = product.world().starts().to_vec();
         let valid = optimum.valid();
-        let encoder = Encoder::new(product, config.search.time_aware);
+        let encoder = Encoder::new(product, config.search.time_aware, config.network.task);
         let net = PolicyValueNet::new(encoder.shape(), &config.network, seeds.random())?;
         let trainer = Trainer::new(net, config.replay_capacity, config.batch_size);
         let state = LearningState {
@@ -540,8 +540,14 @@ pub fn train(
 ) -> Result<(TrainedModel, TrainingOutcome), NetworkError> {
     let started = Instant::now();
     let mut learning = Learning::new(product, horizon, semantics, config)?;
-    let mut generator =
-        EpisodeGenerator::new(product, horizon, semantics, config.search.clone(), learning.search_seed());
+    let mut generator = EpisodeGenerator::new(
+        product,
+        horizon,
+        semantics,
+        config.search.clone(),
+        config.network.task,
+        learning.search_seed(),
+    );
     let mut seconds_episodes = 0.0;
     let mut evaluated_last = false;
     let seconds = |learning: &Learning| learning.learning_seconds(started.elapsed().as_secs_f64());

@@ -19,7 +19,7 @@ mod value_iteration;
 pub use policy_value::{Example, PolicyValueNet, Prediction};
 pub use q::{QNetwork, success_probability};
 
-use crate::encoding::EncodingShape;
+use crate::encoding::{EncodingShape, TaskEncoding};
 use candle_core::{DType, Device, Module, Tensor, Var};
 use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder, VarMap};
 use rand::{Rng, SeedableRng};
@@ -42,6 +42,9 @@ pub fn cpu_threads() -> usize {
 pub struct NetworkConfig {
     /// Which network ours is (the peers always use the paper's trunk).
     pub architecture: Architecture,
+    /// What its input says about the task: the formula's atoms (the paper's) or what each
+    /// cell does to the automaton.
+    pub task: TaskEncoding,
     /// Filters of the first and second 2×2 convolution (the paper's trunk).
     pub conv_filters: [usize; 2],
     /// Widths of the two dense layers (the paper's trunk).
@@ -66,6 +69,7 @@ impl Default for NetworkConfig {
     fn default() -> Self {
         NetworkConfig {
             architecture: Architecture::Paper,
+            task: TaskEncoding::Atoms,
             conv_filters: [32, 8],
             dense: [32, 16],
             vi_hidden: 32,

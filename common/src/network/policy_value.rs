@@ -166,10 +166,11 @@ fn predictions(policy: &Tensor, value: &Tensor) -> Result<Vec<Prediction>, Netwo
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encoding::TaskEncoding;
     use crate::world::Action;
 
     fn shape() -> EncodingShape {
-        EncodingShape { channels: 3, height: 4, width: 5, time: false }
+        EncodingShape { channels: 3, height: 4, width: 5, time: false, task: TaskEncoding::Atoms }
     }
 
     #[test]
@@ -269,7 +270,7 @@ mod tests {
     }
 
     fn corridor_shape(width: usize) -> EncodingShape {
-        EncodingShape { channels: 3, height: 1, width, time: false }
+        EncodingShape { channels: 3, height: 1, width, time: false, task: TaskEncoding::Atoms }
     }
 
     /// What makes it the network for big maps and for many maps: its weights do not

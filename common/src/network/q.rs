@@ -97,9 +97,10 @@ pub fn success_probability(logit: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::encoding::TaskEncoding;
 
     fn shape() -> EncodingShape {
-        EncodingShape { channels: 2, height: 3, width: 4, time: false }
+        EncodingShape { channels: 2, height: 3, width: 4, time: false, task: TaskEncoding::Atoms }
     }
 
     #[test]

@@ -18,9 +18,15 @@
 //!   asks once per context, not once per leaf (see `method::predictor`).
 //!
 //! It reads no time: its answers are those of a stationary policy.
+//!
+//! On the effect planes ([`TaskEncoding::Effects`]) its reward also starts as the task says:
+//! +1 for entering a cell that accepts or brings acceptance nearer, −1 for one that takes it
+//! farther or rejects. Before any training its sweeps then plan, as if every move went where
+//! it was meant to, toward what the automaton needs next and around what it forbids; what
+//! training adds is the slip and whatever the effects do not tell.
 
 use super::{ACTIONS, NetworkConfig, NetworkError, Variables};
-use crate::encoding::{AGENT_CHANNEL, EncodingShape, WALL_CHANNEL};
+use crate::encoding::{AGENT_CHANNEL, EFFECT_CHANNELS, EncodingShape, TaskEncoding, WALL_CHANNEL};
 use crate::world::Action;
 use candle_core::{Tensor, Var};
 use candle_nn::{Linear, VarBuilder};
@@ -43,6 +49,8 @@ pub(super) struct ValueIteration {
     channels: usize,
     /// The walls' channel among a context's.
     wall: usize,
+    /// The effect planes among a context's, with what entering such a cell starts as worth.
+    effects: Option<std::ops::Range<usize>>,
     iterations: usize,
     discount: f64,
 }
@@ -58,6 +66,15 @@ impl ValueIteration {
             return Err(candle_core::Error::Msg("a value-iteration network needs a Q channel per move".into()));
         }
         let (hidden, channels) = (config.vi_hidden, config.vi_channels);
+        let start = shape.context_channels().start;
+        let effects =
+            (shape.task == TaskEncoding::Effects).then(|| EFFECT_CHANNELS.start - start..EFFECT_CHANNELS.end - start);
+        if effects.is_some() && hidden < EFFECT_CHANNELS.len() {
+            return Err(candle_core::Error::Msg(format!(
+                "a value-iteration network on the effect planes needs vi_hidden of at least {}",
+                EFFECT_CHANNELS.len()
+            )));
+        }
         let kernel = vb.pp("vi_reward_kernel");
         Ok(ValueIteration {
             embed: candle_nn::linear(context, hidden, vb.pp("vi_embed"))?,
@@ -67,7 +84,8 @@ impl ValueIteration {
             moves: vb.pp("vi_moves").get((channels, 9), "weight")?,
             readout: candle_nn::linear(channels + 1, OUTPUTS, vb.pp("vi_readout"))?,
             channels,
-            wall: WALL_CHANNEL - shape.context_channels().start,
+            wall: WALL_CHANNEL - start,
+            effects,
             iterations: config.vi_iterations,
             discount: config.vi_discount,
         })
@@ -81,6 +99,10 @@ impl ValueIteration {
         let mut reward_kernel = self.reward_kernel.flatten_all()?.to_vec1::<f32>()?;
         let mut moves = self.moves.flatten_all()?.to_vec1::<f32>()?;
         let mut readout = self.readout.weight().flatten_all()?.to_vec1::<f32>()?;
+        // On the effect planes a Q channel starts as a discounted chance of success, whose
+        // moves differ by about 1 − γ a step: scaled by 1 / (1 − γ), a step's worth is a
+        // logit's, and the prior guides the search from the first episode.
+        let scale = if self.effects.is_some() { (1.0 / (1.0 - self.discount)) as f32 } else { 1.0 };
         for (a, action) in Action::ALL.into_iter().enumerate() {
             let (dy, dx) = action.offset();
             let neighbour = ((1 + dy) * 3 + (1 + dx)) as usize;
@@ -89,7 +111,14 @@ impl ValueIteration {
                 moves[a * 9 + k] = if k == neighbour { 4.0 } else { 0.0 };
             }
             for f in 0..=q {
-                readout[a * (q + 1) + f] = if f == a { 1.0 } else { 0.0 };
+                readout[a * (q + 1) + f] = if f == a { scale } else { 0.0 };
+            }
+        }
+        let value_row = ACTIONS * (q + 1);
+        if self.effects.is_some() {
+            // The value's logit starts as the moves' mean chance, from −2 (none) to +2 (sure).
+            for f in 0..=q {
+                readout[value_row + f] = if f < ACTIONS { 1.0 } else { 0.0 };
             }
         }
         let set = |tensor: &Tensor, values: Vec<f32>| -> candle_core::Result<()> {
@@ -98,7 +127,33 @@ impl ValueIteration {
         };
         set(&self.reward_kernel, reward_kernel)?;
         set(&self.moves, moves)?;
-        set(self.readout.weight(), readout)
+        set(self.readout.weight(), readout)?;
+        if let Some(effects) = &self.effects {
+            // Hidden unit k passes effect plane k on and the reward weighs it by its worth;
+            // the other units keep their random weights (to learn from) but start unheard.
+            let bias = |layer: &Linear| layer.bias().expect("linear layers here have biases").clone();
+            let (embed_bias, reward_bias) = (bias(&self.embed), bias(&self.reward));
+            let context = self.embed.weight().dims()[1];
+            let mut embed = self.embed.weight().flatten_all()?.to_vec1::<f32>()?;
+            let mut hidden_bias = embed_bias.to_vec1::<f32>()?;
+            let mut reward = vec![0.0f32; hidden_bias.len()];
+            for (k, (channel, worth)) in effects.clone().zip([1.0, 1.0, -1.0, -1.0]).enumerate() {
+                embed[k * context..(k + 1) * context].fill(0.0);
+                embed[k * context + channel] = 1.0;
+                hidden_bias[k] = 0.0;
+                reward[k] = worth;
+            }
+            set(self.embed.weight(), embed)?;
+            set(&embed_bias, hidden_bias)?;
+            set(self.reward.weight(), reward)?;
+            set(&reward_bias, vec![0.0])?;
+            let readout_bias = bias(&self.readout);
+            let mut outputs = readout_bias.to_vec1::<f32>()?;
+            outputs.fill(0.0);
+            outputs[ACTIONS] = -2.0;
+            set(&readout_bias, outputs)?;
+        }
+        Ok(())
     }
 
     /// Every cell's outputs `[U, 5, H·W]` for `U` contexts `[U, C', H, W]`.
@@ -112,19 +167,32 @@ impl ValueIteration {
         let hidden = per_cell(&self.embed, &contexts.reshape((count, channels, cells))?)?.relu()?;
         let reward = per_cell(&self.reward, &hidden)?.reshape((count, 1, height, width))?;
         let q = self.channels;
-        let from_reward = reward
-            .conv2d(&self.reward_kernel.reshape((q, 1, 3, 3))?, 1, 1, 1, 1)?
-            .broadcast_add(&self.reward_bias.reshape((1, q, 1, 1))?)?;
-        let moves = (candle_nn::ops::softmax(&self.moves, 1)? * self.discount)?.reshape((q, 1, 3, 3))?;
         // Cells the robot can enter; a move's weight on any other neighbour (a wall, or
         // past the edge, where the convolution's padding is 0) stays on the robot's cell.
         let free = contexts.narrow(1, self.wall, 1)?.affine(-1.0, 1.0)?;
+        // On the effect planes, where entering a cell changes the automaton's state this
+        // context's values end: what follows is another context's, which that cell's reward
+        // stands for, and only such cells are worth anything (a learned reward elsewhere,
+        // summed over every step of a path, would drown the few that matter).
+        let (reward, continues, reward_bias) = match &self.effects {
+            Some(effects) => {
+                let ends = contexts.narrow(1, effects.start, effects.len())?.sum_keepdim(1)?;
+                ((reward * &ends)?, (&free - ends)?, None)
+            }
+            None => (reward, free.clone(), Some(self.reward_bias.reshape((1, q, 1, 1))?)),
+        };
+        let from_reward = reward.conv2d(&self.reward_kernel.reshape((q, 1, 3, 3))?, 1, 1, 1, 1)?;
+        let from_reward = match reward_bias {
+            Some(bias) => from_reward.broadcast_add(&bias)?,
+            None => from_reward,
+        };
+        let moves = (candle_nn::ops::softmax(&self.moves, 1)? * self.discount)?.reshape((q, 1, 3, 3))?;
         let stays = free.conv2d(&moves, 1, 1, 1, 1)?.affine(-1.0, self.discount)?;
         let iterations = if self.iterations == 0 { height + width } else { self.iterations };
         let mut values = from_reward.clone();
         for _ in 0..iterations {
             let best = values.max_keepdim(1)?;
-            let moved = (&best * &free)?.conv2d(&moves, 1, 1, 1, 1)?;
+            let moved = (&best * &continues)?.conv2d(&moves, 1, 1, 1, 1)?;
             values = ((&from_reward + moved)? + stays.broadcast_mul(&best)?)?;
         }
         let features = Tensor::cat(&[values, reward], 1)?.reshape((count, q + 1, cells))?;

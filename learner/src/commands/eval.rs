@@ -1,6 +1,8 @@
-//! `learner eval`: re-evaluate a saved run (ours or a baseline's) at other horizons.
+//! `learner eval`: re-evaluate a saved run (ours or a baseline's) at other horizons, or
+//! score its network on a case it never saw (zero-shot).
 
 use crate::run_dir::LoadedRun;
+use ltlzero::transfer::TransferredNetwork;
 use std::path::Path;
 
 pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -> anyhow::Result<()> {
@@ -34,6 +36,59 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -
             Some(success) => println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success),
             None => println!("the network alone: not scored (a peer's run, or too much work for the paper's network)"),
         }
+    }
+    Ok(())
+}
+
+/// `learner eval RUN --case CASE`'s other flags.
+pub struct ZeroShotFlags<'a> {
+    pub slip: Option<f64>,
+    pub horizon: &'a [i64],
+    pub online_runs: usize,
+    pub json: bool,
+}
+
+/// Scores the run's network on a case it was not trained on: greedy exactly, online sampled.
+pub fn zero_shot(dir: &Path, case_path: &Path, flags: ZeroShotFlags) -> anyhow::Result<()> {
+    let ZeroShotFlags { slip, horizon, online_runs, json } = flags;
+    if let Some(p) = slip {
+        anyhow::ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
+    }
+    let horizon = match horizon {
+        [] => None,
+        [t] => Some(crate::cli::horizon_flag(*t)?),
+        _ => anyhow::bail!("--horizon: one horizon with --case"),
+    };
+    let case = crate::jobs::cases::load_case(case_path)?;
+    let network = TransferredNetwork::load(dir, &case, slip, horizon)?;
+    let score = network.score(&case.name, online_runs, network.training.seed ^ 0x5e70)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&score)?);
+        return Ok(());
+    }
+    println!(
+        "the network of {} on {} (p = {}, T = {}), never trained there:",
+        dir.display(),
+        case.name,
+        score.slip,
+        score.horizon
+    );
+    match (score.greedy_exact, score.greedy_ratio) {
+        (Some(g), Some(r)) => println!(
+            "  greedy (no search): {:.2}% exact; optimum {:.2}%; ratio {r:.3}",
+            100.0 * g,
+            100.0 * score.optimum
+        ),
+        _ => println!("  greedy: not scored (the paper's network on a map this big would take too long)"),
+    }
+    if let (Some(rate), Some((low, high))) = (score.online, score.online_interval) {
+        println!(
+            "  online (search at every step): {:.1}% over {} sampled runs (95%: {:.1}–{:.1}%)",
+            100.0 * rate,
+            score.online_runs,
+            100.0 * low,
+            100.0 * high
+        );
     }
     Ok(())
 }

@@ -25,7 +25,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             solve::run(&request, json)
         }
         Command::Train(args) => train::run(&crate::jobs::train::TrainRequest::new(&args)?),
-        Command::Eval { run, horizon, runs, json, network_alone } => {
+        Command::Eval { run, horizon, json, network_alone, case: Some(case), slip, online_runs, .. } => {
+            anyhow::ensure!(!network_alone, "--network-alone: with --case the network is all that is scored");
+            eval::zero_shot(&run, &case, eval::ZeroShotFlags { slip, horizon: &horizon, online_runs, json })
+        }
+        Command::Eval { run, horizon, runs, json, network_alone, case: None, .. } => {
             eval::run(&run, &horizon, runs, json, network_alone)
         }
         Command::Check { cases } => check::run(&cases),

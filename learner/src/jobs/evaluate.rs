@@ -3,10 +3,10 @@
 //! here is what only the learner's reports need: the network alone.
 
 use crate::run_dir::{LoadedRun, SavedMethod};
-use ltlzero::method::policy::{TablePolicy, evaluate_exact, network_greedy};
 use ltlzero::referee::judge;
 pub use ltlzero::saved_run::HorizonEvaluation;
 use ltlzero::solver;
+use ltlzero::transfer::greedy_success;
 
 /// Exact success of the network of a run of ours alone (its greedy move with the time left,
 /// no search, no table) at the run's horizon, mean over the valid starts: what the network
@@ -14,9 +14,6 @@ use ltlzero::solver;
 /// (`NETWORK_GREEDY_MAX_WORK`).
 pub fn network_alone(run: &LoadedRun) -> anyhow::Result<Option<f64>> {
     let SavedMethod::Ours { net, encoder, train_horizon, .. } = &run.method else { return Ok(None) };
-    let Some(table) = network_greedy(&run.product, net, encoder, run.horizon, *train_horizon)? else { return Ok(None) };
     let optimum = judge(|| solver::solve(&run.product, run.horizon, run.semantics).start_values(&run.product));
-    let valid = optimum.valid();
-    let mut policy = TablePolicy::new(&run.product, &table);
-    Ok(Some(judge(|| evaluate_exact(&mut policy, run.horizon, run.semantics, &valid))?.mean_over(&valid)))
+    Ok(greedy_success(&run.product, (net, encoder, *train_horizon), run.horizon, run.semantics, &optimum)?)
 }

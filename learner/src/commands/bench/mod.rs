@@ -8,7 +8,7 @@ use crate::cli::PresetArg;
 use crate::jobs::cases::{load_case, load_case_dir};
 use crate::stats::median;
 use ltlzero::dfa::Dfa;
-use ltlzero::encoding::{Encoder, EncodingShape};
+use ltlzero::encoding::{Encoder, EncodingShape, TaskEncoding};
 use ltlzero::method::config::{Preset, SearchConfig};
 use ltlzero::method::search::{Search, SearchTree, UniformLeaf};
 use ltlzero::method::training;
@@ -104,7 +104,7 @@ pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<(
 pub fn network(case: &Path, repeat: usize) -> anyhow::Result<()> {
     let case = load_case(case)?;
     let product = Product::of_case(&case)?;
-    let encoder = Encoder::new(&product, true);
+    let encoder = Encoder::new(&product, true, TaskEncoding::Atoms);
     let shape = encoder.shape();
     println!(
         "network forward on {} ({}×{}×{} input), {} threads, {repeat} runs; µs (median / p90)",
@@ -344,7 +344,8 @@ pub fn episodes(
     let play = |seed: u64| -> anyhow::Result<(f64, u64)> {
         let search = config.training.search.clone();
         let backup = search.backup;
-        let mut generator = EpisodeGenerator::new(&product, config.horizon, config.semantics, search, seed);
+        let task = config.training.network.task;
+        let mut generator = EpisodeGenerator::new(&product, config.horizon, config.semantics, search, task, seed);
         generator.tree_mut().track_deltas(backup);
         let net = PolicyValueNet::new(generator.encoder().shape(), &config.training.network, seed)?;
         let started = Instant::now();
