@@ -332,3 +332,52 @@ fn a_network_on_atom_planes_is_refused_on_another_task_by_name() {
     assert!(message.contains("network.safetensors") && message.contains("network.task = effects"), "{message}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Guards pretraining's record and fine-tuning's: one network over two generated worlds,
+/// then a third world's run started from it says so in its summary and config.
+#[test]
+fn a_pretrained_network_records_its_worlds_and_a_run_started_from_it_says_so() {
+    let dir = std::env::temp_dir().join(format!("ltlzero-pretrain-{}", std::process::id()));
+    let pretrained = dir.join("pretrained");
+    let output = command("learner")
+        .args(["pretrain", "--generate", "warehouse:8:1-2", "--episodes", "20", "--out"])
+        .arg(&pretrained)
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let record: Value =
+        serde_json::from_str(&std::fs::read_to_string(pretrained.join("pretrained.json")).unwrap()).unwrap();
+    assert_eq!(record["worlds"], serde_json::json!(["warehouse-8-s1", "warehouse-8-s2"]), "{record}");
+    assert_eq!(record["turns"].as_array().unwrap().len(), 2);
+
+    let maze = dir.join("maze.toml");
+    let generated =
+        command("learner").args(["generate", "maze", "--size", "8", "--seed", "3", "--out"]).arg(&maze).output();
+    assert!(generated.unwrap().status.success());
+    let tuned = command("learner")
+        .arg("train")
+        .arg(&maze)
+        .args(["--preset", "map", "--actors", "0", "--max-episodes", "10", "--json", "--init"])
+        .arg(&pretrained)
+        .arg("--out")
+        .arg(dir.join("tuned"))
+        .output()
+        .unwrap();
+    assert!(tuned.status.success(), "{}", String::from_utf8_lossy(&tuned.stderr));
+    let summary: Value = serde_json::from_slice(&tuned.stdout).unwrap();
+    assert_eq!(summary["started_from"].as_str(), Some(pretrained.to_str().unwrap()), "{summary}");
+    let config: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("tuned/config.json")).unwrap()).unwrap();
+    assert_eq!(config["started_from"], summary["started_from"]);
+
+    // A network that reads the time left cannot start a run whose network would not.
+    let refused = command("learner")
+        .arg("train")
+        .arg(&maze)
+        .args(["--preset", "map", "--actors", "0", "--set", "search.time_aware=false", "--init"])
+        .arg(&pretrained)
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("search.time_aware"), "{refused:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

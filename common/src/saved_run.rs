@@ -67,7 +67,7 @@ fn read_capped(path: &Path, cap: u64) -> Result<String, RunError> {
 }
 
 /// The whole of `path`, refused by name past `cap` bytes.
-fn read_bytes_capped(path: &Path, cap: u64) -> Result<Vec<u8>, RunError> {
+pub fn read_bytes_capped(path: &Path, cap: u64) -> Result<Vec<u8>, RunError> {
     use std::io::Read;
     let mut bytes = Vec::new();
     std::fs::File::open(path)

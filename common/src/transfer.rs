@@ -135,7 +135,7 @@ pub fn greedy_success(
 
 /// Whether a network trained on inputs of shape `trained` can read inputs of shape `new`,
 /// and if not, why.
-fn fits(trained: EncodingShape, new: EncodingShape, architecture: Architecture) -> Result<(), String> {
+pub fn fits(trained: EncodingShape, new: EncodingShape, architecture: Architecture) -> Result<(), String> {
     if trained.channels != new.channels {
         let why = match new.task {
             TaskEncoding::Atoms => {

@@ -184,6 +184,19 @@ pub enum Command {
     ///
     /// Example: learner generate warehouse --size 25 --seed 1 --out /tmp/w25.toml
     Generate(GenerateArgs),
+    /// Pretrain one network over many worlds and tasks, for zero-shot use and fine-tuning.
+    ///
+    /// The worlds (case files, directories of them, generated families) are trained one
+    /// after another, each for --episodes (or until solved or at the 98% target), each
+    /// starting from the network the previous one left; --rounds passes over them all. The
+    /// preset must give a network that reads every one of them: `map` (the default: a
+    /// value-iteration network on the effect planes, which fit any map size and formula).
+    /// OUT is a run directory of the last world (`learner eval OUT --case CASE`, `learner
+    /// train CASE --init OUT` read it) with pretrained.json, the record of what the
+    /// network was trained on.
+    ///
+    /// Example: learner pretrain --generate warehouse:12:1-4 --generate maze:12:1-4 --out runs/pretrained
+    Pretrain(PretrainArgs),
     /// Validate case files and summarise them: map, labels, automaton, starts.
     ///
     /// Example: learner check cases/*.toml
@@ -307,6 +320,69 @@ pub struct GenerateArgs {
     /// Write the case file here (and a summary on stderr) instead of to stdout.
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// `learner pretrain`'s flags, as typed.
+#[derive(Args, Debug)]
+pub struct PretrainArgs {
+    /// Case files, or directories of them, to train on (repeatable).
+    #[arg(long = "case", value_name = "FILE|DIR")]
+    pub cases: Vec<PathBuf>,
+    /// Generated worlds as FAMILY:SIZE:SEEDS, e.g. `rooms:12:1-8` or `maze:16:3,5`
+    /// (repeatable); each is `learner generate FAMILY --size SIZE --seed S` with its defaults.
+    #[arg(long = "generate", value_name = "FAMILY:SIZE:SEEDS", value_parser = generated_worlds)]
+    pub generate: Vec<GeneratedWorlds>,
+    /// Episodes per world and round (fewer where the world is solved or at the target first).
+    #[arg(long, default_value_t = 200)]
+    pub episodes: usize,
+    /// Passes over the worlds.
+    #[arg(long, default_value_t = 1)]
+    pub rounds: usize,
+    #[arg(long, value_enum, default_value_t = PresetArg::Map)]
+    pub preset: PresetArg,
+    /// Override one setting of the preset, by its name in config.json; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = setting)]
+    pub settings: Vec<(String, String)>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The run directory to write (default: runs/pretrained-<preset>-s<seed>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `--generate FAMILY:SIZE:SEEDS`.
+#[derive(Clone, Debug)]
+pub struct GeneratedWorlds {
+    pub family: ltlzero::generate::Family,
+    pub size: usize,
+    pub seeds: Vec<u64>,
+}
+
+/// The most generated worlds one `--generate` names.
+const MAX_GENERATED_SEEDS: u64 = 4096;
+
+fn generated_worlds(flag: &str) -> Result<GeneratedWorlds, String> {
+    let parts: Vec<&str> = flag.split(':').collect();
+    let [family, size, seeds] = parts[..] else {
+        return Err("expected FAMILY:SIZE:SEEDS, e.g. warehouse:12:1-8".into());
+    };
+    let family = FamilyArg::from_str(family, true)
+        .map_err(|_| format!("`{family}`: a family is warehouse, rooms or maze"))?
+        .family();
+    let size = size.parse().map_err(|_| format!("`{size}`: a size is a whole number of cells a side"))?;
+    let mut list = Vec::new();
+    for item in seeds.split(',') {
+        let number = |s: &str| s.trim().parse::<u64>().map_err(|_| format!("`{s}`: a seed is a whole number"));
+        let (low, high) = match item.split_once('-') {
+            Some((low, high)) => (number(low)?, number(high)?),
+            None => (number(item)?, number(item)?),
+        };
+        if low > high || high - low >= MAX_GENERATED_SEEDS || list.len() as u64 + high - low >= MAX_GENERATED_SEEDS {
+            return Err(format!("`{item}`: seeds run low-high, at most {MAX_GENERATED_SEEDS} in all"));
+        }
+        list.extend(low..=high);
+    }
+    Ok(GeneratedWorlds { family, size, seeds: list })
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -601,6 +677,12 @@ pub struct TrainArgs {
     /// and ends its actors.
     #[arg(long)]
     pub actors: Option<usize>,
+    /// Start from the network of this run directory (fine-tuning) rather than a fresh
+    /// one: its network settings (architecture, task encoding, widths) replace the
+    /// preset's, but for the learning rate and l2. It must read this case's input (see
+    /// `learner eval --case`); config.json and summary.json record it as started_from.
+    #[arg(long, value_name = "RUN")]
+    pub init: Option<PathBuf>,
 }
 
 impl Command {

@@ -76,6 +76,9 @@ pub struct Summary {
     /// Actor processes that played the episodes (0: the single-process trainer).
     #[serde(default)]
     pub actors: usize,
+    /// The run whose network this one started from (`--init`); absent: a fresh network.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub started_from: Option<String>,
     /// Nodes with search statistics (rows of policy.json).
     pub policy_entries: usize,
     /// Calls of the simulator while learning: every search step samples it once.
@@ -126,6 +129,20 @@ pub struct RunParts<'a> {
     pub outcome: &'a TrainingOutcome,
     /// Actor processes that played the episodes (0: the single-process trainer).
     pub actors: usize,
+}
+
+impl<'a> RunParts<'a> {
+    /// The parts of a run trained in this process, by [`ltlzero::method::training::train`].
+    pub fn trained_here(
+        case: &'a Case,
+        config: &'a RunConfig,
+        product: &'a Product,
+        model: &'a ltlzero::method::training::TrainedModel,
+        outcome: &'a TrainingOutcome,
+    ) -> RunParts<'a> {
+        let (tree, table, net, encoder) = (&model.tree, &model.table, &model.net, &model.encoder);
+        RunParts { case, config, product, tree, table, net, encoder, outcome, actors: 0 }
+    }
 }
 
 /// Scores the extracted policy by sampled runs (and, with `online_runs`, the online
@@ -188,6 +205,7 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
         stop_reason: outcome.stop_reason,
         valid_starts: outcome.valid_starts.len(),
         actors: *actors,
+        started_from: config.started_from.clone(),
         policy_entries: table.len(),
         simulator_calls: outcome.search_steps,
         peak_memory_bytes: crate::memory::peak_resident_bytes(),

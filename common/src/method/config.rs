@@ -179,6 +179,10 @@ pub struct RunConfig {
     pub semantics: crate::product::Semantics,
     pub preset: Preset,
     pub training: TrainingConfig,
+    /// The run whose network this one started from (`learner train --init`), as given;
+    /// a record only (no `--set` reaches it, nothing reads the path back).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub started_from: Option<String>,
 }
 
 impl RunConfig {
@@ -223,7 +227,7 @@ impl RunConfig {
             }
         }
         training.validate()?;
-        Ok(RunConfig { case: case.name.clone(), slip, horizon, semantics, preset, training })
+        Ok(RunConfig { case: case.name.clone(), slip, horizon, semantics, preset, training, started_from: None })
     }
 
     /// Refuses a configuration read back (spec.json, config.json, a welcome) that

@@ -570,4 +570,51 @@ mod tests {
             }
         }
     }
+
+    /// Guards the plan's own policy on the effect planes: trained on the solver's moves
+    /// and values, a learned readout (a bias per move, the moves' values mixed) took the
+    /// network alone on this maze from 0.85 of the optimum to 0.61 in 800 steps.
+    #[test]
+    fn training_on_the_solvers_moves_does_not_unlearn_the_plan() {
+        use crate::encoding::TaskEncoding;
+        use crate::generate::{Family, GenerateSpec, generate};
+        use crate::network::{Architecture, Example, NetworkConfig};
+        let generated = generate(&GenerateSpec::new(Family::Maze, 12, 3)).unwrap();
+        let case = &generated.case;
+        let (product, horizon) = (Product::new(case.world.clone(), &case.formula).unwrap(), case.horizon);
+        let encoder = Encoder::new(&product, true, TaskEncoding::Effects);
+        let config =
+            NetworkConfig { architecture: Architecture::ValueIteration, learning_rate: 1e-3, ..Default::default() };
+        let mut net = PolicyValueNet::new(encoder.shape(), &config, 0).unwrap();
+        let solution = solver::solve(&product, horizon, case.semantics);
+        let optimum = solution.start_values(&product);
+        let alone = |net: &PolicyValueNet| {
+            let table = network_greedy(&product, net, &encoder, horizon, horizon).unwrap().unwrap();
+            let valid = optimum.valid();
+            let mut policy = TablePolicy::new(&product, &table);
+            let success = evaluate_exact(&mut policy, horizon, case.semantics, &valid).unwrap().mean_over(&valid);
+            success / optimum.mean_over_valid()
+        };
+        let world = product.world();
+        let examples: Vec<Example> = (0..product.states())
+            .map(|i| product.state_at(i))
+            .filter(|s| !world.is_wall(world.cell_of(s.world)) && product.status(*s, case.semantics) == Status::Running)
+            .filter_map(|s| {
+                let action = solution.action(&product, 0, s)?;
+                let mut input = vec![0.0; encoder.shape().len()];
+                encoder.encode(&product, s, (horizon - 1, horizon), &mut input);
+                let mut policy = [0.0; 4];
+                policy[action as usize] = 1.0;
+                Some(Example { input, policy, reward: solution.value(&product, 0, s) as f32 })
+            })
+            .collect();
+        let before = alone(&net);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..800 {
+            let batch: Vec<&Example> = (0..512).map(|_| &examples[rng.random_range(0..examples.len())]).collect();
+            net.train_step(&batch).unwrap();
+        }
+        let after = alone(&net);
+        assert!(after >= before - 0.01, "the network alone from {before:.3} to {after:.3} of the optimum");
+    }
 }

@@ -538,8 +538,24 @@ pub fn train(
     config: &TrainingConfig,
     observe: &mut dyn FnMut(&EpisodeRecord),
 ) -> Result<(TrainedModel, TrainingOutcome), NetworkError> {
+    train_from(product, horizon, semantics, config, None, observe)
+}
+
+/// [`train`], its network starting from `initial` weights (safetensors bytes of a network
+/// of this configuration, e.g. one trained on other worlds) rather than drawn afresh.
+pub fn train_from(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    config: &TrainingConfig,
+    initial: Option<&[u8]>,
+    observe: &mut dyn FnMut(&EpisodeRecord),
+) -> Result<(TrainedModel, TrainingOutcome), NetworkError> {
     let started = Instant::now();
     let mut learning = Learning::new(product, horizon, semantics, config)?;
+    if let Some(weights) = initial {
+        learning.trainer.net.load_bytes(weights)?;
+    }
     let mut generator = EpisodeGenerator::new(
         product,
         horizon,

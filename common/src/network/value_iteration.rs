@@ -19,11 +19,15 @@
 //!
 //! It reads no time: its answers are those of a stationary policy.
 //!
-//! On the effect planes ([`TaskEncoding::Effects`]) its reward also starts as the task says:
-//! +1 for entering a cell that accepts or brings acceptance nearer, −1 for one that takes it
-//! farther or rejects. Before any training its sweeps then plan, as if every move went where
-//! it was meant to, toward what the automaton needs next and around what it forbids; what
-//! training adds is the slip and whatever the effects do not tell.
+//! On the effect planes ([`TaskEncoding::Effects`]) it is a planner with fewer free parts:
+//! a cell that changes the automaton's state ends the sweep (what follows is another
+//! context) and alone carries reward, starting as the task says (+1 for entering a cell
+//! that accepts or brings acceptance nearer, −1 for one that takes it farther or rejects);
+//! a move's reward is what its own learned distribution expects; its logits are its Q
+//! value times 1 / (1 − γ), with no readout of their own. Before any training its sweeps
+//! then plan toward what the automaton needs next and around what it forbids; what
+//! training adds is the slip and the worth of each effect. Each of these was measured to
+//! matter (docs/measurements.md, "The effect planes").
 
 use super::{ACTIONS, NetworkConfig, NetworkError, Variables};
 use crate::encoding::{AGENT_CHANNEL, EFFECT_CHANNELS, EncodingShape, TaskEncoding, WALL_CHANNEL};
@@ -102,7 +106,7 @@ impl ValueIteration {
         // On the effect planes a Q channel starts as a discounted chance of success, whose
         // moves differ by about 1 − γ a step: scaled by 1 / (1 − γ), a step's worth is a
         // logit's, and the prior guides the search from the first episode.
-        let scale = if self.effects.is_some() { (1.0 / (1.0 - self.discount)) as f32 } else { 1.0 };
+        let scale = if self.effects.is_some() { self.policy_scale() as f32 } else { 1.0 };
         for (a, action) in Action::ALL.into_iter().enumerate() {
             let (dy, dx) = action.offset();
             let neighbour = ((1 + dy) * 3 + (1 + dx)) as usize;
@@ -174,19 +178,24 @@ impl ValueIteration {
         // context's values end: what follows is another context's, which that cell's reward
         // stands for, and only such cells are worth anything (a learned reward elsewhere,
         // summed over every step of a path, would drown the few that matter).
-        let (reward, continues, reward_bias) = match &self.effects {
+        // There a move's reward is also what its own distribution expects, rather than a
+        // kernel of its own: a kernel learned a reward for standing beside a target, which
+        // the sweeps summed into a loop there (the greedy policy then never left it).
+        let probabilities = candle_nn::ops::softmax(&self.moves, 1)?;
+        let (continues, from_reward, reward) = match &self.effects {
             Some(effects) => {
                 let ends = contexts.narrow(1, effects.start, effects.len())?.sum_keepdim(1)?;
-                ((reward * &ends)?, (&free - ends)?, None)
+                let reward = (reward * &ends)?;
+                let expected = reward.conv2d(&probabilities.reshape((q, 1, 3, 3))?, 1, 1, 1, 1)?;
+                ((&free - ends)?, expected, reward)
             }
-            None => (reward, free.clone(), Some(self.reward_bias.reshape((1, q, 1, 1))?)),
+            None => {
+                let kernel = self.reward_kernel.reshape((q, 1, 3, 3))?;
+                let bias = self.reward_bias.reshape((1, q, 1, 1))?;
+                (free.clone(), reward.conv2d(&kernel, 1, 1, 1, 1)?.broadcast_add(&bias)?, reward)
+            }
         };
-        let from_reward = reward.conv2d(&self.reward_kernel.reshape((q, 1, 3, 3))?, 1, 1, 1, 1)?;
-        let from_reward = match reward_bias {
-            Some(bias) => from_reward.broadcast_add(&bias)?,
-            None => from_reward,
-        };
-        let moves = (candle_nn::ops::softmax(&self.moves, 1)? * self.discount)?.reshape((q, 1, 3, 3))?;
+        let moves = (probabilities * self.discount)?.reshape((q, 1, 3, 3))?;
         let stays = free.conv2d(&moves, 1, 1, 1, 1)?.affine(-1.0, self.discount)?;
         let iterations = if self.iterations == 0 { height + width } else { self.iterations };
         let mut values = from_reward.clone();
@@ -196,7 +205,22 @@ impl ValueIteration {
             values = ((&from_reward + moved)? + stays.broadcast_mul(&best)?)?;
         }
         let features = Tensor::cat(&[values, reward], 1)?.reshape((count, q + 1, cells))?;
-        per_cell(&self.readout, &features)
+        let outputs = per_cell(&self.readout, &features)?;
+        if self.effects.is_none() {
+            return Ok(outputs);
+        }
+        // On the effect planes the moves' logits are the plan's own Q values, scaled: a
+        // learned readout there learned which move is common (its bias) and mixed the moves'
+        // values, and far from any target, where the values of two moves differ by little,
+        // that outweighed the plan (measured: the network alone from 0.85 to 0.41 of the
+        // optimum on a 12×12 maze, trained on the solver's own moves).
+        let plan = (features.narrow(1, 0, ACTIONS)? * self.policy_scale())?;
+        Tensor::cat(&[plan, outputs.narrow(1, ACTIONS, 1)?], 1)
+    }
+
+    /// What a step's worth of discount is worth as a logit: 1 / (1 − γ).
+    fn policy_scale(&self) -> f64 {
+        1.0 / (1.0 - self.discount)
     }
 
     /// The moves' logits `[B, 4]` and the value's logits `[B]` of `count` encoded states:

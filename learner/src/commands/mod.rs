@@ -11,6 +11,7 @@ mod dfa;
 mod eval;
 mod generate;
 mod playback;
+mod pretrain;
 mod serve;
 mod solve;
 mod train;
@@ -34,6 +35,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Check { cases } => check::run(&cases),
         Command::Generate(args) => generate::run(&args),
+        Command::Pretrain(args) => pretrain::run(&args),
         Command::Baseline(args) => baseline::run(&crate::jobs::peer::BaselineRequest::new(&args)?),
         Command::Playback(args) => playback::run(&args),
         Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::paper::run(&args),

@@ -30,6 +30,9 @@ fn report(request: &TrainRequest, summary: &Summary) -> anyhow::Result<()> {
         summary.train_seconds,
         summary.stop_reason.describe()
     );
+    if let Some(from) = &summary.started_from {
+        println!("  the network started from that of {from}");
+    }
     println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
     if let Some(online) = summary.success_online {
         println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);

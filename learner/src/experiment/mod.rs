@@ -6,7 +6,9 @@
 //!
 //! The experiment's directory holds `spec.json`, the episode log `episodes.log`, the
 //! latest `checkpoint/`, and — once it has ended — the same run files `learner train`
-//! writes (summary.json, policy.json, network.safetensors, config.json, case.toml).
+//! writes (summary.json, policy.json, network.safetensors, config.json, case.toml). A
+//! local `learner train --init` also leaves [`INITIAL_WEIGHTS`] there: the network starts
+//! from them until a checkpoint exists.
 
 mod checkpoint;
 mod disk;
@@ -201,6 +203,9 @@ pub fn logged_episodes(dir: &Path) -> anyhow::Result<Vec<EpisodeOrigin>> {
     Ok(records.into_iter().map(|(report, _)| report.origin).collect())
 }
 
+/// The weights an experiment's network starts from, when its directory has them.
+pub const INITIAL_WEIGHTS: &str = "initial.safetensors";
+
 fn parse_case(spec: &SpecFile) -> anyhow::Result<Case> {
     Case::parse(&spec.case_toml, &format!("{}.toml", spec.case_name), &spec.case_name).map_err(anyhow::Error::new)
 }
@@ -229,6 +234,10 @@ impl Engine {
                 anyhow::bail!("{}: checkpoint: {} seconds of training", dir.display(), s.seconds);
             }
             engine_state = (s.weights_version, s.seconds, s.dropped_episodes, s.state, s.reason, s.log_records);
+        } else if dir.join(INITIAL_WEIGHTS).exists() {
+            let path = dir.join(INITIAL_WEIGHTS);
+            let bytes = ltlzero::saved_run::read_bytes_capped(&path, ltlzero::saved_run::MAX_RUN_FILE_BYTES)?;
+            learning.trainer.net.load_bytes(&bytes).with_context(|| format!("{}", path.display()))?;
         }
         let (weights_version, seconds_before, dropped, state, reason, log_records) = engine_state;
         let (log, replay) = EpisodeLog::open(&dir.join("episodes.log"), log_records)?;

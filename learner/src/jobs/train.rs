@@ -4,11 +4,12 @@
 
 use super::cases::load_case;
 use crate::cli::{TaskArgs, TrainArgs};
-use crate::experiment::{self, LoopOptions, SpecFile};
+use crate::experiment::{self, INITIAL_WEIGHTS, LoopOptions, SpecFile};
 use crate::run_dir::{RunConfig, RunParts, Summary, read_json, remove_present, write_json, write_run};
 use anyhow::{Context, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
-use ltlzero::method::training::{EpisodeRecord, train};
+use ltlzero::method::training::{EpisodeRecord, train_from};
+use ltlzero::transfer::TransferredNetwork;
 use ltlzero::transport::protocol::ExperimentState;
 use ltlzero::transport::shm::ShmServer;
 use ltlzero::world::Case;
@@ -27,6 +28,8 @@ pub struct TrainRequest {
     pub(crate) json: bool,
     pub(crate) online_runs: usize,
     actors: usize,
+    /// The weights the network starts from (`--init`), as safetensors bytes.
+    initial: Option<Vec<u8>>,
     /// No progress bar or progress log (when a caller shows its own).
     quiet: bool,
 }
@@ -45,6 +48,7 @@ impl TrainRequest {
             json,
             online_runs,
             actors,
+            init,
         } = args;
         task.check()?;
         let TaskArgs { case, slip, horizon } = task;
@@ -71,7 +75,8 @@ impl TrainRequest {
         ];
         all.extend(flags.into_iter().filter_map(|(k, v)| Some((k.to_string(), v?))));
         all.extend(settings.iter().cloned());
-        let config = RunConfig::build(&case, &all).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
+        let mut config = RunConfig::build(&case, &all).map_err(|e| anyhow::anyhow!("invalid settings: {e}"))?;
+        let initial = init.as_deref().map(|dir| start_from(dir, &case, &mut config)).transpose()?;
         let out = out.clone().unwrap_or_else(|| {
             PathBuf::from("runs").join(format!(
                 "{}-{}-p{}-T{}-s{}",
@@ -82,13 +87,32 @@ impl TrainRequest {
                 config.training.seed
             ))
         });
-        Ok(TrainRequest { case, config, out, json: *json, online_runs: *online_runs, actors, quiet: false })
+        Ok(TrainRequest { case, config, out, json: *json, online_runs: *online_runs, actors, initial, quiet: false })
     }
 
     /// The same request without progress output.
     pub(crate) fn quiet(self) -> TrainRequest {
         TrainRequest { quiet: true, ..self }
     }
+}
+
+/// The weights of the network of the run in `dir`, for `case`, with the network settings
+/// that read them put into `config`; refused, saying why, where they cannot read the case.
+fn start_from(dir: &std::path::Path, case: &Case, config: &mut RunConfig) -> anyhow::Result<Vec<u8>> {
+    let trained = TransferredNetwork::load(dir, case, Some(config.slip), Some(config.horizon))?;
+    let time_aware = trained.training.search.time_aware;
+    ensure!(
+        time_aware == config.training.search.time_aware,
+        "--init {}: its network {} the time left and this run's would not (search.time_aware = {time_aware} there)",
+        dir.display(),
+        if time_aware { "reads" } else { "does not read" }
+    );
+    let network = &mut config.training.network;
+    let (learning_rate, l2) = (network.learning_rate, network.l2);
+    *network = trained.training.network.clone();
+    (network.learning_rate, network.l2) = (learning_rate, l2);
+    config.started_from = Some(dir.display().to_string());
+    Ok(trained.net.to_bytes()?)
 }
 
 fn progress_bar(max_episodes: usize) -> ProgressBar {
@@ -142,7 +166,7 @@ pub fn train_and_save(request: &TrainRequest) -> anyhow::Result<Summary> {
 }
 
 fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
-    let TrainRequest { case, config, out, online_runs, quiet, .. } = request;
+    let TrainRequest { case, config, out, online_runs, quiet, initial, .. } = request;
     let product = config.product(case)?;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
     let mut metrics = std::io::BufWriter::new(
@@ -151,8 +175,13 @@ fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
     let mut progress = Progress::new(&config.training, *quiet);
     let mut successes = 0;
     let mut write_error = None;
-    let (model, outcome) =
-        train(&product, config.horizon, config.semantics, &config.training, &mut |record: &EpisodeRecord| {
+    let (model, outcome) = train_from(
+        &product,
+        config.horizon,
+        config.semantics,
+        &config.training,
+        initial.as_deref(),
+        &mut |record: &EpisodeRecord| {
             successes += u64::from(record.success);
             progress.show(record.episode as u64, successes, record.success_exact, None, record.seconds);
             if let Err(e) = serde_json::to_writer(&mut metrics, record)
@@ -161,24 +190,14 @@ fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
             {
                 write_error.get_or_insert(e);
             }
-        })?;
+        },
+    )?;
     progress.bar.finish_and_clear();
     if let Some(e) = write_error {
         return Err(e.context(format!("{}: cannot write metrics.jsonl", out.display())));
     }
     metrics.flush()?;
-    let parts = RunParts {
-        case,
-        config,
-        product: &product,
-        tree: &model.tree,
-        table: &model.table,
-        net: &model.net,
-        encoder: &model.encoder,
-        outcome: &outcome,
-        actors: 0,
-    };
-    write_run(out, &parts, *online_runs)
+    write_run(out, &RunParts::trained_here(case, config, &product, &model, &outcome), *online_runs)
 }
 
 /// What a local run concludes once every actor process has exited. Actors leave as soon
@@ -276,10 +295,15 @@ impl LocalRun {
 }
 
 fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
-    let TrainRequest { case, config, out, actors, quiet, .. } = request;
+    let TrainRequest { case, config, out, actors, quiet, initial, .. } = request;
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the run directory", out.display()))?;
-    // A fresh run: no log or checkpoint of an earlier run in this directory.
-    remove_present(out, &["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json"])?;
+    // A fresh run: no log, checkpoint or initial weights of an earlier run in this directory.
+    let earlier = ["episodes.log", "checkpoint", "checkpoint.old", "metrics.jsonl", "summary.json", INITIAL_WEIGHTS];
+    remove_present(out, &earlier)?;
+    if let Some(weights) = initial {
+        let path = out.join(INITIAL_WEIGHTS);
+        std::fs::write(&path, weights).with_context(|| format!("{}: cannot write", path.display()))?;
+    }
     let experiment_id = format!("{}-{:08x}", case.name.replace('_', "-"), rand::random::<u32>());
     let spec = SpecFile {
         experiment_id: experiment_id.clone(),

@@ -227,6 +227,7 @@ fn play(out: &Path, seed: u64, task: &Task, contender: Contender, plan: &Plan) -
                 settings: Vec::new(),
                 json: false,
                 actors: Some(actors),
+                init: None,
             })?
             .quiet();
             let summary = train_and_save(&request)?;
