@@ -103,10 +103,6 @@ impl ValueIteration {
         let mut reward_kernel = self.reward_kernel.flatten_all()?.to_vec1::<f32>()?;
         let mut moves = self.moves.flatten_all()?.to_vec1::<f32>()?;
         let mut readout = self.readout.weight().flatten_all()?.to_vec1::<f32>()?;
-        // On the effect planes a Q channel starts as a discounted chance of success, whose
-        // moves differ by about 1 − γ a step: scaled by 1 / (1 − γ), a step's worth is a
-        // logit's, and the prior guides the search from the first episode.
-        let scale = if self.effects.is_some() { self.policy_scale() as f32 } else { 1.0 };
         for (a, action) in Action::ALL.into_iter().enumerate() {
             let (dy, dx) = action.offset();
             let neighbour = ((1 + dy) * 3 + (1 + dx)) as usize;
@@ -115,7 +111,7 @@ impl ValueIteration {
                 moves[a * 9 + k] = if k == neighbour { 4.0 } else { 0.0 };
             }
             for f in 0..=q {
-                readout[a * (q + 1) + f] = if f == a { scale } else { 0.0 };
+                readout[a * (q + 1) + f] = if f == a { 1.0 } else { 0.0 };
             }
         }
         let value_row = ACTIONS * (q + 1);
@@ -218,7 +214,9 @@ impl ValueIteration {
         Tensor::cat(&[plan, outputs.narrow(1, ACTIONS, 1)?], 1)
     }
 
-    /// What a step's worth of discount is worth as a logit: 1 / (1 − γ).
+    /// What a step's worth of discount is worth as a logit: on the effect planes a Q value
+    /// is a discounted chance of success, whose moves differ by about 1 − γ a step, so that
+    /// scaled by 1 / (1 − γ) the plan guides the search from the first episode.
     fn policy_scale(&self) -> f64 {
         1.0 / (1.0 - self.discount)
     }
