@@ -91,8 +91,7 @@ pub struct Encoder {
     shape: EncodingShape,
     time_aware: bool,
     task: TaskEncoding,
-    /// Channel index of the first task (atom or effect), unlock, DFA plane.
-    task_base: usize,
+    /// Channel index of the first unlock and DFA plane (the task's start at [`TASK_CHANNEL`]).
     unlock_base: usize,
     dfa_base: usize,
     /// Per automaton state, the letters it still needs to accept ([`Dfa::steps_to_acceptance`](crate::dfa::Dfa::steps_to_acceptance)).
@@ -107,15 +106,13 @@ impl Encoder {
             TaskEncoding::Effects => (EFFECT_CHANNELS.len(), 1),
         };
         let unlock_planes: usize = world.unlocks().iter().map(|u| u.after.len() + 1).sum();
-        let task_base = TASK_CHANNEL;
-        let unlock_base = task_base + task_planes;
+        let unlock_base = TASK_CHANNEL + task_planes;
         let dfa_base = unlock_base + unlock_planes;
         let channels = dfa_base + dfa_planes + usize::from(time_aware);
         Encoder {
             shape: EncodingShape { channels, height: world.rows(), width: world.cols(), time: time_aware, task },
             time_aware,
             task,
-            task_base,
             unlock_base,
             dfa_base,
             steps_to_acceptance: product.dfa().steps_to_acceptance(),
@@ -176,13 +173,13 @@ impl Encoder {
                     let letter = product.letter(here);
                     for atom in 0..product.dfa().atoms().len() {
                         if letter.contains(atom) {
-                            out[(self.task_base + atom) * plane + cell] = 1.0;
+                            out[(TASK_CHANNEL + atom) * plane + cell] = 1.0;
                         }
                     }
                 }
                 TaskEncoding::Effects => {
                     if let Some(effect) = self.effect(product, state.dfa, product.advance(state, here).dfa) {
-                        out[(self.task_base + effect) * plane + cell] = 1.0;
+                        out[(TASK_CHANNEL + effect) * plane + cell] = 1.0;
                     }
                 }
             }

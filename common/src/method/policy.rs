@@ -473,6 +473,7 @@ pub fn rollout<'a>(
 mod tests {
     use super::*;
     use crate::ltlf::parse;
+    use crate::transfer::greedy_success;
     use crate::world::{CellSpec, World};
 
     fn corridor() -> Product {
@@ -559,12 +560,9 @@ mod tests {
                 let product = Product::new(case.world.clone().with_slip(slip), &case.formula).unwrap();
                 let encoder = Encoder::new(&product, false, TaskEncoding::Effects);
                 let net = PolicyValueNet::new(encoder.shape(), &config, 0).unwrap();
-                let table = network_greedy(&product, &net, &encoder, case.horizon, case.horizon).unwrap().unwrap();
                 let optimum = solver::solve(&product, case.horizon, case.semantics).start_values(&product);
-                let valid = optimum.valid();
-                let mut policy = TablePolicy::new(&product, &table);
-                let alone =
-                    evaluate_exact(&mut policy, case.horizon, case.semantics, &valid).unwrap().mean_over(&valid);
+                let network = (&net, &encoder, case.horizon);
+                let alone = greedy_success(&product, network, case.horizon, case.semantics, &optimum).unwrap().unwrap();
                 let ratio = alone / optimum.mean_over_valid();
                 assert!(ratio >= at_least - 1e-9, "{} at p = {slip}: {ratio:.3} of the optimum", generated.name);
             }
@@ -589,11 +587,8 @@ mod tests {
         let solution = solver::solve(&product, horizon, case.semantics);
         let optimum = solution.start_values(&product);
         let alone = |net: &PolicyValueNet| {
-            let table = network_greedy(&product, net, &encoder, horizon, horizon).unwrap().unwrap();
-            let valid = optimum.valid();
-            let mut policy = TablePolicy::new(&product, &table);
-            let success = evaluate_exact(&mut policy, horizon, case.semantics, &valid).unwrap().mean_over(&valid);
-            success / optimum.mean_over_valid()
+            let success = greedy_success(&product, (net, &encoder, horizon), horizon, case.semantics, &optimum);
+            success.unwrap().unwrap() / optimum.mean_over_valid()
         };
         let world = product.world();
         let examples: Vec<Example> = (0..product.states())

@@ -6,7 +6,7 @@
 //! replay, the referee's stopping rule); what carries over between worlds is the network
 //! alone (Adam's moments and the replay buffer start afresh with each world).
 
-use super::cases::{case_paths, load_case};
+use super::cases::{load_case, load_case_dir};
 use crate::cli::{PretrainArgs, preset_name};
 use crate::run_dir::{RunConfig, RunParts, Summary, write_json, write_run};
 use anyhow::{Context, ensure};
@@ -51,9 +51,7 @@ fn worlds(args: &PretrainArgs) -> anyhow::Result<Vec<Case>> {
     let mut cases = Vec::new();
     for path in &args.cases {
         if path.is_dir() {
-            for file in case_paths(path)? {
-                cases.push(load_case(&file)?);
-            }
+            cases.extend(load_case_dir(path)?);
         } else {
             cases.push(load_case(path)?);
         }
