@@ -381,3 +381,72 @@ fn a_pretrained_network_records_its_worlds_and_a_run_started_from_it_says_so() {
     assert!(String::from_utf8_lossy(&refused.stderr).contains("search.time_aware"), "{refused:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Guards the saved policy's transfer to a decorated world (`learner decorate`, `learner
+/// eval RUN --case`): the run's table rebuilt on an identical case scores exactly what the
+/// run itself does, on a decorated one it is scored and never above that world's optimum,
+/// and on another task and map it is not scored at all; `learner playback --case --saved`
+/// plays it there and refuses where it does not fit.
+#[test]
+fn a_saved_policy_replays_on_its_own_world_and_is_scored_on_a_decorated_one() {
+    let dir = ltlzero_tests::scratch_dir("saved-policy-decorated");
+    let out = dir.join("run");
+    let trained = command("learner")
+        .arg("train")
+        .arg(case_path("sequential_delivery_1"))
+        .args(["--preset", "map", "--actors", "0", "--max-episodes", "60", "--json", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(trained.status.success(), "{}", String::from_utf8_lossy(&trained.stderr));
+    let summary: Value = serde_json::from_slice(&trained.stdout).unwrap();
+    let zero_shot = |case: &std::path::Path| -> Value {
+        let eval = command("learner").arg("eval").arg(&out).arg("--case").arg(case).arg("--json").output().unwrap();
+        assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+        serde_json::from_slice(&eval.stdout).unwrap()
+    };
+    let same = zero_shot(&case_path("sequential_delivery_1"));
+    let replayed = same["saved_policy_exact"].as_f64().expect("the table fits its own world");
+    assert!((replayed - summary["success_exact"].as_f64().unwrap()).abs() < 1e-9, "{same} against {summary}");
+
+    let decorated = dir.join("decorated.toml");
+    let wrote = command("learner")
+        .arg("decorate")
+        .arg(case_path("sequential_delivery_1"))
+        .args(["--extra", "2", "--seed", "3", "--out"])
+        .arg(&decorated)
+        .output()
+        .unwrap();
+    assert!(wrote.status.success(), "{}", String::from_utf8_lossy(&wrote.stderr));
+    let scored = zero_shot(&decorated);
+    assert_eq!(scored["case"], "sequential_delivery_1_decorated_2_s3");
+    let saved = scored["saved_policy_exact"].as_f64().expect("the table fits a decorated copy of its world");
+    assert!(saved <= scored["optimum"].as_f64().unwrap() + 1e-9, "{scored}");
+
+    let played = command("learner")
+        .arg("playback")
+        .arg(&out)
+        .arg("--case")
+        .arg(&decorated)
+        .args(["--saved", "--start", "2,2", "--out"])
+        .arg(dir.join("played"))
+        .output()
+        .unwrap();
+    assert!(played.status.success(), "{}", String::from_utf8_lossy(&played.stderr));
+    assert!(String::from_utf8_lossy(&played.stdout).contains("moves, "));
+    assert!(dir.join("played.gif").exists() && dir.join("played.png").exists());
+
+    let other = zero_shot(&case_path("office_world"));
+    assert!(other["saved_policy_exact"].is_null(), "a table of another task is not scored: {other}");
+    let refused = command("learner")
+        .arg("playback")
+        .arg(&out)
+        .arg("--case")
+        .arg(case_path("office_world"))
+        .args(["--saved", "--start", "4,0"])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("another map or task"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

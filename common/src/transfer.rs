@@ -1,17 +1,22 @@
 //! A run's network on a world and task it was never trained on (zero-shot): `learner eval
 //! RUN --case CASE`.
 //!
-//! What transfers is the network alone — the extracted policy is a table of the run's own
-//! product states and means nothing elsewhere. It plays two ways: its greedy move in every
-//! state (no search), scored exactly by the referee, and the online mode (a search guided
-//! by it at every step, from an empty tree), sampled. A network whose input does not fit
-//! the new case is refused by name: the paper's network is tied to its map's size, and the
-//! atom encoding to its formula's atoms and automaton (the effect planes are not).
+//! What transfers is the network — the extracted policy is a table of the run's own
+//! product states. It plays two ways: its greedy move in every state (no search), scored
+//! exactly by the referee, and the online mode (a search guided by it at every step, from
+//! an empty tree), sampled. Where the table's rows still name states of the new case (the
+//! same map size and formula: the paper's office world with more decorations), the saved
+//! policy is scored beside them, as the baseline it is: the table where it has a row, the
+//! network elsewhere, as the run itself plays. A network whose input does not fit the new
+//! case is refused by name: the paper's network is tied to its map's size, and the atom
+//! encoding to its formula's atoms and automaton (the effect planes are not).
 
 use crate::confidence::wilson;
 use crate::encoding::{Encoder, EncodingShape, TaskEncoding};
 use crate::method::config::{RunConfig, TrainingConfig};
-use crate::method::policy::{TablePolicy, evaluate_exact, evaluate_online, network_greedy};
+use crate::method::policy::{
+    ExtractedPolicy, PolicyTable, TablePolicy, evaluate_exact, evaluate_online, network_greedy,
+};
 use crate::method::search::SearchTree;
 use crate::network::{Architecture, NetworkError, PolicyValueNet};
 use crate::product::{Product, Semantics};
@@ -31,6 +36,8 @@ pub struct TransferredNetwork {
     pub training: TrainingConfig,
     pub net: PolicyValueNet,
     pub encoder: Encoder,
+    /// The run's extracted table rebuilt on this case, where its rows mean the same here.
+    pub saved_table: Option<PolicyTable>,
 }
 
 /// A network's zero-shot scores on one case, beside the case's optimum.
@@ -44,6 +51,12 @@ pub struct ZeroShot {
     /// would take too long (the paper's network on a big map).
     pub greedy_exact: Option<f64>,
     pub greedy_ratio: Option<f64>,
+    /// The run's saved policy (its table, the network where the table has no row), exactly;
+    /// `None` where the table names states of another map or task.
+    #[serde(default)]
+    pub saved_policy_exact: Option<f64>,
+    #[serde(default)]
+    pub saved_policy_ratio: Option<f64>,
     /// The online mode over `online_runs` sampled runs from uniformly random valid starts,
     /// with its 95% Wilson interval; `None` without runs.
     pub online: Option<f64>,
@@ -55,7 +68,7 @@ impl TransferredNetwork {
     /// The network of the run in `dir` on `case` (its slip and horizon, unless given).
     pub fn load(dir: &Path, case: &Case, slip: Option<f64>, horizon: Option<usize>) -> Result<Self, RunError> {
         let run = LoadedRun::load(dir)?;
-        let SavedMethod::Ours { net: trained, encoder: trained_encoder, .. } = &run.method else {
+        let SavedMethod::Ours { net: trained, encoder: trained_encoder, table, .. } = &run.method else {
             return Err(RunError::at(
                 dir,
                 format!("a {} run: only a run of ours has a network to transfer", run.method_name()),
@@ -74,7 +87,13 @@ impl TransferredNetwork {
         net.load_bytes(&bytes).map_err(|e| RunError::at(&dir.join("network.safetensors"), e))?;
         let horizon = horizon.unwrap_or(case.horizon);
         solver::check_table(&product, horizon).map_err(|e| at_case(format!("horizon {horizon}: {e}")))?;
-        Ok(TransferredNetwork { product, horizon, semantics: case.semantics, training, net, encoder })
+        let same_task = run.case.formula == case.formula
+            && (run.case.world.rows(), run.case.world.cols()) == (case.world.rows(), case.world.cols())
+            && run.product.world().progress_states() == product.world().progress_states();
+        let saved_table = same_task
+            .then(|| PolicyTable::from_rows(&product, table.time_slots(), &table.rows(&run.product)).ok())
+            .flatten();
+        Ok(TransferredNetwork { product, horizon, semantics: case.semantics, training, net, encoder, saved_table })
     }
 
     /// Scores the network as the referee: greedy exactly, online over `online_runs` runs.
@@ -84,6 +103,14 @@ impl TransferredNetwork {
         let valid = optimum.valid();
         let best = optimum.mean_over_valid();
         let greedy_exact = greedy_success(product, (&self.net, &self.encoder, horizon), horizon, semantics, &optimum)?;
+        let saved_policy_exact = match &self.saved_table {
+            Some(table) => {
+                let mut policy = ExtractedPolicy::new(table, &self.net, &self.encoder, product, horizon);
+                Some(judge(|| evaluate_exact(&mut policy, horizon, semantics, &valid))?.mean_over(&valid))
+            }
+            None => None,
+        };
+        let ratio = |success: Option<f64>| success.map(|g| if best > 0.0 { g / best } else { 0.0 });
         let (online, online_interval) = if online_runs > 0 && !valid.is_empty() {
             let tree = SearchTree::new(product, horizon, self.training.search.time_aware);
             let rate = evaluate_online(
@@ -108,7 +135,9 @@ impl TransferredNetwork {
             horizon,
             optimum: best,
             greedy_exact,
-            greedy_ratio: greedy_exact.map(|g| if best > 0.0 { g / best } else { 0.0 }),
+            greedy_ratio: ratio(greedy_exact),
+            saved_policy_exact,
+            saved_policy_ratio: ratio(saved_policy_exact),
             online,
             online_interval,
             online_runs: if online.is_some() { online_runs } else { 0 },

@@ -157,8 +157,12 @@ pub enum Command {
     /// Each frame shows the grid (walls dark, labelled cells coloured and named), the path
     /// so far, the robot, the automaton state and the step count; the last frame says
     /// whether the run succeeded. The world's own dynamics (the run's p) move the robot.
+    /// With --case the run plays a case it never trained on (a decorated office, a
+    /// generated world): its network alone, or with --saved its saved policy.
     ///
     /// Example: learner playback runs/office_world-best-p0.8-T150-s0 --start 4,0 --seed 3
+    ///
+    /// Example: learner playback RUN --case /tmp/office3.toml --saved --start 4,0
     Playback(PlaybackArgs),
     /// Run the paper's experiments: every case, p = 1 and p = 0.8, ours against the baselines.
     ///
@@ -184,6 +188,17 @@ pub enum Command {
     ///
     /// Example: learner generate warehouse --size 25 --seed 1 --out /tmp/w25.toml
     Generate(GenerateArgs),
+    /// Add decorations to a case at random: the paper's example of a world the robot was not
+    /// trained in ("the office world has additional decorations when the robot is deployed").
+    ///
+    /// Each of the K extra cells shows SYMBOL (a key of the case's legend; `d` by default,
+    /// the office world's decorations) and goes on a free cell with no symbol, drawn from
+    /// the seed, only where it cuts off no cell that was reachable without touching one: a
+    /// target stays reachable, what changes is the risk on the way. The case's text is kept
+    /// but for its name and map; the first line is the command that reproduces it.
+    ///
+    /// Example: learner decorate cases/office_world.toml --extra 3 --seed 1 --out /tmp/o3.toml
+    Decorate(DecorateArgs),
     /// Pretrain one network over many worlds and tasks, for zero-shot use and fine-tuning.
     ///
     /// The worlds (case files, directories of them, generated families) are trained one
@@ -322,6 +337,24 @@ pub struct GenerateArgs {
     pub out: Option<PathBuf>,
 }
 
+/// `learner decorate`'s flags.
+#[derive(Args, Debug)]
+pub struct DecorateArgs {
+    /// The case file to decorate.
+    pub case: PathBuf,
+    /// Decorations to add.
+    #[arg(long)]
+    pub extra: usize,
+    /// The legend symbol the new cells show.
+    #[arg(long, default_value = "d")]
+    pub symbol: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write the case file here (and a summary on stderr) instead of to stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
 /// `learner pretrain`'s flags, as typed.
 #[derive(Args, Debug)]
 pub struct PretrainArgs {
@@ -446,6 +479,15 @@ pub struct PlaybackArgs {
     /// Milliseconds per frame of the GIF.
     #[arg(long, default_value_t = 250)]
     pub frame_ms: u32,
+    /// Play on this case instead, one the run never trained on: the run's network alone
+    /// (its greedy move in every state), as `learner eval RUN --case` scores it.
+    #[arg(long, value_name = "CASE")]
+    pub case: Option<PathBuf>,
+    /// With --case: the run's saved policy instead (its table where its rows name the
+    /// case's states — the same formula and map size, as a decorated office — else the
+    /// network).
+    #[arg(long, requires = "case")]
+    pub saved: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -461,6 +503,37 @@ pub enum ExperimentCommand {
     ///
     /// Example: learner experiment scale --quick
     Scale(ScaleArgs),
+    /// Networks on worlds and tasks they never saw: the office world with extra decorations
+    /// (the paper's own example), held-out generated worlds zero-shot against the number of
+    /// worlds pretrained on, fine-tuning against training from scratch, and each craft task
+    /// left out of pretraining in turn; every figure beside the world's exact optimum.
+    ///
+    /// Example: learner experiment generalize --quick
+    Generalize(GeneralizeArgs),
+}
+
+/// `learner experiment generalize`'s flags.
+#[derive(Args, Debug)]
+pub struct GeneralizeArgs {
+    /// Where the cases, cells, runs, REPORT.md, results.csv and the plots go.
+    #[arg(long, default_value = "results/generalize")]
+    pub out: PathBuf,
+    /// Smaller pools (1, 3, 9 worlds), 6 held-out worlds, 3 decorated offices, 3 craft tasks
+    /// left out: about three minutes on two cores (the full suite: about 15).
+    #[arg(long)]
+    pub quick: bool,
+    /// The directory holding office_world.toml and craft_world_1..10.toml.
+    #[arg(long, default_value = "cases")]
+    pub cases: PathBuf,
+    /// Seed of every run (the worlds' seeds are the suite's own).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Local actor processes for training runs [default: one per core; 0: one process].
+    #[arg(long)]
+    pub actors: Option<usize>,
+    /// Forget finished pieces and run everything again.
+    #[arg(long)]
+    pub fresh: bool,
 }
 
 /// `learner experiment scale`'s flags.

@@ -9,7 +9,10 @@
 //! probability below. The generated text names the command that reproduces it with every
 //! choice spelled out.
 
+mod decorate;
 mod layout;
+
+pub use decorate::{DecorateSpec, decorate};
 
 use crate::world::{Case, CaseError};
 use layout::Walls;
@@ -96,6 +99,13 @@ pub enum GenerateError {
     Hazards { asked: usize, room: usize },
     #[error("movers {0}: moving people are not in the world model yet; only 0 is accepted")]
     Movers(usize),
+    #[error("extra {asked}: only {room} more decorations fit without cutting off a cell reachable before")]
+    Decorations { asked: usize, room: usize },
+    #[error("symbol `{symbol}`: not in the case's legend (it has {known})")]
+    Symbol { symbol: String, known: String },
+    /// A case file that does not read as TOML (its path leads the message).
+    #[error("{0}")]
+    Decorate(String),
     /// The generated text failed its own validation: a bug here, reported, not a panic.
     #[error("the generated case does not parse (a bug in the generator): {0}")]
     Invalid(#[from] CaseError),

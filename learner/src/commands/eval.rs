@@ -81,6 +81,9 @@ pub fn zero_shot(dir: &Path, case_path: &Path, flags: ZeroShotFlags) -> anyhow::
         ),
         _ => println!("  greedy: not scored (the paper's network on a map this big would take too long)"),
     }
+    if let (Some(s), Some(r)) = (score.saved_policy_exact, score.saved_policy_ratio) {
+        println!("  the run's saved policy (its table, else the network): {:.2}% exact; ratio {r:.3}", 100.0 * s);
+    }
     if let (Some(rate), Some((low, high))) = (score.online, score.online_interval) {
         println!(
             "  online (search at every step): {:.1}% over {} sampled runs (95%: {:.1}–{:.1}%)",

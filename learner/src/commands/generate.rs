@@ -2,7 +2,7 @@
 
 use crate::cli::{GenerateArgs, OrderArg};
 use anyhow::Context;
-use ltlzero::generate::{GenerateSpec, Order, generate};
+use ltlzero::generate::{GenerateSpec, Generated, Order, generate};
 use std::io::Write;
 
 pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
@@ -22,7 +22,12 @@ pub fn run(args: &GenerateArgs) -> anyhow::Result<()> {
     };
     // The library names fields; here they are flags.
     let generated = generate(&spec).map_err(|e| anyhow::anyhow!("--{e}"))?;
-    match &args.out {
+    write_case(&generated, args.out.as_deref())
+}
+
+/// Writes a generated case to `out` (with a summary on stderr), or to stdout.
+pub fn write_case(generated: &Generated, out: Option<&std::path::Path>) -> anyhow::Result<()> {
+    match out {
         Some(path) => {
             std::fs::write(path, &generated.text).with_context(|| format!("{}: cannot write", path.display()))?;
             let case = &generated.case;

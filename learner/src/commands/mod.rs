@@ -7,6 +7,7 @@ mod baseline;
 mod bench;
 mod check;
 mod ctl;
+mod decorate;
 mod dfa;
 mod eval;
 mod generate;
@@ -35,11 +36,13 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Check { cases } => check::run(&cases),
         Command::Generate(args) => generate::run(&args),
+        Command::Decorate(args) => decorate::run(&args),
         Command::Pretrain(args) => pretrain::run(&args),
         Command::Baseline(args) => baseline::run(&crate::jobs::peer::BaselineRequest::new(&args)?),
         Command::Playback(args) => playback::run(&args),
         Command::Experiment(ExperimentCommand::Paper(args)) => crate::suite::paper::run(&args),
         Command::Experiment(ExperimentCommand::Scale(args)) => crate::suite::scale::run(&args),
+        Command::Experiment(ExperimentCommand::Generalize(args)) => crate::suite::generalize::run(&args),
         Command::Bench(BenchCommand::Episodes { case, episodes, parallel, repeat, settings }) => {
             bench::episodes(&case, episodes, parallel, repeat, &settings)
         }

@@ -1,10 +1,12 @@
-//! `learner playback`: one rollout of a saved run's policy, as a GIF and a PNG strip.
+//! `learner playback`: one rollout of a saved run's policy, as a GIF and a PNG strip; with
+//! `--case`, of its network (or its saved policy) on a case it never trained on.
 
 use crate::cli::PlaybackArgs;
 use crate::pictures::playback::{Scene, write_gif, write_strip};
 use crate::run_dir::LoadedRun;
 use anyhow::{Context, bail, ensure};
-use ltlzero::method::policy::rollout;
+use ltlzero::method::policy::{ExtractedPolicy, TablePolicy, network_greedy, rollout};
+use ltlzero::transfer::TransferredNetwork;
 use ltlzero::world::Position;
 use rand::SeedableRng;
 use std::path::PathBuf;
@@ -29,29 +31,58 @@ pub fn run(args: &PlaybackArgs) -> anyhow::Result<()> {
         crate::cli::horizon_flag(t)?;
     }
     let run = LoadedRun::load(&args.run)?;
-    let world = run.product.world();
+    let transferred = match &args.case {
+        Some(path) => {
+            let case = crate::jobs::cases::load_case(path)?;
+            Some((TransferredNetwork::load(&args.run, &case, None, args.horizon.map(|t| t as usize))?, case))
+        }
+        None => None,
+    };
+    let (product, name) = match &transferred {
+        Some((network, case)) => (&network.product, case.name.as_str()),
+        None => (&run.product, run.case.name.as_str()),
+    };
+    let world = product.world();
     let Some(cell) = world.cell_at(start) else {
-        bail!("--start {}: outside the {}×{} map of {}", args.start, world.rows(), world.cols(), run.case.name)
+        bail!("--start {}: outside the {}×{} map of {name}", args.start, world.rows(), world.cols())
     };
     ensure!(!world.is_wall(cell), "--start {}: a wall", args.start);
-    let horizon = args.horizon.map_or(run.horizon, |t| t as usize);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-    let mut policy = run.policy();
-    let played = rollout(&mut *policy, horizon, run.semantics, cell, &mut rng)?;
+    let (played, horizon, who) = match &transferred {
+        None => {
+            let horizon = args.horizon.map_or(run.horizon, |t| t as usize);
+            let mut policy = run.policy();
+            (rollout(&mut *policy, horizon, run.semantics, cell, &mut rng)?, horizon, run.method_name())
+        }
+        Some((network, case)) => {
+            let (net, encoder, horizon) = (&network.net, &network.encoder, network.horizon);
+            let played = if args.saved {
+                let Some(table) = &network.saved_table else {
+                    bail!("--saved: the run's table names states of another map or task than {}", case.name)
+                };
+                let mut policy = ExtractedPolicy::new(table, net, encoder, product, horizon);
+                rollout(&mut policy, horizon, case.semantics, cell, &mut rng)?
+            } else {
+                let table = network_greedy(product, net, encoder, horizon, horizon)?
+                    .context("the paper's network on a map this big: asking it every state would take too long")?;
+                rollout(&mut TablePolicy::new(product, &table), horizon, case.semantics, cell, &mut rng)?
+            };
+            let who = if args.saved { "saved policy, zero-shot" } else { "network alone, zero-shot" };
+            (played, horizon, format!("{} ({who})", run.method_name()))
+        }
+    };
     let title = format!(
-        "{} · {} · p = {} · T = {horizon} · start ({},{}) · seed {}",
-        run.case.name,
-        run.method_name(),
-        run.slip,
+        "{name} · {who} · p = {} · T = {horizon} · start ({},{}) · seed {}",
+        world.slip(),
         start.row,
         start.col,
         args.seed
     );
-    let scene = Scene { product: &run.product, rollout: &played, title, horizon };
-    let stem = args
-        .out
-        .clone()
-        .unwrap_or_else(|| args.run.join(format!("playback-{}-{}-s{}", start.row, start.col, args.seed)));
+    let scene = Scene { product, rollout: &played, title, horizon };
+    let stem = args.out.clone().unwrap_or_else(|| {
+        let on = if transferred.is_some() { format!("{name}-") } else { String::new() };
+        args.run.join(format!("playback-{on}{}-{}-s{}", start.row, start.col, args.seed))
+    });
     if let Some(parent) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("{}: cannot create", parent.display()))?;
     }

@@ -1,4 +1,7 @@
-//! How the suites' reports write numbers: percentages, durations, counts and sizes.
+//! How the suites' reports write numbers (percentages, durations, counts and sizes) and
+//! their goals' verdicts.
+
+use std::fmt::Write as _;
 
 /// A fraction as a percentage with one decimal: 0.9812 → 98.1.
 pub fn pct(x: f64) -> String {
@@ -34,4 +37,15 @@ pub fn bytes(n: Option<u64>) -> String {
         Some(n) => format!("{:.2} GB", n as f64 / 1e9),
         None => "—".to_string(),
     }
+}
+
+/// A goal's line: met, not met, or not run (`None`), with the figures behind the verdict.
+pub fn goal_line(out: &mut String, text: &str, met: Option<bool>, figures: &[String]) {
+    let verdict = match met {
+        Some(true) => "**met**",
+        Some(false) => "**not met**",
+        None => "not run",
+    };
+    let figures = if figures.is_empty() { String::new() } else { format!(" ({})", figures.join("; ")) };
+    let _ = writeln!(out, "- {text}: {verdict}{figures}.");
 }

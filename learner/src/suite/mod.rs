@@ -2,8 +2,10 @@
 //!
 //! - [`paper`]: `learner experiment paper`, the paper's case studies.
 //! - [`scale`]: `learner experiment scale`, generated worlds of growing size.
+//! - [`generalize`]: `learner experiment generalize`, networks on worlds and tasks they
+//!   never saw (its own pieces: pretrained networks, zero-shot scores, fine-tunings).
 //!
-//! Both are made of *cells*: one world and task at one p, trained at one horizon by one
+//! The first two are made of *cells*: one world and task at one p, trained at one horizon by one
 //! [`Contender`] and evaluated at the horizons the suite reports. Each finished cell is a
 //! JSON file ([`CellResult`]) under OUT/cells, written atomically, so that a rerun skips it;
 //! OUT/runs holds the run directories (for `learner eval` and `learner playback`). This
@@ -11,6 +13,7 @@
 //! which cells there are, what budget each contender gets, and how its report reads.
 
 mod format;
+pub mod generalize;
 pub mod paper;
 pub mod scale;
 

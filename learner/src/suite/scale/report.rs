@@ -3,7 +3,7 @@
 
 use super::{CONTENDERS, World};
 use crate::pictures::charts::{Axes, Chart, Legend, Look, Series, write_chart};
-use crate::suite::format::{bytes, calls, pct, seconds};
+use crate::suite::format::{bytes, calls, goal_line, pct, seconds};
 use crate::suite::{CellResult, Contender, above_optimum};
 use anyhow::Context;
 use std::fmt::Write as _;
@@ -32,17 +32,6 @@ pub(super) fn label(c: Contender) -> &'static str {
         Contender::Dqn => "DQN",
         other => other.label(),
     }
-}
-
-/// A goal's line: met, not met, or not run (`None`), with the figures behind the verdict.
-fn goal_line(out: &mut String, text: &str, met: Option<bool>, figures: &[String]) {
-    let verdict = match met {
-        Some(true) => "**met**",
-        Some(false) => "**not met**",
-        None => "not run",
-    };
-    let figures = if figures.is_empty() { String::new() } else { format!(" ({})", figures.join("; ")) };
-    let _ = writeln!(out, "- {text}: {verdict}{figures}.");
 }
 
 struct Suite<'a> {
