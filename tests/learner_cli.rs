@@ -104,6 +104,13 @@ fn bad_flags_are_refused_before_any_work() {
     }
     let out = learner(&["bench", "scaling", "--set", "simulations=400"]);
     assert!(String::from_utf8(out.stderr).unwrap().contains("invalid settings: `simulations`: no such setting"));
+    // The online mode's search budget, before any run is read.
+    let zero = ["eval", "no-such-run", "--case", "cases/office_world.toml", "--online-runs", "5"];
+    let out = learner(&[&zero[..], &["--online-simulations", "0"]].concat());
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8(out.stderr).unwrap().contains("--online-simulations 0: from 1 to 100000"));
+    let out = learner(&["experiment", "generalize", "--online-simulations", "0", "--out", "/nonexistent/x"]);
+    assert!(String::from_utf8(out.stderr).unwrap().contains("--online-simulations 0: from 1 to 100000"));
 }
 
 #[test]

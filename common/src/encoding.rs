@@ -8,7 +8,7 @@
 //! | 1 | walls: 1 at every wall |
 //! | 1 | traps: 1 at every trap |
 //! | the task: [`TaskEncoding`] | atoms: one per formula atom, in the DFA's atom order, 1 at every cell that emits the atom *in the current unlock progress* (water shows `br` once the bridge is built); effects: four, 1 at every cell whose letter, read next, takes the automaton to acceptance / nearer to it / farther from it / to rejection |
-//! | one per unlock rule and `after` label, then one per rule for "built" | constant 1 when that label has been seen / the rule has fired |
+//! | atoms only: one per unlock rule and `after` label, then one per rule for "built" | constant 1 when that label has been seen / the rule has fired (the effect planes already read each cell's letter in the current progress, so they carry none: their channels are the same for any world) |
 //! | atoms: one per DFA state; effects: 1 | atoms: constant 1 on the plane of the current DFA state; effects: constant `1 / (1 + letters still needed)`, 0 where none accepts |
 //! | 1, time-aware only | constant `remaining / horizon` |
 //!
@@ -105,7 +105,10 @@ impl Encoder {
             TaskEncoding::Atoms => (product.dfa().atoms().len(), product.dfa().states()),
             TaskEncoding::Effects => (EFFECT_CHANNELS.len(), 1),
         };
-        let unlock_planes: usize = world.unlocks().iter().map(|u| u.after.len() + 1).sum();
+        let unlock_planes: usize = match task {
+            TaskEncoding::Atoms => world.unlocks().iter().map(|u| u.after.len() + 1).sum(),
+            TaskEncoding::Effects => 0,
+        };
         let unlock_base = TASK_CHANNEL + task_planes;
         let dfa_base = unlock_base + unlock_planes;
         let channels = dfa_base + dfa_planes + usize::from(time_aware);
@@ -185,7 +188,8 @@ impl Encoder {
             }
         }
         let mut channel = self.unlock_base;
-        for (rule, value) in world.unlocks().iter().zip(world.unlock_values(progress)) {
+        let unlocks = if self.task == TaskEncoding::Atoms { world.unlocks() } else { &[] };
+        for (rule, value) in unlocks.iter().zip(world.unlock_values(progress)) {
             let built = value == 1 << rule.after.len();
             for bit in 0..rule.after.len() {
                 if built || value >> bit & 1 == 1 {
@@ -259,7 +263,7 @@ mod tests {
     }
 
     #[test]
-    fn effect_planes_have_the_same_channels_whatever_the_formula() {
+    fn effect_planes_have_the_same_channels_whatever_the_formula_and_the_unlock_rules() {
         let mut cells = vec![CellSpec::default(); 5];
         cells[4].labels = vec![0];
         let other = World::new(1, 5, cells, vec!["goal".into()], vec![], 1.0, vec![0]);
@@ -267,5 +271,15 @@ mod tests {
         let shape = |p: &Product, task| Encoder::new(p, true, task).shape();
         assert_eq!(shape(&corridor(), TaskEncoding::Effects), shape(&other, TaskEncoding::Effects));
         assert_ne!(shape(&corridor(), TaskEncoding::Atoms), shape(&other, TaskEncoding::Atoms));
+        // The craft world builds a bridge: the atom planes gain its progress, the effect
+        // planes read it in every cell's letter already.
+        let craft = Product::of_case(
+            &crate::world::Case::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/craft_world_9.toml")).unwrap(),
+        )
+        .unwrap();
+        assert!(!craft.world().unlocks().is_empty());
+        let (effects, atoms) = (shape(&craft, TaskEncoding::Effects), shape(&craft, TaskEncoding::Atoms));
+        assert_eq!(effects.channels, shape(&corridor(), TaskEncoding::Effects).channels);
+        assert!(atoms.channels > TASK_CHANNEL + craft.dfa().atoms().len() + craft.dfa().states() + 1);
     }
 }

@@ -171,7 +171,7 @@ pub fn fits(trained: EncodingShape, new: EncodingShape, architecture: Architectu
                 "with network.task = atoms a network reads one plane per atom of its formula and one per automaton \
                  state; train with network.task = effects for a network that reads any formula"
             }
-            TaskEncoding::Effects => "the worlds' unlock rules differ",
+            TaskEncoding::Effects => "one reads the time left and the other does not",
         };
         return Err(format!(
             "the network reads {} input channels, this case has {} ({why})",

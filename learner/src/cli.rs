@@ -151,6 +151,12 @@ pub enum Command {
         /// With --case: sampled runs of the online mode (search at every step); 0 skips it.
         #[arg(long, requires = "case", default_value_t = 0)]
         online_runs: usize,
+        /// With --online-runs: simulations of the online mode's search at every step
+        /// [default: the run's own, search.simulations]. More search is slower and closer to
+        /// the optimum: on a decorated office, 100 → 400 took the online mode from about
+        /// 0.80 to 0.85–0.88 of the optimum.
+        #[arg(long, requires = "online_runs")]
+        online_simulations: Option<usize>,
     },
     /// Draw one rollout of a saved run's policy: an animated GIF and a PNG strip.
     ///
@@ -531,6 +537,10 @@ pub struct GeneralizeArgs {
     /// Local actor processes for training runs [default: one per core; 0: one process].
     #[arg(long)]
     pub actors: Option<usize>,
+    /// Simulations a step of the online mode's search [default: each run's own, 100].
+    /// Scores are filed by it, so a rerun with another figure plays the online mode again.
+    #[arg(long)]
+    pub online_simulations: Option<usize>,
     /// Forget finished pieces and run everything again.
     #[arg(long)]
     pub fresh: bool,

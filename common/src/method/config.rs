@@ -309,6 +309,12 @@ impl Preset {
                 }
             }
         }
+        // Before the first success the paper's network, trained on failures alone, has
+        // nothing to say, and asking it is most of an episode's cost on a big map (50×50
+        // warehouse in 120 s: 0.0% with it, 0.946 of the optimum without; the paper's cases
+        // all still reach their target, in 0.72× the time). The map preset's network
+        // plans toward the task before any training, so it is asked from the start.
+        config.search.network_before_success = self != Preset::Best;
         if self == Preset::Map {
             config.network.architecture = crate::network::Architecture::ValueIteration;
             config.network.task = crate::encoding::TaskEncoding::Effects;
@@ -454,6 +460,12 @@ mod tests {
         assert_eq!(map.network.architecture, crate::network::Architecture::ValueIteration);
         assert_eq!((map.network.learning_rate, map.batch_size, map.train_steps_per_episode), (0.001, 512, 4.0));
         assert_eq!(map.network.task, crate::encoding::TaskEncoding::Effects);
-        assert_eq!(map.search, best.search, "the search is best's");
+        assert_eq!(
+            map.search,
+            SearchConfig { network_before_success: true, ..best.search.clone() },
+            "the search is best's, but for asking the network from the start"
+        );
+        assert!(paper.search.network_before_success, "the paper's method asks the network at every leaf");
+        assert!(!best.search.network_before_success && !Preset::Best.config(1.0).search.network_before_success);
     }
 }

@@ -2,6 +2,7 @@
 //! score its network on a case it never saw (zero-shot).
 
 use crate::run_dir::LoadedRun;
+use ltlzero::method::config::MAX_SIMULATIONS;
 use ltlzero::transfer::TransferredNetwork;
 use std::path::Path;
 
@@ -45,12 +46,19 @@ pub struct ZeroShotFlags<'a> {
     pub slip: Option<f64>,
     pub horizon: &'a [i64],
     pub online_runs: usize,
+    pub online_simulations: Option<usize>,
     pub json: bool,
 }
 
 /// Scores the run's network on a case it was not trained on: greedy exactly, online sampled.
 pub fn zero_shot(dir: &Path, case_path: &Path, flags: ZeroShotFlags) -> anyhow::Result<()> {
-    let ZeroShotFlags { slip, horizon, online_runs, json } = flags;
+    let ZeroShotFlags { slip, horizon, online_runs, online_simulations, json } = flags;
+    if let Some(n) = online_simulations {
+        anyhow::ensure!(
+            (1..=MAX_SIMULATIONS).contains(&n),
+            "--online-simulations {n}: from 1 to {MAX_SIMULATIONS} a step (the search's own bound)"
+        );
+    }
     if let Some(p) = slip {
         anyhow::ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
     }
@@ -60,7 +68,10 @@ pub fn zero_shot(dir: &Path, case_path: &Path, flags: ZeroShotFlags) -> anyhow::
         _ => anyhow::bail!("--horizon: one horizon with --case"),
     };
     let case = crate::jobs::cases::load_case(case_path)?;
-    let network = TransferredNetwork::load(dir, &case, slip, horizon)?;
+    let mut network = TransferredNetwork::load(dir, &case, slip, horizon)?;
+    if let Some(n) = online_simulations {
+        network.training.search.simulations = n;
+    }
     let score = network.score(&case.name, online_runs, network.training.seed ^ 0x5e70)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&score)?);

@@ -27,9 +27,20 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             solve::run(&request, json)
         }
         Command::Train(args) => train::run(&crate::jobs::train::TrainRequest::new(&args)?),
-        Command::Eval { run, horizon, json, network_alone, case: Some(case), slip, online_runs, .. } => {
+        Command::Eval {
+            run,
+            horizon,
+            json,
+            network_alone,
+            case: Some(case),
+            slip,
+            online_runs,
+            online_simulations,
+            ..
+        } => {
             anyhow::ensure!(!network_alone, "--network-alone: with --case the network is all that is scored");
-            eval::zero_shot(&run, &case, eval::ZeroShotFlags { slip, horizon: &horizon, online_runs, json })
+            let flags = eval::ZeroShotFlags { slip, horizon: &horizon, online_runs, online_simulations, json };
+            eval::zero_shot(&run, &case, flags)
         }
         Command::Eval { run, horizon, runs, json, network_alone, case: None, .. } => {
             eval::run(&run, &horizon, runs, json, network_alone)

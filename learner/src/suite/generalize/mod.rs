@@ -143,10 +143,16 @@ pub struct Results {
     pub fine_tunes: Vec<FineTune>,
     pub pools: Vec<usize>,
     pub online_runs: usize,
+    /// The online mode's simulations a step, where not each run's own.
+    pub online_simulations: Option<usize>,
 }
 
 pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
     let scope = if args.quick { &QUICK } else { &FULL };
+    if let Some(n) = args.online_simulations {
+        let max = ltlzero::method::config::MAX_SIMULATIONS;
+        anyhow::ensure!((1..=max).contains(&n), "--online-simulations {n}: from 1 to {max} a step");
+    }
     let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
     let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
     anyhow::ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
@@ -215,7 +221,13 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
         }
     }
 
-    let results = Results { scores, fine_tunes, pools: scope.pools.to_vec(), online_runs: scope.online_runs };
+    let results = Results {
+        scores,
+        fine_tunes,
+        pools: scope.pools.to_vec(),
+        online_runs: scope.online_runs,
+        online_simulations: args.online_simulations,
+    };
     report::write(&args.out, &results, &command_line(args))?;
     println!(
         "{} scores and {} fine-tunings in {:.0} s; report in {}",
@@ -430,10 +442,17 @@ impl Suite<'_> {
         generated: Option<(&str, usize)>,
     ) -> anyhow::Result<Scored> {
         let p = slip.unwrap_or(case.world.slip());
-        self.cached(&format!("{}-on-{}-p{p}", tags.network, case.name), || {
+        let simulations = match self.args.online_simulations {
+            Some(n) if online > 0 => format!("-sims{n}"),
+            _ => String::new(),
+        };
+        self.cached(&format!("{}-on-{}-p{p}{simulations}", tags.network, case.name), || {
             self.say(&format!("{} on {} (p = {p})", tags.network, case.name));
-            let network = TransferredNetwork::load(dir, case, slip, None)
+            let mut network = TransferredNetwork::load(dir, case, slip, None)
                 .with_context(|| format!("{} on {}", dir.display(), path.display()))?;
+            if let Some(n) = self.args.online_simulations {
+                network.training.search.simulations = n;
+            }
             let score = network.score(&case.name, online, self.args.seed ^ 0x5e70)?;
             Ok(Scored {
                 part: tags.part,
@@ -461,6 +480,9 @@ fn command_line(args: &GeneralizeArgs) -> String {
     }
     if args.seed != 0 {
         command.push_str(&format!(" --seed {}", args.seed));
+    }
+    if let Some(n) = args.online_simulations {
+        command.push_str(&format!(" --online-simulations {n}"));
     }
     command
 }

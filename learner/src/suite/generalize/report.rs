@@ -57,8 +57,10 @@ fn markdown(results: &Results, command: &str) -> String {
         out,
         "Written by `{command}`. Every network is ours with `--preset map` (the value-iteration network on the \
          effect planes); every figure is scored by the referee: a greedy policy (the network alone, no search) \
-         and a saved policy exactly, the online mode (a search guided by the network at every step) over \
-         {} sampled runs with its 95% Wilson interval. Ratios are over each world's own exact optimum.\n",
+         and a saved policy exactly, the online mode (a search guided by the network at every step, {} \
+         simulations a step) over {} sampled runs with its 95% Wilson interval. Ratios are over each world's own \
+         exact optimum.\n",
+        results.online_simulations.map_or("each run's own".to_string(), |n| n.to_string()),
         results.online_runs
     );
     office(&mut out, results);
@@ -440,6 +442,7 @@ mod tests {
             ],
             pools: vec![1, 9],
             online_runs: 100,
+            online_simulations: None,
         };
         let report = markdown(&results, "learner experiment generalize --quick");
         assert!(

@@ -244,8 +244,9 @@ impl Suite<'_> {
         goal(
             "the network alone: ≥ 90% of the optimum on the 25×25 and 50×50 worlds",
             mid,
-            &|r| alone(r) >= 0.9,
-            &|r| format!("{:.3}", alone(r)),
+            // Not scored (too much work for the paper's network on a big map) is not met.
+            &|r| r.network_alone.is_some() && alone(r) >= 0.9,
+            &|r| r.network_alone.map_or("not scored".to_string(), |_| format!("{:.3}", alone(r))),
         );
         self.calls_goal(out);
         let _ = writeln!(out);
