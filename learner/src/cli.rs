@@ -511,8 +511,9 @@ pub enum ExperimentCommand {
     Scale(ScaleArgs),
     /// Networks on worlds and tasks they never saw: the office world with extra decorations
     /// (the paper's own example), held-out generated worlds zero-shot against the number of
-    /// worlds pretrained on, fine-tuning against training from scratch, and each craft task
-    /// left out of pretraining in turn; every figure beside the world's exact optimum.
+    /// worlds pretrained on, fine-tuning against training from scratch, each craft task left
+    /// out of pretraining in turn, and the paper's cases fine-tuned from one network
+    /// pretrained on them; every figure beside the world's exact optimum.
     ///
     /// Example: learner experiment generalize --quick
     Generalize(GeneralizeArgs),
@@ -525,7 +526,7 @@ pub struct GeneralizeArgs {
     #[arg(long, default_value = "results/generalize")]
     pub out: PathBuf,
     /// Smaller pools (1, 3, 9 worlds), 6 held-out worlds, 3 decorated offices, 3 craft tasks
-    /// left out: about three minutes on two cores (the full suite: about 15).
+    /// left out, 3 paper cases: about three minutes on two cores (the full suite: about 17).
     #[arg(long)]
     pub quick: bool,
     /// The directory holding office_world.toml and craft_world_1..10.toml.

@@ -1,7 +1,7 @@
 //! `learner experiment generalize`: networks on worlds and tasks they never saw, each
 //! scored exactly by the referee beside the optimum.
 //!
-//! Four parts:
+//! Five parts:
 //! - **The decorated office**, the paper's own example (Sec. 6): the office world trained
 //!   on (`--preset map`), then played with 1–6 extra decorations at fresh random places
 //!   (`learner decorate`) by the saved office policy (its table, the baseline it is), by the
@@ -13,6 +13,9 @@
 //!   the largest pool's network online too (sampled, with a 95% Wilson interval).
 //! - **Fine-tuning**: on held-out 12×12 worlds, `learner train --init` from the largest
 //!   pool's network against training from scratch: seconds to 98% of the optimum.
+//! - **The paper's cases from one network** pretrained on them all, each fine-tuned from
+//!   it at p = 0.8 and p = 1 against training from scratch: the final figures and the total
+//!   time to the target.
 //! - **Unseen tasks**: the craft world's ten tasks, each left out of pretraining on the
 //!   other nine in turn, zero-shot on it at p = 0.8 and p = 1, beside the prior (one
 //!   episode on one other task).
@@ -54,6 +57,12 @@ struct Scope {
     craft_left_out: &'static [usize],
     craft_episodes: usize,
     online_runs: usize,
+    /// The paper's cases trained from one network pretrained on them, by file stem (`None`:
+    /// every case file in `--cases`), the episodes of each in pretraining and the budget
+    /// of each training.
+    paper_cases: Option<&'static [&'static str]>,
+    paper_episodes: usize,
+    paper_seconds: f64,
 }
 
 const QUICK: Scope = Scope {
@@ -69,6 +78,9 @@ const QUICK: Scope = Scope {
     craft_left_out: &[1, 5, 9],
     craft_episodes: 30,
     online_runs: 100,
+    paper_cases: Some(&["sequential_delivery_1", "sequential_delivery_5", "craft_world_2"]),
+    paper_episodes: 30,
+    paper_seconds: 30.0,
 };
 
 const FULL: Scope = Scope {
@@ -84,6 +96,9 @@ const FULL: Scope = Scope {
     craft_left_out: &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
     craft_episodes: 100,
     online_runs: 300,
+    paper_cases: None,
+    paper_episodes: 100,
+    paper_seconds: 60.0,
 };
 
 /// Generated pools draw seeds from 0; held-out worlds from here, so none is trained on.
@@ -131,6 +146,9 @@ pub struct Attempt {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FineTune {
     pub case: String,
+    /// The p trained at, where not the case's own.
+    #[serde(default)]
+    pub slip: Option<f64>,
     pub product_states: usize,
     pub network: String,
     pub scratch: Attempt,
@@ -141,6 +159,10 @@ pub struct FineTune {
 pub struct Results {
     pub scores: Vec<Scored>,
     pub fine_tunes: Vec<FineTune>,
+    /// The paper's cases, each from scratch and from one network pretrained on them all.
+    pub paper: Vec<FineTune>,
+    /// Seconds of that pretraining.
+    pub paper_pretraining_seconds: Option<f64>,
     pub pools: Vec<usize>,
     pub online_runs: usize,
     /// The online mode's simulations a step, where not each run's own.
@@ -183,7 +205,23 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
     }
     let mut fine_tunes = Vec::new();
     for world in held_out.iter().filter(|w| w.size == 12).take(scope.fine_tune_worlds) {
-        fine_tunes.push(suite.fine_tune(world, &pool_dir, largest)?);
+        let start = (pool_dir.as_path(), pool_name(largest));
+        fine_tunes.push(suite.fine_tune(&world.path, &world.case, None, start, scope.fine_tune_seconds)?);
+    }
+
+    let paper_paths = match scope.paper_cases {
+        Some(names) => names.iter().map(|n| args.cases.join(format!("{n}.toml"))).collect(),
+        None => crate::jobs::cases::case_paths(&args.cases)?,
+    };
+    let paper_dir = suite.pretrain_paper(&paper_paths)?;
+    let record: crate::jobs::pretrain::Pretraining = crate::run_dir::read_json(&paper_dir, "pretrained.json")?;
+    let mut paper = Vec::new();
+    for path in &paper_paths {
+        let case = crate::jobs::cases::load_case(path)?;
+        for slip in [case.world.slip(), 1.0] {
+            let start = (paper_dir.as_path(), "paper-pretrained".to_string());
+            paper.push(suite.fine_tune(path, &case, Some(slip), start, scope.paper_seconds)?);
+        }
     }
 
     let office_path = args.cases.join("office_world.toml");
@@ -224,6 +262,8 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
     let results = Results {
         scores,
         fine_tunes,
+        paper,
+        paper_pretraining_seconds: Some(record.seconds),
         pools: scope.pools.to_vec(),
         online_runs: scope.online_runs,
         online_simulations: args.online_simulations,
@@ -232,7 +272,7 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
     println!(
         "{} scores and {} fine-tunings in {:.0} s; report in {}",
         results.scores.len(),
-        results.fine_tunes.len(),
+        results.fine_tunes.len() + results.paper.len(),
         suite.started.elapsed().as_secs_f64(),
         args.out.join("REPORT.md").display()
     );
@@ -379,9 +419,16 @@ impl Suite<'_> {
 
     /// Ours (`--preset map`) on `case_path` for at most `seconds`, to 98% of the optimum,
     /// from `init`'s network if given.
-    fn train(&self, case_path: &Path, dir: &Path, seconds: f64, init: Option<&Path>) -> anyhow::Result<Attempt> {
+    fn train(
+        &self,
+        case_path: &Path,
+        slip: Option<f64>,
+        dir: &Path,
+        seconds: f64,
+        init: Option<&Path>,
+    ) -> anyhow::Result<Attempt> {
         let request = TrainRequest::new(&TrainArgs {
-            task: TaskArgs { case: case_path.to_path_buf(), slip: None, horizon: None },
+            task: TaskArgs { case: case_path.to_path_buf(), slip, horizon: None },
             seed: self.args.seed,
             preset: PresetArg::Map,
             max_episodes: None,
@@ -409,22 +456,48 @@ impl Suite<'_> {
         let (dir, done) = self.run_dir("office", "summary.json");
         if !done {
             self.say("training on the office world");
-            self.train(path, &dir, self.scope.office_seconds, None)?;
+            self.train(path, None, &dir, self.scope.office_seconds, None)?;
         }
         Ok(dir)
     }
 
-    fn fine_tune(&self, world: &World, pool: &Path, n: usize) -> anyhow::Result<FineTune> {
-        let name = &world.case.name;
-        self.cached(&format!("fine-tune-{name}"), || {
-            self.say(&format!("{name}: from scratch, then from {}'s network", pool_name(n)));
-            let seconds = self.scope.fine_tune_seconds;
+    /// One network pretrained on every paper case (at its own p), for fine-tuning each.
+    fn pretrain_paper(&self, cases: &[PathBuf]) -> anyhow::Result<PathBuf> {
+        let (dir, done) = self.run_dir("paper-pretrained", "pretrained.json");
+        if !done {
+            self.say(&format!("pretraining on {} paper cases", cases.len()));
+            self.pretrain(cases.to_vec(), Vec::new(), self.scope.paper_episodes, &dir)?;
+        }
+        Ok(dir)
+    }
+
+    /// `case` (at `slip`, if given) trained for at most `seconds` from scratch, then from
+    /// the network `start` names.
+    fn fine_tune(
+        &self,
+        path: &Path,
+        case: &Case,
+        slip: Option<f64>,
+        (network, network_name): (&Path, String),
+        seconds: f64,
+    ) -> anyhow::Result<FineTune> {
+        let name = &case.name;
+        let at = slip.map_or(String::new(), |p| format!("-p{p}"));
+        self.cached(&format!("fine-tune-{name}{at}"), || {
+            self.say(&format!("{name}{at}: from scratch, then from {network_name}'s network"));
             let runs = self.args.out.join("runs");
-            let scratch = self.train(&world.path, &runs.join(format!("{name}-scratch")), seconds, None)?;
-            let pretrained =
-                self.train(&world.path, &runs.join(format!("{name}-from-{}", pool_name(n))), seconds, Some(pool))?;
-            let product_states = ltlzero::product::Product::of_case(&world.case)?.states();
-            Ok(FineTune { case: name.clone(), product_states, network: pool_name(n), scratch, pretrained })
+            let scratch = self.train(path, slip, &runs.join(format!("{name}{at}-scratch")), seconds, None)?;
+            let from = runs.join(format!("{name}{at}-from-{network_name}"));
+            let pretrained = self.train(path, slip, &from, seconds, Some(network))?;
+            let product = ltlzero::product::Product::of_case(case)?;
+            Ok(FineTune {
+                case: name.clone(),
+                slip,
+                product_states: product.states(),
+                network: network_name,
+                scratch,
+                pretrained,
+            })
         })
     }
 

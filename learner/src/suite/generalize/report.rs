@@ -66,6 +66,7 @@ fn markdown(results: &Results, command: &str) -> String {
     office(&mut out, results);
     held_out(&mut out, results);
     fine_tuning(&mut out, &results.fine_tunes);
+    paper(&mut out, results);
     craft(&mut out, results);
     bars(&mut out, results);
     let _ = writeln!(
@@ -157,9 +158,17 @@ fn fine_tuning(out: &mut String, fine: &[FineTune]) {
         "`learner train CASE --preset map` from scratch and with `--init` the largest pool's network, each to \
          98% of the optimum or its budget; seconds of training to the target (— where the budget ran out).\n"
     );
-    let _ =
-        writeln!(out, "| world | product states | scratch: to 98% | final | pretrained: to 98% | final | speed-up |");
-    let _ = writeln!(out, "|---|---:|---:|---:|---:|---:|---:|");
+    fine_table(out, fine);
+    let _ = writeln!(out, "\n![seconds to the target](time-to-target.png)\n");
+}
+
+/// Each world's two attempts (at its p, where given), side by side.
+fn fine_table(out: &mut String, fine: &[FineTune]) {
+    let _ = writeln!(
+        out,
+        "| world | p | product states | scratch: to 98% | final | pretrained: to 98% | final | speed-up |"
+    );
+    let _ = writeln!(out, "|---|---:|---:|---:|---:|---:|---:|---:|");
     for f in fine {
         let speed = match (f.scratch.seconds_to_target, f.pretrained.seconds_to_target) {
             (Some(a), Some(b)) if b > 0.0 => format!("{:.2}×", a / b),
@@ -167,8 +176,9 @@ fn fine_tuning(out: &mut String, fine: &[FineTune]) {
         };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.3} | {} | {:.3} | {speed} |",
+            "| {} | {} | {} | {} | {:.3} | {} | {:.3} | {speed} |",
             f.case,
+            f.slip.map_or("0.8".to_string(), |p| p.to_string()),
             f.product_states,
             seconds(f.scratch.seconds_to_target),
             f.scratch.ratio,
@@ -176,7 +186,39 @@ fn fine_tuning(out: &mut String, fine: &[FineTune]) {
             f.pretrained.ratio
         );
     }
-    let _ = writeln!(out, "\n![seconds to the target](time-to-target.png)\n");
+}
+
+/// Seconds to the target summed over `fine`, and how many got there, for one way of training.
+fn totals(fine: &[FineTune], attempt: fn(&FineTune) -> &super::Attempt) -> (usize, f64) {
+    let reached: Vec<f64> = fine.iter().filter_map(|f| attempt(f).seconds_to_target).collect();
+    (reached.len(), reached.iter().sum())
+}
+
+fn paper(out: &mut String, results: &Results) {
+    let _ = writeln!(
+        out,
+        "## The paper's cases from one pretrained network
+"
+    );
+    let _ = writeln!(
+        out,
+        "One network pretrained on every case below (`learner pretrain --case … --preset map`, {}), then each case \
+         trained with `learner train CASE --preset map` from scratch and with `--init` that network, at the \
+         file's p and at p = 1; seconds of training to 98% of the optimum (at p = 1: to solving it). The \
+         pretraining saw each case, so this is fine-tuning on known worlds.\n",
+        seconds(results.paper_pretraining_seconds)
+    );
+    fine_table(out, &results.paper);
+    let (n, scratch) = totals(&results.paper, |f| &f.scratch);
+    let (m, pretrained) = totals(&results.paper, |f| &f.pretrained);
+    let _ = writeln!(
+        out,
+        "\nAt the target: {n} of {} from scratch in {scratch:.1} s in all; {m} of {} from the pretrained network in \
+         {pretrained:.1} s (+ {} of pretraining).\n",
+        results.paper.len(),
+        results.paper.len(),
+        seconds(results.paper_pretraining_seconds)
+    );
 }
 
 fn craft(out: &mut String, results: &Results) {
@@ -254,7 +296,24 @@ fn bars(out: &mut String, results: &Results) {
         figures.push(format!("the prior alone: least {least:.3}"));
     }
     goal_line(out, "craft world, each task left out, zero-shot ≥ 0.90 at p = 1 and p = 0.8", met, &figures);
-    goal_line(out, "the paper suite fine-tuned from one pretrained network", None, &[]);
+    let paper = &results.paper;
+    let same = paper.iter().all(|f| f.scratch.seconds_to_target.is_none() || f.pretrained.seconds_to_target.is_some());
+    let (n, scratch) = totals(paper, |f| &f.scratch);
+    let (m, pretrained) = totals(paper, |f| &f.pretrained);
+    let figures = vec![
+        format!("from scratch {n} of {} at the target, {scratch:.1} s", paper.len()),
+        format!(
+            "from the pretrained network {m} of {}, {pretrained:.1} s + {} pretraining",
+            paper.len(),
+            seconds(results.paper_pretraining_seconds)
+        ),
+    ];
+    goal_line(
+        out,
+        "the paper's cases fine-tuned from one pretrained network reach the target wherever training from scratch does",
+        (!paper.is_empty()).then_some(same),
+        &figures,
+    );
 }
 
 fn csv(results: &Results) -> String {
@@ -409,6 +468,17 @@ mod tests {
         Attempt { seconds_to_target, train_seconds: seconds_to_target.unwrap_or(30.0), episodes: 10, ratio: 0.98 }
     }
 
+    fn fine(case: &str, slip: Option<f64>, scratch: Option<f64>, pretrained: Option<f64>) -> FineTune {
+        FineTune {
+            case: case.into(),
+            slip,
+            product_states: 100 * case.len(),
+            network: "pool-9".into(),
+            scratch: attempt(scratch),
+            pretrained: attempt(pretrained),
+        }
+    }
+
     fn verdict(report: &str, bar: &str) -> String {
         report.lines().find(|l| l.contains(bar)).unwrap_or_else(|| panic!("no line for {bar} in\n{report}")).to_string()
     }
@@ -424,22 +494,10 @@ mod tests {
                 scored(Part::Craft, "prior", 0.5, None),
                 scored(Part::Office, "office", 0.92, Some(0.96)),
             ],
-            fine_tunes: vec![
-                FineTune {
-                    case: "a".into(),
-                    product_states: 100,
-                    network: "pool-9".into(),
-                    scratch: attempt(Some(10.0)),
-                    pretrained: attempt(Some(1.0)),
-                },
-                FineTune {
-                    case: "b".into(),
-                    product_states: 200,
-                    network: "pool-9".into(),
-                    scratch: attempt(Some(10.0)),
-                    pretrained: attempt(None),
-                },
-            ],
+            fine_tunes: vec![fine("a", None, Some(10.0), Some(1.0)), fine("bb", None, Some(10.0), None)],
+            // Where scratch never got there the pretrained network may; never the other way.
+            paper: vec![fine("c", Some(1.0), None, Some(1.5)), fine("d", Some(0.8), Some(2.0), Some(1.0))],
+            paper_pretraining_seconds: Some(4.0),
             pools: vec![1, 9],
             online_runs: 100,
             online_simulations: None,
@@ -455,7 +513,13 @@ mod tests {
         assert!(verdict(&report, "craft world, each task").contains("**met**"));
         assert!(verdict(&report, "decorated office, `office` online").contains("**met** (least 0.960 over 1)"));
         assert!(verdict(&report, "decorated office, `pool-9` alone").contains("not run"));
-        assert!(verdict(&report, "| a | 100 |").contains("10.00×"));
+        assert!(verdict(&report, "| a | 0.8 | 100 |").contains("10.00×"));
+        assert!(
+            verdict(&report, "wherever training from scratch does").contains(
+                "**met** (from scratch 1 of 2 at the target, 2.0 s; from the pretrained network 2 of 2, 2.5 s"
+            )
+        );
+        assert!(report.contains("| c | 1 | 100 | — |"), "{report}");
         assert!(report.contains("| 74.4% (0.930) | — |"), "the prior beside it only where it played the same case");
         let csv = csv(&results);
         assert_eq!(csv.lines().count(), 1 + results.scores.len());
