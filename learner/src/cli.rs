@@ -1055,3 +1055,22 @@ pub enum SemanticsArg {
 pub(crate) fn horizon_flag(horizon: i64) -> anyhow::Result<usize> {
     ltlzero::world::horizon_in_range(horizon).map_err(|e| anyhow::anyhow!("--horizon {e}"))
 }
+
+/// The local actor processes an `--actors` flag asks for: one per core by default, at most
+/// [`MAX_LOCAL_ACTORS`](ltlzero::transport::shm::MAX_LOCAL_ACTORS).
+pub(crate) fn local_actors_flag(actors: Option<usize>) -> anyhow::Result<usize> {
+    let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
+    let actors = actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
+    anyhow::ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
+    Ok(actors)
+}
+
+/// An `--online-simulations` value, if it is one: the search's own bound.
+pub(crate) fn online_simulations_flag(simulations: usize) -> anyhow::Result<usize> {
+    let max = ltlzero::method::config::MAX_SIMULATIONS;
+    anyhow::ensure!(
+        (1..=max).contains(&simulations),
+        "--online-simulations {simulations}: from 1 to {max} a step (the search's own bound)"
+    );
+    Ok(simulations)
+}

@@ -2,7 +2,6 @@
 //! score its network on a case it never saw (zero-shot).
 
 use crate::run_dir::LoadedRun;
-use ltlzero::method::config::MAX_SIMULATIONS;
 use ltlzero::transfer::TransferredNetwork;
 use std::path::Path;
 
@@ -53,12 +52,7 @@ pub struct ZeroShotFlags<'a> {
 /// Scores the run's network on a case it was not trained on: greedy exactly, online sampled.
 pub fn zero_shot(dir: &Path, case_path: &Path, flags: ZeroShotFlags) -> anyhow::Result<()> {
     let ZeroShotFlags { slip, horizon, online_runs, online_simulations, json } = flags;
-    if let Some(n) = online_simulations {
-        anyhow::ensure!(
-            (1..=MAX_SIMULATIONS).contains(&n),
-            "--online-simulations {n}: from 1 to {MAX_SIMULATIONS} a step (the search's own bound)"
-        );
-    }
+    let online_simulations = online_simulations.map(crate::cli::online_simulations_flag).transpose()?;
     if let Some(p) = slip {
         anyhow::ensure!((0.0..=1.0).contains(&p), "--slip {p}: not a probability in [0, 1]");
     }

@@ -25,22 +25,31 @@ fn parse_start(text: &str) -> anyhow::Result<Position> {
     Ok(position)
 }
 
+/// What plays: the run's own policy on its own case, or (`--case`) its network on another,
+/// each read from the run directory once. (One value a command: its variants' sizes do
+/// not matter.)
+#[allow(clippy::large_enum_variant)]
+enum Player {
+    Own(LoadedRun),
+    Transferred(TransferredNetwork, ltlzero::world::Case),
+}
+
 pub fn run(args: &PlaybackArgs) -> anyhow::Result<()> {
     let start = parse_start(&args.start)?;
     if let Some(t) = args.horizon {
         crate::cli::horizon_flag(t)?;
     }
-    let run = LoadedRun::load(&args.run)?;
-    let transferred = match &args.case {
+    let player = match &args.case {
+        None => Player::Own(LoadedRun::load(&args.run)?),
         Some(path) => {
             let case = crate::jobs::cases::load_case(path)?;
-            Some((TransferredNetwork::load(&args.run, &case, None, args.horizon.map(|t| t as usize))?, case))
+            let network = TransferredNetwork::load(&args.run, &case, None, args.horizon.map(|t| t as usize))?;
+            Player::Transferred(network, case)
         }
-        None => None,
     };
-    let (product, name) = match &transferred {
-        Some((network, case)) => (&network.product, case.name.as_str()),
-        None => (&run.product, run.case.name.as_str()),
+    let (product, name) = match &player {
+        Player::Own(run) => (&run.product, run.case.name.as_str()),
+        Player::Transferred(network, case) => (&network.product, case.name.as_str()),
     };
     let world = product.world();
     let Some(cell) = world.cell_at(start) else {
@@ -48,13 +57,13 @@ pub fn run(args: &PlaybackArgs) -> anyhow::Result<()> {
     };
     ensure!(!world.is_wall(cell), "--start {}: a wall", args.start);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-    let (played, horizon, who) = match &transferred {
-        None => {
+    let (played, horizon, who) = match &player {
+        Player::Own(run) => {
             let horizon = args.horizon.map_or(run.horizon, |t| t as usize);
             let mut policy = run.policy();
             (rollout(&mut *policy, horizon, run.semantics, cell, &mut rng)?, horizon, run.method_name())
         }
-        Some((network, case)) => {
+        Player::Transferred(network, case) => {
             let (net, encoder, horizon) = (&network.net, &network.encoder, network.horizon);
             let played = if args.saved {
                 let Some(table) = &network.saved_table else {
@@ -67,8 +76,9 @@ pub fn run(args: &PlaybackArgs) -> anyhow::Result<()> {
                     .context("the paper's network on a map this big: asking it every state would take too long")?;
                 rollout(&mut TablePolicy::new(product, &table), horizon, case.semantics, cell, &mut rng)?
             };
-            let who = if args.saved { "saved policy, zero-shot" } else { "network alone, zero-shot" };
-            (played, horizon, format!("{} ({who})", run.method_name()))
+            // Only a run of ours has a network to transfer.
+            let who = if args.saved { "ours (saved policy, zero-shot)" } else { "ours (network alone, zero-shot)" };
+            (played, horizon, who.to_string())
         }
     };
     let title = format!(
@@ -80,7 +90,7 @@ pub fn run(args: &PlaybackArgs) -> anyhow::Result<()> {
     );
     let scene = Scene { product, rollout: &played, title, horizon };
     let stem = args.out.clone().unwrap_or_else(|| {
-        let on = if transferred.is_some() { format!("{name}-") } else { String::new() };
+        let on = if matches!(player, Player::Transferred(..)) { format!("{name}-") } else { String::new() };
         args.run.join(format!("playback-{on}{}-{}-s{}", start.row, start.col, args.seed))
     });
     if let Some(parent) = stem.parent().filter(|p| !p.as_os_str().is_empty()) {

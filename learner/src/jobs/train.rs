@@ -58,9 +58,7 @@ impl TrainRequest {
         if let Some(f) = target {
             ensure!(*f > 0.0 && *f <= 1.0, "--target {f}: a fraction of the optimum in (0, 1]");
         }
-        let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
-        let actors = actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
-        ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
+        let actors = crate::cli::local_actors_flag(*actors)?;
         ensure!(actors == 0 || *online_runs == 0, "--online-runs needs the single-process trainer (--actors 0)");
         let case = load_case(case)?;
         // The flags are settings too, applied before --set.

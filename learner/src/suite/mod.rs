@@ -398,8 +398,9 @@ fn suite_bar(tasks: usize) -> ProgressBar {
     bar
 }
 
-/// A finished cell, if its file is there and readable (a damaged one is run again).
-fn read_cell(path: &Path) -> Option<CellResult> {
+/// A finished cell (or another suite's finished piece), if its file is there and readable
+/// (a damaged one is run again).
+fn read_cell<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
     let text = std::fs::read_to_string(path).ok()?;
     match serde_json::from_str(&text) {
         Ok(result) => Some(result),
@@ -410,7 +411,8 @@ fn read_cell(path: &Path) -> Option<CellResult> {
     }
 }
 
-fn write_atomically(path: &Path, result: &CellResult) -> anyhow::Result<()> {
+/// Writes a cell's file whole or not at all (a write cut short leaves only a temporary).
+fn write_atomically(path: &Path, result: &impl Serialize) -> anyhow::Result<()> {
     let dir = path.parent().expect("cells have a directory");
     let name = path.file_name().expect("cells have a name").to_string_lossy();
     let tmp = format!(".{name}.tmp");

@@ -25,9 +25,9 @@
 
 mod report;
 
+use super::{read_cell, write_atomically};
 use crate::cli::{GeneralizeArgs, GeneratedWorlds, PresetArg, PretrainArgs, TaskArgs, TrainArgs};
 use crate::jobs::train::{TrainRequest, train_and_save};
-use crate::run_dir::write_json;
 use anyhow::Context;
 use ltlzero::generate::{DecorateSpec, Family, GenerateSpec, decorate, generate};
 use ltlzero::transfer::{TransferredNetwork, ZeroShot};
@@ -169,15 +169,18 @@ pub struct Results {
     pub online_simulations: Option<usize>,
 }
 
+impl Results {
+    /// The most worlds a pool was pretrained on: the pool that is scored online and
+    /// fine-tuned from.
+    pub fn largest_pool(&self) -> usize {
+        self.pools.last().copied().unwrap_or(0)
+    }
+}
+
 pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
     let scope = if args.quick { &QUICK } else { &FULL };
-    if let Some(n) = args.online_simulations {
-        let max = ltlzero::method::config::MAX_SIMULATIONS;
-        anyhow::ensure!((1..=max).contains(&n), "--online-simulations {n}: from 1 to {max} a step");
-    }
-    let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
-    let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
-    anyhow::ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
+    args.online_simulations.map(crate::cli::online_simulations_flag).transpose()?;
+    let actors = crate::cli::local_actors_flag(args.actors)?;
     for dir in ["cases", "cells", "runs"] {
         let path = args.out.join(dir);
         std::fs::create_dir_all(&path).with_context(|| format!("{}: cannot create", path.display()))?;
@@ -191,16 +194,10 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
     for (n, dir) in &pools {
         for world in &held_out {
             let online = if *n == largest { scope.online_runs } else { 0 };
-            let tags = Tags { part: Part::HeldOut, network: pool_name(*n), training_worlds: *n, extra: None };
-            scores.push(suite.score(
-                dir,
-                &world.path,
-                &world.case,
-                None,
-                online,
-                tags,
-                Some((world.family, world.size)),
-            )?);
+            let generated = Some((world.family, world.size));
+            let tags =
+                Tags { part: Part::HeldOut, network: pool_name(*n), training_worlds: *n, extra: None, generated };
+            scores.push(suite.score(dir, &world.path, &world.case, None, online, tags)?);
         }
     }
     let mut fine_tunes = Vec::new();
@@ -238,8 +235,9 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
             for (network, dir, worlds) in
                 [("office".to_string(), &office_dir, 1), (pool_name(largest), &pool_dir, largest)]
             {
-                let tags = Tags { part: Part::Office, network, training_worlds: worlds, extra: Some(extra) };
-                scores.push(suite.score(dir, &path, &decorated.case, None, scope.online_runs, tags, None)?);
+                let tags =
+                    Tags { part: Part::Office, network, training_worlds: worlds, extra: Some(extra), generated: None };
+                scores.push(suite.score(dir, &path, &decorated.case, None, scope.online_runs, tags)?);
             }
         }
     }
@@ -253,8 +251,8 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
         for slip in [case.world.slip(), 1.0] {
             // Beside it, what the network knew before it learned anything (the prior).
             for (network, dir, worlds) in [(format!("craft-without-{left_out}"), &dir, 9), (pool_name(0), &prior, 0)] {
-                let tags = Tags { part: Part::Craft, network, training_worlds: worlds, extra: None };
-                scores.push(suite.score(dir, path, &case, Some(slip), 0, tags, None)?);
+                let tags = Tags { part: Part::Craft, network, training_worlds: worlds, extra: None, generated: None };
+                scores.push(suite.score(dir, path, &case, Some(slip), 0, tags)?);
             }
         }
     }
@@ -293,6 +291,8 @@ struct Tags {
     network: String,
     training_worlds: usize,
     extra: Option<usize>,
+    /// A generated world's family and side.
+    generated: Option<(&'static str, usize)>,
 }
 
 struct Suite<'a> {
@@ -315,15 +315,12 @@ impl Suite<'_> {
     ) -> anyhow::Result<T> {
         let path = self.args.out.join("cells").join(format!("{name}.json"));
         if !self.args.fresh
-            && let Some(done) = std::fs::read_to_string(&path).ok().and_then(|t| serde_json::from_str(&t).ok())
+            && let Some(done) = read_cell(&path)
         {
             return Ok(done);
         }
         let value = make()?;
-        let tmp = format!(".{name}.json.tmp");
-        write_json(&self.args.out.join("cells"), &tmp, &value)?;
-        std::fs::rename(self.args.out.join("cells").join(&tmp), &path)
-            .with_context(|| format!("{}: cannot write", path.display()))?;
+        write_atomically(&path, &value)?;
         Ok(value)
     }
 
@@ -503,7 +500,6 @@ impl Suite<'_> {
 
     /// The network of `dir` on `case` (at `slip`, if given): greedy exactly, the saved
     /// policy where its table fits, online over `online` runs.
-    #[allow(clippy::too_many_arguments)]
     fn score(
         &self,
         dir: &Path,
@@ -512,7 +508,6 @@ impl Suite<'_> {
         slip: Option<f64>,
         online: usize,
         tags: Tags,
-        generated: Option<(&str, usize)>,
     ) -> anyhow::Result<Scored> {
         let p = slip.unwrap_or(case.world.slip());
         let simulations = match self.args.online_simulations {
@@ -532,8 +527,8 @@ impl Suite<'_> {
                 network: tags.network,
                 training_worlds: tags.training_worlds,
                 extra: tags.extra,
-                family: generated.map(|(f, _)| f.to_string()),
-                size: generated.map(|(_, s)| s),
+                family: tags.generated.map(|(f, _)| f.to_string()),
+                size: tags.generated.map(|(_, s)| s),
                 score,
             })
         })

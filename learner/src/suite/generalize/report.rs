@@ -118,7 +118,7 @@ fn held_out(out: &mut String, results: &Results) {
          turn, seeds from 0) and the prior (one episode on one of them: the plan the network starts as), played \
          greedily on worlds of seeds from 1000 they never saw; the largest pool's network online too.\n"
     );
-    let largest = results.pools.last().copied().unwrap_or(0);
+    let largest = results.largest_pool();
     let mut header = "| world | T | optimum |".to_string();
     let mut rule = "|---|---:|---:|".to_string();
     for n in &results.pools {
@@ -259,7 +259,7 @@ fn all_at_least(values: &[f64], bar: f64) -> (Option<bool>, Vec<String>) {
 
 fn bars(out: &mut String, results: &Results) {
     let _ = writeln!(out, "## The bars\n");
-    for network in ["office".to_string(), pool_name(results.pools.last().copied().unwrap_or(0))] {
+    for network in ["office".to_string(), pool_name(results.largest_pool())] {
         let scores: Vec<&Scored> = part(results, Part::Office).filter(|s| s.network == network).collect();
         let online: Vec<f64> = scores.iter().filter_map(|s| online_ratio(s)).collect();
         let greedy: Vec<f64> = scores.iter().filter_map(|s| s.score.greedy_ratio).collect();
@@ -268,7 +268,7 @@ fn bars(out: &mut String, results: &Results) {
         let (met, figures) = all_at_least(&greedy, 0.90);
         goal_line(out, &format!("decorated office, `{network}` alone ≥ 0.90 of each optimum"), met, &figures);
     }
-    let largest = pool_name(results.pools.last().copied().unwrap_or(0));
+    let largest = pool_name(results.largest_pool());
     let held: Vec<&Scored> = part(results, Part::HeldOut).filter(|s| s.network == largest).collect();
     let greedy: Vec<f64> = held.iter().filter_map(|s| s.score.greedy_ratio).collect();
     let online: Vec<f64> = held.iter().filter_map(|s| online_ratio(s)).collect();

@@ -65,9 +65,7 @@ pub fn run(args: &ScaleArgs) -> anyhow::Result<()> {
     if let Some(s) = args.seconds {
         anyhow::ensure!(s > 0.0 && s.is_finite(), "--seconds {s}: must be positive");
     }
-    let max = ltlzero::transport::shm::MAX_LOCAL_ACTORS;
-    let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()).min(max));
-    anyhow::ensure!(actors <= max, "--actors {actors}: at most {max} local actors");
+    let actors = crate::cli::local_actors_flag(args.actors)?;
     let cases_dir = args.out.join("cases");
     std::fs::create_dir_all(&cases_dir).with_context(|| format!("{}: cannot create", cases_dir.display()))?;
     let mut worlds = Vec::new();
