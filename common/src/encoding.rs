@@ -16,7 +16,6 @@
 
 use crate::dfa::DfaState;
 use crate::product::{Product, ProductState};
-use crate::world::WorldState;
 use serde::{Deserialize, Serialize};
 
 /// What the network's input says about the task.
@@ -170,7 +169,7 @@ impl Encoder {
             if world.is_trap(cell) {
                 out[2 * plane + cell] = 1.0;
             }
-            let here = cell as WorldState * world.progress_states() + progress;
+            let here = world.with_robot_on(state.world, cell);
             match self.task {
                 TaskEncoding::Atoms => {
                     let letter = product.letter(here);

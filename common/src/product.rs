@@ -125,9 +125,24 @@ impl Product {
         ProductState { world: (index / q) as WorldState, dfa: (index % q) as DfaState }
     }
 
-    /// The product state of a run starting in `cell`: the start's letter already read.
+    /// The product state of a run starting in `cell`: the start's letter already read,
+    /// every mover on its first listed start ([`World::initial_state`]).
     pub fn start(&self, cell: CellIndex) -> ProductState {
-        let world = self.world.initial_state(cell);
+        self.first_state(self.world.initial_state(cell))
+    }
+
+    /// The distribution of a run's first product state when the robot starts in `cell`:
+    /// one state, unless movers start on cells drawn at random.
+    pub fn starts_from(&self, cell: CellIndex) -> Vec<(ProductState, f64)> {
+        self.world.initial_states(cell).into_iter().map(|(w, p)| (self.first_state(w), p)).collect()
+    }
+
+    /// Draws a run's first product state when the robot starts in `cell`.
+    pub fn sample_start(&self, cell: CellIndex, rng: &mut impl rand::Rng) -> ProductState {
+        self.first_state(self.world.sample_initial_state(cell, rng))
+    }
+
+    fn first_state(&self, world: WorldState) -> ProductState {
         ProductState { world, dfa: self.dfa.step(self.dfa.initial(), self.letter[world as usize] as usize) }
     }
 
@@ -135,6 +150,12 @@ impl Product {
     #[inline]
     pub fn advance(&self, state: ProductState, next: WorldState) -> ProductState {
         ProductState { world: next, dfa: self.dfa.step(state.dfa, self.letter[next as usize] as usize) }
+    }
+
+    /// The index in the DFA's alphabet of the letter a world state emits.
+    #[inline]
+    pub(crate) fn letter_index(&self, state: WorldState) -> usize {
+        self.letter[state as usize] as usize
     }
 
     /// The letter (over the DFA's atoms) a world state emits.

@@ -84,7 +84,10 @@ pub fn read_bytes_capped(path: &Path, cap: u64) -> Result<Vec<u8>, RunError> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct HorizonEvaluation {
     pub horizon: usize,
+    /// Exact, or (see `scoring`) sampled where the exact evaluation does not fit.
     pub success_exact: f64,
+    #[serde(default)]
+    pub scoring: crate::method::training::Scoring,
     pub success_sampled: f64,
     pub optimum: f64,
     pub ratio: f64,
@@ -149,8 +152,10 @@ impl LoadedRun {
             .map_err(|e| RunError { path: case_path.display().to_string(), message: e.to_string() })?;
         let product =
             Product::new(case.world.clone().with_slip(slip), &case.formula).map_err(|e| RunError::at(&case_path, e))?;
-        crate::solver::check_table(&product, horizon.max(saved.time_slots))
-            .map_err(|e| RunError::at(dir, format!("the run's tables: {e}")))?;
+        if product.states() > crate::solver::MAX_LAYERED_STATES {
+            let too_large = crate::solver::LayersTooLarge { states: product.states() };
+            return Err(RunError::at(dir, format!("the run's tables: {too_large}")));
+        }
         let table = PolicyTable::from_rows(&product, saved.time_slots, &saved.rows)
             .map_err(|e| RunError::at(&policy_path, e))?;
         let weights = dir.join("network.safetensors");
@@ -205,20 +210,29 @@ impl LoadedRun {
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Result<HorizonEvaluation, RunError> {
         let failed = |e: &dyn std::fmt::Display| RunError { path: self.case.name.clone(), message: e.to_string() };
-        crate::solver::check_table(&self.product, horizon).map_err(|e| failed(&format!("horizon {horizon}: {e}")))?;
-        let optimum =
-            judge(|| crate::solver::solve(&self.product, horizon, self.semantics).start_values(&self.product));
+        use crate::method::training::{REFEREE_SAMPLED_RUNS, Scoring};
+        let optimum = judge(|| crate::solver::optimum(&self.product, horizon, self.semantics, &mut |_| {}))
+            .map_err(|e| failed(&format!("horizon {horizon}: {e}")))?;
         let valid = optimum.valid();
         let mut policy = self.policy();
-        let exact = judge(|| evaluate_exact(&mut *policy, horizon, self.semantics, &valid))
-            .map_err(|e| failed(&e))?
-            .mean_over(&valid);
         let sampled =
             evaluate_sampled(&mut *policy, horizon, self.semantics, &valid, runs, rng).map_err(|e| failed(&e))?;
+        let (exact, scoring) = if crate::solver::check_table(&self.product, horizon).is_ok() {
+            let values =
+                judge(|| evaluate_exact(&mut *policy, horizon, self.semantics, &valid)).map_err(|e| failed(&e))?;
+            (values.mean_over(&valid), Scoring::Exact)
+        } else {
+            let n = REFEREE_SAMPLED_RUNS;
+            let success =
+                evaluate_sampled(&mut *policy, horizon, self.semantics, &valid, n, rng).map_err(|e| failed(&e))?;
+            let (low, high) = crate::confidence::wilson((success * n as f64).round() as usize, n, 1.96);
+            (success, Scoring::Sampled { runs: n, low, high })
+        };
         let best = optimum.mean_over_valid();
         Ok(HorizonEvaluation {
             horizon,
             success_exact: exact,
+            scoring,
             success_sampled: sampled,
             optimum: best,
             ratio: if best > 0.0 { exact / best } else { 0.0 },

@@ -335,7 +335,8 @@ pub struct GenerateArgs {
     /// Probability that the intended move happens (the paper's p), in (0, 1].
     #[arg(long, default_value_t = 0.8)]
     pub slip: f64,
-    /// Moving people: reserved for the world model's movers; only 0 for now.
+    /// People walking at random, each from one of 3 free cells drawn by the seed; the task
+    /// gains `G ! person`. Refused where the world's states would pass 2^24.
     #[arg(long, default_value_t = 0)]
     pub movers: usize,
     /// Write the case file here (and a summary on stderr) instead of to stdout.
@@ -583,7 +584,7 @@ pub struct PaperArgs {
     /// Where cells, runs, REPORT.md, results.csv and the plots go.
     #[arg(long, default_value = "results/paper")]
     pub out: PathBuf,
-    /// Directory of the case files.
+    /// Directory of the case files (the paper's: those with a [paper] section).
     #[arg(long, default_value = "cases")]
     pub cases: PathBuf,
     /// A few cases only (sequential delivery 0 and 4, craft task 3; p = 1 and 0.8), no
@@ -789,7 +790,7 @@ pub enum BenchCommand {
     ///
     /// Example: learner bench search --cases cases
     Search {
-        /// Directory of case files.
+        /// Directory of case files (the paper's: those with a [paper] section).
         #[arg(long, default_value = "cases")]
         cases: PathBuf,
         /// Simulations per timed repetition.
@@ -809,7 +810,7 @@ pub enum BenchCommand {
     ///
     /// One process against two actors, run by run: learner bench train --seeds 3 --actors 0,2 --fresh
     Train {
-        /// Directory of case files.
+        /// Directory of case files (the paper's: those with a [paper] section).
         #[arg(long, default_value = "cases")]
         cases: PathBuf,
         #[arg(long, default_value_t = 1.0)]
@@ -992,7 +993,7 @@ pub enum BenchCommand {
     ///
     /// Example: learner bench translate --cases cases --repeat 200
     Translate {
-        /// Directory of case files.
+        /// Directory of case files (the paper's: those with a [paper] section).
         #[arg(long, default_value = "cases")]
         cases: PathBuf,
         /// Timed repetitions per formula.

@@ -13,6 +13,7 @@
 use crate::experiment::{self, CoursePoint, EpisodeView, ExperimentHandle, LoopOptions, SpecFile};
 use crate::run_dir::{RunConfig, read_json, write_json};
 use anyhow::Context;
+use ltlzero::method::node_index::reserved_entries;
 use ltlzero::transport::grpc::{Hub, HubError};
 use ltlzero::transport::protocol::*;
 use ltlzero::transport::shm::ShmServer;
@@ -221,7 +222,7 @@ impl Hub for LearnerHub {
             .map_err(|e| HubError::InvalidArgument(e.to_string()))?;
         let config = RunConfig::build(&case, &request.settings).map_err(HubError::InvalidArgument)?;
         let product = config.product(&case).map_err(|e| HubError::InvalidArgument(format!("{}: {e}", case.name)))?;
-        self.check_room(product.states().saturating_mul(config.horizon))?;
+        self.check_room(reserved_entries(product.states().saturating_mul(config.horizon)))?;
         let id = new_id();
         let dir = self.root.join(&id);
         let spec = SpecFile { experiment_id: id.clone(), case_name: case.name.clone(), case_toml: case.source, config };

@@ -16,7 +16,7 @@ use ltlzero::method::config::Preset;
 pub use ltlzero::method::config::RunConfig;
 use ltlzero::method::policy::{ExtractedPolicy, PolicyTable, TablePolicy, evaluate_online, evaluate_sampled};
 use ltlzero::method::search::SearchTree;
-use ltlzero::method::training::TrainingOutcome;
+use ltlzero::method::training::{Scoring, TrainingOutcome};
 use ltlzero::network::PolicyValueNet;
 use ltlzero::product::{Product, Semantics};
 use ltlzero::world::Case;
@@ -31,6 +31,21 @@ pub const SAMPLED_RUNS: usize = 1000;
 
 /// A run's success as its report prints it: exact, sampled, the optimum and their ratio.
 pub fn success_line(exact: f64, sampled: f64, optimum: f64, ratio: f64) -> String {
+    success_line_scored(exact, Scoring::Exact, sampled, optimum, ratio)
+}
+
+/// The same for a score found by `scoring`: a sampled score (worlds whose exact evaluation
+/// does not fit) is printed with its interval, and the separate sample is not.
+pub fn success_line_scored(success: f64, scoring: Scoring, sampled: f64, optimum: f64, ratio: f64) -> String {
+    if let Scoring::Sampled { .. } = scoring {
+        return format!(
+            "success: {:.1}% {} (the exact evaluation does not fit); optimum {:.2}% (exact); ratio {ratio:.3}",
+            100.0 * success,
+            scoring.describe(),
+            100.0 * optimum
+        );
+    }
+    let exact = success;
     format!(
         "success: {:.2}% exact, {:.1}% over {SAMPLED_RUNS} sampled runs; optimum {:.2}%; ratio {ratio:.3}",
         100.0 * exact,
@@ -48,9 +63,15 @@ pub struct Summary {
     pub horizon: usize,
     pub semantics: Semantics,
     pub seed: u64,
-    /// Exact success of the extracted policy, mean over valid starts.
+    /// Exact success of the extracted policy, mean over valid starts (sampled where it
+    /// cannot be: see `scoring`).
     pub success_exact: f64,
-    /// Success over 1000 sampled runs from uniformly random valid starts.
+    /// How `success_exact` was found: `{"by": "exact"}`, or `{"by": "sampled", "runs",
+    /// "low", "high"}` with the 95% Wilson interval.
+    #[serde(default)]
+    pub scoring: Scoring,
+    /// Success over 1000 sampled runs from uniformly random valid starts (with a sampled
+    /// `scoring`, its figure again).
     pub success_sampled: f64,
     /// The online mode of Alg. 1 over `--online-runs` sampled runs, when asked for.
     pub success_online: Option<f64>,
@@ -155,6 +176,8 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(training.seed ^ 0x5eed);
     let success_sampled = if outcome.valid_starts.is_empty() {
         0.0
+    } else if outcome.scoring != Scoring::Exact {
+        outcome.success_exact
     } else {
         evaluate_sampled(&mut policy, horizon, semantics, &outcome.valid_starts, SAMPLED_RUNS, &mut rng)?
     };
@@ -190,6 +213,7 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
         semantics,
         seed: training.seed,
         success_exact: outcome.success_exact,
+        scoring: outcome.scoring,
         success_sampled,
         success_online,
         optimum: outcome.optimum,

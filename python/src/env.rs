@@ -47,7 +47,7 @@ impl Play {
             }
             None => task.valid[rng.random_range(0..task.valid.len())],
         };
-        Ok(Play { state: task.product.start(cell), moves: 0, rng, over: false })
+        Ok(Play { state: task.product.sample_start(cell, &mut rng), moves: 0, rng, over: false })
     }
 
     pub fn remaining(&self, task: &TaskData) -> usize {

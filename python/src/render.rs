@@ -1,5 +1,6 @@
 //! A picture of the map and the robot for `render_mode="rgb_array"`: walls dark, traps
-//! red, each of the formula's atoms a colour where it holds, the robot a dark square.
+//! red, each of the formula's atoms a colour where it holds (a mover's label where it
+//! stands), the robot a dark square.
 
 use crate::task::TaskData;
 use ltlzero::product::ProductState;
@@ -26,7 +27,6 @@ pub(crate) fn rgb(task: &TaskData, state: ProductState, scale: usize) -> (Vec<u8
     let (rows, cols) = (world.rows(), world.cols());
     let (height, width) = (rows * scale, cols * scale);
     let mut pixels = vec![0u8; height * width * 3];
-    let progress = world.progress_of(state.world);
     let robot = world.cell_of(state.world);
     for cell in 0..world.cells() {
         let colour = if world.is_wall(cell) {
@@ -34,7 +34,7 @@ pub(crate) fn rgb(task: &TaskData, state: ProductState, scale: usize) -> (Vec<u8
         } else if world.is_trap(cell) {
             TRAP
         } else {
-            let letter = task.product.letter(cell as u32 * world.progress_states() + progress);
+            let letter = task.product.letter(world.with_robot_on(state.world, cell));
             (0..task.product.dfa().atoms().len())
                 .find(|&a| letter.contains(a))
                 .map_or(FLOOR, |a| ATOM_COLOURS[a % ATOM_COLOURS.len()])

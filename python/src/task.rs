@@ -118,8 +118,7 @@ impl Task {
             None => case.semantics,
         };
         let product = Product::new(case.world.clone().with_slip(slip), &case.formula).map_err(error)?;
-        solver::check_table(&product, horizon).map_err(error)?;
-        let optimum = judge(|| solver::solve(&product, horizon, semantics).start_values(&product));
+        let optimum = judge(|| solver::optimum(&product, horizon, semantics, &mut |_| {})).map_err(error)?;
         let valid = optimum.valid();
         let encoder = Encoder::new(&product, true, TaskEncoding::Atoms);
         Ok(Task { data: Arc::new(TaskData { product, encoder, horizon, semantics, optimum, valid }) })

@@ -405,7 +405,8 @@ pub fn learn(
             break BaselineStop::Budget;
         }
         let epsilon = config.epsilon(used);
-        let mut state = product.start(candidates[rng.random_range(0..candidates.len())]);
+        let start = candidates[rng.random_range(0..candidates.len())];
+        let mut state = product.sample_start(start, &mut rng);
         states.clear();
         actions.clear();
         states.push(state);

@@ -456,7 +456,8 @@ pub fn learn(
         if used >= 1.0 {
             break BaselineStop::Budget;
         }
-        let mut state = product.start(candidates[rng.random_range(0..candidates.len())]);
+        let start = candidates[rng.random_range(0..candidates.len())];
+        let mut state = product.sample_start(start, &mut rng);
         for _ in 1..horizon {
             if product.status(state, semantics) != Status::Running {
                 break;

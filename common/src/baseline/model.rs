@@ -179,7 +179,8 @@ impl Planner<'_> {
         let product = self.product;
         let world = product.world();
         let mut seen = vec![false; product.states()];
-        let mut queue: Vec<ProductState> = world.starts().iter().map(|&c| product.start(c)).collect();
+        let mut queue: Vec<ProductState> =
+            world.starts().iter().flat_map(|&c| product.starts_from(c)).map(|(s, _)| s).collect();
         let before = self.model.states();
         while let Some(state) = queue.pop() {
             let index = product.index(state);
@@ -370,7 +371,7 @@ pub fn plan(
         let values = plan.start_values(product);
         let believed = values.valid();
         let chosen_for = values.mean_over(&believed);
-        let starts: Vec<ProductState> = believed.iter().map(|&c| product.start(c)).collect();
+        let starts: Vec<ProductState> = believed.iter().flat_map(|&c| product.starts_from(c)).map(|(s, _)| s).collect();
         let pairs = planner.pairs_to_refine(&plan, &starts);
         let fresh = discovered.ok().and_then(|_| planner.fresh_samples(&pairs));
         let held_out =

@@ -14,7 +14,7 @@ mod layout;
 
 pub use decorate::{DecorateSpec, decorate};
 
-use crate::world::{Case, CaseError};
+use crate::world::{Case, CaseError, MAX_WORLD_STATES};
 use layout::Walls;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -76,7 +76,8 @@ pub struct GenerateSpec {
     pub hazards: Option<usize>,
     /// The probability that the intended move happens.
     pub slip: f64,
-    /// Moving people: none until the world model has them.
+    /// People walking at random (`G ! person` joins the task), each from one of a few
+    /// free cells drawn uniformly.
     pub movers: usize,
 }
 
@@ -97,8 +98,10 @@ pub enum GenerateError {
     Slip(f64),
     #[error("hazards {asked}: this map has room for only {room} hazards that keep every free cell reachable")]
     Hazards { asked: usize, room: usize },
-    #[error("movers {0}: moving people are not in the world model yet; only 0 is accepted")]
-    Movers(usize),
+    #[error(
+        "movers {movers}: with them a {size}×{size} map has about {states} world states, more than the {MAX_WORLD_STATES} a world may have"
+    )]
+    Movers { movers: usize, size: usize, states: u64 },
     #[error("extra {asked}: only {room} more decorations fit without cutting off a cell reachable before")]
     Decorations { asked: usize, room: usize },
     #[error("symbol `{symbol}`: not in the case's legend (it has {known})")]
@@ -119,6 +122,9 @@ pub struct Generated {
     pub case: Case,
 }
 
+/// How many cells each generated person's start is drawn from.
+const MOVER_STARTS: usize = 3;
+
 /// The most targets, and their map symbols.
 const TARGET_SYMBOLS: [&str; 4] = ["1", "2", "3", "4"];
 
@@ -132,9 +138,6 @@ pub fn generate(spec: &GenerateSpec) -> Result<Generated, GenerateError> {
     }
     if !(spec.slip > 0.0 && spec.slip <= 1.0) {
         return Err(GenerateError::Slip(spec.slip));
-    }
-    if spec.movers > 0 {
-        return Err(GenerateError::Movers(spec.movers));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     rng.set_stream(spec.family as u64);
@@ -158,9 +161,18 @@ pub fn generate(spec: &GenerateSpec) -> Result<Generated, GenerateError> {
     }
     let moves = longest_tour(&walls, &blocked, &targets, order);
     let horizon = moves + moves.div_ceil(2) + 1;
+    let states = (0..spec.movers).fold((spec.size * spec.size) as u64, |n, _| n.saturating_mul(free.len() as u64));
+    if states > MAX_WORLD_STATES {
+        return Err(GenerateError::Movers { movers: spec.movers, size: spec.size, states });
+    }
+    // Drawn last, so that a world with people is the same world without them.
+    let open: Vec<usize> = free.iter().copied().filter(|c| !targets.contains(c) && !hazards.contains(c)).collect();
+    let movers: Vec<Vec<usize>> =
+        (0..spec.movers).map(|_| (0..MOVER_STARTS).map(|_| open[rng.random_range(0..open.len())]).collect()).collect();
 
     let name = format!("{}-{}-s{}", spec.family.name(), spec.size, spec.seed);
-    let text = write_case(spec, &walls, &targets, &hazards, order, horizon, &name);
+    let placed = Placed { walls: &walls, targets: &targets, hazards: &hazards, movers: &movers };
+    let text = write_case(spec, &placed, order, horizon, &name);
     let case = Case::parse(&text, &format!("<generated {name}>"), &name)?;
     Ok(Generated { name, text, case })
 }
@@ -300,34 +312,47 @@ fn formula(k: usize, order: Order) -> String {
     format!("G ! hazard & {visits}")
 }
 
-fn write_case(
-    spec: &GenerateSpec,
-    walls: &Walls,
-    targets: &[usize],
-    hazards: &[usize],
-    order: Order,
-    horizon: usize,
-    name: &str,
-) -> String {
+/// The task with people about: never share their cell.
+fn formula_with_people(k: usize, order: Order, movers: usize) -> String {
+    let task = formula(k, order);
+    if movers == 0 { task } else { format!("G ! person & {task}") }
+}
+
+/// What the generator placed on the map: targets, hazards, and each person's start cells.
+struct Placed<'a> {
+    walls: &'a Walls,
+    targets: &'a [usize],
+    hazards: &'a [usize],
+    movers: &'a [Vec<usize>],
+}
+
+fn write_case(spec: &GenerateSpec, placed: &Placed, order: Order, horizon: usize, name: &str) -> String {
+    let Placed { walls, targets, hazards, movers } = *placed;
     let (family, size, k) = (spec.family.name(), spec.size, targets.len());
     let mut text = String::new();
     let _ = writeln!(
         text,
-        "# Generated: learner generate {family} --size {size} --seed {} --targets {k} --order {} --hazards {} --slip {}",
+        "# Generated: learner generate {family} --size {size} --seed {} --targets {k} --order {} --hazards {} --slip {} --movers {}",
         spec.seed,
         order.name(),
         hazards.len(),
-        spec.slip
+        spec.slip,
+        movers.len()
     );
     let _ = writeln!(text, "# Every free cell that is not a hazard is reachable; T is the longest tour from any start");
     let _ = writeln!(text, "# plus half again (docs/formats.md, generated worlds).");
     let _ = writeln!(text, "name = \"{name}\"");
     let how = if order == Order::Ordered { "in order" } else { "in any order" };
+    let people = match movers.len() {
+        0 => String::new(),
+        1 => " or the person walking at random".into(),
+        m => format!(" or any of the {m} people walking at random"),
+    };
     let _ = writeln!(
         text,
-        "description = \"A generated {family} map, {size}×{size}: visit {k} targets {how}, never touching a hazard.\""
+        "description = \"A generated {family} map, {size}×{size}: visit {k} targets {how}, never touching a hazard{people}.\""
     );
-    let _ = writeln!(text, "formula = \"{}\"", formula(k, order));
+    let _ = writeln!(text, "formula = \"{}\"", formula_with_people(k, order, movers.len()));
     let _ = writeln!(text, "horizon = {horizon}");
     let _ = writeln!(text, "slip = {}", spec.slip);
     let _ = writeln!(text, "semantics = \"first-acceptance\"");
@@ -354,6 +379,11 @@ fn write_case(
         let _ = writeln!(text, "{symbol} = \"t{}\"", i + 1);
     }
     let _ = writeln!(text, "h = \"hazard\"");
+    for starts in movers {
+        let cells: Vec<String> = starts.iter().map(|&c| format!("[{}, {}]", c / size, c % size)).collect();
+        let _ = writeln!(text, "\n[[mover]]\nlabel = \"person\"\nstart = [{}]", cells.join(", "));
+        let _ = writeln!(text, "motion = \"random-walk\"\nstay = {}", crate::world::DEFAULT_STAY);
+    }
     text
 }
 
@@ -406,11 +436,33 @@ mod tests {
         assert!(refused(GenerateSpec { targets: Some(5), ..spec.clone() }).starts_with("targets 5"));
         assert!(refused(GenerateSpec { slip: 0.0, ..spec.clone() }).starts_with("slip 0"));
         assert!(refused(GenerateSpec { slip: f64::NAN, ..spec.clone() }).starts_with("slip NaN"));
-        assert!(refused(GenerateSpec { movers: 2, ..spec.clone() }).starts_with("movers 2"));
+        let e = refused(GenerateSpec { size: 50, movers: 2, ..spec.clone() });
+        assert!(e.starts_with("movers 2: with them a 50×50 map has about"), "{e}");
         // A maze's corridors are mostly cut cells: far fewer hazards fit than cells.
         assert!(
             refused(GenerateSpec { hazards: Some(100), ..spec }).starts_with("hazards 100: this map has room for only")
         );
+    }
+
+    #[test]
+    fn people_join_the_same_world_and_its_task() {
+        let spec = GenerateSpec::new(Family::Rooms, 10, 4);
+        let (alone, with) = (generate(&spec).unwrap(), generate(&GenerateSpec { movers: 2, ..spec }).unwrap());
+        let map = |g: &Generated| g.text.split("map = ").nth(1).unwrap().split("[legend]").next().unwrap().to_string();
+        assert_eq!(map(&alone), map(&with), "the people are drawn after the map");
+        assert_eq!(with.case.formula_text, format!("G ! person & {}", alone.case.formula_text));
+        let movers = with.case.world.movers();
+        assert_eq!(movers.len(), 2);
+        for mover in movers {
+            assert_eq!(mover.motion, crate::world::Motion::RandomWalk { stay: crate::world::DEFAULT_STAY });
+            assert!(mover.starts.iter().all(|&c| with.case.world.base_labels(c) == 0 && !with.case.world.is_wall(c)));
+        }
+        // Still a world where success is possible from some start, with the people about.
+        let product = Product::of_case(&with.case).unwrap();
+        let values =
+            judge(|| solver::optimum(&product, with.case.horizon, Semantics::FirstAcceptance, &mut |_| {}).unwrap());
+        let optimum = values.mean_over_valid();
+        assert!(optimum > 0.0 && optimum < 1.0, "{optimum}");
     }
 
     #[test]

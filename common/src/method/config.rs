@@ -241,11 +241,16 @@ impl RunConfig {
         self.training.validate()
     }
 
-    /// The product this run searches: the case's world at this slip, with its formula; refused
-    /// when the run's tables (a value per product state and time) would not fit in memory.
+    /// The product this run searches: the case's world at this slip, with its formula;
+    /// refused when the referee could not even find its optimum. Past the whole-table limit
+    /// (movers) the search keeps its statistics in a hash map and the referee samples.
     pub fn product(&self, case: &crate::world::Case) -> Result<Product, ProductBuildError> {
         let product = Product::new(case.world.clone().with_slip(self.slip), &case.formula)?;
-        crate::solver::check_table(&product, self.horizon)?;
+        if crate::solver::check_table(&product, self.horizon).is_err()
+            && product.states() > crate::solver::MAX_LAYERED_STATES
+        {
+            return Err(crate::solver::LayersTooLarge { states: product.states() }.into());
+        }
         Ok(product)
     }
 }
@@ -256,7 +261,7 @@ pub enum ProductBuildError {
     #[error(transparent)]
     Formula(#[from] TranslateError),
     #[error(transparent)]
-    TooLarge(#[from] crate::solver::TableTooLarge),
+    TooLarge(#[from] crate::solver::LayersTooLarge),
 }
 
 /// Named configurations.

@@ -227,7 +227,7 @@ impl<'a> EpisodeGenerator<'a> {
             seen_success: self.seen_success,
             ..Search::new(self.product, self.semantics, &self.config)
         };
-        let mut state = self.product.start(start);
+        let mut state = self.product.sample_start(start, &mut self.rng);
         let mut steps = Vec::new();
         let mut t = 0;
         let success = loop {

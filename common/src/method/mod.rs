@@ -6,9 +6,11 @@
 //! - [`training`]: smart starts, the replay buffer and training, the stopping rule.
 //! - [`policy`]: policy extraction (Eq. 4.2) and its exact and sampled evaluation.
 //! - [`predictor`]: the network's answers about states, once per context where it can.
+//! - [`node_index`]: node key → slot, dense or (past a size) a hash map.
 
 pub mod config;
 pub mod episode;
+pub mod node_index;
 pub mod policy;
 pub mod predictor;
 pub mod search;

@@ -22,13 +22,28 @@ use rustc_hash::FxHashMap as HashMap;
 
 /// The chosen action (argmax N, or argmax Q) for every node the search visited. In time-aware tables a state
 /// seen with another time left answers for the times it was not seen with, nearest first.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct PolicyTable {
     time_slots: usize,
-    /// By node key (product-state index × time slots + slot), as the search tree's index:
-    /// the learner evaluates a table at every evaluation, and a dense row per state is
-    /// several times cheaper to build and to read than a hash map.
-    actions: Vec<Option<Action>>,
+    actions: TableRows,
+}
+
+/// Two tables are equal when they hold the same moves, however they keep them.
+impl PartialEq for PolicyTable {
+    fn eq(&self, other: &PolicyTable) -> bool {
+        self.time_slots == other.time_slots && self.filled_rows() == other.filled_rows()
+    }
+}
+
+/// A table's moves, a row of time slots per product state.
+#[derive(Clone, Debug)]
+enum TableRows {
+    /// By node key (product-state index × time slots + slot), as the search tree's dense
+    /// index: the learner evaluates a table at every evaluation, and a dense row per state
+    /// is several times cheaper to build and to read than a hash map.
+    Dense(Vec<Option<Action>>),
+    /// By product-state index, where the key space is past a dense array's (movers).
+    Sparse(HashMap<usize, Box<[Option<Action>]>>),
 }
 
 /// One product state's row of a saved policy table, readable without the code. A row per
@@ -41,6 +56,9 @@ pub struct PolicyRow {
     /// Unlock progress (0 when the world has no unlock rules).
     pub progress: u32,
     pub dfa: u32,
+    /// Each mover's `[row, col, waypoint index]` (absent where the world has none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub movers: Vec<[usize; 3]>,
     /// The move in each time slot, one letter each (`u`, `r`, `d`, `l`; `.` where the
     /// table has none), trailing dots dropped. Slot k is k moves left in time-aware tables,
     /// the last standing for "this many or more"; stationary tables have one slot.
@@ -92,13 +110,53 @@ impl PolicyTable {
         PolicyTable::new(product.states() * time_slots, time_slots, entries)
     }
 
-    /// A table over `key_space` node keys (product states × time slots).
+    /// A table over `key_space` node keys (product states × time slots): dense where a
+    /// search tree's index would be.
     fn new(key_space: usize, time_slots: usize, entries: impl IntoIterator<Item = (NodeKey, Action)>) -> PolicyTable {
-        let mut actions = vec![None; key_space];
-        for (key, action) in entries {
-            actions[key as usize] = Some(action);
-        }
+        Self::laid_out(key_space, time_slots, entries, key_space > solver::MAX_TABLE_ENTRIES)
+    }
+
+    /// The same, kept in a hash map by row if `sparse`, else in a dense array.
+    fn laid_out(
+        key_space: usize,
+        time_slots: usize,
+        entries: impl IntoIterator<Item = (NodeKey, Action)>,
+        sparse: bool,
+    ) -> PolicyTable {
+        let actions = if !sparse {
+            let mut actions = vec![None; key_space];
+            for (key, action) in entries {
+                actions[key as usize] = Some(action);
+            }
+            TableRows::Dense(actions)
+        } else {
+            let mut rows: HashMap<usize, Box<[Option<Action>]>> = HashMap::default();
+            for (key, action) in entries {
+                let (index, slot) = (key as usize / time_slots, key as usize % time_slots);
+                rows.entry(index).or_insert_with(|| vec![None; time_slots].into_boxed_slice())[slot] = Some(action);
+            }
+            TableRows::Sparse(rows)
+        };
         PolicyTable { time_slots, actions }
+    }
+
+    /// The moves of the product state with dense index `index`, a slot each.
+    fn row(&self, index: usize) -> Option<&[Option<Action>]> {
+        match &self.actions {
+            TableRows::Dense(actions) => actions.get(index * self.time_slots..(index + 1) * self.time_slots),
+            TableRows::Sparse(rows) => rows.get(&index).map(|r| &r[..]),
+        }
+    }
+
+    /// Every row with a move, by product-state index, in index order.
+    fn filled_rows(&self) -> Vec<(usize, &[Option<Action>])> {
+        let mut rows: Vec<(usize, &[Option<Action>])> = match &self.actions {
+            TableRows::Dense(actions) => actions.chunks(self.time_slots).enumerate().collect(),
+            TableRows::Sparse(rows) => rows.iter().map(|(&i, r)| (i, &r[..])).collect(),
+        };
+        rows.retain(|(_, slots)| slots.iter().any(Option::is_some));
+        rows.sort_unstable_by_key(|&(i, _)| i);
+        rows
     }
 
     /// The action for `state` with `remaining` moves left: the exact node's, else (time-aware)
@@ -107,7 +165,7 @@ impl PolicyTable {
         let key = node_key(product, state, remaining, self.time_slots) as usize;
         let slot = key % self.time_slots;
         // None for a state beyond the table (another product's), as for one never seen.
-        let row = self.actions.get(key - slot..key - slot + self.time_slots)?;
+        let row = self.row(key / self.time_slots)?;
         row[slot].or_else(|| {
             (1..self.time_slots)
                 .find_map(|d| row.get(slot + d).copied().flatten().or_else(|| row[slot.checked_sub(d)?]))
@@ -116,11 +174,11 @@ impl PolicyTable {
 
     /// How many nodes have an action (counted: only saving a run asks).
     pub fn len(&self) -> usize {
-        self.actions.iter().filter(|a| a.is_some()).count()
+        self.filled_rows().iter().map(|(_, slots)| slots.iter().filter(|a| a.is_some()).count()).sum()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.actions.iter().all(Option::is_none)
+        self.filled_rows().is_empty()
     }
 
     pub fn time_slots(&self) -> usize {
@@ -130,8 +188,7 @@ impl PolicyTable {
     /// The table as readable rows, a row per product state with a move, sorted.
     pub fn rows(&self, product: &Product) -> Vec<PolicyRow> {
         let world = product.world();
-        (self.actions.chunks(self.time_slots).enumerate())
-            .filter(|(_, slots)| slots.iter().any(Option::is_some))
+        (self.filled_rows().into_iter())
             .map(|(index, slots)| {
                 let state = product.state_at(index);
                 let position = world.position(world.cell_of(state.world));
@@ -141,6 +198,12 @@ impl PolicyTable {
                     col: position.col,
                     progress: world.progress_of(state.world),
                     dfa: state.dfa,
+                    movers: (world.mover_states(state.world))
+                        .map(|(cell, target)| {
+                            let p = world.position(cell);
+                            [p.row, p.col, target]
+                        })
+                        .collect(),
                     moves: moves.trim_end_matches('.').to_string(),
                 }
             })
@@ -160,16 +223,23 @@ impl PolicyTable {
             let cell = world
                 .cell_at(crate::world::Position { row: r.row, col: r.col })
                 .ok_or_else(|| at("row", format!("{},{} is not a cell of this case's map", r.row, r.col)))?;
-            if r.progress >= world.progress_states() {
-                return Err(at("progress", format!("{} (this world has {})", r.progress, world.progress_states())));
-            }
             if r.dfa as usize >= product.dfa().states() {
                 return Err(at("dfa", format!("{} (the automaton has {} states)", r.dfa, product.dfa().states())));
             }
             if r.moves.chars().count() > time_slots {
                 return Err(at("moves", format!("more letters than the table's {time_slots} time slots")));
             }
-            let state = ProductState { world: cell as u32 * world.progress_states() + r.progress, dfa: r.dfa };
+            if r.progress >= world.progress_states() {
+                return Err(at("progress", format!("{} (this world has {})", r.progress, world.progress_states())));
+            }
+            let movers = (r.movers.iter())
+                .map(|&[row, col, target]| {
+                    let cell = world.cell_at(crate::world::Position { row, col }).unwrap_or(usize::MAX);
+                    (cell, target)
+                })
+                .collect::<Vec<_>>();
+            let world_state = world.compose(cell, r.progress, &movers).map_err(|why| at("movers", why))?;
+            let state = ProductState { world: world_state, dfa: r.dfa };
             for (slot, letter) in r.moves.chars().enumerate() {
                 let action = letter_move(letter)
                     .map_err(|c| at("moves", format!("`{c}` at {slot}: expected u, r, d, l or .")))?;
@@ -452,7 +522,7 @@ pub fn rollout<'a>(
     rng: &mut impl Rng,
 ) -> Result<Rollout, NetworkError> {
     let product = policy.product();
-    let mut state = product.start(start);
+    let mut state = product.sample_start(start, rng);
     let (mut states, mut actions) = (vec![state], Vec::new());
     let success = loop {
         match product.status(state, semantics) {
@@ -488,6 +558,16 @@ mod tests {
         let p = corridor();
         let state = p.start(0);
         let actions = [(node_key(&p, state, 2, 10), Action::Right), (node_key(&p, state, 7, 10), Action::Left)];
+        let sparse = PolicyTable::laid_out(p.states() * 10, 10, actions, true);
+        assert!(matches!(sparse.actions, TableRows::Sparse(_)));
+        for table in [PolicyTable::new(p.states() * 10, 10, actions), sparse] {
+            assert_eq!(table.get(&p, state, 2), Some(Action::Right));
+            assert_eq!(table.get(&p, state, 4), Some(Action::Right), "2 is nearer than 7");
+            assert_eq!(table.get(&p, state, 9), Some(Action::Left));
+            assert_eq!(table.get(&p, p.start(1), 2), None, "a state never seen");
+            assert_eq!((table.len(), table.rows(&p).len()), (2, 1));
+            assert_eq!(PolicyTable::from_rows(&p, 10, &table.rows(&p)), Ok(table), "dense or not, the same moves");
+        }
         let table = PolicyTable::new(p.states() * 10, 10, actions);
         assert_eq!(table.get(&p, state, 2), Some(Action::Right));
         assert_eq!(table.get(&p, state, 4), Some(Action::Right), "2 is nearer than 7");

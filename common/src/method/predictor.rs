@@ -3,7 +3,7 @@
 //!
 //! The paper's network reads one encoded state per answer. A network that answers every
 //! cell at once (the value-iteration network) is asked once per context — the automaton
-//! state and the unlock progress, all that differs between states on the same cell — and
+//! state, the unlock progress and the movers, all that differs between states on the same cell — and
 //! its answers for the whole map are kept: on a 50×50 map a search that expands a
 //! hundred thousand leaves then costs a handful of forward passes, and no leaf is encoded.
 
@@ -24,7 +24,8 @@ pub struct Predictor<'a> {
     /// The horizon the network's time input is scaled by.
     horizon: usize,
     buffer: Vec<f32>,
-    /// Per (unlock progress, automaton state): the answer at every cell.
+    /// Per context (the world state with the robot on cell 0: unlock progress and movers)
+    /// and automaton state: the answer at every cell.
     maps: HashMap<(u32, u32), Vec<Prediction>>,
 }
 
@@ -49,7 +50,7 @@ impl<'a> Predictor<'a> {
             self.encoder.encode(self.product, state, (remaining, self.horizon), &mut self.buffer);
             return Ok(self.net.predict(&self.buffer, 1)?[0]);
         }
-        let key = (world.progress_of(state.world), state.dfa);
+        let key = (world.with_robot_on(state.world, 0), state.dfa);
         if !self.maps.contains_key(&key) {
             if self.maps.len() == MAX_CONTEXTS {
                 self.maps.clear();

@@ -12,6 +12,7 @@
 //! the empirical model and converges much faster in stochastic worlds.
 
 use super::config::{Backup, SearchConfig};
+use super::node_index::NodeIndex;
 use crate::network::{ACTIONS, NetworkError};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::Action;
@@ -68,8 +69,8 @@ impl NodeStats {
 pub struct SearchTree {
     /// 1, or T in time-aware mode.
     time_slots: usize,
-    /// Node key → index into `nodes`, `u32::MAX` for none.
-    index: Vec<u32>,
+    /// Node key → index into `nodes`.
+    index: NodeIndex,
     nodes: Vec<NodeStats>,
     keys: Vec<u64>,
     /// Bellman backups only: per node and action, the successors seen and how often.
@@ -283,7 +284,7 @@ impl SearchTree {
         let time_slots = if time_aware { horizon.max(1) } else { 1 };
         SearchTree {
             time_slots,
-            index: vec![u32::MAX; product.states() * time_slots],
+            index: NodeIndex::new(product.states() * time_slots),
             nodes: Vec::new(),
             keys: Vec::new(),
             successors: Vec::new(),
@@ -405,7 +406,7 @@ impl SearchTree {
     /// Whether `deltas` fit this tree: keys inside the product, actions that exist, finite
     /// priors and values. [`SearchTree::merge`] refuses what this refuses.
     pub fn check(&self, deltas: &[NodeDelta]) -> Result<(), MergeError> {
-        let nodes = self.index.len();
+        let nodes = self.index.key_space();
         let in_range =
             |key: NodeKey| if (key as usize) < nodes { Ok(()) } else { Err(MergeError::KeyOutOfRange { key, nodes }) };
         for d in deltas {
@@ -517,24 +518,22 @@ impl SearchTree {
 
     /// How many node keys there can be: product states × time slots.
     pub fn key_space(&self) -> usize {
-        self.index.len()
+        self.index.key_space()
     }
 
     #[inline]
     pub fn get(&self, key: NodeKey) -> Option<&NodeStats> {
-        let i = *self.index.get(key as usize)?;
-        (i != u32::MAX).then(|| &self.nodes[i as usize])
+        self.index.get(key).map(|i| &self.nodes[i])
     }
 
     #[inline]
     fn slot(&self, key: NodeKey) -> Option<usize> {
-        let i = self.index[key as usize];
-        (i != u32::MAX).then_some(i as usize)
+        self.index.get(key)
     }
 
     fn insert(&mut self, key: NodeKey, prior: [f32; ACTIONS], leaf_value: f32) -> usize {
         let i = self.nodes.len();
-        self.index[key as usize] = i as u32;
+        self.index.set(key, i);
         self.nodes.push(NodeStats { prior, ..NodeStats::default() });
         self.keys.push(key);
         self.successors.push(Default::default());
@@ -965,6 +964,32 @@ mod tests {
         tree.sweep(1.0, 0.0, 1);
         assert_eq!(tree.nodes[root].q(1), 0.0);
         assert_eq!(tree.values[root], 0.0);
+    }
+
+    /// A tree whose index is a hash map (worlds past the dense limit) searches exactly as
+    /// one with a dense index: the same visits, values and moves, node for node.
+    #[test]
+    fn a_sparse_index_searches_as_a_dense_one() {
+        let p = corridor();
+        for time_aware in [false, true] {
+            let mut trees = [SearchTree::new(&p, 10, time_aware), SearchTree::new(&p, 10, time_aware)];
+            trees[1].index = NodeIndex::sparse(trees[0].key_space());
+            assert!(matches!(trees[0].index, NodeIndex::Dense(_)));
+            let policies: Vec<_> = trees
+                .iter_mut()
+                .map(|tree| {
+                    let config = SearchConfig::default();
+                    let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
+                    let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+                    search.policy(tree, p.start(1), 6, 60, &mut UniformLeaf(0.2), &mut rng).unwrap()
+                })
+                .collect();
+            assert_eq!(policies[0], policies[1]);
+            assert_eq!(trees[0].snapshot(), trees[1].snapshot(), "time-aware: {time_aware}");
+            assert!(trees[1].len() > 1, "the search grew the tree");
+            let out_of_range = trees[1].key_space() as NodeKey;
+            assert!(trees[1].get(out_of_range).is_none() && trees[0].get(out_of_range).is_none());
+        }
     }
 
     /// Two trees searched apart, merged through their deltas, hold what one tree would

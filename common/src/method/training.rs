@@ -12,7 +12,7 @@
 
 use super::config::TrainingConfig;
 use super::episode::{Episode, EpisodeGenerator, Sample};
-use super::policy::{ExtractedPolicy, PolicyTable, Rollout, evaluate_exact, rollout};
+use super::policy::{ExtractedPolicy, PolicyTable, Rollout, evaluate_exact, evaluate_sampled, rollout};
 use super::search::SearchTree;
 use crate::encoding::Encoder;
 use crate::network::{Example, NetworkError, PolicyValueNet};
@@ -171,11 +171,42 @@ pub struct TrainingOutcome {
     pub seconds_training: f64,
     pub seconds_evaluation: f64,
     pub stop_reason: StopReason,
-    /// Exact success of the extracted policy at the training horizon, over valid starts.
+    /// Exact success of the extracted policy at the training horizon, over valid starts
+    /// (sampled where it cannot be exact: see `scoring`).
     pub success_exact: f64,
+    #[serde(default)]
+    pub scoring: Scoring,
     pub optimum: f64,
     pub valid_starts: Vec<CellIndex>,
 }
+
+/// How the referee scored the extracted policy.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "by")]
+pub enum Scoring {
+    /// By the solver's policy evaluation, without sampling noise.
+    #[default]
+    Exact,
+    /// Where the evaluation's table does not fit (movers): the fraction of `runs` sampled
+    /// runs from uniformly random valid starts, with its 95% Wilson interval.
+    Sampled { runs: usize, low: f64, high: f64 },
+}
+
+impl Scoring {
+    /// How a score of `success` was found, for a report line: "exact", or the sample and
+    /// its interval.
+    pub fn describe(&self) -> String {
+        match self {
+            Scoring::Exact => "exact".into(),
+            Scoring::Sampled { runs, low, high } => {
+                format!("over {runs} sampled runs (95% CI {:.1}–{:.1}%)", 100.0 * low, 100.0 * high)
+            }
+        }
+    }
+}
+
+/// Sampled runs behind a [`Scoring::Sampled`] score (the issue on movers asks for 2000).
+pub const REFEREE_SAMPLED_RUNS: usize = 2000;
 
 /// The counters and generators of a [`Learning`] that a checkpoint keeps.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -185,6 +216,9 @@ pub struct LearningState {
     pub search_steps: u64,
     pub training_steps: u64,
     pub success_exact: f64,
+    /// How `success_exact` was found: exactly, or by sampled runs where that cannot be.
+    #[serde(default)]
+    pub scoring: Scoring,
     /// Per candidate start, whether its last episode succeeded.
     pub solved: Vec<bool>,
     /// Episodes at the last evaluation.
@@ -248,6 +282,8 @@ pub struct Learning {
     valid: Vec<CellIndex>,
     optimum: f64,
     deterministic: bool,
+    /// Whether the referee can score the policy exactly (its table fits); else it samples.
+    exact_fits: bool,
     /// Per candidate start, episodes handed out and not yet back (several actors at once).
     in_flight: Vec<u32>,
     /// The seed of the one-process trainer's search (see [`Learning::new`]).
@@ -280,7 +316,7 @@ impl Learning {
         let mut seeds = ChaCha8Rng::seed_from_u64(config.seed);
         let search_seed = seeds.random();
         let clock = Instant::now();
-        let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
+        let optimum = judge(|| solver::optimum(product, horizon, semantics, &mut |_| {}))?;
         let referee_seconds = clock.elapsed().as_secs_f64();
         let starts = product.world().starts().to_vec();
         let valid = optimum.valid();
@@ -293,6 +329,7 @@ impl Learning {
             search_steps: 0,
             training_steps: 0,
             success_exact: 0.0,
+            scoring: Scoring::Exact,
             solved: vec![false; starts.len()],
             last_evaluation: 0,
             training_credit: 0.0,
@@ -313,6 +350,7 @@ impl Learning {
             referee_seconds,
             optimum: optimum.mean_over_valid(),
             deterministic: product.world().slip() >= 1.0,
+            exact_fits: solver::check_table(product, horizon).is_ok(),
             starts,
             valid,
             playback: None,
@@ -454,8 +492,19 @@ impl Learning {
         self.state.last_evaluation = self.state.episodes;
         let table = PolicyTable::from_tree(tree, self.config.search.extraction);
         let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
-        let values = judge(|| evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid))?;
-        self.state.success_exact = values.mean_over(&self.valid);
+        let values = if self.exact_fits {
+            let values = judge(|| evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid))?;
+            (self.state.success_exact, self.state.scoring) = (values.mean_over(&self.valid), Scoring::Exact);
+            Some(values)
+        } else {
+            let runs = REFEREE_SAMPLED_RUNS;
+            let rng = &mut self.playback_rng;
+            let success =
+                judge(|| evaluate_sampled(&mut policy, self.horizon, self.semantics, &self.valid, runs, rng))?;
+            let (low, high) = crate::confidence::wilson((success * runs as f64).round() as usize, runs, 1.96);
+            (self.state.success_exact, self.state.scoring) = (success, Scoring::Sampled { runs, low, high });
+            None
+        };
         // The exact evaluation asked the policy about every state a run can reach: this run
         // asks nothing new of the network.
         if !self.valid.is_empty() {
@@ -465,7 +514,8 @@ impl Learning {
         let seconds = clock.elapsed().as_secs_f64();
         self.state.seconds_evaluation += seconds;
         self.referee_seconds += seconds;
-        Ok(if self.deterministic && values.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9) {
+        let every_start_solved = values.is_some_and(|v| v.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9));
+        Ok(if self.deterministic && every_start_solved {
             Some(StopReason::Solved)
         } else if !self.deterministic && self.state.success_exact >= self.config.target_fraction * self.optimum {
             Some(StopReason::TargetReached)
@@ -615,6 +665,7 @@ pub fn train_from(
         seconds_evaluation: s.seconds_evaluation,
         stop_reason,
         success_exact: s.success_exact,
+        scoring: s.scoring,
         optimum: learning.optimum(),
         valid_starts: learning.valid_starts().to_vec(),
     };
@@ -656,5 +707,28 @@ mod tests {
         assert!(run.states.len() <= 10 && run.actions.len() + 1 == run.states.len());
         let last = *run.states.last().unwrap();
         assert_eq!(run.success, product.status(last, Semantics::FirstAcceptance) == Status::Succeeded);
+    }
+
+    /// Where the exact evaluation does not fit, the referee samples: its score and interval
+    /// agree with the exact score of the same policy, and the run says how it was scored.
+    #[test]
+    fn a_sampled_referee_agrees_with_the_exact_one() {
+        let text = "formula = \"F g & G ! person\"\nhorizon = 12\nslip = 0.8\nmap = \"\"\"\n. . . .\n. # . .\n. . . g\n\"\"\"\n\
+                    [legend]\ng = \"g\"\n\n[[mover]]\nlabel = \"person\"\nstart = [[2, 0], [0, 3]]\n";
+        let case = crate::world::Case::parse(text, "people.toml", "people").unwrap();
+        let product = Product::of_case(&case).unwrap();
+        let config = TrainingConfig { max_episodes: 30, ..Preset::Best.config(0.8) };
+        let (model, outcome) = train(&product, 12, Semantics::FirstAcceptance, &config, &mut |_| {}).unwrap();
+        assert_eq!(outcome.scoring, Scoring::Exact, "this table fits");
+        let mut learning = Learning::new(&product, 12, Semantics::FirstAcceptance, &config).unwrap();
+        learning.evaluate(&product, &model.tree).unwrap();
+        let exact = learning.state.success_exact;
+        assert!(exact > 0.2, "30 episodes learn something: {exact}");
+        learning.exact_fits = false;
+        learning.evaluate(&product, &model.tree).unwrap();
+        let Scoring::Sampled { runs, low, high } = learning.state.scoring else { panic!("sampled") };
+        assert_eq!(runs, REFEREE_SAMPLED_RUNS);
+        assert!(low <= exact && exact <= high, "exact {exact} in the sampled interval [{low}, {high}]");
+        assert!(low <= learning.state.success_exact && learning.state.success_exact <= high);
     }
 }

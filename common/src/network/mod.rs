@@ -102,6 +102,9 @@ pub enum NetworkError {
     Incompatible(String),
     #[error(transparent)]
     Io(#[from] std::io::Error),
+    /// The referee cannot even find the optimum (callers validate products first).
+    #[error(transparent)]
+    Unscorable(#[from] crate::solver::LayersTooLarge),
 }
 
 /// A network's variables, named, on the CPU, for inputs of one shape: what is saved,

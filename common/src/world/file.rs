@@ -20,7 +20,7 @@
 //! d = "d"
 //! ```
 
-use super::{CellSpec, Unlock, World};
+use super::{CellSpec, Motion, Mover, Unlock, World};
 use crate::letter::MAX_ATOMS;
 use crate::ltlf::{self, Formula};
 use crate::product::Semantics;
@@ -114,8 +114,33 @@ struct RawCase {
     #[serde(default)]
     unlock: Vec<Spanned<RawUnlock>>,
     #[serde(default)]
+    mover: Vec<Spanned<RawMover>>,
+    #[serde(default)]
     paper: PaperReference,
 }
+
+/// A `[[mover]]` entry: see docs/formats.md.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMover {
+    label: String,
+    /// A map symbol (its cells) or a list of [row, col] pairs.
+    start: toml::Value,
+    #[serde(default = "random_walk")]
+    motion: String,
+    stay: Option<f64>,
+    waypoints: Option<toml::Value>,
+    step: Option<f64>,
+}
+
+fn random_walk() -> String {
+    "random-walk".into()
+}
+
+/// A random walker's probability of standing still, unless the file says.
+pub const DEFAULT_STAY: f64 = 0.2;
+/// A patrol's probability of taking its path's next move, unless the file says.
+pub const DEFAULT_STEP: f64 = 0.9;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -314,6 +339,20 @@ impl Case {
             return Err(at.at(0, format!("{} labels; at most {MAX_ATOMS} are supported", labels.len())));
         }
 
+        // Movers' labels (placed on the map below).
+        let mover_labels: Vec<usize> = raw
+            .mover
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let name = &m.get_ref().label;
+                if !is_atom_name(name) {
+                    return Err(at.at(m.span().start, format!("mover[{i}].label: `{name}` is not a label name")));
+                }
+                Ok(label_id(name, &mut labels))
+            })
+            .collect::<Result<_, _>>()?;
+
         // Map.
         let map = raw.map.get_ref();
         let map_span = raw.map.span();
@@ -350,6 +389,7 @@ impl Case {
         }
         let cols = rows[0].len();
         let mut cells = Vec::with_capacity(rows.len() * cols);
+        let tokens: Vec<&str> = rows.iter().flatten().map(|&(_, token)| token).collect();
         for (r, row) in rows.iter().enumerate() {
             if row.len() != cols {
                 let offset = row.first().map_or_else(|| line_offset(map, first_row + r), |t| t.0);
@@ -437,7 +477,16 @@ impl Case {
             return Err(at.at(offset, format!("paper: horizon {bad} must be at least 1 and at most {MAX_HORIZON}")));
         }
 
-        let world = World::new(rows_count, cols, cells, labels, unlocks, slip, starts);
+        let mut movers = Vec::new();
+        for (i, (entry, &label)) in raw.mover.iter().zip(&mover_labels).enumerate() {
+            let here = |m: String| at.at(entry.span().start, format!("mover[{i}].{m}"));
+            movers.push(parse_mover(entry.get_ref(), label, &tokens, rows_count, cols).map_err(here)?);
+        }
+        let world = World::new(rows_count, cols, cells, labels, unlocks, slip, starts).with_movers(movers).map_err(
+            |(i, e)| {
+                at.at(raw.mover[i].span().start, format!("mover[{i}] (label `{}`): {e}", raw.mover[i].get_ref().label))
+            },
+        )?;
         Ok(Case {
             name: raw.name.unwrap_or_else(|| default_name.to_string()),
             description: raw.description,
@@ -482,31 +531,89 @@ fn parse_starts(
     match spec.get_ref() {
         toml::Value::String(s) if s == "free-unlabeled" => Ok(default_starts(cells)),
         toml::Value::Array(items) => {
-            let (mut starts, mut listed) = (Vec::new(), vec![false; cells.len()]);
-            for item in items {
-                let pair = item.as_array().filter(|p| p.len() == 2).ok_or_else(|| here(shape.into()))?;
-                let coordinate = |v: &toml::Value| v.as_integer().filter(|&x| x >= 0).map(|x| x as usize);
-                let (Some(r), Some(c)) = (coordinate(&pair[0]), coordinate(&pair[1])) else {
-                    return Err(here(shape.into()));
-                };
-                if r >= rows || c >= cols {
-                    return Err(here(format!("[{r}, {c}] is outside the {rows}×{cols} map")));
-                }
-                let cell = r * cols + c;
-                if cells[cell].wall {
-                    return Err(here(format!("[{r}, {c}] is a wall")));
-                }
-                if !std::mem::replace(&mut listed[cell], true) {
-                    starts.push(cell);
-                }
-            }
-            if starts.is_empty() {
-                return Err(here("the list is empty".into()));
+            let starts = cell_list(items, rows, cols, false).map_err(|m| here(m.unwrap_or_else(|| shape.into())))?;
+            if let Some(&wall) = starts.iter().find(|&&cell| cells[cell].wall) {
+                return Err(here(format!("[{}, {}] is a wall", wall / cols, wall % cols)));
             }
             Ok(starts)
         }
         _ => Err(here(shape.into())),
     }
+}
+
+/// The cells of a list of [row, col] pairs, each once, in the order given; `keep_repeats`
+/// keeps a cell listed twice (a patrol may pass one waypoint twice). The error is `None`
+/// where the list is not a list of pairs at all.
+fn cell_list(
+    items: &[toml::Value],
+    rows: usize,
+    cols: usize,
+    keep_repeats: bool,
+) -> Result<Vec<usize>, Option<String>> {
+    let (mut listed, mut seen) = (Vec::new(), vec![false; rows * cols]);
+    for item in items {
+        let pair = item.as_array().filter(|p| p.len() == 2).ok_or(None)?;
+        let coordinate = |v: &toml::Value| v.as_integer().filter(|&x| x >= 0).map(|x| x as usize);
+        let (Some(r), Some(c)) = (coordinate(&pair[0]), coordinate(&pair[1])) else {
+            return Err(None);
+        };
+        if r >= rows || c >= cols {
+            return Err(Some(format!("[{r}, {c}] is outside the {rows}×{cols} map")));
+        }
+        let cell = r * cols + c;
+        if !std::mem::replace(&mut seen[cell], true) || keep_repeats {
+            listed.push(cell);
+        }
+    }
+    if listed.is_empty() {
+        return Err(Some("the list is empty".into()));
+    }
+    Ok(listed)
+}
+
+/// A `[[mover]]` entry, its cells resolved on the map (`tokens`, row-major); walls and
+/// unreachable waypoints are the world's to refuse. The error starts with the field.
+fn parse_mover(raw: &RawMover, label: usize, tokens: &[&str], rows: usize, cols: usize) -> Result<Mover, String> {
+    let pairs = "a list of [row, col] pairs";
+    let starts = match &raw.start {
+        toml::Value::String(symbol) if symbol != "#" => {
+            let cells: Vec<usize> = (0..tokens.len()).filter(|&c| tokens[c] == symbol).collect();
+            if cells.is_empty() {
+                return Err(format!("start: no cell of the map shows `{symbol}`"));
+            }
+            cells
+        }
+        toml::Value::Array(items) => {
+            cell_list(items, rows, cols, false).map_err(|m| format!("start: {}", m.unwrap_or_else(|| pairs.into())))?
+        }
+        _ => return Err(format!("start: expected a map symbol other than `#`, or {pairs}")),
+    };
+    let misplaced = |key: &str, motion: &str| Err(format!("{key}: applies to motion = \"{motion}\" only"));
+    let motion = match raw.motion.as_str() {
+        "random-walk" => {
+            if raw.waypoints.is_some() {
+                return misplaced("waypoints", "patrol");
+            }
+            if raw.step.is_some() {
+                return misplaced("step", "patrol");
+            }
+            Motion::RandomWalk { stay: raw.stay.unwrap_or(DEFAULT_STAY) }
+        }
+        "patrol" => {
+            if raw.stay.is_some() {
+                return misplaced("stay", "random-walk");
+            }
+            let waypoints = match &raw.waypoints {
+                Some(toml::Value::Array(items)) => cell_list(items, rows, cols, true)
+                    .map_err(|m| format!("waypoints: {}", m.unwrap_or_else(|| pairs.into())))?,
+                Some(_) => return Err(format!("waypoints: expected {pairs}")),
+                None => return Err("waypoints: a patrol needs its waypoints, a list of [row, col] pairs".into()),
+            };
+            Motion::Patrol { waypoints, step: raw.step.unwrap_or(DEFAULT_STEP) }
+        }
+        other => return Err(format!("motion: unknown motion `{other}`: expected random-walk or patrol")),
+    };
+    Ok(Mover { label, starts, motion })
 }
 
 #[cfg(test)]
@@ -631,6 +738,97 @@ d = { labels = ["d"], trap = true }
         assert!(e.ends_with("legend: more than 64 distinct labels"), "{e}");
         let e = error(&format!("{GOOD}# {}\n", "x".repeat(MAX_CASE_BYTES)));
         assert!(e.ends_with(&format!("the file is longer than {MAX_CASE_BYTES} bytes")), "{e}");
+    }
+
+    /// `GOOD` with a person walking from `P` (the cell right of `a`) under `mover`'s keys.
+    fn with_mover(keys: &str) -> String {
+        format!(
+            "{}\n[[mover]]\nlabel = \"person\"\n{keys}\n",
+            GOOD.replace(". a .", ". a P").replace("a = \"a\"", "a = \"a\"\nP = []")
+        )
+    }
+
+    #[test]
+    fn movers_parse_from_a_symbol_or_a_list() {
+        let case = Case::parse(&with_mover("start = \"P\""), "w.toml", "w").unwrap();
+        let world = &case.world;
+        assert_eq!(world.movers().len(), 1);
+        assert_eq!(world.movers()[0].starts, vec![2]);
+        assert_eq!(world.movers()[0].motion, Motion::RandomWalk { stay: DEFAULT_STAY });
+        assert_eq!(world.states(), 6 * 5, "the robot's 6 cells × the walker's 5 free cells");
+        let patrol = "start = [[0, 0]]\nmotion = \"patrol\"\nwaypoints = [[1, 2], [0, 0]]";
+        let case = Case::parse(&with_mover(patrol), "w.toml", "w").unwrap();
+        assert_eq!(case.world.movers()[0].motion, Motion::Patrol { waypoints: vec![5, 0], step: DEFAULT_STEP });
+        assert_eq!(case.world.states(), 6 * 5 * 2, "cell and waypoint");
+    }
+
+    #[test]
+    fn bad_movers_are_refused_by_name_and_place() {
+        let refused = |keys: &str| error(&with_mover(keys));
+        assert_eq!(
+            refused("start = [[1, 1]]"),
+            "w.toml:13:1: mover[0] (label `person`): starts at [1, 1], which is a wall"
+        );
+        assert_eq!(refused("start = \"Q\""), "w.toml:13:1: mover[0].start: no cell of the map shows `Q`");
+        assert_eq!(
+            refused("start = \"#\""),
+            "w.toml:13:1: mover[0].start: expected a map symbol other than `#`, or a list of [row, col] pairs"
+        );
+        assert_eq!(refused("start = [[5, 0]]"), "w.toml:13:1: mover[0].start: [5, 0] is outside the 2×3 map");
+        assert_eq!(
+            refused("start = \"P\"\nstay = 1.5"),
+            "w.toml:13:1: mover[0] (label `person`): stay = 1.5 is not a probability in [0, 1]"
+        );
+        assert_eq!(
+            refused("start = \"P\"\nmotion = \"patrol\"\nwaypoints = [[0, 0]]\nstep = -0.1"),
+            "w.toml:13:1: mover[0] (label `person`): step = -0.1 is not a probability in [0, 1]"
+        );
+        assert_eq!(
+            refused("start = \"P\"\nmotion = \"dance\""),
+            "w.toml:13:1: mover[0].motion: unknown motion `dance`: expected random-walk or patrol"
+        );
+        assert_eq!(
+            refused("start = \"P\"\nmotion = \"patrol\""),
+            "w.toml:13:1: mover[0].waypoints: a patrol needs its waypoints, a list of [row, col] pairs"
+        );
+        assert_eq!(
+            refused("start = \"P\"\nstep = 0.5"),
+            "w.toml:13:1: mover[0].step: applies to motion = \"patrol\" only"
+        );
+        assert_eq!(
+            refused("start = \"P\"\nmotion = \"patrol\"\nwaypoints = [[1, 1]]"),
+            "w.toml:13:1: mover[0] (label `person`): waypoint [1, 1] is a wall"
+        );
+        assert!(refused("start = \"P\"\nspeed = 2").contains("unknown field `speed`"));
+        let capital = with_mover("start = \"P\"").replace("label = \"person\"", "label = \"Person\"");
+        assert_eq!(error(&capital), "w.toml:13:1: mover[0].label: `Person` is not a label name");
+    }
+
+    #[test]
+    fn a_patrol_that_cannot_reach_a_waypoint_is_refused() {
+        // The right column is cut off by walls.
+        let text = "formula = \"F a\"\nhorizon = 5\nslip = 1\nmap = \"\"\"\na # .\n. # .\n\"\"\"\n[legend]\na = \"a\"\n\n\
+                    [[mover]]\nlabel = \"guard\"\nstart = [[1, 0]]\nmotion = \"patrol\"\nwaypoints = [[0, 0], [0, 2]]\n";
+        assert_eq!(
+            error(text),
+            "w.toml:11:1: mover[0] (label `guard`): cannot reach waypoint [0, 2] from [0, 0]: walls cut it off"
+        );
+    }
+
+    #[test]
+    fn movers_that_make_too_many_states_are_refused() {
+        let row = format!("{}\n", ". ".repeat(200));
+        let text = format!(
+            "formula = \"F a\"\nhorizon = 5\nslip = 1\nmap = \"\"\"\na {}{}\"\"\"\n[legend]\na = \"a\"\n\n\
+             [[mover]]\nlabel = \"p\"\nstart = \".\"\n\n[[mover]]\nlabel = \"q\"\nstart = \".\"\n",
+            &row[2..],
+            row.repeat(199)
+        );
+        let e = error(&text);
+        assert!(
+            e.contains("mover[0] (label `p`): with it the world has 1600000000 states, more than the 16777216"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -7,24 +7,29 @@
 //!
 //! A world state is a cell plus the progress of every [`Unlock`] rule, such as the craft
 //! world's bridge: water counts as bridge once wood and iron have been visited, in either
-//! order, followed by the factory — from that moment on, never retroactively.
+//! order, followed by the factory — from that moment on, never retroactively — plus the
+//! state of every [`Mover`] (a person walking at random, a guard on patrol), whose label
+//! holds wherever it stands.
 //!
 //! [`World::transition`] is the ground-truth model and is for the exact solver and
 //! evaluation only; learning code sees the world through [`World::sample`].
 
 mod file;
+mod mover;
 
 pub use file::{
-    Case, CaseError, MAX_CASE_BYTES, MAX_HORIZON, MAX_MAP_CELLS, MAX_PROGRESS_STATES, MAX_WORLD_STATES, PaperReference,
-    horizon_in_range,
+    Case, CaseError, DEFAULT_STAY, DEFAULT_STEP, MAX_CASE_BYTES, MAX_HORIZON, MAX_MAP_CELLS, MAX_PROGRESS_STATES,
+    MAX_WORLD_STATES, PaperReference, horizon_in_range,
 };
+pub use mover::{Motion, Mover, MoverError};
 
 use rand::Rng;
 use std::fmt;
 
 /// Index of a cell, row-major.
 pub type CellIndex = usize;
-/// Dense index of a world state: `cell * progress_states + progress`.
+/// Dense index of a world state: `movers * cells * progress_states + cell * progress_states +
+/// progress`, where `movers` packs every mover's state (see [`World::mover_states`]).
 pub type WorldState = u32;
 
 /// A grid position, row 0 at the top.
@@ -134,6 +139,12 @@ pub struct World {
     slip: f64,
     starts: Vec<CellIndex>,
     progress_states: u32,
+    movers: Vec<Mover>,
+    /// Per mover, a patrol's steps to each waypoint from every cell (empty for a random walk).
+    mover_distances: Vec<Vec<Vec<u32>>>,
+    /// The cells a mover may stand on (not walls), and each cell's index among them.
+    free: Vec<CellIndex>,
+    free_index: Vec<u32>,
 }
 
 /// One cell's description for [`World::new`].
@@ -157,12 +168,112 @@ impl World {
         starts: Vec<CellIndex>,
     ) -> World {
         assert_eq!(cells.len(), rows * cols, "one CellSpec per cell");
-        let cells = cells
+        let cells: Vec<Cell> = cells
             .into_iter()
             .map(|c| Cell { wall: c.wall, trap: c.trap, labels: c.labels.iter().fold(0, |m, &l| m | 1 << l) })
             .collect();
         let progress_states = unlocks.iter().map(|u| u.built() + 1).product();
-        World { rows, cols, cells, labels, unlocks, slip, starts, progress_states }
+        let free: Vec<CellIndex> = (0..cells.len()).filter(|&c| !cells[c].wall).collect();
+        let mut free_index = vec![u32::MAX; cells.len()];
+        for (i, &c) in free.iter().enumerate() {
+            free_index[c] = i as u32;
+        }
+        World {
+            rows,
+            cols,
+            cells,
+            labels,
+            unlocks,
+            slip,
+            starts,
+            progress_states,
+            movers: Vec::new(),
+            mover_distances: Vec::new(),
+            free,
+            free_index,
+        }
+    }
+
+    /// The same world with `movers` walking it (their labels are ids into [`World::labels`]),
+    /// or the first mover (by index) that cannot, and why. Refuses a world whose states
+    /// would number more than [`MAX_WORLD_STATES`].
+    pub fn with_movers(mut self, movers: Vec<Mover>) -> Result<World, (usize, MoverError)> {
+        let mut states = self.base_states() as u64;
+        for (i, mover) in movers.iter().enumerate() {
+            let distances = mover::check(&self, mover).map_err(|e| (i, e))?;
+            self.mover_distances.push(distances);
+            states = states.saturating_mul((self.free.len() * mover.targets()) as u64);
+            if states > MAX_WORLD_STATES {
+                return Err((i, MoverError::TooManyStates { states, max: MAX_WORLD_STATES }));
+            }
+        }
+        self.movers = movers;
+        Ok(self)
+    }
+
+    pub fn movers(&self) -> &[Mover] {
+        &self.movers
+    }
+
+    /// States of the robot alone: cells × unlock progress values, the low part of a world state.
+    pub(crate) fn base_states(&self) -> u32 {
+        self.cells.len() as u32 * self.progress_states
+    }
+
+    /// Number of states mover `i` can be in (its cell among the free cells, its waypoint).
+    pub(crate) fn mover_radix(&self, i: usize) -> u32 {
+        (self.free.len() * self.movers[i].targets()) as u32
+    }
+
+    /// Each mover's (cell, waypoint index) in a state.
+    pub fn mover_states(&self, state: WorldState) -> impl Iterator<Item = (CellIndex, usize)> + '_ {
+        let mut rest = state / self.base_states();
+        self.movers.iter().enumerate().map(move |(i, m)| {
+            let radix = self.mover_radix(i);
+            let local = rest % radix;
+            rest /= radix;
+            let targets = m.targets() as u32;
+            (self.free[(local / targets) as usize], (local % targets) as usize)
+        })
+    }
+
+    /// The packed movers' part of a world state from each mover's (cell, waypoint index).
+    fn pack_movers(&self, movers: impl Iterator<Item = (CellIndex, usize)>) -> u32 {
+        let (mut code, mut scale) = (0, 1);
+        for (i, (cell, target)) in movers.enumerate() {
+            code += (self.free_index[cell] * self.movers[i].targets() as u32 + target as u32) * scale;
+            scale *= self.mover_radix(i);
+        }
+        code * self.base_states()
+    }
+
+    /// The world state of the robot on `cell` with unlock progress `progress` and each
+    /// mover at its (cell, waypoint index), or why there is none.
+    pub fn compose(&self, cell: CellIndex, progress: u32, movers: &[(CellIndex, usize)]) -> Result<WorldState, String> {
+        if progress >= self.progress_states {
+            return Err(format!("progress {progress}: this world has {}", self.progress_states));
+        }
+        if movers.len() != self.movers.len() {
+            return Err(format!("{} movers given; this world has {}", movers.len(), self.movers.len()));
+        }
+        for (i, &(at, target)) in movers.iter().enumerate() {
+            if at >= self.cells.len() {
+                return Err(format!("mover {i}: not a cell of this map"));
+            }
+            if self.cells[at].wall {
+                return Err(format!("mover {i}: {} is a wall", self.position(at)));
+            }
+            if target >= self.movers[i].targets() {
+                return Err(format!("mover {i}: waypoint {target} (it has {})", self.movers[i].targets()));
+            }
+        }
+        Ok(self.pack_movers(movers.iter().copied()) + self.state(cell, progress))
+    }
+
+    /// `state` with the robot on `cell` instead, progress and movers kept: what the robot
+    /// would read there now.
+    pub fn with_robot_on(&self, state: WorldState, cell: CellIndex) -> WorldState {
+        state - state % self.base_states() + self.state(cell, self.progress_of(state))
     }
 
     pub fn rows(&self) -> usize {
@@ -223,9 +334,9 @@ impl World {
         self.cells[cell].labels
     }
 
-    /// Number of world states: cells × unlock progress values.
+    /// Number of world states: cells × unlock progress values × every mover's states.
     pub fn states(&self) -> usize {
-        self.cells.len() * self.progress_states as usize
+        (0..self.movers.len()).fold(self.base_states() as usize, |n, i| n * self.mover_radix(i) as usize)
     }
 
     pub fn progress_states(&self) -> u32 {
@@ -233,7 +344,7 @@ impl World {
     }
 
     pub fn cell_of(&self, state: WorldState) -> CellIndex {
-        (state / self.progress_states) as CellIndex
+        (state % self.base_states() / self.progress_states) as CellIndex
     }
 
     pub fn progress_of(&self, state: WorldState) -> u32 {
@@ -260,7 +371,7 @@ impl World {
         cell as WorldState * self.progress_states + progress
     }
 
-    /// The state after entering `cell` with progress `progress` from before.
+    /// The robot's part of the state after entering `cell` with progress `progress` from before.
     fn enter(&self, cell: CellIndex, progress: u32) -> WorldState {
         let labels = self.cells[cell].labels;
         let mut encoded = 0;
@@ -272,19 +383,55 @@ impl World {
         self.state(cell, encoded)
     }
 
-    /// The state of a run that starts in `cell` (its labels already count as visited).
+    /// The state of a run that starts in `cell` (its labels already count as visited),
+    /// every mover on its first listed start: the only start where there are no movers or
+    /// each has one start; [`World::initial_states`] gives them all.
     pub fn initial_state(&self, cell: CellIndex) -> WorldState {
-        self.enter(cell, 0)
+        let movers = self.movers.iter().map(|m| (m.starts[0], m.first_target(m.starts[0])));
+        self.pack_movers(movers) + self.enter(cell, 0)
     }
 
-    /// The labels that hold in a state: the cell's own plus those its unlocks added.
+    /// The distribution of a run's first state when the robot starts in `cell`: every
+    /// combination of the movers' starts, equally likely.
+    pub fn initial_states(&self, cell: CellIndex) -> Vec<(WorldState, f64)> {
+        let robot = self.enter(cell, 0);
+        let mut states = vec![(Vec::new(), 1.0)];
+        for mover in &self.movers {
+            let p = 1.0 / mover.starts.len() as f64;
+            states = states
+                .into_iter()
+                .flat_map(|(cells, q): (Vec<(CellIndex, usize)>, f64)| {
+                    mover.starts.iter().map(move |&s| {
+                        let mut cells = cells.clone();
+                        cells.push((s, mover.first_target(s)));
+                        (cells, q * p)
+                    })
+                })
+                .collect();
+        }
+        states.into_iter().map(|(movers, p)| (self.pack_movers(movers.into_iter()) + robot, p)).collect()
+    }
+
+    /// Draws a run's first state when the robot starts in `cell` (movers on random starts).
+    pub fn sample_initial_state(&self, cell: CellIndex, rng: &mut impl Rng) -> WorldState {
+        let movers = self.movers.iter().map(|m| {
+            let start = m.starts[rng.random_range(0..m.starts.len())];
+            (start, m.first_target(start))
+        });
+        self.pack_movers(movers.collect::<Vec<_>>().into_iter()) + self.enter(cell, 0)
+    }
+
+    /// The labels that hold in a state: the cell's own, those its unlocks added, and the
+    /// labels of the movers on it.
     pub fn state_labels(&self, state: WorldState) -> u64 {
         let cell = self.cell_of(state);
         let progress = self.progress_of(state);
         let base = self.cells[cell].labels;
-        self.unlocks.iter().enumerate().fold(base, |labels, (i, u)| {
+        let unlocked = self.unlocks.iter().enumerate().fold(base, |labels, (i, u)| {
             if base >> u.on & 1 == 1 && self.unlocked(progress, i) { labels | 1 << u.label } else { labels }
-        })
+        });
+        (self.mover_states(state).zip(&self.movers))
+            .fold(unlocked, |labels, ((at, _), m)| if at == cell { labels | 1 << m.label } else { labels })
     }
 
     /// Where a move in `direction` from `cell` ends, ignoring slips: blocked moves stay.
@@ -300,9 +447,50 @@ impl World {
     }
 
     /// The exact distribution of the next state: for the solver and evaluation only.
-    /// At most three outcomes, merged where two directions end in the same cell.
+    /// The robot's at most three outcomes (merged where two directions end in the same
+    /// cell), times every mover's.
     pub fn transition(&self, state: WorldState, action: Action) -> Vec<(WorldState, f64)> {
         crate::referee::note_true_model_read();
+        let robot = self.robot_transition(state % self.base_states(), action);
+        if self.movers.is_empty() {
+            return robot;
+        }
+        let movers = self.mover_transition(state);
+        robot.iter().flat_map(|&(r, p)| movers.iter().map(move |&(m, q)| (m + r, p * q))).collect()
+    }
+
+    /// The distribution of the movers' part of the next state (see [`World::pack_movers`]).
+    pub fn mover_transition(&self, state: WorldState) -> Vec<(WorldState, f64)> {
+        let mut joint = vec![(0u32, 1.0)];
+        let (mut scale, mut step) = (self.base_states(), Vec::new());
+        for (i, (cell, target)) in self.mover_states(state).enumerate() {
+            let mover = &self.movers[i];
+            mover::outcomes(self, mover, &self.mover_distances[i], cell, target, &mut step);
+            let targets = mover.targets() as u32;
+            joint = joint
+                .iter()
+                .flat_map(|&(code, p)| {
+                    step.iter()
+                        .map(move |&((c, t), q)| (code + (self.free_index[c] * targets + t as u32) * scale, p * q))
+                })
+                .collect();
+            scale *= self.mover_radix(i);
+        }
+        joint
+    }
+
+    /// The distribution of mover `i`'s next state from `local` (its part of a world state,
+    /// in `0..mover_radix(i)`), for the solver's one-mover-at-a-time sums.
+    pub(crate) fn mover_step(&self, i: usize, local: u32) -> Vec<(u32, f64)> {
+        let (mover, targets) = (&self.movers[i], self.movers[i].targets() as u32);
+        let (cell, target) = (self.free[(local / targets) as usize], (local % targets) as usize);
+        let mut step = Vec::new();
+        mover::outcomes(self, mover, &self.mover_distances[i], cell, target, &mut step);
+        step.iter().map(|&((c, t), p)| (self.free_index[c] * targets + t as u32, p)).collect()
+    }
+
+    /// The robot's part of the next state's distribution, from the robot's part of a state.
+    pub(crate) fn robot_transition(&self, state: WorldState, action: Action) -> Vec<(WorldState, f64)> {
         let cell = self.cell_of(state);
         if self.cells[cell].trap {
             return vec![(state, 1.0)];
@@ -327,8 +515,9 @@ impl World {
     /// Samples the next state: the simulator learning code uses.
     pub fn sample(&self, state: WorldState, action: Action, rng: &mut impl Rng) -> WorldState {
         let cell = self.cell_of(state);
+        let movers = if self.movers.is_empty() { 0 } else { self.sample_movers(state, rng) };
         if self.cells[cell].trap {
-            return state;
+            return movers + state % self.base_states();
         }
         let u: f64 = rng.random();
         let direction = if u < self.slip {
@@ -337,7 +526,47 @@ impl World {
             let [left, right] = action.perpendicular();
             if u < self.slip + (1.0 - self.slip) / 2.0 { left } else { right }
         };
-        self.enter(self.target(cell, direction), self.progress_of(state))
+        movers + self.enter(self.target(cell, direction), self.progress_of(state))
+    }
+
+    /// Draws the movers' part of the next state.
+    fn sample_movers(&self, state: WorldState, rng: &mut impl Rng) -> WorldState {
+        let mut step = Vec::new();
+        let next: Vec<(CellIndex, usize)> = self
+            .mover_states(state)
+            .enumerate()
+            .map(|(i, (cell, target))| {
+                mover::outcomes(self, &self.movers[i], &self.mover_distances[i], cell, target, &mut step);
+                let mut u: f64 = rng.random();
+                for &(next, p) in &step {
+                    if u < p {
+                        return next;
+                    }
+                    u -= p;
+                }
+                step.last().expect("a mover always has an outcome").0
+            })
+            .collect();
+        self.pack_movers(next.into_iter())
+    }
+}
+
+impl mover::Grid for World {
+    fn cells(&self) -> usize {
+        self.cells.len()
+    }
+
+    fn is_wall(&self, cell: CellIndex) -> bool {
+        self.cells[cell].wall
+    }
+
+    fn target(&self, cell: CellIndex, direction: Action) -> CellIndex {
+        World::target(self, cell, direction)
+    }
+
+    fn position_text(&self, cell: CellIndex) -> String {
+        let p = self.position(cell);
+        format!("[{}, {}]", p.row, p.col)
     }
 }
 
@@ -400,6 +629,73 @@ mod tests {
         // Not retroactive: water visited before the bridge stayed plain water.
         let before = walk(&[0, 1, 3]);
         assert!(!bridge(before));
+    }
+
+    /// A 2×3 room, a walker starting on (0, 2) or (1, 2), and a guard patrolling the
+    /// left column from (0, 0).
+    fn room_with_people() -> World {
+        let cells = vec![CellSpec::default(); 6];
+        let world = World::new(2, 3, cells, vec!["person".into(), "guard".into()], vec![], 0.8, vec![0, 1]);
+        let walker = Mover { label: 0, starts: vec![2, 5], motion: Motion::RandomWalk { stay: 0.2 } };
+        let guard = Mover { label: 1, starts: vec![0], motion: Motion::Patrol { waypoints: vec![3, 0], step: 1.0 } };
+        world.with_movers(vec![walker, guard]).unwrap()
+    }
+
+    #[test]
+    fn movers_move_on_their_own_and_label_the_robots_cell() {
+        let w = room_with_people();
+        assert_eq!(w.states(), 6 * 6 * (6 * 2));
+        let starts = w.initial_states(1);
+        assert_eq!(starts.len(), 2, "the walker's two starts, equally likely");
+        assert!(starts.iter().all(|&(_, p)| p == 0.5));
+        let s = starts[0].0;
+        assert_eq!(w.cell_of(s), 1);
+        assert_eq!(w.mover_states(s).collect::<Vec<_>>(), vec![(2, 0), (0, 0)], "the guard walks to (1, 0) first");
+        assert_eq!(w.state_labels(s), 0, "nobody on the robot's cell");
+        assert_eq!(w.state_labels(w.with_robot_on(s, 2)), 1, "the walker's label on its cell");
+        assert_eq!(w.state_labels(w.with_robot_on(s, 0)), 2, "the guard's");
+        let next = w.transition(s, Action::Down);
+        assert!((next.iter().map(|x| x.1).sum::<f64>() - 1.0).abs() < 1e-12);
+        // The guard (step 1) goes down to its waypoint and turns back; the walker has
+        // three outcomes from a corner: stay (0.2 + two blocked moves 0.4), left, down.
+        for &(n, _) in &next {
+            assert_eq!(w.mover_states(n).nth(1), Some((3, 1)), "reached (1, 0): now walks to (0, 0)");
+        }
+        let walker: std::collections::BTreeMap<CellIndex, f64> =
+            next.iter().fold(Default::default(), |mut m, &(n, p)| {
+                *m.entry(w.mover_states(n).next().unwrap().0).or_default() += p;
+                m
+            });
+        assert_eq!(walker.len(), 3);
+        assert!(
+            (walker[&2] - 0.6).abs() < 1e-12 && (walker[&1] - 0.2).abs() < 1e-12 && (walker[&5] - 0.2).abs() < 1e-12
+        );
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let n = 40_000;
+        let mut counts = std::collections::HashMap::new();
+        for _ in 0..n {
+            *counts.entry(w.sample(s, Action::Down, &mut rng)).or_insert(0usize) += 1;
+        }
+        for &(state, p) in &next {
+            let seen = counts.get(&state).copied().unwrap_or(0) as f64 / n as f64;
+            assert!((seen - p).abs() < 0.01, "state {state}: sampled {seen}, exact {p}");
+        }
+    }
+
+    #[test]
+    fn a_swap_of_places_is_not_a_meeting() {
+        // Robot on (0, 1) moving left for sure; a walker on (0, 0) that always moves right
+        // would be a swap. Only where each ends counts: the letter after is the robot's cell's.
+        let cells = vec![CellSpec::default(); 2];
+        let world = World::new(1, 2, cells, vec!["person".into()], vec![], 1.0, vec![1]);
+        let walker = Mover { label: 0, starts: vec![0], motion: Motion::Patrol { waypoints: vec![1, 0], step: 1.0 } };
+        let w = world.with_movers(vec![walker]).unwrap();
+        let s = w.initial_state(1);
+        let next = w.transition(s, Action::Left);
+        assert_eq!(next.len(), 1);
+        let (n, _) = next[0];
+        assert_eq!((w.cell_of(n), w.mover_states(n).next().unwrap().0), (0, 1), "they swapped");
+        assert_eq!(w.state_labels(n), 0, "and never shared a cell");
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use crate::jobs::cases::load_case;
 use ltlzero::product::Product;
+use ltlzero::world::Motion;
 use std::path::PathBuf;
 
 pub fn run(paths: &[PathBuf]) -> anyhow::Result<()> {
@@ -25,6 +26,20 @@ pub fn run(paths: &[PathBuf]) -> anyhow::Result<()> {
             yes_no(dfa.rejecting_sink().is_some())
         );
         println!("  dynamics   intended move with p = {}", world.slip());
+        for mover in world.movers() {
+            let motion = match &mover.motion {
+                Motion::RandomWalk { stay } => format!("walks at random (stays with {stay})"),
+                Motion::Patrol { waypoints, step } => {
+                    format!("patrols {} waypoints (the path's next move with {step})", waypoints.len())
+                }
+            };
+            println!(
+                "  mover      `{}` {motion}, from {} start cells",
+                world.labels()[mover.label],
+                mover.starts.len()
+            );
+        }
+        println!("  states     {} world states, {} product states", world.states(), product.states());
         println!(
             "  horizon    T = {} states ({}), {} candidate starts",
             case.horizon,

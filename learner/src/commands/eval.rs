@@ -30,11 +30,20 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -
             r.ratio,
             r.valid_starts
         );
+        if r.scoring != ltlzero::method::training::Scoring::Exact {
+            println!(
+                "       the exact evaluation does not fit at T = {}: `exact` is {}",
+                r.horizon,
+                r.scoring.describe()
+            );
+        }
     }
     if alone {
         match crate::jobs::evaluate::network_alone(&run)? {
             Some(success) => println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success),
-            None => println!("the network alone: not scored (a peer's run, or too much work for the paper's network)"),
+            None => println!(
+                "the network alone: not scored (a peer's run, too much work for the paper's network, or a world past the exact evaluation)"
+            ),
         }
     }
     Ok(())

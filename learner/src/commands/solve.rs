@@ -89,8 +89,10 @@ fn report(case: &Case, request: &SolveRequest) -> anyhow::Result<CaseReport> {
     let results = horizons
         .into_iter()
         .map(|horizon| {
-            solver::check_table(&product, horizon).map_err(|e| anyhow::anyhow!("{}: {e}", case.name))?;
-            let starts = solver::solve(&product, horizon, semantics).start_values(&product);
+            let bar = crate::jobs::progress::bar(horizon as u64, "{bar:30} time layer {pos}/{len} {elapsed_precise}");
+            let starts = solver::optimum(&product, horizon, semantics, &mut |_| bar.inc(1))
+                .map_err(|e| anyhow::anyhow!("{}: {e}", case.name))?;
+            bar.finish_and_clear();
             Ok(HorizonReport {
                 horizon,
                 optimum: starts.mean_over_valid(),

@@ -2,7 +2,7 @@
 //! what it achieved.
 
 use crate::jobs::train::{TrainRequest, train_and_save};
-use crate::run_dir::{Summary, success_line};
+use crate::run_dir::{Summary, success_line_scored};
 
 pub fn run(request: &TrainRequest) -> anyhow::Result<()> {
     report(request, &train_and_save(request)?)
@@ -33,7 +33,8 @@ fn report(request: &TrainRequest, summary: &Summary) -> anyhow::Result<()> {
     if let Some(from) = &summary.started_from {
         println!("  the network started from that of {from}");
     }
-    println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
+    let (success, scoring) = (summary.success_exact, summary.scoring);
+    println!("  {}", success_line_scored(success, scoring, summary.success_sampled, summary.optimum, summary.ratio));
     if let Some(online) = summary.success_online {
         println!("  online mode (search at every step): {:.1}% over {online_runs} sampled runs", 100.0 * online);
     }

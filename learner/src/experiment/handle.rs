@@ -2,6 +2,7 @@
 //! shutdown) and the launch that opens the engine and starts the thread.
 
 use super::*;
+use ltlzero::method::node_index::reserved_entries;
 
 /// The request to end an experiment's loop, which also wakes it from waiting for messages.
 #[derive(Default)]
@@ -232,7 +233,7 @@ pub fn launch(dir: &Path, spec: SpecFile, options: LoopOptions) -> anyhow::Resul
     let (inbound_tx, inbound) = mpsc::channel(INBOUND_CAPACITY);
     let budget = InboundBudget::new(options.inbound_bytes);
     let mut engine = Engine::open(dir, spec, options)?;
-    let table_entries = engine.product.states().saturating_mul(engine.spec.config.horizon);
+    let table_entries = reserved_entries(engine.product.states().saturating_mul(engine.spec.config.horizon));
     let (weights_tx, weights_rx) = watch::channel(engine.weights()?);
     engine.weights_tx = Some(weights_tx);
     let status = Arc::new(StatusBoard::new(engine.status()));

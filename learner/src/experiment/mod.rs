@@ -764,6 +764,7 @@ impl Engine {
             seconds_evaluation: s.seconds_evaluation,
             stop_reason: StopReason::from_name(&self.reason).unwrap_or(StopReason::Stopped),
             success_exact: s.success_exact,
+            scoring: s.scoring,
             optimum: self.learning.optimum(),
             valid_starts: self.learning.valid_starts().to_vec(),
         };

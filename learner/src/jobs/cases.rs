@@ -26,3 +26,17 @@ pub fn case_paths(dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
 pub fn load_case_dir(dir: &Path) -> anyhow::Result<Vec<Case>> {
     case_paths(dir)?.iter().map(|p| load_case(p)).collect()
 }
+
+/// The paper's cases in a directory, loaded, by name: the files with a `[paper]` section
+/// (cases/ also holds worlds of our own, such as the office with people walking about).
+pub fn paper_cases(dir: &Path) -> anyhow::Result<Vec<(std::path::PathBuf, Case)>> {
+    let mut cases = Vec::new();
+    for path in case_paths(dir)? {
+        let case = load_case(&path)?;
+        if !case.paper.section.is_empty() {
+            cases.push((path, case));
+        }
+    }
+    anyhow::ensure!(!cases.is_empty(), "{}: none of the paper's cases (files with a [paper] section)", dir.display());
+    Ok(cases)
+}

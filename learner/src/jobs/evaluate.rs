@@ -14,6 +14,9 @@ use ltlzero::transfer::greedy_success;
 /// (`NETWORK_GREEDY_MAX_WORK`).
 pub fn network_alone(run: &LoadedRun) -> anyhow::Result<Option<f64>> {
     let SavedMethod::Ours { net, encoder, train_horizon, .. } = &run.method else { return Ok(None) };
+    if solver::check_table(&run.product, run.horizon).is_err() {
+        return Ok(None);
+    }
     let optimum = judge(|| solver::solve(&run.product, run.horizon, run.semantics).start_values(&run.product));
     Ok(greedy_success(&run.product, (net, encoder, *train_horizon), run.horizon, run.semantics, &optimum)?)
 }

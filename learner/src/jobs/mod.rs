@@ -7,4 +7,5 @@ pub mod cases;
 pub mod evaluate;
 pub mod peer;
 pub mod pretrain;
+pub mod progress;
 pub mod train;

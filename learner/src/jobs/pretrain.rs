@@ -10,14 +10,13 @@ use super::cases::{load_case, load_case_dir};
 use crate::cli::{PretrainArgs, preset_name};
 use crate::run_dir::{RunConfig, RunParts, Summary, write_json, write_run};
 use anyhow::{Context, ensure};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ltlzero::encoding::Encoder;
 use ltlzero::generate::{GenerateSpec, generate};
 use ltlzero::method::training::{StopReason, train_from};
 use ltlzero::transfer::fits;
 use ltlzero::world::Case;
 use serde::{Deserialize, Serialize};
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -148,12 +147,5 @@ pub fn pretrain(args: &PretrainArgs) -> anyhow::Result<(PathBuf, Summary, Pretra
 }
 
 fn progress(turns: usize) -> ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(turns as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} world {pos}/{len} {elapsed_precise} {msg}").expect("a valid template"),
-    );
-    bar
+    super::progress::bar(turns as u64, "{spinner} world {pos}/{len} {elapsed_precise} {msg}")
 }

@@ -7,13 +7,13 @@ use crate::cli::{TaskArgs, TrainArgs};
 use crate::experiment::{self, INITIAL_WEIGHTS, LoopOptions, SpecFile};
 use crate::run_dir::{RunConfig, RunParts, Summary, read_json, remove_present, write_json, write_run};
 use anyhow::{Context, ensure};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ltlzero::method::training::{EpisodeRecord, train_from};
 use ltlzero::transfer::TransferredNetwork;
 use ltlzero::transport::protocol::ExperimentState;
 use ltlzero::transport::shm::ShmServer;
 use ltlzero::world::Case;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -114,15 +114,7 @@ fn start_from(dir: &std::path::Path, case: &Case, config: &mut RunConfig) -> any
 }
 
 fn progress_bar(max_episodes: usize) -> ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(max_episodes as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} episode {pos}/{len} {elapsed_precise} {msg}")
-            .expect("a valid template"),
-    );
-    bar
+    super::progress::bar(max_episodes as u64, "{spinner} episode {pos}/{len} {elapsed_precise} {msg}")
 }
 
 /// Reports progress on the bar, or (without a terminal) as a log line every 5 s.

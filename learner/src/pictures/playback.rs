@@ -162,8 +162,19 @@ fn draw_frame<DB: DrawingBackend>(
     let path: Vec<(i32, i32)> =
         rollout.states[..=step].iter().map(|s| centre(world, world.cell_of(s.world), px)).collect();
     area.draw(&PathElement::new(path, RGBColor(31, 119, 180).mix(0.8).stroke_width(3)))?;
-    let (x, y) = centre(world, world.cell_of(state.world), px);
     let radius = (px / 4).max(2);
+    // Movers: a purple diamond each, with its label on cells big enough.
+    for ((cell, _), mover) in world.mover_states(state.world).zip(world.movers()) {
+        let (x, y) = centre(world, cell, px);
+        let r = radius + 1;
+        let diamond = vec![(x, y - r), (x + r, y), (x, y + r), (x - r, y)];
+        area.draw(&Polygon::new(diamond, RGBColor(148, 103, 189).filled()))?;
+        if px >= MIN_LABELLED_CELL {
+            let name = &world.labels()[mover.label];
+            area.draw(&Text::new(name.clone(), (x - px / 2 + 3, y + r), (FONT, 11).into_font()))?;
+        }
+    }
+    let (x, y) = centre(world, world.cell_of(state.world), px);
     area.draw(&Circle::new((x, y), radius, RGBColor(255, 127, 14).filled()))?;
     area.draw(&Circle::new((x, y), radius, BLACK.stroke_width(1)))?;
     Ok(())

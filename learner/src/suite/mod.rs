@@ -24,7 +24,7 @@ use crate::jobs::train::{TrainRequest, train_and_save};
 use crate::memory::PeakWatch;
 use crate::run_dir::{LoadedRun, SAMPLED_RUNS, write_json};
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use ltlzero::baseline::{BaselineConfig, Budget, Method, RunSettings};
 use ltlzero::world::Case;
 use rand::SeedableRng;
@@ -386,16 +386,7 @@ fn finish(
 /// A bar over the whole suite; hidden (and replaced by a line per cell played) without a
 /// terminal.
 fn suite_bar(tasks: usize) -> ProgressBar {
-    use std::io::IsTerminal;
-    let bar = ProgressBar::new(tasks as u64);
-    if !std::io::stderr().is_terminal() {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} cells {elapsed_precise} (eta {eta}) {msg}")
-            .expect("a valid template"),
-    );
-    bar
+    crate::jobs::progress::bar(tasks as u64, "{bar:30} {pos}/{len} cells {elapsed_precise} (eta {eta}) {msg}")
 }
 
 /// A finished cell (or another suite's finished piece), if its file is there and readable

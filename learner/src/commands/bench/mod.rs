@@ -5,7 +5,7 @@ mod scrape;
 pub mod service;
 
 use crate::cli::PresetArg;
-use crate::jobs::cases::{load_case, load_case_dir};
+use crate::jobs::cases::{load_case, paper_cases};
 use crate::stats::median;
 use ltlzero::dfa::Dfa;
 use ltlzero::encoding::{Encoder, EncodingShape, TaskEncoding};
@@ -33,7 +33,7 @@ fn time_us(repeat: usize, mut f: impl FnMut()) -> (f64, f64) {
 }
 
 pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {
-    let cases = load_case_dir(dir)?;
+    let cases: Vec<_> = paper_cases(dir)?.into_iter().map(|(_, case)| case).collect();
     println!("LTLf → minimal DFA, {repeat} runs each; times in µs (median / p90)");
     println!("{:<24} {:>6} {:>18} {:>22}", "case", "states", "all 2^AP letters", "world's letters+product");
     let mut medians = Vec::new();
@@ -65,7 +65,7 @@ pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {
 }
 
 pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<()> {
-    let cases = load_case_dir(dir)?;
+    let cases: Vec<_> = paper_cases(dir)?.into_iter().map(|(_, case)| case).collect();
     let config = SearchConfig::default();
     println!(
         "MCTS search steps per second, one core, uniform priors; {simulations} simulations × {repeat} runs per case"
@@ -207,7 +207,7 @@ pub fn train(
     }
     anyhow::ensure!(!trainers.is_empty(), "--actors: give at least one count");
     let preset = Preset::from(preset);
-    let cases = load_case_dir(dir)?;
+    let cases: Vec<_> = paper_cases(dir)?.into_iter().map(|(_, case)| case).collect();
     println!(
         "training from scratch, {} preset, p = {slip}, seeds 0..{seeds}, budget {max_seconds} s, RAYON_NUM_THREADS={}; \
          actors per run: {} (\"0-here\": the single-process trainer in this process; else a `learner train` process per run)",

@@ -206,9 +206,9 @@ pub fn run(args: &GeneralizeArgs) -> anyhow::Result<()> {
         fine_tunes.push(suite.fine_tune(&world.path, &world.case, None, start, scope.fine_tune_seconds)?);
     }
 
-    let paper_paths = match scope.paper_cases {
+    let paper_paths: Vec<std::path::PathBuf> = match scope.paper_cases {
         Some(names) => names.iter().map(|n| args.cases.join(format!("{n}.toml"))).collect(),
-        None => crate::jobs::cases::case_paths(&args.cases)?,
+        None => crate::jobs::cases::paper_cases(&args.cases)?.into_iter().map(|(path, _)| path).collect(),
     };
     let paper_dir = suite.pretrain_paper(&paper_paths)?;
     let record: crate::jobs::pretrain::Pretraining = crate::run_dir::read_json(&paper_dir, "pretrained.json")?;

@@ -109,8 +109,7 @@ pub fn run(args: &PaperArgs) -> anyhow::Result<()> {
         args.dqn_seconds
     );
     let mut cells = Vec::new();
-    for path in crate::jobs::cases::case_paths(&args.cases)? {
-        let case = crate::jobs::cases::load_case(&path)?;
+    for (path, case) in crate::jobs::cases::paper_cases(&args.cases)? {
         if args.quick && !QUICK_CASES.contains(&case.name.as_str()) {
             continue;
         }

@@ -9,6 +9,10 @@
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, CellIndex, World, WorldState};
 
+mod layered;
+
+pub use layered::{LayersTooLarge, MAX_LAYERED_STATES, optimum_by_layers};
+
 const NO_ACTION: u8 = u8::MAX;
 
 /// The most (product state, time) entries a solution, an evaluation or a run's tables may
@@ -87,6 +91,20 @@ impl Dynamics for World {
     }
 }
 
+/// The optimal success probability from every candidate start: from the whole table where
+/// it fits [`MAX_TABLE_ENTRIES`], else by two layers of values ([`optimum_by_layers`]).
+pub fn optimum(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    on_layer: &mut dyn FnMut(usize),
+) -> Result<StartValues, LayersTooLarge> {
+    match check_table(product, horizon) {
+        Ok(()) => Ok(solve(product, horizon, semantics).start_values(product)),
+        Err(_) => optimum_by_layers(product, horizon, semantics, on_layer),
+    }
+}
+
 /// The optimal success probabilities and a time-indexed optimal policy.
 pub fn solve(product: &Product, horizon: usize, semantics: Semantics) -> Solution {
     solve_on(product, product.world(), horizon, semantics)
@@ -123,7 +141,13 @@ pub fn evaluate_on(
     assert!(horizon >= 1, "a trajectory has at least one state");
     let mut memo = vec![f64::NAN; horizon * product.states()];
     let walk = Walk { product, dynamics, horizon, semantics };
-    let values = starts.iter().map(|&cell| (cell, walk.value(0, product.start(cell), policy, &mut memo))).collect();
+    let values = starts
+        .iter()
+        .map(|&cell| {
+            let firsts = product.starts_from(cell);
+            (cell, firsts.into_iter().map(|(state, p)| p * walk.value(0, state, policy, &mut memo)).sum())
+        })
+        .collect();
     StartValues { values }
 }
 
@@ -283,9 +307,8 @@ impl Solution {
 
     /// The success probability from every candidate start of the world.
     pub fn start_values(&self, product: &Product) -> StartValues {
-        let values =
-            product.world().starts().iter().map(|&cell| (cell, self.value(product, 0, product.start(cell)))).collect();
-        StartValues { values }
+        let value = |cell| product.starts_from(cell).into_iter().map(|(s, p)| p * self.value(product, 0, s)).sum();
+        StartValues { values: product.world().starts().iter().map(|&cell| (cell, value(cell))).collect() }
     }
 }
 
