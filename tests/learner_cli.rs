@@ -119,12 +119,14 @@ fn check_accepts_every_shipped_case() {
         .unwrap()
         .map(|e| e.unwrap().path().display().to_string())
         .collect();
-    assert_eq!(paths.len(), 18);
+    assert_eq!(paths.len(), 19, "the paper's 18 and the office world with people");
     let mut args = vec!["check"];
     args.extend(paths.iter().map(String::as_str));
     let out = learner(&args);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(String::from_utf8(out.stdout).unwrap().matches(": ok").count(), 18);
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(stdout.matches(": ok").count(), 19);
+    assert_eq!(stdout.matches("  mover      `person` walks at random").count(), 2, "{stdout}");
 }
 
 /// A generated world is a case file like any other: the same command prints the same text,

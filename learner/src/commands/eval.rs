@@ -39,9 +39,13 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -
         }
     }
     if alone {
-        match crate::jobs::evaluate::network_alone(&run)? {
-            Some(success) => println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success),
-            None => println!(
+        let sampled = crate::jobs::evaluate::network_alone_sampled(&run)?;
+        match (crate::jobs::evaluate::network_alone(&run)?, sampled) {
+            (Some(success), _) => println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success),
+            (None, Some((success, scoring))) => {
+                println!("the network alone at T = {}: {:.1}% {}", run.horizon, 100.0 * success, scoring.describe())
+            }
+            (None, None) => println!(
                 "the network alone: not scored (a peer's run, too much work for the paper's network, or a world past the exact evaluation)"
             ),
         }

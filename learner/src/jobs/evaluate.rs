@@ -3,6 +3,8 @@
 //! here is what only the learner's reports need: the network alone.
 
 use crate::run_dir::{LoadedRun, SavedMethod};
+use ltlzero::method::policy::{ExtractedPolicy, PolicyTable, evaluate_sampled};
+use ltlzero::method::training::{REFEREE_SAMPLED_RUNS, Scoring};
 use ltlzero::referee::judge;
 pub use ltlzero::saved_run::HorizonEvaluation;
 use ltlzero::solver;
@@ -19,4 +21,23 @@ pub fn network_alone(run: &LoadedRun) -> anyhow::Result<Option<f64>> {
     }
     let optimum = judge(|| solver::solve(&run.product, run.horizon, run.semantics).start_values(&run.product));
     Ok(greedy_success(&run.product, (net, encoder, *train_horizon), run.horizon, run.semantics, &optimum)?)
+}
+
+/// Where the exact evaluation does not fit (worlds with movers): the network alone (an
+/// empty table, so every move is the network's) over the referee's sampled runs from the
+/// valid starts, with its 95% interval. `None` for a peer's run or a world that fits, which
+/// [`network_alone`] scores exactly.
+pub fn network_alone_sampled(run: &LoadedRun) -> anyhow::Result<Option<(f64, Scoring)>> {
+    let SavedMethod::Ours { net, encoder, train_horizon, .. } = &run.method else { return Ok(None) };
+    if solver::check_table(&run.product, run.horizon).is_ok() {
+        return Ok(None);
+    }
+    let optimum = judge(|| solver::optimum(&run.product, run.horizon, run.semantics, &mut |_| {}))?;
+    let valid = optimum.valid();
+    let empty = PolicyTable::from_actions(&run.product, 1, std::iter::empty());
+    let mut policy = ExtractedPolicy::new(&empty, net, encoder, &run.product, *train_horizon);
+    let (runs, mut rng) = (REFEREE_SAMPLED_RUNS, run.evaluation_rng());
+    let success = evaluate_sampled(&mut policy, run.horizon, run.semantics, &valid, runs, &mut rng)?;
+    let (low, high) = ltlzero::confidence::wilson((success * runs as f64).round() as usize, runs, 1.96);
+    Ok(Some((success, Scoring::Sampled { runs, low, high })))
 }

@@ -67,7 +67,15 @@ impl BaselineRequest {
 /// the greedy policy's success on a terminal.
 pub fn train(case: &Case, config: &BaselineConfig, out: &Path, show_progress: bool) -> anyhow::Result<BaselineSummary> {
     let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
-    ltlzero::solver::check_table(&product, config.horizon)?;
+    ltlzero::solver::check_table(&product, config.horizon).map_err(|e| {
+        let note = if case.world.movers().is_empty() {
+            ""
+        } else {
+            "; the peers' runs are scored exactly, which worlds with movers this large are past \
+             (learner train scores them by sampled runs)"
+        };
+        anyhow::anyhow!("{}: {e}{note}", case.name)
+    })?;
     let bar = if show_progress && std::io::stderr().is_terminal() {
         let bar = ProgressBar::new_spinner();
         bar.set_style(ProgressStyle::with_template("{spinner} {elapsed_precise} {msg}").expect("a valid template"));
