@@ -15,9 +15,10 @@ use crate::confidence::wilson;
 use crate::encoding::{Encoder, EncodingShape, TaskEncoding};
 use crate::method::config::{RunConfig, TrainingConfig};
 use crate::method::policy::{
-    ExtractedPolicy, PolicyTable, TablePolicy, evaluate_exact, evaluate_online, network_greedy,
+    ExtractedPolicy, PolicyTable, TablePolicy, evaluate_exact, evaluate_online, evaluate_sampled, network_greedy,
 };
 use crate::method::search::SearchTree;
+use crate::method::training::REFEREE_SAMPLED_RUNS;
 use crate::network::{Architecture, NetworkError, PolicyValueNet};
 use crate::product::{Product, Semantics};
 use crate::referee::judge;
@@ -51,6 +52,10 @@ pub struct ZeroShot {
     /// would take too long (the paper's network on a big map).
     pub greedy_exact: Option<f64>,
     pub greedy_ratio: Option<f64>,
+    /// Where the exact evaluation does not fit (worlds with movers): the greedy policy over
+    /// the referee's 2000 sampled runs, with its 95% Wilson interval, in place of `greedy_exact`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub greedy_sampled: Option<(f64, (f64, f64))>,
     /// The run's saved policy (its table, the network where the table has no row), exactly;
     /// `None` where the table names states of another map or task.
     #[serde(default)]
@@ -86,7 +91,10 @@ impl TransferredNetwork {
         let bytes = trained.to_bytes().map_err(|e| RunError::at(dir, e))?;
         net.load_bytes(&bytes).map_err(|e| RunError::at(&dir.join("network.safetensors"), e))?;
         let horizon = horizon.unwrap_or(case.horizon);
-        solver::check_table(&product, horizon).map_err(|e| at_case(format!("horizon {horizon}: {e}")))?;
+        if product.states() > solver::MAX_LAYERED_STATES {
+            let too_large = solver::LayersTooLarge { states: product.states() };
+            return Err(at_case(format!("horizon {horizon}: {too_large}")));
+        }
         let same_task = run.case.formula == case.formula
             && (run.case.world.rows(), run.case.world.cols()) == (case.world.rows(), case.world.cols())
             && run.product.world().progress_states() == product.world().progress_states();
@@ -99,16 +107,23 @@ impl TransferredNetwork {
     /// Scores the network as the referee: greedy exactly, online over `online_runs` runs.
     pub fn score(&self, case: &str, online_runs: usize, seed: u64) -> Result<ZeroShot, NetworkError> {
         let (product, horizon, semantics) = (&self.product, self.horizon, self.semantics);
-        let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
+        let optimum = judge(|| solver::optimum(product, horizon, semantics, &mut |_| {}))?;
         let valid = optimum.valid();
         let best = optimum.mean_over_valid();
-        let greedy_exact = greedy_success(product, (&self.net, &self.encoder, horizon), horizon, semantics, &optimum)?;
+        let exact_fits = solver::check_table(product, horizon).is_ok();
+        let network = (&self.net, &self.encoder, horizon);
+        let (greedy_exact, greedy_sampled) = if exact_fits {
+            (greedy_success(product, network, horizon, semantics, &optimum)?, None)
+        } else {
+            let mut rng: rand_chacha::ChaCha8Rng = rand::SeedableRng::seed_from_u64(seed ^ 0x97ee);
+            (None, Some(greedy_sampled(product, network, horizon, semantics, &valid, &mut rng)?))
+        };
         let saved_policy_exact = match &self.saved_table {
-            Some(table) => {
+            Some(table) if exact_fits => {
                 let mut policy = ExtractedPolicy::new(table, &self.net, &self.encoder, product, horizon);
                 Some(judge(|| evaluate_exact(&mut policy, horizon, semantics, &valid))?.mean_over(&valid))
             }
-            None => None,
+            _ => None,
         };
         let ratio = |success: Option<f64>| success.map(|g| if best > 0.0 { g / best } else { 0.0 });
         let (online, online_interval) = if online_runs > 0 && !valid.is_empty() {
@@ -135,7 +150,8 @@ impl TransferredNetwork {
             horizon,
             optimum: best,
             greedy_exact,
-            greedy_ratio: ratio(greedy_exact),
+            greedy_ratio: ratio(greedy_exact.or(greedy_sampled.map(|(g, _)| g))),
+            greedy_sampled,
             saved_policy_exact,
             saved_policy_ratio: ratio(saved_policy_exact),
             online,
@@ -160,6 +176,25 @@ pub fn greedy_success(
     let valid = optimum.valid();
     let mut policy = TablePolicy::new(product, &table);
     Ok(Some(judge(|| evaluate_exact(&mut policy, horizon, semantics, &valid))?.mean_over(&valid)))
+}
+
+/// A network's greedy move in every state (an empty table: every move is the network's;
+/// its clock, if it reads one, runs from `train_horizon`) over the referee's
+/// [`REFEREE_SAMPLED_RUNS`] sampled runs from `valid` starts, with the 95% Wilson interval:
+/// what stands for [`greedy_success`] where the exact evaluation does not fit.
+pub fn greedy_sampled(
+    product: &Product,
+    (net, encoder, train_horizon): (&PolicyValueNet, &Encoder, usize),
+    horizon: usize,
+    semantics: Semantics,
+    valid: &[crate::world::CellIndex],
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Result<(f64, (f64, f64)), NetworkError> {
+    let empty = PolicyTable::from_actions(product, 1, std::iter::empty());
+    let mut policy = ExtractedPolicy::new(&empty, net, encoder, product, train_horizon);
+    let runs = REFEREE_SAMPLED_RUNS;
+    let success = evaluate_sampled(&mut policy, horizon, semantics, valid, runs, rng)?;
+    Ok((success, wilson((success * runs as f64).round() as usize, runs, 1.96)))
 }
 
 /// Whether a network trained on inputs of shape `trained` can read inputs of shape `new`,

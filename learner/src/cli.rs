@@ -38,6 +38,9 @@ pub enum Command {
     /// Backward induction over the product of the world and the formula's DFA, with the
     /// world's true probabilities. Prints, per horizon, the optimum averaged over the valid
     /// starts (those from which success is possible) — the ceiling for every learner.
+    /// Where a value per (state, time) would not fit (worlds with movers: the office with two
+    /// people has 2.3 million world states) it keeps two time layers instead, exact still,
+    /// over both cores, with a progress bar.
     ///
     /// Example: learner solve cases/office_world.toml --slip 0.8 --horizon 60,100,200
     Solve {
@@ -67,7 +70,10 @@ pub enum Command {
     /// 32nd with best). Training stops when the policy
     /// read off the search statistics succeeds from every valid start (deterministic
     /// worlds) or reaches --target of the exact optimum, or when a budget runs out. The
-    /// policy is then scored exactly and by 1000 sampled runs, beside the optimum.
+    /// policy is then scored exactly and by 1000 sampled runs, beside the optimum. Where the
+    /// exact evaluation's table does not fit (worlds with movers), the search keeps its
+    /// statistics in a hash map and the policy is scored by 2000 sampled runs with a 95%
+    /// interval, beside the exact optimum.
     ///
     /// The run directory holds config.json, case.toml, network.safetensors, policy.json,
     /// metrics.jsonl (one line per episode) and summary.json.

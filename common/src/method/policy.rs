@@ -649,6 +649,32 @@ mod tests {
         }
     }
 
+    /// The network alone scored by sampling (where the exact evaluation cannot be) agrees
+    /// with its exact score: on a generated world with a person walking at random, the
+    /// exact figure lies in the sampled one's 95% interval. The untrained plan reads the
+    /// person as a rejecting cell where it stands, and does better than nothing there.
+    #[test]
+    fn the_network_alone_sampled_agrees_with_its_exact_score_among_people() {
+        use crate::encoding::TaskEncoding;
+        use crate::generate::{Family, GenerateSpec, generate};
+        use crate::network::{Architecture, NetworkConfig};
+        use crate::transfer::greedy_sampled;
+        let generated = generate(&GenerateSpec { movers: 1, ..GenerateSpec::new(Family::Rooms, 8, 2) }).unwrap();
+        let case = &generated.case;
+        let product = Product::of_case(case).unwrap();
+        let encoder = Encoder::new(&product, false, TaskEncoding::Effects);
+        let config = NetworkConfig { architecture: Architecture::ValueIteration, ..NetworkConfig::default() };
+        let net = PolicyValueNet::new(encoder.shape(), &config, 0).unwrap();
+        let optimum = solver::solve(&product, case.horizon, case.semantics).start_values(&product);
+        let network = (&net, &encoder, case.horizon);
+        let exact = greedy_success(&product, network, case.horizon, case.semantics, &optimum).unwrap().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let (sampled, (low, high)) =
+            greedy_sampled(&product, network, case.horizon, case.semantics, &optimum.valid(), &mut rng).unwrap();
+        assert!(low <= exact && exact <= high, "exact {exact} in [{low}, {high}] (sampled {sampled})");
+        assert!(exact > 0.3 * optimum.mean_over_valid(), "{exact} of {}", optimum.mean_over_valid());
+    }
+
     /// Guards the plan's own policy on the effect planes: trained on the solver's moves
     /// and values, a learned readout (a bias per move, the moves' values mixed) took the
     /// network alone on this maze from 0.85 of the optimum to 0.61 in 800 steps.

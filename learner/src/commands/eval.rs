@@ -91,10 +91,19 @@ pub fn zero_shot(dir: &Path, case_path: &Path, flags: ZeroShotFlags) -> anyhow::
         score.slip,
         score.horizon
     );
-    match (score.greedy_exact, score.greedy_ratio) {
-        (Some(g), Some(r)) => println!(
+    match (score.greedy_exact, score.greedy_sampled, score.greedy_ratio) {
+        (Some(g), _, Some(r)) => println!(
             "  greedy (no search): {:.2}% exact; optimum {:.2}%; ratio {r:.3}",
             100.0 * g,
+            100.0 * score.optimum
+        ),
+        (None, Some((g, (low, high))), Some(r)) => println!(
+            "  greedy (no search): {:.1}% over {} sampled runs (95%: {:.1}–{:.1}%; the exact evaluation does not \
+             fit); optimum {:.2}% (exact); ratio {r:.3}",
+            100.0 * g,
+            ltlzero::method::training::REFEREE_SAMPLED_RUNS,
+            100.0 * low,
+            100.0 * high,
             100.0 * score.optimum
         ),
         _ => println!("  greedy: not scored (the paper's network on a map this big would take too long)"),

@@ -3,12 +3,11 @@
 //! here is what only the learner's reports need: the network alone.
 
 use crate::run_dir::{LoadedRun, SavedMethod};
-use ltlzero::method::policy::{ExtractedPolicy, PolicyTable, evaluate_sampled};
 use ltlzero::method::training::{REFEREE_SAMPLED_RUNS, Scoring};
 use ltlzero::referee::judge;
 pub use ltlzero::saved_run::HorizonEvaluation;
 use ltlzero::solver;
-use ltlzero::transfer::greedy_success;
+use ltlzero::transfer::{greedy_sampled, greedy_success};
 
 /// Exact success of the network of a run of ours alone (its greedy move with the time left,
 /// no search, no table) at the run's horizon, mean over the valid starts: what the network
@@ -33,11 +32,8 @@ pub fn network_alone_sampled(run: &LoadedRun) -> anyhow::Result<Option<(f64, Sco
         return Ok(None);
     }
     let optimum = judge(|| solver::optimum(&run.product, run.horizon, run.semantics, &mut |_| {}))?;
-    let valid = optimum.valid();
-    let empty = PolicyTable::from_actions(&run.product, 1, std::iter::empty());
-    let mut policy = ExtractedPolicy::new(&empty, net, encoder, &run.product, *train_horizon);
-    let (runs, mut rng) = (REFEREE_SAMPLED_RUNS, run.evaluation_rng());
-    let success = evaluate_sampled(&mut policy, run.horizon, run.semantics, &valid, runs, &mut rng)?;
-    let (low, high) = ltlzero::confidence::wilson((success * runs as f64).round() as usize, runs, 1.96);
-    Ok(Some((success, Scoring::Sampled { runs, low, high })))
+    let network = (net, encoder, *train_horizon);
+    let (success, (low, high)) =
+        greedy_sampled(&run.product, network, run.horizon, run.semantics, &optimum.valid(), &mut run.evaluation_rng())?;
+    Ok(Some((success, Scoring::Sampled { runs: REFEREE_SAMPLED_RUNS, low, high })))
 }

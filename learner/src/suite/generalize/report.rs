@@ -455,6 +455,7 @@ mod tests {
                 optimum,
                 greedy_exact: Some(greedy_ratio * optimum),
                 greedy_ratio: Some(greedy_ratio),
+                greedy_sampled: None,
                 saved_policy_exact: None,
                 saved_policy_ratio: None,
                 online: online.map(|r| r * optimum),
