@@ -210,7 +210,7 @@ impl LoadedRun {
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Result<HorizonEvaluation, RunError> {
         let failed = |e: &dyn std::fmt::Display| RunError { path: self.case.name.clone(), message: e.to_string() };
-        use crate::method::training::{REFEREE_SAMPLED_RUNS, Scoring};
+        use crate::method::training::{Scoring, referee_sampled};
         let optimum = judge(|| crate::solver::optimum(&self.product, horizon, self.semantics, &mut |_| {}))
             .map_err(|e| failed(&format!("horizon {horizon}: {e}")))?;
         let valid = optimum.valid();
@@ -222,11 +222,7 @@ impl LoadedRun {
                 judge(|| evaluate_exact(&mut *policy, horizon, self.semantics, &valid)).map_err(|e| failed(&e))?;
             (values.mean_over(&valid), Scoring::Exact)
         } else {
-            let n = REFEREE_SAMPLED_RUNS;
-            let success =
-                evaluate_sampled(&mut *policy, horizon, self.semantics, &valid, n, rng).map_err(|e| failed(&e))?;
-            let (low, high) = crate::confidence::wilson((success * n as f64).round() as usize, n, 1.96);
-            (success, Scoring::Sampled { runs: n, low, high })
+            referee_sampled(&mut *policy, horizon, self.semantics, &valid, rng).map_err(|e| failed(&e))?
         };
         let best = optimum.mean_over_valid();
         Ok(HorizonEvaluation {

@@ -15,10 +15,10 @@ use crate::confidence::wilson;
 use crate::encoding::{Encoder, EncodingShape, TaskEncoding};
 use crate::method::config::{RunConfig, TrainingConfig};
 use crate::method::policy::{
-    ExtractedPolicy, PolicyTable, TablePolicy, evaluate_exact, evaluate_online, evaluate_sampled, network_greedy,
+    ExtractedPolicy, PolicyTable, TablePolicy, evaluate_exact, evaluate_online, network_greedy,
 };
 use crate::method::search::SearchTree;
-use crate::method::training::REFEREE_SAMPLED_RUNS;
+use crate::method::training::{Scoring, referee_sampled};
 use crate::network::{Architecture, NetworkError, PolicyValueNet};
 use crate::product::{Product, Semantics};
 use crate::referee::judge;
@@ -116,7 +116,8 @@ impl TransferredNetwork {
             (greedy_success(product, network, horizon, semantics, &optimum)?, None)
         } else {
             let mut rng: rand_chacha::ChaCha8Rng = rand::SeedableRng::seed_from_u64(seed ^ 0x97ee);
-            (None, Some(greedy_sampled(product, network, horizon, semantics, &valid, &mut rng)?))
+            let (success, scoring) = greedy_sampled(product, network, horizon, semantics, &valid, &mut rng)?;
+            (None, scoring.interval().map(|interval| (success, interval)))
         };
         let saved_policy_exact = match &self.saved_table {
             Some(table) if exact_fits => {
@@ -180,7 +181,7 @@ pub fn greedy_success(
 
 /// A network's greedy move in every state (an empty table: every move is the network's;
 /// its clock, if it reads one, runs from `train_horizon`) over the referee's
-/// [`REFEREE_SAMPLED_RUNS`] sampled runs from `valid` starts, with the 95% Wilson interval:
+/// referee's sampled runs from `valid` starts ([`referee_sampled`]), with how it was scored:
 /// what stands for [`greedy_success`] where the exact evaluation does not fit.
 pub fn greedy_sampled(
     product: &Product,
@@ -189,12 +190,10 @@ pub fn greedy_sampled(
     semantics: Semantics,
     valid: &[crate::world::CellIndex],
     rng: &mut rand_chacha::ChaCha8Rng,
-) -> Result<(f64, (f64, f64)), NetworkError> {
+) -> Result<(f64, Scoring), NetworkError> {
     let empty = PolicyTable::from_actions(product, 1, std::iter::empty());
     let mut policy = ExtractedPolicy::new(&empty, net, encoder, product, train_horizon);
-    let runs = REFEREE_SAMPLED_RUNS;
-    let success = evaluate_sampled(&mut policy, horizon, semantics, valid, runs, rng)?;
-    Ok((success, wilson((success * runs as f64).round() as usize, runs, 1.96)))
+    referee_sampled(&mut policy, horizon, semantics, valid, rng)
 }
 
 /// Whether a network trained on inputs of shape `trained` can read inputs of shape `new`,

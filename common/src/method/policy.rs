@@ -669,8 +669,9 @@ mod tests {
         let network = (&net, &encoder, case.horizon);
         let exact = greedy_success(&product, network, case.horizon, case.semantics, &optimum).unwrap().unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-        let (sampled, (low, high)) =
+        let (sampled, scoring) =
             greedy_sampled(&product, network, case.horizon, case.semantics, &optimum.valid(), &mut rng).unwrap();
+        let (low, high) = scoring.interval().expect("a sampled score");
         assert!(low <= exact && exact <= high, "exact {exact} in [{low}, {high}] (sampled {sampled})");
         assert!(exact > 0.3 * optimum.mean_over_valid(), "{exact} of {}", optimum.mean_over_valid());
     }

@@ -193,6 +193,14 @@ pub enum Scoring {
 }
 
 impl Scoring {
+    /// A sampled score's 95% interval; `None` for an exact one.
+    pub fn interval(&self) -> Option<(f64, f64)> {
+        match *self {
+            Scoring::Exact => None,
+            Scoring::Sampled { low, high, .. } => Some((low, high)),
+        }
+    }
+
     /// How a score of `success` was found, for a report line: "exact", or the sample and
     /// its interval.
     pub fn describe(&self) -> String {
@@ -207,6 +215,22 @@ impl Scoring {
 
 /// Sampled runs behind a [`Scoring::Sampled`] score (the issue on movers asks for 2000).
 pub const REFEREE_SAMPLED_RUNS: usize = 2000;
+
+/// The referee's score of `policy` where it cannot be exact: the fraction of
+/// [`REFEREE_SAMPLED_RUNS`] sampled runs from uniformly random `valid` starts that succeed,
+/// with the [`Scoring::Sampled`] that says so.
+pub fn referee_sampled<'a>(
+    policy: &mut (impl super::policy::Policy<'a> + ?Sized),
+    horizon: usize,
+    semantics: Semantics,
+    valid: &[CellIndex],
+    rng: &mut impl Rng,
+) -> Result<(f64, Scoring), NetworkError> {
+    let runs = REFEREE_SAMPLED_RUNS;
+    let success = evaluate_sampled(policy, horizon, semantics, valid, runs, rng)?;
+    let (low, high) = crate::confidence::wilson((success * runs as f64).round() as usize, runs, 1.96);
+    Ok((success, Scoring::Sampled { runs, low, high }))
+}
 
 /// The counters and generators of a [`Learning`] that a checkpoint keeps.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -497,12 +521,9 @@ impl Learning {
             (self.state.success_exact, self.state.scoring) = (values.mean_over(&self.valid), Scoring::Exact);
             Some(values)
         } else {
-            let runs = REFEREE_SAMPLED_RUNS;
             let rng = &mut self.playback_rng;
-            let success =
-                judge(|| evaluate_sampled(&mut policy, self.horizon, self.semantics, &self.valid, runs, rng))?;
-            let (low, high) = crate::confidence::wilson((success * runs as f64).round() as usize, runs, 1.96);
-            (self.state.success_exact, self.state.scoring) = (success, Scoring::Sampled { runs, low, high });
+            (self.state.success_exact, self.state.scoring) =
+                judge(|| referee_sampled(&mut policy, self.horizon, self.semantics, &self.valid, rng))?;
             None
         };
         // The exact evaluation asked the policy about every state a run can reach: this run

@@ -418,7 +418,7 @@ impl World {
             let start = m.starts[rng.random_range(0..m.starts.len())];
             (start, m.first_target(start))
         });
-        self.pack_movers(movers.collect::<Vec<_>>().into_iter()) + self.enter(cell, 0)
+        self.pack_movers(movers) + self.enter(cell, 0)
     }
 
     /// The labels that hold in a state: the cell's own, those its unlocks added, and the

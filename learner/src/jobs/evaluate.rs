@@ -3,7 +3,7 @@
 //! here is what only the learner's reports need: the network alone.
 
 use crate::run_dir::{LoadedRun, SavedMethod};
-use ltlzero::method::training::{REFEREE_SAMPLED_RUNS, Scoring};
+use ltlzero::method::training::Scoring;
 use ltlzero::referee::judge;
 pub use ltlzero::saved_run::HorizonEvaluation;
 use ltlzero::solver;
@@ -33,7 +33,6 @@ pub fn network_alone_sampled(run: &LoadedRun) -> anyhow::Result<Option<(f64, Sco
     }
     let optimum = judge(|| solver::optimum(&run.product, run.horizon, run.semantics, &mut |_| {}))?;
     let network = (net, encoder, *train_horizon);
-    let (success, (low, high)) =
-        greedy_sampled(&run.product, network, run.horizon, run.semantics, &optimum.valid(), &mut run.evaluation_rng())?;
-    Ok(Some((success, Scoring::Sampled { runs: REFEREE_SAMPLED_RUNS, low, high })))
+    let valid = optimum.valid();
+    Ok(Some(greedy_sampled(&run.product, network, run.horizon, run.semantics, &valid, &mut run.evaluation_rng())?))
 }
