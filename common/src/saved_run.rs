@@ -22,7 +22,7 @@ use crate::method::policy::{
 use crate::network::{PolicyValueNet, QNetwork};
 use crate::product::{Product, Semantics};
 use crate::referee::judge;
-use crate::world::{Case, MAX_CASE_BYTES, MAX_HORIZON, horizon_in_range};
+use crate::world::{Action, Case, MAX_CASE_BYTES, MAX_HORIZON, horizon_in_range};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -51,7 +51,40 @@ pub struct SavedPolicy {
     pub train_horizon: usize,
     /// 1, or the training horizon when remaining moves are part of the state.
     pub time_slots: usize,
+    /// A row per product state with a move.
+    #[serde(default)]
     pub rows: Vec<PolicyRow>,
+    /// Or, where rows would take more room, every product state's moves in one string
+    /// ([`PolicyTable::letters`]), and no rows.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub letters: Option<String>,
+}
+
+/// Bytes a row of policy.json takes, about (pretty-printed, without movers).
+const ROW_BYTES: usize = 100;
+
+impl SavedPolicy {
+    /// `table`, trained at `train_horizon`, as policy.json holds it: rows, or letters where
+    /// those take less room than its rows would.
+    pub fn new(product: &Product, train_horizon: usize, table: &PolicyTable) -> SavedPolicy {
+        let time_slots = table.time_slots();
+        let by_letters = product.states() * time_slots < table.filled() * ROW_BYTES;
+        SavedPolicy {
+            train_horizon,
+            time_slots,
+            rows: if by_letters { Vec::new() } else { table.rows(product) },
+            letters: by_letters.then(|| table.letters(product)),
+        }
+    }
+
+    /// The table it holds, or why it does not fit `product`.
+    pub fn table(&self, product: &Product) -> Result<PolicyTable, String> {
+        match &self.letters {
+            Some(_) if !self.rows.is_empty() => Err("rows and letters: a policy holds one or the other".into()),
+            Some(letters) => PolicyTable::from_letters(product, self.time_slots, letters),
+            None => PolicyTable::from_rows(product, self.time_slots, &self.rows),
+        }
+    }
 }
 
 /// `dir/name` parsed as JSON, refused past [`MAX_RUN_FILE_BYTES`].
@@ -156,12 +189,18 @@ impl LoadedRun {
             let too_large = crate::solver::LayersTooLarge { states: product.states() };
             return Err(RunError::at(dir, format!("the run's tables: {too_large}")));
         }
-        let table = PolicyTable::from_rows(&product, saved.time_slots, &saved.rows)
-            .map_err(|e| RunError::at(&policy_path, e))?;
+        let table = saved.table(&product).map_err(|e| RunError::at(&policy_path, e))?;
         let weights = dir.join("network.safetensors");
         let method = match (baseline, ours) {
             (Some(b), _) => {
-                let slots = if matches!(b.method, Method::Model | Method::Dqn) { horizon } else { 1 };
+                // Time-indexed: the planner's plan and a time-aware network's answers; a
+                // blind network's fill one slot (every slot in runs saved before 24 December).
+                let slots = match b.method {
+                    Method::Model => horizon,
+                    Method::Dqn if b.dqn.time_aware => horizon,
+                    Method::Dqn if saved.time_slots == horizon => horizon,
+                    _ => 1,
+                };
                 if saved.time_slots != slots {
                     return Err(RunError::at(
                         &policy_path,
@@ -220,6 +259,17 @@ impl LoadedRun {
         let (exact, scoring) = if crate::solver::check_table(&self.product, horizon).is_ok() {
             let values =
                 judge(|| evaluate_exact(&mut *policy, horizon, self.semantics, &valid)).map_err(|e| failed(&e))?;
+            (values.mean_over(&valid), Scoring::Exact)
+        } else if let SavedMethod::Baseline { table, .. } = &self.method
+            && table.time_slots() == 1
+        {
+            // A stationary table past the whole table: still exact, by two time layers.
+            let product = &self.product;
+            let actions: Vec<Action> = (0..product.states())
+                .map(|i| table.get(product, product.state_at(i), 0).unwrap_or(Action::Up))
+                .collect();
+            let values = judge(|| crate::solver::evaluate_by_layers(product, horizon, self.semantics, &actions))
+                .map_err(|e| failed(&format!("horizon {horizon}: {e}")))?;
             (values.mean_over(&valid), Scoring::Exact)
         } else {
             referee_sampled(&mut *policy, horizon, self.semantics, &valid, rng).map_err(|e| failed(&e))?

@@ -95,7 +95,8 @@ pub enum Command {
     /// fresh samples agree, and has stopped moving, within 0.005 each (its own stopping
     /// rule, half its tolerance of 0.01) or --samples / --seconds run out (default 10
     /// million calls).
-    /// It refuses, by name, worlds whose tables do not fit.
+    /// It refuses, by name, worlds whose time-indexed tables do not fit (movers make them
+    /// large quickly).
     ///
     /// `dqn` is double DQN on our encoding with our network's trunk and a Q head, blind to
     /// the time left and discounting by 0.9 a move (`--set dqn.time_aware=true --set
@@ -107,7 +108,10 @@ pub enum Command {
     /// a second on two cores: the network, not the simulator, sets its pace.
     ///
     /// The policy is checked exactly by the referee at growing intervals (or after each
-    /// round; not counted as learning time); the run directory holds baseline.json,
+    /// round; not counted as learning time). On worlds with people past the whole table the
+    /// optimum and CSRL's and CRM's tables are still scored exactly (two time layers), DQN's
+    /// network by 2000 sampled runs with their 95% interval; past what the layers hold
+    /// every peer refuses by name. The run directory holds baseline.json,
     /// case.toml, policy.json and summary.json, which `learner eval` and `learner playback`
     /// read. Every constant a peer has is in baseline.json, and `--set` changes it by that
     /// name (`dqn.discount`, `crm.exploration`, `model.tolerance`, ...).
@@ -115,6 +119,8 @@ pub enum Command {
     /// Example: learner baseline csrl cases/sequential_delivery_2.toml --slip 0.8 --seconds 10
     ///
     /// Example: learner baseline model cases/office_world.toml --slip 0.8 --horizon 150
+    ///
+    /// Example: learner baseline crm cases/office_world_people.toml --seconds 90
     ///
     /// Example: learner baseline dqn cases/craft_world_1.toml --slip 1 --seconds 120
     Baseline(BaselineArgs),
@@ -569,6 +575,13 @@ pub struct ScaleArgs {
     /// Families of world [default: all three].
     #[arg(long, value_delimiter = ',')]
     pub families: Vec<FamilyArg>,
+    /// People walking at random on each map (`learner generate --movers`), e.g. `0,1,2`:
+    /// every size is generated with each count; maps whose world states so many people
+    /// would take past the limit are listed as not generated. With people, the tabular
+    /// peers' every check is an exact sweep over all the world states (a minute each on
+    /// 50×50 with one person), so keep them to the smaller sides.
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub movers: Vec<usize>,
     /// Seed of the generated worlds and of every run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -29,13 +29,9 @@ pub use ltlzero::saved_run::{LoadedRun, SavedMethod, SavedPolicy};
 /// Sampled runs for the paper's protocol.
 pub const SAMPLED_RUNS: usize = 1000;
 
-/// A run's success as its report prints it: exact, sampled, the optimum and their ratio.
-pub fn success_line(exact: f64, sampled: f64, optimum: f64, ratio: f64) -> String {
-    success_line_scored(exact, Scoring::Exact, sampled, optimum, ratio)
-}
-
-/// The same for a score found by `scoring`: a sampled score (worlds whose exact evaluation
-/// does not fit) is printed with its interval, and the separate sample is not.
+/// A run's success as its report prints it, found by `scoring`: exact, with the sampled
+/// figure beside it, the optimum and their ratio; a sampled score (worlds whose exact
+/// evaluation does not fit) with its interval, and the separate sample not.
 pub fn success_line_scored(success: f64, scoring: Scoring, sampled: f64, optimum: f64, ratio: f64) -> String {
     if let Scoring::Sampled { .. } = scoring {
         return format!(
@@ -200,11 +196,7 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
         .with_context(|| format!("{}: cannot write case.toml", dir.display()))?;
     write_json(dir, "config.json", config)?;
     net.save(&dir.join("network.safetensors"))?;
-    write_json(
-        dir,
-        "policy.json",
-        &SavedPolicy { train_horizon: horizon, time_slots: table.time_slots(), rows: table.rows(product) },
-    )?;
+    write_json(dir, "policy.json", &SavedPolicy::new(product, horizon, table))?;
     let summary = Summary {
         case: case.name.clone(),
         preset: config.preset,
@@ -248,8 +240,12 @@ pub struct BaselineSummary {
     pub semantics: Semantics,
     pub seed: u64,
     pub budget: Budget,
-    /// Exact success probability of the final greedy policy over the valid starts.
+    /// Success probability of the final greedy policy over the valid starts: exact, or
+    /// sampled where a network's policy is past the table (see `scoring`).
     pub success_exact: f64,
+    /// How `success_exact` was found, as in a training run's summary.
+    #[serde(default)]
+    pub scoring: Scoring,
     /// The same over sampled runs from uniformly random valid starts.
     pub success_sampled: f64,
     pub optimum: f64,
@@ -305,11 +301,7 @@ pub fn write_baseline_run(
             .with_context(|| format!("{}: cannot write network.safetensors", dir.display()))?;
     }
     let table = &outcome.table;
-    write_json(
-        dir,
-        "policy.json",
-        &SavedPolicy { train_horizon: config.horizon, time_slots: table.time_slots(), rows: table.rows(product) },
-    )?;
+    write_json(dir, "policy.json", &SavedPolicy::new(product, config.horizon, table))?;
     let summary = BaselineSummary {
         case: case.name.clone(),
         method: config.method,
@@ -319,6 +311,7 @@ pub fn write_baseline_run(
         seed: config.settings.seed,
         budget: config.settings.budget,
         success_exact: outcome.success_exact,
+        scoring: outcome.scoring,
         success_sampled,
         optimum: outcome.optimum,
         ratio: if outcome.optimum > 0.0 { outcome.success_exact / outcome.optimum } else { 0.0 },

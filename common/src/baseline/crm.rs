@@ -74,6 +74,10 @@ impl StepLearner for Crm<'_> {
     fn greedy(&self) -> Vec<Action> {
         self.q.greedy()
     }
+
+    fn learned(&self, index: usize) -> bool {
+        self.q.learned(index)
+    }
 }
 
 #[cfg(test)]
@@ -128,7 +132,7 @@ mod tests {
         }
         let mut crm = Crm::new(&product, Semantics::FirstAcceptance, CrmConfig::default());
         let settings = RunSettings::new(5, Budget::Steps(20_000), 1.0);
-        let outcome = learn(&product, 6, Semantics::FirstAcceptance, &settings, &mut crm, &mut |_| {});
+        let outcome = learn(&product, 6, Semantics::FirstAcceptance, &settings, &mut crm, &mut |_| {}).unwrap();
         assert_eq!(outcome.stop, BaselineStop::Target);
         assert_eq!(outcome.success_exact, 1.0, "the greedy policy never ends on the decoration");
         let q = crm.q.row(product.index(above));

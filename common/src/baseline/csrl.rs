@@ -86,6 +86,10 @@ impl StepLearner for Csrl<'_> {
     fn greedy(&self) -> Vec<Action> {
         self.q.greedy()
     }
+
+    fn learned(&self, index: usize) -> bool {
+        self.q.learned(index)
+    }
 }
 
 #[cfg(test)]
@@ -99,7 +103,7 @@ mod tests {
         let product = corridor(6, 1.0);
         let mut csrl = Csrl::new(&product, Semantics::FirstAcceptance, CsrlConfig::default());
         let settings = RunSettings::new(3, Budget::Episodes(20_000), 1.0);
-        let outcome = learn(&product, 8, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {});
+        let outcome = learn(&product, 8, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {}).unwrap();
         assert_eq!(outcome.success_exact, 1.0);
         assert_eq!(outcome.stop, super::super::BaselineStop::Target);
         assert!(outcome.episodes < 20_000, "stopped at the target, after {} episodes", outcome.episodes);
@@ -116,7 +120,7 @@ mod tests {
         let run = |seed| {
             let mut csrl = Csrl::new(&product, Semantics::FirstAcceptance, CsrlConfig::default());
             let settings = RunSettings::new(seed, Budget::Episodes(300), 0.8);
-            let outcome = learn(&product, 10, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {});
+            let outcome = learn(&product, 10, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {}).unwrap();
             (outcome.table, outcome.steps, outcome.checks.iter().map(|c| c.success_exact).collect::<Vec<_>>())
         };
         assert_eq!(run(7), run(7));

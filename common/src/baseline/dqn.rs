@@ -16,16 +16,14 @@
 //! moves, else the state n moves later); after `warmup` transitions, one Adam step on a
 //! uniform minibatch every `train_every` moves, towards `target = Q_target(s', argmax_a
 //! Q(s', a))`; the target network copies the online one every `target_every` training steps.
-//! The referee scores the greedy policy exactly at growing intervals, as for the tabular
-//! peers.
+//! The referee scores the greedy policy at growing intervals, as for the tabular peers:
+//! exactly where the whole table fits, else (worlds with movers) by sampled runs.
 
 use super::{BaselineOutcome, BaselineStop, Check, Referee, RunSettings, TrainedNetwork};
 use crate::encoding::Encoder;
 use crate::method::policy::{Policy, PolicyTable};
 use crate::network::{ACTIONS, NetworkConfig, NetworkError, QNetwork, success_probability};
 use crate::product::{Product, ProductState, Semantics, Status};
-use crate::referee::judge;
-use crate::solver;
 use crate::world::{Action, WorldState};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -163,7 +161,7 @@ pub struct QPolicy<'a> {
     net: &'a QNetwork,
     /// The horizon the network learned at; more moves left than that read as its full horizon.
     train_horizon: usize,
-    memo: HashMap<(u32, u32), Action>,
+    memo: HashMap<(usize, u32), Action>,
     input: Vec<f32>,
 }
 
@@ -173,15 +171,13 @@ impl<'a> QPolicy<'a> {
         QPolicy { product, encoder, net, train_horizon, memo: HashMap::default(), input }
     }
 
-    /// Every answer given so far, as a time-indexed table (what a run saves); a network
-    /// blind to time answers for every time left at once.
+    /// Every answer given so far, as a table (what a run saves): time-indexed, or
+    /// stationary (one slot) for a network blind to time, whose answer holds at every time.
     pub fn table(&self) -> PolicyTable {
-        let times = if self.encoder.time_aware() { 1 } else { self.train_horizon.max(1) };
-        let rows = self.memo.iter().flat_map(|(&(index, remaining), &a)| {
-            let state = self.product.state_at(index as usize);
-            (0..times).map(move |shift| (state, remaining as usize + shift, a))
-        });
-        PolicyTable::from_actions(self.product, self.train_horizon, rows)
+        let slots = if self.encoder.time_aware() { self.train_horizon } else { 1 };
+        let rows =
+            self.memo.iter().map(|(&(index, remaining), &a)| (self.product.state_at(index), remaining as usize, a));
+        PolicyTable::from_actions(self.product, slots, rows)
     }
 }
 
@@ -191,16 +187,34 @@ impl<'a> Policy<'a> for QPolicy<'a> {
     }
 
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
+        Ok(self.actions(&[(state, remaining)])?[0])
+    }
+
+    fn actions(&mut self, queries: &[(ProductState, usize)]) -> Result<Vec<Action>, NetworkError> {
         // Blind to time, one answer serves every time left.
-        let remaining = if self.encoder.time_aware() { remaining.min(self.train_horizon.saturating_sub(1)) } else { 0 };
-        let key = (self.product.index(state) as u32, remaining as u32);
-        if let Some(&a) = self.memo.get(&key) {
-            return Ok(a);
+        let keys: Vec<(usize, u32)> = queries
+            .iter()
+            .map(|&(state, remaining)| {
+                let remaining =
+                    if self.encoder.time_aware() { remaining.min(self.train_horizon.saturating_sub(1)) } else { 0 };
+                (self.product.index(state), remaining as u32)
+            })
+            .collect();
+        let mut asked: Vec<(usize, u32)> = keys.iter().copied().filter(|k| !self.memo.contains_key(k)).collect();
+        asked.sort_unstable();
+        asked.dedup();
+        if !asked.is_empty() {
+            let len = self.encoder.shape().len();
+            self.input.resize(asked.len() * len, 0.0);
+            for (chunk, &(index, remaining)) in self.input.chunks_mut(len).zip(&asked) {
+                let state = self.product.state_at(index);
+                self.encoder.encode(self.product, state, (remaining as usize, self.train_horizon), chunk);
+            }
+            for (key, logits) in asked.iter().zip(self.net.q_logits(&self.input, asked.len())?) {
+                self.memo.insert(*key, Action::first_best(&logits));
+            }
         }
-        self.encoder.encode(self.product, state, (remaining, self.train_horizon), &mut self.input);
-        let action = Action::first_best(&self.net.q_logits(&self.input, 1)?[0]);
-        self.memo.insert(key, action);
-        Ok(action)
+        Ok(keys.iter().map(|k| self.memo[k]).collect())
     }
 }
 
@@ -375,11 +389,9 @@ pub fn learn(
 ) -> Result<BaselineOutcome, NetworkError> {
     assert!(horizon >= 1, "a trajectory has at least one state");
     config.validate().map_err(NetworkError::Incompatible)?;
-    let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
-    let valid = optimum.valid();
-    let best = optimum.mean_over_valid();
+    let mut referee = Referee::new(product, horizon, semantics, settings.seed)?;
+    let best = referee.optimum;
     let met = |success: f64| settings.target_met(success, best);
-    let mut referee = Referee { product, horizon, semantics, valid: &valid, checks: Vec::new(), seconds: 0.0 };
     let mut dqn = Dqn::new(product, horizon, semantics, config, settings.seed)?;
     let candidates = product.world().starts();
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
@@ -390,13 +402,13 @@ pub fn learn(
     let (mut states, mut actions) = (Vec::with_capacity(horizon), Vec::with_capacity(horizon));
     let mut check = |dqn: &Dqn, episodes, steps, learning: Duration, referee: &mut Referee| {
         let mut policy = QPolicy::new(product, &dqn.encoder, &dqn.online, horizon);
-        let at = Check { episodes, steps, seconds: learning.as_secs_f64(), success_exact: 0.0 };
+        let at = Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() };
         let check = referee.check(&mut policy, at)?;
         on_check(&check);
         Ok::<_, NetworkError>((check, policy.table()))
     };
     let stop = loop {
-        if valid.is_empty() {
+        if referee.valid.is_empty() {
             break BaselineStop::NoValidStart;
         }
         let started = Instant::now();
@@ -444,7 +456,7 @@ pub fn learn(
     }
     let network = TrainedNetwork { weights: dqn.online.to_bytes()?, training_steps: dqn.training_steps };
     let table = last_table.expect("checked at least once");
-    Ok(referee.outcome(table, (episodes, steps, learning), stop, best, &met, Some(network)))
+    Ok(referee.outcome(table, (episodes, steps, learning), stop, &met, Some(network)))
 }
 
 #[cfg(test)]

@@ -18,20 +18,22 @@
 //! The loop around the Q-learners ([`learn`]) is shared: uniformly random candidate starts
 //! (a learner cannot know which starts can succeed without the model), episodes of at most
 //! T states that end where the run ends, a budget of episodes, steps or seconds, and a
-//! check of the greedy policy by the referee at growing intervals, which records when it
-//! first met the same target as ours and, if asked, ends the run there.
+//! check of the greedy policy by the referee at growing intervals (`checks.rs`), which
+//! records when it first met the same target as ours and, if asked, ends the run there.
 
+mod checks;
 pub mod crm;
 pub mod csrl;
 pub mod dqn;
 pub mod model;
 
-use crate::method::policy::{Policy, PolicyTable, StationaryPolicy, evaluate_exact};
+use crate::method::policy::{PolicyTable, StationaryPolicy};
+use crate::method::training::Scoring;
 use crate::network::NetworkError;
 use crate::product::{Product, ProductState, Semantics, Status};
-use crate::referee::judge;
 use crate::solver;
 use crate::world::{Action, CellIndex};
+use checks::Referee;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -169,17 +171,22 @@ impl BaselineConfig {
     }
 
     /// Learns on `product` (built with this configuration's slip), calling `on_check`
-    /// after every check of the greedy policy. Only DQN's network can fail.
+    /// after every check of the greedy policy. DQN's network can fail, and a product too
+    /// large for the referee's layers (whose tables the Q-learners could not hold either:
+    /// 32 bytes a state) is refused before anything is allocated.
     pub fn run(&self, product: &Product, on_check: &mut dyn FnMut(&Check)) -> Result<BaselineOutcome, NetworkError> {
         let (horizon, semantics) = (self.horizon, self.semantics);
+        if product.states() > solver::MAX_LAYERED_STATES {
+            return Err(solver::LayersTooLarge { states: product.states() }.into());
+        }
         match self.method {
             Method::Csrl => {
                 let mut learner = csrl::Csrl::new(product, semantics, self.csrl.clone());
-                Ok(learn(product, horizon, semantics, &self.settings, &mut learner, on_check))
+                Ok(learn(product, horizon, semantics, &self.settings, &mut learner, on_check)?)
             }
             Method::Crm => {
                 let mut learner = crm::Crm::new(product, semantics, self.crm.clone());
-                Ok(learn(product, horizon, semantics, &self.settings, &mut learner, on_check))
+                Ok(learn(product, horizon, semantics, &self.settings, &mut learner, on_check)?)
             }
             Method::Model => Ok(model::plan(product, horizon, semantics, &self.settings, &self.model, on_check)),
             Method::Dqn => dqn::learn(product, horizon, semantics, &self.settings, &self.dqn, on_check),
@@ -279,8 +286,11 @@ pub struct Check {
     pub steps: u64,
     /// Seconds of learning so far.
     pub seconds: f64,
-    /// Exact success probability, averaged over the valid starts.
+    /// Success probability, averaged over the valid starts: exact, or sampled where the
+    /// policy is a network's and the table does not fit (`scoring` says which).
     pub success_exact: f64,
+    #[serde(default)]
+    pub scoring: Scoring,
 }
 
 /// Why a baseline run ended.
@@ -321,6 +331,8 @@ pub struct BaselineOutcome {
     /// Seconds spent checking the policy.
     pub seconds_checking: f64,
     pub success_exact: f64,
+    /// How the last check found `success_exact`.
+    pub scoring: Scoring,
     pub optimum: f64,
     pub valid_starts: Vec<CellIndex>,
     pub stop: BaselineStop,
@@ -353,17 +365,27 @@ pub trait StepLearner {
     fn learn(&mut self, state: ProductState, action: Action, next: ProductState, used: f64);
     /// The greedy move of every product state, by index.
     fn greedy(&self) -> Vec<Action>;
+    /// Whether the learner has values of its own for the state of dense index `index`
+    /// (elsewhere its greedy move is `Up`, the first among equals, which a saved table
+    /// gives where it has no row): the saved table keeps only these rows.
+    fn learned(&self, index: usize) -> bool;
 }
 
 /// Action values of every product state, `[index * 4 + action]`.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct QTable {
     values: Vec<f64>,
+    initial: f64,
 }
 
 impl QTable {
     pub(crate) fn new(states: usize, initial: f64) -> QTable {
-        QTable { values: vec![initial; states * 4] }
+        QTable { values: vec![initial; states * 4], initial }
+    }
+
+    /// Whether any of the state's values moved from the initial one.
+    pub(crate) fn learned(&self, index: usize) -> bool {
+        self.row(index).iter().any(|&v| v != self.initial)
     }
 
     #[inline]
@@ -433,13 +455,10 @@ pub fn learn(
     settings: &RunSettings,
     learner: &mut dyn StepLearner,
     on_check: &mut dyn FnMut(&Check),
-) -> BaselineOutcome {
+) -> Result<BaselineOutcome, solver::LayersTooLarge> {
     assert!(horizon >= 1, "a trajectory has at least one state");
-    let optimum = judge(|| solver::solve(product, horizon, semantics).start_values(product));
-    let valid = optimum.valid();
-    let best = optimum.mean_over_valid();
-    let mut referee = Referee { product, horizon, semantics, valid: &valid, checks: Vec::new(), seconds: 0.0 };
-    let mut actions = learner.greedy();
+    let mut referee = Referee::new(product, horizon, semantics, settings.seed)?;
+    let best = referee.optimum;
     let met = |success: f64| settings.target_met(success, best);
     let candidates = product.world().starts();
     let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
@@ -447,7 +466,7 @@ pub fn learn(
     let mut learning = Duration::ZERO;
     let mut next_check = 1u64;
     let stop = loop {
-        if valid.is_empty() {
+        if referee.valid.is_empty() {
             // Nothing can succeed: the referee ends the benchmark run before it starts.
             break BaselineStop::NoValidStart;
         }
@@ -475,7 +494,7 @@ pub fn learn(
         learning += started.elapsed();
         if episodes >= next_check {
             next_check = (episodes as f64 * settings.check_growth).ceil().max(episodes as f64 + 1.0) as u64;
-            actions = learner.greedy();
+            let actions = learner.greedy();
             let check = referee
                 .check_table(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() });
             on_check(&check);
@@ -484,73 +503,11 @@ pub fn learn(
             }
         }
     };
-    if referee.checks.last().is_none_or(|c| c.episodes != episodes) {
-        actions = learner.greedy();
-        let check = referee
-            .check_table(&actions, Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() });
-        on_check(&check);
-    }
-    let table = StationaryPolicy::new(product, actions).table(semantics);
-    referee.outcome(table, (episodes, steps, learning), stop, best, &met, None)
-}
-
-/// The referee's checks of a learner's greedy policy.
-struct Referee<'a> {
-    product: &'a Product,
-    horizon: usize,
-    semantics: Semantics,
-    valid: &'a [CellIndex],
-    checks: Vec<Check>,
-    /// Seconds spent checking.
-    seconds: f64,
-}
-
-impl Referee<'_> {
-    /// Scores `policy` exactly into `check` and records it.
-    fn check<'a>(&mut self, policy: &mut dyn Policy<'a>, mut check: Check) -> Result<Check, NetworkError> {
-        let started = Instant::now();
-        let values = judge(|| evaluate_exact(policy, self.horizon, self.semantics, self.valid));
-        self.seconds += started.elapsed().as_secs_f64();
-        check.success_exact = values?.mean_over(self.valid);
-        self.checks.push(check);
-        Ok(check)
-    }
-
-    /// The outcome of a learner's run after its last check: `counts` are its episodes, steps
-    /// and learning time, `met` the target test against `optimum`.
-    fn outcome(
-        self,
-        table: PolicyTable,
-        counts: (u64, u64, Duration),
-        stop: BaselineStop,
-        optimum: f64,
-        met: &dyn Fn(f64) -> bool,
-        network: Option<TrainedNetwork>,
-    ) -> BaselineOutcome {
-        let (episodes, steps, learning) = counts;
-        let checks = self.checks;
-        BaselineOutcome {
-            table,
-            episodes,
-            steps,
-            seconds: learning.as_secs_f64(),
-            seconds_checking: self.seconds,
-            success_exact: checks.last().expect("checked at least once").success_exact,
-            optimum,
-            valid_starts: self.valid.to_vec(),
-            stop,
-            solved_at: checks.iter().find(|c| met(c.success_exact)).copied(),
-            checks,
-            estimated_value: None,
-            network,
-        }
-    }
-
-    /// Scores the stationary greedy `actions` of a tabular learner.
-    fn check_table(&mut self, actions: &[Action], check: Check) -> Check {
-        let mut policy = StationaryPolicy::new(self.product, actions.to_vec());
-        self.check(&mut policy, check).expect("a table policy cannot fail")
-    }
+    let actions = learner.greedy();
+    let last = Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() };
+    on_check(&referee.final_table_check(&actions, last));
+    let table = StationaryPolicy::new(product, actions).table(semantics, |i| learner.learned(i));
+    Ok(referee.outcome(table, (episodes, steps, learning), stop, &met, None))
 }
 
 #[cfg(test)]

@@ -31,6 +31,7 @@
 
 use super::{BaselineOutcome, BaselineStop, Budget, Check, RunSettings};
 use crate::method::policy::{PolicyTable, TablePolicy, evaluate_exact};
+use crate::method::training::Scoring;
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::referee::judge;
 use crate::solver::{self, Dynamics, Solution};
@@ -329,7 +330,7 @@ pub fn plan(
     if valid.is_empty() {
         // Nothing can succeed: the referee ends the benchmark run before it starts.
         let table = PolicyTable::from_actions(product, horizon, std::iter::empty());
-        let check = Check { episodes: 0, steps: 0, seconds: 0.0, success_exact: 0.0 };
+        let check = Check::default();
         on_check(&check);
         return BaselineOutcome {
             table,
@@ -338,6 +339,7 @@ pub fn plan(
             seconds: 0.0,
             seconds_checking: 0.0,
             success_exact: 0.0,
+            scoring: Scoring::Exact,
             optimum,
             valid_starts: valid,
             stop: BaselineStop::NoValidStart,
@@ -384,8 +386,13 @@ pub fn plan(
         let clock = Instant::now();
         let table = table_of(product, &plan, &planner.model);
         let success_exact = exact(product, &table, horizon, semantics, &valid);
-        let check =
-            Check { episodes: round, steps: planner.model.calls(), seconds: learning.as_secs_f64(), success_exact };
+        let check = Check {
+            episodes: round,
+            steps: planner.model.calls(),
+            seconds: learning.as_secs_f64(),
+            success_exact,
+            ..Check::default()
+        };
         seconds_checking += clock.elapsed().as_secs_f64();
         checks.push(check);
         on_check(&check);
@@ -422,6 +429,7 @@ pub fn plan(
         seconds: learning.as_secs_f64(),
         seconds_checking,
         success_exact: last.success_exact,
+        scoring: Scoring::Exact,
         optimum,
         valid_starts: valid,
         stop,
@@ -501,7 +509,7 @@ mod tests {
         assert_eq!((outcome.stop, outcome.solved_at, outcome.steps), (BaselineStop::NoValidStart, None, 0));
         let mut csrl = crate::baseline::csrl::Csrl::new(&product, Semantics::FirstAcceptance, Default::default());
         let outcome =
-            crate::baseline::learn(&product, 1, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {});
+            crate::baseline::learn(&product, 1, Semantics::FirstAcceptance, &settings, &mut csrl, &mut |_| {}).unwrap();
         assert_eq!((outcome.stop, outcome.solved_at), (BaselineStop::NoValidStart, None));
     }
 

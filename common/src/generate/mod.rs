@@ -170,7 +170,9 @@ pub fn generate(spec: &GenerateSpec) -> Result<Generated, GenerateError> {
     let movers: Vec<Vec<usize>> =
         (0..spec.movers).map(|_| (0..MOVER_STARTS).map(|_| open[rng.random_range(0..open.len())]).collect()).collect();
 
-    let name = format!("{}-{}-s{}", spec.family.name(), spec.size, spec.seed);
+    // People in the name too: the same map with and without them are two worlds.
+    let people = if spec.movers > 0 { format!("-m{}", spec.movers) } else { String::new() };
+    let name = format!("{}-{}-s{}{people}", spec.family.name(), spec.size, spec.seed);
     let placed = Placed { walls: &walls, targets: &targets, hazards: &hazards, movers: &movers };
     let text = write_case(spec, &placed, order, horizon, &name);
     let case = Case::parse(&text, &format!("<generated {name}>"), &name)?;

@@ -172,13 +172,21 @@ impl PolicyTable {
         })
     }
 
+    /// Every slot, dense or not, in no particular order.
+    fn slots(&self) -> Box<dyn Iterator<Item = &Option<Action>> + '_> {
+        match &self.actions {
+            TableRows::Dense(actions) => Box::new(actions.iter()),
+            TableRows::Sparse(rows) => Box::new(rows.values().flat_map(|r| r.iter())),
+        }
+    }
+
     /// How many nodes have an action (counted: only saving a run asks).
     pub fn len(&self) -> usize {
-        self.filled_rows().iter().map(|(_, slots)| slots.iter().filter(|a| a.is_some()).count()).sum()
+        self.slots().filter(|a| a.is_some()).count()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.filled_rows().is_empty()
+        !self.slots().any(Option::is_some)
     }
 
     pub fn time_slots(&self) -> usize {
@@ -208,6 +216,51 @@ impl PolicyTable {
                 }
             })
             .collect()
+    }
+
+    /// How many product states have a move in some slot.
+    pub fn filled(&self) -> usize {
+        self.filled_rows().len()
+    }
+
+    /// The table as one string, a letter per time slot of every product state in dense
+    /// index order (`.` where it has no move): what policy.json holds in place of rows
+    /// where rows would take more room (the peers' tables on worlds with people).
+    pub fn letters(&self, product: &Product) -> String {
+        let slots = self.time_slots;
+        let mut text = String::with_capacity(product.states() * slots);
+        for index in 0..product.states() {
+            match self.row(index) {
+                Some(row) => text.extend(row.iter().map(|&a| move_letter(a))),
+                None => text.extend(std::iter::repeat_n('.', slots)),
+            }
+        }
+        text
+    }
+
+    /// Rebuilds a table from [`PolicyTable::letters`], or says why they do not fit `product`.
+    pub fn from_letters(product: &Product, time_slots: usize, letters: &str) -> Result<PolicyTable, String> {
+        if time_slots == 0 {
+            return Err("time_slots: 0, a table needs at least one".to_string());
+        }
+        let expected = product.states() * time_slots;
+        let mut entries = Vec::new();
+        let mut count = 0;
+        for (key, letter) in letters.chars().enumerate() {
+            let action =
+                letter_move(letter).map_err(|c| format!("letters: `{c}` at {key}: expected u, r, d, l or ."))?;
+            if let Some(action) = action.filter(|_| key < expected) {
+                entries.push((key as NodeKey, action));
+            }
+            count += 1;
+        }
+        if count != expected {
+            return Err(format!(
+                "letters: {count}, not one per time slot ({time_slots}) of each of the {} product states",
+                product.states()
+            ));
+        }
+        Ok(PolicyTable::new(expected, time_slots, entries))
     }
 
     /// Rebuilds a table of `time_slots` per state from its rows, or says which row (by
@@ -259,6 +312,12 @@ pub trait Policy<'a> {
     fn product(&self) -> &'a Product;
     /// The move in `state` with `remaining` moves left.
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError>;
+    /// The moves for many (state, moves left) at once, in order, the same as one
+    /// [`Policy::action`] each (the default); a network's policy answers what it has not
+    /// answered before in one forward pass.
+    fn actions(&mut self, queries: &[(ProductState, usize)]) -> Result<Vec<Action>, NetworkError> {
+        queries.iter().map(|&(state, remaining)| self.action(state, remaining)).collect()
+    }
 }
 
 /// A stationary policy: one move per product state, whatever the time left (what the
@@ -277,13 +336,17 @@ impl<'a> StationaryPolicy<'a> {
         StationaryPolicy { product, actions }
     }
 
-    /// The policy as a table (time_slots 1) of every state a run can be in, for saving.
-    pub fn table(&self, semantics: Semantics) -> PolicyTable {
+    /// The policy as a table (time_slots 1), for saving: a row for every state a run can be
+    /// in that `keep` picks (the tabular peers keep the states they have values for; the
+    /// table plays `Up` elsewhere, as this policy does among equal values).
+    pub fn table(&self, semantics: Semantics, keep: impl Fn(usize) -> bool) -> PolicyTable {
         let world = self.product.world();
         let actions = (0..self.product.states())
             .filter(|&i| {
                 let state = self.product.state_at(i);
-                !world.is_wall(world.cell_of(state.world)) && self.product.status(state, semantics) == Status::Running
+                keep(i)
+                    && !world.is_wall(world.cell_of(state.world))
+                    && self.product.status(state, semantics) == Status::Running
             })
             .map(|i| (i as NodeKey, self.actions[i]));
         PolicyTable::new(self.product.states(), 1, actions)
@@ -353,20 +416,38 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
     }
 
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
+        Ok(self.actions(&[(state, remaining)])?[0])
+    }
+
+    fn actions(&mut self, queries: &[(ProductState, usize)]) -> Result<Vec<Action>, NetworkError> {
         let product = self.network.product();
-        if let Some(action) = self.table.get(product, state, remaining) {
-            return Ok(action);
-        }
         // The network decides once per product state, as if the whole horizon were left, so
         // that the answer does not depend on the order of the questions.
-        let key = product.index(state) as NodeKey;
-        if let Some(&action) = self.fallback.get(&key) {
-            return Ok(action);
-        }
         let full = self.network.horizon().saturating_sub(1);
-        let action = greedy_moves(&mut self.network, &[(state, full)])?[0];
-        self.fallback.insert(key, action);
-        Ok(action)
+        let mut asked: Vec<(ProductState, usize)> = Vec::new();
+        for &(state, remaining) in queries {
+            let key = product.index(state) as NodeKey;
+            if self.table.get(product, state, remaining).is_none()
+                && !self.fallback.contains_key(&key)
+                && !asked.iter().any(|&(s, _)| s == state)
+            {
+                asked.push((state, full));
+            }
+        }
+        if !asked.is_empty() {
+            let answers = greedy_moves(&mut self.network, &asked)?;
+            for (&(state, _), action) in asked.iter().zip(answers) {
+                self.fallback.insert(product.index(state) as NodeKey, action);
+            }
+        }
+        Ok(queries
+            .iter()
+            .map(|&(state, remaining)| {
+                self.table
+                    .get(product, state, remaining)
+                    .unwrap_or_else(|| self.fallback[&(product.index(state) as NodeKey)])
+            })
+            .collect())
     }
 }
 
@@ -483,8 +564,12 @@ pub fn evaluate_exact<'a>(
     }
 }
 
+/// Sampled runs played side by side by [`evaluate_sampled`]: a network's policy answers
+/// each step of all of them in one forward pass instead of one pass per run and step.
+const LOCKSTEP_RUNS: usize = 256;
+
 /// The fraction of `runs` sampled runs, from uniformly random starts among `starts`, that
-/// succeed.
+/// succeed. The runs are played [`LOCKSTEP_RUNS`] at a time, a step of each in turn.
 pub fn evaluate_sampled<'a>(
     policy: &mut (impl Policy<'a> + ?Sized),
     horizon: usize,
@@ -496,10 +581,34 @@ pub fn evaluate_sampled<'a>(
     if starts.is_empty() || runs == 0 {
         return Ok(0.0);
     }
+    let product = policy.product();
     let mut successes = 0;
-    for _ in 0..runs {
-        let start = starts[rng.random_range(0..starts.len())];
-        successes += usize::from(rollout(policy, horizon, semantics, start, rng)?.success);
+    for first in (0..runs).step_by(LOCKSTEP_RUNS) {
+        let mut live: Vec<ProductState> = (first..runs.min(first + LOCKSTEP_RUNS))
+            .map(|_| product.sample_start(starts[rng.random_range(0..starts.len())], rng))
+            .collect();
+        // Every live run has visited `visited` states.
+        for visited in 1.. {
+            live.retain(|&state| match product.status(state, semantics) {
+                Status::Succeeded => {
+                    successes += 1;
+                    false
+                }
+                Status::Failed => false,
+                Status::Running if visited >= horizon => {
+                    successes += usize::from(product.succeeds_at_horizon(state));
+                    false
+                }
+                Status::Running => true,
+            });
+            if live.is_empty() {
+                break;
+            }
+            let queries: Vec<(ProductState, usize)> = live.iter().map(|&s| (s, horizon - visited)).collect();
+            for (state, action) in live.iter_mut().zip(policy.actions(&queries)?) {
+                *state = product.advance(*state, product.world().sample(state.world, action, rng));
+            }
+        }
     }
     Ok(successes as f64 / runs as f64)
 }
@@ -551,6 +660,25 @@ mod tests {
         cells[2].labels = vec![0];
         let world = World::new(1, 3, cells, vec!["g".into()], vec![], 1.0, vec![0]);
         Product::new(world, &parse("F g").unwrap()).unwrap()
+    }
+
+    /// policy.json's letters (a move per slot of every state) hold what its rows do.
+    #[test]
+    fn a_table_round_trips_through_its_letters_and_bad_letters_are_refused() {
+        let p = corridor();
+        let state = p.start(0);
+        let actions = [(node_key(&p, state, 2, 10), Action::Right), (node_key(&p, p.start(1), 7, 10), Action::Left)];
+        for sparse in [false, true] {
+            let table = PolicyTable::laid_out(p.states() * 10, 10, actions, sparse);
+            let letters = table.letters(&p);
+            assert_eq!(letters.len(), p.states() * 10);
+            assert_eq!(letters.matches(['r', 'l']).count(), 2);
+            assert_eq!(PolicyTable::from_letters(&p, 10, &letters), Ok(table));
+        }
+        let short = PolicyTable::from_letters(&p, 10, "r..").unwrap_err();
+        assert!(short.contains("not one per time slot"), "{short}");
+        let bad = PolicyTable::from_letters(&p, 1, &"x".repeat(p.states())).unwrap_err();
+        assert!(bad.contains("`x` at 0"), "{bad}");
     }
 
     #[test]

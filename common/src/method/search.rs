@@ -88,6 +88,8 @@ pub struct SearchTree {
     /// What the last [`SearchTree::take_deltas`] reported, when tracked (actors report
     /// their gains to the learner, which merges every actor's statistics).
     reported: Option<Reported>,
+    /// [`MAX_TREE_NODES`], lower in tests.
+    max_nodes: usize,
 }
 
 /// The successors seen after one action and how often. A move has at most three
@@ -97,6 +99,14 @@ type Seen = SmallVec<[(Target, u32); 3]>;
 /// Passes a sweep (and an absorption) makes over a tree without time slots, which may
 /// have cycles.
 pub const SWEEP_PASSES: usize = 3;
+
+/// The most nodes a search tree keeps (a few hundred bytes each). Past it a simulation
+/// that reaches a state not in the tree values it as a leaf without keeping it, and
+/// merged reports add no new nodes; the root of a search is kept all the same. Static
+/// maps stay far below it; with people walking nearly every simulation meets a new state,
+/// and a tree without a bound grew without end (docs/measurements.md, "The peers among
+/// people").
+pub const MAX_TREE_NODES: usize = 1 << 22;
 
 /// Adds `count` sightings of `target` to `seen`.
 fn see(seen: &mut Seen, target: Target, count: u32) {
@@ -292,6 +302,7 @@ impl SearchTree {
             values: Vec::new(),
             by_time: vec![Vec::new(); time_slots],
             reported: None,
+            max_nodes: MAX_TREE_NODES,
         }
     }
 
@@ -435,7 +446,9 @@ impl SearchTree {
     pub fn merge(&mut self, deltas: &[NodeDelta]) -> Result<usize, MergeError> {
         self.check(deltas)?;
         for d in deltas {
-            if let (None, Some(e)) = (self.slot(d.key), d.expansion) {
+            if let (None, Some(e)) = (self.slot(d.key), d.expansion)
+                && !self.is_full()
+            {
                 self.insert(d.key, e.prior, e.leaf_value);
             }
         }
@@ -529,6 +542,11 @@ impl SearchTree {
     #[inline]
     fn slot(&self, key: NodeKey) -> Option<usize> {
         self.index.get(key)
+    }
+
+    /// Whether the tree holds [`MAX_TREE_NODES`].
+    pub fn is_full(&self) -> bool {
+        self.nodes.len() >= self.max_nodes
     }
 
     fn insert(&mut self, key: NodeKey, prior: [f32; ACTIONS], leaf_value: f32) -> usize {
@@ -674,8 +692,8 @@ impl<'a> Search<'a> {
         Search { product, semantics, config, c_puct: config.c_puct, seen_success: false, steps: 0, expansions: 0 }
     }
 
-    /// Makes sure the node for `state` exists; returns its slot and, if it was new, the
-    /// evaluator's value.
+    /// Makes sure the node for `state` exists, or, in a full tree, values a new state other
+    /// than the `root` without keeping it.
     fn expand(
         &mut self,
         tree: &mut SearchTree,
@@ -683,18 +701,22 @@ impl<'a> Search<'a> {
         state: ProductState,
         remaining: usize,
         evaluator: &mut dyn LeafEvaluator,
-    ) -> Result<(usize, Option<f32>), NetworkError> {
+        root: bool,
+    ) -> Result<Expanded, NetworkError> {
         if let Some(slot) = tree.slot(key) {
-            return Ok((slot, None));
+            return Ok(Expanded::Known(slot));
         }
         let (prior, value) = if self.seen_success || self.config.network_before_success {
             evaluator.evaluate(state, remaining)?
         } else {
             UniformLeaf(0.0).evaluate(state, remaining)?
         };
-        self.expansions += 1;
         let value = if self.seen_success { value } else { self.config.unknown_leaf_value };
-        Ok((tree.insert(key, prior, value), Some(value)))
+        if tree.is_full() && !root {
+            return Ok(Expanded::Dropped(value));
+        }
+        self.expansions += 1;
+        Ok(Expanded::New(tree.insert(key, prior, value), value))
     }
 
     /// PUCT selection with random tie-breaks.
@@ -751,11 +773,16 @@ impl<'a> Search<'a> {
         if remaining == 0 {
             return Ok(()); // no move left to simulate
         }
-        let mut path: Vec<(usize, usize, Target)> = Vec::with_capacity(remaining.min(64));
+        // (node, action, what followed): a node, the run's end, or (`None`) a leaf a full
+        // tree did not keep, which a mean backup counts and a Bellman backup cannot.
+        let mut path: Vec<(usize, usize, Option<Target>)> = Vec::with_capacity(remaining.min(64));
         let mut state = root;
         let mut left = remaining;
         let root_key = tree.key(self.product, root, left);
-        let (mut slot, _) = self.expand(tree, root_key, root, left, evaluator)?;
+        let mut slot = match self.expand(tree, root_key, root, left, evaluator, true)? {
+            Expanded::Known(slot) | Expanded::New(slot, _) => slot,
+            Expanded::Dropped(_) => return Ok(()), // a root is always kept: not reached
+        };
         let value = loop {
             let action = self.select(&tree.nodes[slot], rng);
             self.steps += 1;
@@ -771,16 +798,24 @@ impl<'a> Search<'a> {
                 Status::Running => None,
             };
             if let Some(end) = end {
-                path.push((slot, action, end));
+                path.push((slot, action, Some(end)));
                 break self.terminal_value(end);
             }
             let key = tree.key(self.product, state, left);
-            let (next_slot, new_value) = self.expand(tree, key, state, left, evaluator)?;
-            path.push((slot, action, Target::node(next_slot)));
-            if let Some(v) = new_value {
-                break v;
+            match self.expand(tree, key, state, left, evaluator, false)? {
+                Expanded::Known(next) => {
+                    path.push((slot, action, Some(Target::node(next))));
+                    slot = next;
+                }
+                Expanded::New(next, value) => {
+                    path.push((slot, action, Some(Target::node(next))));
+                    break value;
+                }
+                Expanded::Dropped(value) => {
+                    path.push((slot, action, None));
+                    break value;
+                }
             }
-            slot = next_slot;
         };
         let (success, failure) = (self.config.success_reward, self.config.failure_value);
         for (slot, action, target) in path.into_iter().rev() {
@@ -791,8 +826,10 @@ impl<'a> Search<'a> {
                     tree.nodes[slot].value_sum[action] += value;
                 }
                 Backup::Bellman => {
-                    tree.note(slot);
-                    tree.back_up(slot, action, target, success, failure);
+                    if let Some(target) = target {
+                        tree.note(slot);
+                        tree.back_up(slot, action, target, success, failure);
+                    }
                 }
             }
         }
@@ -820,6 +857,16 @@ impl<'a> Search<'a> {
         let key = tree.key(self.product, root, remaining);
         Ok(visit_policy(tree.get(key).expect("the root was expanded"), self.config.temperature))
     }
+}
+
+/// What [`Search::expand`] found for a state.
+enum Expanded {
+    /// Its node, already in the tree.
+    Known(usize),
+    /// Its node, just added, and the evaluator's value.
+    New(usize, f32),
+    /// The evaluator's value; a full tree did not keep it.
+    Dropped(f32),
 }
 
 /// `π(a) ∝ N(s, a)^(1/τ)`; τ → 0 is the argmax.
@@ -1154,6 +1201,35 @@ mod tests {
 
     /// Every node a search adds is one leaf evaluation, and a node already in the tree
     /// (here, one another search expanded) costs none.
+    /// A full tree stops growing: the root is kept, new leaves are valued and dropped, and
+    /// the search still answers (with people walking, trees grew without end).
+    #[test]
+    fn a_full_tree_keeps_its_roots_and_drops_new_leaves() {
+        let p = corridor();
+        for backup in [Backup::Mean, Backup::Bellman] {
+            let config = SearchConfig { backup, ..SearchConfig::default() };
+            let mut tree = SearchTree::new(&p, 6, true);
+            tree.max_nodes = 2;
+            let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            let policy = search.policy(&mut tree, p.start(1), 5, 50, &mut UniformLeaf(0.5), &mut rng).unwrap();
+            assert_eq!(tree.len(), 2, "{backup:?}: the root and one more, then full");
+            assert!((policy.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+            // Another root is kept all the same; its children are not.
+            assert!(tree.get(tree.key(&p, p.start(1), 3)).is_none());
+            search.policy(&mut tree, p.start(1), 3, 20, &mut UniformLeaf(0.5), &mut rng).unwrap();
+            assert_eq!(tree.len(), 3);
+            assert!(tree.get(tree.key(&p, p.start(1), 3)).is_some());
+            // Merged reports add no node either.
+            let mut other = SearchTree::new(&p, 6, true);
+            other.track_deltas(backup);
+            search.policy(&mut other, p.start(2), 2, 20, &mut UniformLeaf(0.5), &mut rng).unwrap();
+            let deltas = other.take_deltas();
+            tree.merge(&deltas).unwrap();
+            assert_eq!(tree.len(), 3, "{backup:?}");
+        }
+    }
+
     #[test]
     fn expansions_count_the_nodes_a_search_adds() {
         let p = corridor();

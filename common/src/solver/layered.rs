@@ -9,6 +9,8 @@
 //! layer read through the automaton's step, summed over one mover's moves at a time (each
 //! a sum over at most five outcomes along contiguous blocks), then over the robot's (at
 //! most three) for each action. The sweeps split their blocks over the machine's cores.
+//! The same sweep scores a stationary policy exactly (the tabular peers' greedy tables):
+//! the given action in place of the best one.
 
 use super::StartValues;
 use crate::product::{Product, Semantics, Status};
@@ -34,6 +36,30 @@ pub fn optimum_by_layers(
     product: &Product,
     horizon: usize,
     semantics: Semantics,
+    on_layer: &mut dyn FnMut(usize),
+) -> Result<StartValues, LayersTooLarge> {
+    sweep(product, horizon, semantics, None, on_layer)
+}
+
+/// The exact success probability from every candidate start of the stationary policy that
+/// plays `actions[index]` in the product state of dense index `index`, by the same sweep.
+pub fn evaluate_by_layers(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    actions: &[Action],
+) -> Result<StartValues, LayersTooLarge> {
+    assert_eq!(actions.len(), product.states(), "one action per product state");
+    sweep(product, horizon, semantics, Some(actions), &mut |_| {})
+}
+
+/// The backward sweep: each running state's value is its best action's (`policy` `None`)
+/// or that of the action `policy` gives it.
+fn sweep(
+    product: &Product,
+    horizon: usize,
+    semantics: Semantics,
+    policy: Option<&[Action]>,
     on_layer: &mut dyn FnMut(usize),
 ) -> Result<StartValues, LayersTooLarge> {
     assert!(horizon >= 1, "a trajectory has at least one state");
@@ -111,7 +137,7 @@ pub fn optimum_by_layers(
             std::mem::swap(&mut a, &mut b);
             low *= radix;
         }
-        // The robot's move, the best action per state.
+        // The robot's move: the best action per state, or the policy's.
         let expected = &a;
         split(&mut now, q, &|first, out| {
             for (k, block) in out.chunks_mut(q).enumerate() {
@@ -121,15 +147,16 @@ pub fn optimum_by_layers(
                     continue;
                 }
                 for (s, value) in block.iter_mut().enumerate() {
-                    *value = match status[s] {
-                        Status::Succeeded => 1.0,
-                        Status::Failed => 0.0,
-                        Status::Running => robot[robot_state]
-                            .iter()
-                            .map(|outcomes| {
-                                outcomes.iter().map(|&(n, p)| p * expected[((high * base + n) * q) + s]).sum::<f64>()
-                            })
-                            .fold(f64::NEG_INFINITY, f64::max),
+                    let worth = |outcomes: &Vec<(usize, f64)>| {
+                        outcomes.iter().map(|&(n, p)| p * expected[((high * base + n) * q) + s]).sum::<f64>()
+                    };
+                    *value = match (status[s], policy) {
+                        (Status::Succeeded, _) => 1.0,
+                        (Status::Failed, _) => 0.0,
+                        (Status::Running, None) => {
+                            robot[robot_state].iter().map(worth).fold(f64::NEG_INFINITY, f64::max)
+                        }
+                        (Status::Running, Some(actions)) => worth(&robot[robot_state][actions[w * q + s] as usize]),
                     };
                 }
             }
@@ -207,6 +234,31 @@ step = 0.7
                 if horizon == 14 && semantics == Semantics::FirstAcceptance {
                     let mean = layered.mean_over_valid();
                     assert!(mean > 0.05 && mean < 0.95, "people make it hard, not impossible: {mean}");
+                }
+            }
+        }
+    }
+
+    /// The tabular peers' greedy tables are scored by this sweep where the whole table does
+    /// not fit: it must agree with the policy evaluation over the whole table.
+    #[test]
+    fn two_layers_score_a_stationary_policy_as_the_whole_table_does() {
+        let case = Case::parse(PEOPLE, "people.toml", "people").unwrap();
+        let product = Product::of_case(&case).unwrap();
+        // A fixed, arbitrary policy: the move by the state's index.
+        let actions: Vec<Action> = (0..product.states()).map(|i| Action::ALL[(i * 7 + i / 3) % 4]).collect();
+        for semantics in [Semantics::FirstAcceptance, Semantics::EndOfHorizon] {
+            for horizon in [1, 3, 14] {
+                let starts = product.world().starts().to_vec();
+                let whole = super::super::evaluate(&product, horizon, semantics, &starts, &mut |_, s| {
+                    actions[product.index(s)]
+                });
+                let layered = evaluate_by_layers(&product, horizon, semantics, &actions).unwrap();
+                let best = optimum_by_layers(&product, horizon, semantics, &mut |_| {}).unwrap();
+                for (((c, x), (d, y)), (_, o)) in whole.values.iter().zip(&layered.values).zip(&best.values) {
+                    assert_eq!(c, d);
+                    assert!((x - y).abs() < 1e-12, "{semantics:?} T = {horizon}, start {c}: {x} vs {y}");
+                    assert!(*y <= o + 1e-12, "no policy beats the optimum");
                 }
             }
         }

@@ -2,7 +2,7 @@
 //! achieved.
 
 use crate::jobs::peer::{BaselineRequest, train};
-use crate::run_dir::success_line;
+use crate::run_dir::success_line_scored;
 use ltlzero::baseline::Method;
 
 pub fn run(request: &BaselineRequest) -> anyhow::Result<()> {
@@ -31,7 +31,16 @@ pub fn run(request: &BaselineRequest) -> anyhow::Result<()> {
         summary.train_seconds,
         summary.stop.describe()
     );
-    println!("  {}", success_line(summary.success_exact, summary.success_sampled, summary.optimum, summary.ratio));
+    println!(
+        "  {}",
+        success_line_scored(
+            summary.success_exact,
+            summary.scoring,
+            summary.success_sampled,
+            summary.optimum,
+            summary.ratio
+        )
+    );
     if let Some(estimated) = summary.estimated_value {
         println!(
             "  its own estimate of its success: {:.2}% (exact {:.2}%)",

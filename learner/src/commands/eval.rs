@@ -2,6 +2,7 @@
 //! score its network on a case it never saw (zero-shot).
 
 use crate::run_dir::LoadedRun;
+use ltlzero::method::training::Scoring;
 use ltlzero::transfer::TransferredNetwork;
 use std::path::Path;
 
@@ -30,7 +31,7 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -
             r.ratio,
             r.valid_starts
         );
-        if r.scoring != ltlzero::method::training::Scoring::Exact {
+        if r.scoring != Scoring::Exact {
             println!(
                 "       the exact evaluation does not fit at T = {}: `exact` is {}",
                 r.horizon,
@@ -39,13 +40,14 @@ pub fn run(dir: &Path, horizons: &[i64], runs: usize, json: bool, alone: bool) -
         }
     }
     if alone {
-        let sampled = crate::jobs::evaluate::network_alone_sampled(&run)?;
-        match (crate::jobs::evaluate::network_alone(&run)?, sampled) {
-            (Some(success), _) => println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success),
-            (None, Some((success, scoring))) => {
+        match crate::jobs::evaluate::network_alone_scored(&run)? {
+            Some((success, Scoring::Exact)) => {
+                println!("the network alone at T = {}: {:.2}% (exact)", run.horizon, 100.0 * success)
+            }
+            Some((success, scoring)) => {
                 println!("the network alone at T = {}: {:.1}% {}", run.horizon, 100.0 * success, scoring.describe())
             }
-            (None, None) => println!(
+            None => println!(
                 "the network alone: not scored (a peer's run, too much work for the paper's network, or a world past the exact evaluation)"
             ),
         }

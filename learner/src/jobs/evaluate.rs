@@ -22,6 +22,15 @@ pub fn network_alone(run: &LoadedRun) -> anyhow::Result<Option<f64>> {
     Ok(greedy_success(&run.product, (net, encoder, *train_horizon), run.horizon, run.semantics, &optimum)?)
 }
 
+/// The network alone, exactly where the evaluation fits ([`network_alone`]), else by the
+/// referee's sampled runs ([`network_alone_sampled`]), with how it was found.
+pub fn network_alone_scored(run: &LoadedRun) -> anyhow::Result<Option<(f64, Scoring)>> {
+    match network_alone(run)? {
+        Some(success) => Ok(Some((success, Scoring::Exact))),
+        None => network_alone_sampled(run),
+    }
+}
+
 /// Where the exact evaluation does not fit (worlds with movers): the network alone (an
 /// empty table, so every move is the network's) over the referee's sampled runs from the
 /// valid starts, with its 95% interval. `None` for a peer's run or a world that fits, which

@@ -63,19 +63,37 @@ impl BaselineRequest {
     }
 }
 
+/// Refuses, by name, a product a peer cannot run on: past the layers the referee finds the
+/// optimum with (the Q-learners' tables, 32 bytes a state, would not fit either), and for
+/// the planner past the whole time-indexed table it plans over.
+fn fits(case: &Case, config: &BaselineConfig, product: &Product) -> anyhow::Result<()> {
+    let states = product.states();
+    ensure!(
+        states <= ltlzero::solver::MAX_LAYERED_STATES,
+        "{}: {states} product states: more than the {} the referee can find the optimum for, and more \
+         than a peer's table may hold (learner train runs there, scored by sampled runs)",
+        case.name,
+        ltlzero::solver::MAX_LAYERED_STATES
+    );
+    if config.method == Method::Model {
+        ltlzero::solver::check_table(product, config.horizon).map_err(|e| {
+            let note = if case.world.movers().is_empty() {
+                ""
+            } else {
+                "; the planner plans on its estimate over the whole time-indexed table, which movers \
+                 make too large here (CSRL, CRM and DQN run, scored by the referee's layers or sampled runs)"
+            };
+            anyhow::anyhow!("{}: {e}{note}", case.name)
+        })?;
+    }
+    Ok(())
+}
+
 /// Trains the baseline and writes its run directory; with `show_progress`, a spinner with
 /// the greedy policy's success on a terminal.
 pub fn train(case: &Case, config: &BaselineConfig, out: &Path, show_progress: bool) -> anyhow::Result<BaselineSummary> {
     let product = Product::new(case.world.clone().with_slip(config.slip), &case.formula)?;
-    ltlzero::solver::check_table(&product, config.horizon).map_err(|e| {
-        let note = if case.world.movers().is_empty() {
-            ""
-        } else {
-            "; the peers' runs are scored exactly, which worlds with movers this large are past \
-             (learner train scores them by sampled runs)"
-        };
-        anyhow::anyhow!("{}: {e}{note}", case.name)
-    })?;
+    fits(case, config, &product)?;
     let bar = if show_progress && std::io::stderr().is_terminal() {
         let bar = ProgressBar::new_spinner();
         bar.set_style(ProgressStyle::with_template("{spinner} {elapsed_precise} {msg}").expect("a valid template"));

@@ -8,6 +8,14 @@ pub fn pct(x: f64) -> String {
     format!("{:.1}", 100.0 * x)
 }
 
+/// A policy's success as [`pct`], with its 95% interval in brackets where it was sampled.
+pub fn pct_scored(x: f64, scoring: ltlzero::method::training::Scoring) -> String {
+    match scoring.interval() {
+        Some((low, high)) => format!("{} ({}–{})", pct(x), pct(low), pct(high)),
+        None => pct(x),
+    }
+}
+
 /// A duration: <1 ms, 340 ms, 2.51 s, 118 s; — when there is none.
 pub fn seconds(s: Option<f64>) -> String {
     match s {

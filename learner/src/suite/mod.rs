@@ -18,7 +18,7 @@ pub mod paper;
 pub mod scale;
 
 use crate::cli::{PresetArg, TaskArgs, TrainArgs};
-use crate::jobs::evaluate::{HorizonEvaluation, network_alone};
+use crate::jobs::evaluate::{HorizonEvaluation, network_alone_scored};
 use crate::jobs::peer as baseline;
 use crate::jobs::train::{TrainRequest, train_and_save};
 use crate::memory::PeakWatch;
@@ -26,6 +26,7 @@ use crate::run_dir::{LoadedRun, SAMPLED_RUNS, write_json};
 use anyhow::Context;
 use indicatif::ProgressBar;
 use ltlzero::baseline::{BaselineConfig, Budget, Method, RunSettings};
+use ltlzero::method::training::Scoring;
 use ltlzero::world::Case;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -136,6 +137,9 @@ pub struct CellResult {
     /// training horizon, mean over the valid starts.
     #[serde(default)]
     pub network_alone: Option<f64>,
+    /// How `network_alone` was found: exactly, or by sampled runs past the whole table.
+    #[serde(default)]
+    pub network_alone_scoring: Scoring,
     /// States of the product (world × automaton) the contender learned on.
     #[serde(default)]
     pub product_states: Option<usize>,
@@ -272,6 +276,7 @@ fn play(out: &Path, seed: u64, task: &Task, contender: Contender, plan: &Plan) -
         .iter()
         .map(|&horizon| run.evaluate_at(horizon, SAMPLED_RUNS, &mut rng))
         .collect::<Result<Vec<_>, _>>()?;
+    let alone = if task.sweep { None } else { network_alone_scored(&run)? };
     Ok(CellResult {
         case: task.case.name.clone(),
         slip: task.slip,
@@ -287,7 +292,8 @@ fn play(out: &Path, seed: u64, task: &Task, contender: Contender, plan: &Plan) -
         calls_to_target: trained.calls_to_target,
         budget: trained.budget,
         // At the training horizon only: scoring it is a network query per state and time.
-        network_alone: if task.sweep { None } else { network_alone(&run)? },
+        network_alone: alone.map(|(success, _)| success),
+        network_alone_scoring: alone.map_or(Scoring::Exact, |(_, scoring)| scoring),
         product_states: Some(run.product.states()),
         peak_memory_bytes: Some(peak_memory_bytes),
         disk_bytes: Some(bytes_under(&run_dir)),

@@ -101,7 +101,7 @@ fn plan(
 const QUICK_CASES: [&str; 3] = ["sequential_delivery_0", "sequential_delivery_4", "craft_world_3"];
 
 pub fn run(args: &PaperArgs) -> anyhow::Result<()> {
-    let actors = args.actors.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let actors = crate::cli::local_actors_flag(args.actors)?;
     anyhow::ensure!(args.max_seconds > 0.0, "--max-seconds {}: must be positive", args.max_seconds);
     anyhow::ensure!(
         args.dqn_seconds > 0.0 && args.dqn_seconds.is_finite(),
