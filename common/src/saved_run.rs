@@ -263,11 +263,13 @@ impl LoadedRun {
         } else if let SavedMethod::Baseline { table, .. } = &self.method
             && table.time_slots() == 1
         {
-            // A stationary table past the whole table: still exact, by two time layers.
+            // A stationary table past the whole table: still exact, by two time layers, with
+            // the move the saved policy plays in each state.
             let product = &self.product;
-            let actions: Vec<Action> = (0..product.states())
-                .map(|i| table.get(product, product.state_at(i), 0).unwrap_or(Action::Up))
-                .collect();
+            let actions = (0..product.states())
+                .map(|i| policy.action(product.state_at(i), 0))
+                .collect::<Result<Vec<Action>, _>>()
+                .map_err(|e| failed(&e))?;
             let values = judge(|| crate::solver::evaluate_by_layers(product, horizon, self.semantics, &actions))
                 .map_err(|e| failed(&format!("horizon {horizon}: {e}")))?;
             (values.mean_over(&valid), Scoring::Exact)

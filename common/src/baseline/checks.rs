@@ -83,9 +83,6 @@ impl<'a> Referee<'a> {
     /// Scores the stationary greedy `actions` of a tabular learner (by product-state index)
     /// during its run: exactly where the whole table fits, else by sampled runs.
     pub(crate) fn check_table(&mut self, actions: &[Action], check: Check) -> Check {
-        if self.whole_table {
-            return self.exact_table(actions, check);
-        }
         let mut policy = StationaryPolicy::new(self.product, actions.to_vec());
         self.check(&mut policy, check).expect("a table policy cannot fail")
     }
@@ -103,18 +100,16 @@ impl<'a> Referee<'a> {
         self.exact_table(actions, check)
     }
 
-    /// The exact score of `actions`: over the whole table where it fits, else by layers.
+    /// The exact score of `actions`: over the whole table where it fits (as every check
+    /// there), else by layers.
     fn exact_table(&mut self, actions: &[Action], mut check: Check) -> Check {
+        if self.whole_table {
+            return self.check_table(actions, check);
+        }
         let started = Instant::now();
         let (product, horizon, semantics) = (self.product, self.horizon, self.semantics);
-        let values = judge(|| {
-            if self.whole_table {
-                solver::evaluate(product, horizon, semantics, &self.valid, &mut |_, s| actions[product.index(s)])
-            } else {
-                solver::evaluate_by_layers(product, horizon, semantics, actions)
-                    .expect("the referee found the optimum by layers, so its layers fit")
-            }
-        });
+        let values = judge(|| solver::evaluate_by_layers(product, horizon, semantics, actions))
+            .expect("the referee found the optimum by layers, so its layers fit");
         self.seconds += started.elapsed().as_secs_f64();
         check.success_exact = values.mean_over(&self.valid);
         check.scoring = Scoring::Exact;

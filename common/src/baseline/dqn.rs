@@ -181,25 +181,30 @@ impl<'a> QPolicy<'a> {
     }
 }
 
+impl QPolicy<'_> {
+    /// Where an answer is kept: the state's index and the moves left on the network's time
+    /// scale (blind to time, one answer serves every time left).
+    fn key(&self, state: ProductState, remaining: usize) -> (usize, u32) {
+        let remaining = if self.encoder.time_aware() { remaining.min(self.train_horizon.saturating_sub(1)) } else { 0 };
+        (self.product.index(state), remaining as u32)
+    }
+}
+
 impl<'a> Policy<'a> for QPolicy<'a> {
     fn product(&self) -> &'a Product {
         self.product
     }
 
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
-        Ok(self.actions(&[(state, remaining)])?[0])
+        // The exact evaluation asks one state at a time, often one answered before.
+        match self.memo.get(&self.key(state, remaining)) {
+            Some(&action) => Ok(action),
+            None => Ok(self.actions(&[(state, remaining)])?[0]),
+        }
     }
 
     fn actions(&mut self, queries: &[(ProductState, usize)]) -> Result<Vec<Action>, NetworkError> {
-        // Blind to time, one answer serves every time left.
-        let keys: Vec<(usize, u32)> = queries
-            .iter()
-            .map(|&(state, remaining)| {
-                let remaining =
-                    if self.encoder.time_aware() { remaining.min(self.train_horizon.saturating_sub(1)) } else { 0 };
-                (self.product.index(state), remaining as u32)
-            })
-            .collect();
+        let keys: Vec<(usize, u32)> = queries.iter().map(|&(state, remaining)| self.key(state, remaining)).collect();
         let mut asked: Vec<(usize, u32)> = keys.iter().copied().filter(|k| !self.memo.contains_key(k)).collect();
         asked.sort_unstable();
         asked.dedup();

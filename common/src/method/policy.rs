@@ -148,13 +148,18 @@ impl PolicyTable {
         }
     }
 
-    /// Every row with a move, by product-state index, in index order.
-    fn filled_rows(&self) -> Vec<(usize, &[Option<Action>])> {
-        let mut rows: Vec<(usize, &[Option<Action>])> = match &self.actions {
-            TableRows::Dense(actions) => actions.chunks(self.time_slots).enumerate().collect(),
-            TableRows::Sparse(rows) => rows.iter().map(|(&i, r)| (i, &r[..])).collect(),
+    /// Every row with a move, by product-state index, in no particular order.
+    fn rows_with_moves(&self) -> Box<dyn Iterator<Item = (usize, &[Option<Action>])> + '_> {
+        let rows: Box<dyn Iterator<Item = (usize, &[Option<Action>])>> = match &self.actions {
+            TableRows::Dense(actions) => Box::new(actions.chunks(self.time_slots).enumerate()),
+            TableRows::Sparse(rows) => Box::new(rows.iter().map(|(&i, r)| (i, &r[..]))),
         };
-        rows.retain(|(_, slots)| slots.iter().any(Option::is_some));
+        Box::new(rows.filter(|(_, slots)| slots.iter().any(Option::is_some)))
+    }
+
+    /// The same in index order.
+    fn filled_rows(&self) -> Vec<(usize, &[Option<Action>])> {
+        let mut rows: Vec<_> = self.rows_with_moves().collect();
         rows.sort_unstable_by_key(|&(i, _)| i);
         rows
     }
@@ -172,21 +177,13 @@ impl PolicyTable {
         })
     }
 
-    /// Every slot, dense or not, in no particular order.
-    fn slots(&self) -> Box<dyn Iterator<Item = &Option<Action>> + '_> {
-        match &self.actions {
-            TableRows::Dense(actions) => Box::new(actions.iter()),
-            TableRows::Sparse(rows) => Box::new(rows.values().flat_map(|r| r.iter())),
-        }
-    }
-
     /// How many nodes have an action (counted: only saving a run asks).
     pub fn len(&self) -> usize {
-        self.slots().filter(|a| a.is_some()).count()
+        self.rows_with_moves().map(|(_, slots)| slots.iter().flatten().count()).sum()
     }
 
     pub fn is_empty(&self) -> bool {
-        !self.slots().any(Option::is_some)
+        self.rows_with_moves().next().is_none()
     }
 
     pub fn time_slots(&self) -> usize {
@@ -220,7 +217,7 @@ impl PolicyTable {
 
     /// How many product states have a move in some slot.
     pub fn filled(&self) -> usize {
-        self.filled_rows().len()
+        self.rows_with_moves().count()
     }
 
     /// The table as one string, a letter per time slot of every product state in dense
@@ -410,13 +407,27 @@ impl<'a> ExtractedPolicy<'a> {
     }
 }
 
+impl ExtractedPolicy<'_> {
+    /// The move the table or an earlier answer of the network gives, if any.
+    fn known(&self, state: ProductState, remaining: usize) -> Option<Action> {
+        let product = self.network.product();
+        self.table
+            .get(product, state, remaining)
+            .or_else(|| self.fallback.get(&(product.index(state) as NodeKey)).copied())
+    }
+}
+
 impl<'a> Policy<'a> for ExtractedPolicy<'a> {
     fn product(&self) -> &'a Product {
         self.network.product()
     }
 
     fn action(&mut self, state: ProductState, remaining: usize) -> Result<Action, NetworkError> {
-        Ok(self.actions(&[(state, remaining)])?[0])
+        // The exact evaluation asks one state at a time, mostly known ones.
+        match self.known(state, remaining) {
+            Some(action) => Ok(action),
+            None => Ok(self.actions(&[(state, remaining)])?[0]),
+        }
     }
 
     fn actions(&mut self, queries: &[(ProductState, usize)]) -> Result<Vec<Action>, NetworkError> {
@@ -426,11 +437,7 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
         let full = self.network.horizon().saturating_sub(1);
         let mut asked: Vec<(ProductState, usize)> = Vec::new();
         for &(state, remaining) in queries {
-            let key = product.index(state) as NodeKey;
-            if self.table.get(product, state, remaining).is_none()
-                && !self.fallback.contains_key(&key)
-                && !asked.iter().any(|&(s, _)| s == state)
-            {
+            if self.known(state, remaining).is_none() && !asked.iter().any(|&(s, _)| s == state) {
                 asked.push((state, full));
             }
         }
