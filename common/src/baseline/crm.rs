@@ -100,11 +100,7 @@ mod tests {
     #[test]
     fn crm_replays_each_step_from_every_live_automaton_state() {
         // F (a & F b): three live DFA states before acceptance (start, a seen, ...).
-        let mut cells = vec![CellSpec::default(); 3];
-        cells[1].labels = vec![0];
-        cells[2].labels = vec![1];
-        let world = World::new(1, 3, cells, vec!["a".into(), "b".into()], vec![], 1.0, vec![0]);
-        let product = Product::new(world, &parse("F (a & F b)").unwrap()).unwrap();
+        let product = crate::baseline::tests::a_then_b();
         let mut crm = Crm::new(&product, Semantics::FirstAcceptance, CrmConfig::default());
         assert!(crm.live.len() >= 2, "live states {:?}", crm.live);
         let start = product.start(0);

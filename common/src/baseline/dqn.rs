@@ -8,7 +8,9 @@
 //! time as an input and no discount — a move valued by its success probability alone, as
 //! ours values it — it never learned the office world at p = 1 (0% after 100,000 steps in
 //! every variant tried); blind to time with γ = 0.9, it solves it in the default budget
-//! (docs/measurements.md, "DQN, third pass").
+//! (docs/measurements.md, "DQN, third pass"). Blind to time, a run cut by the horizon is
+//! not a failure but bootstraps from where it was cut, since to such a network that state is
+//! the same with time to spare (docs/measurements.md, "DQN, fourth pass").
 //!
 //! The loop: episodes from uniformly random candidate starts, moves ε-greedy with ε falling
 //! linearly from 1 to `epsilon_end` over the first `exploration` of the budget; every step
@@ -65,7 +67,19 @@ pub struct DqnConfig {
     /// ε-greedy runs almost never meet a sparse task's reward (none in 400 random episodes of
     /// deterministic sequential delivery).
     pub counterfactual: bool,
-    /// The fraction of the budget over which ε falls from 1 to `epsilon_end`.
+    /// β in a prior on every value: a state whose automaton is d letters from acceptance
+    /// starts at β^d, a fixed logit the network learns the rest on top of (0: none). It is
+    /// Wiewiora's (2003) form of potential-based shaping (Ng et al. 1999), which leaves the
+    /// best policy unchanged: with β below γ, a move that advances the task is valued above
+    /// one that waits, before any run has succeeded. Reward machines use the same shaping
+    /// (Toro Icarte et al. 2022). It made most deterministic paper cases learn two to five
+    /// times sooner and craft task 9 reach 88.5% (0% without); it costs on the office world
+    /// (p = 0.8, T = 150: 0% after 100,000 steps against 42.9%; docs/measurements.md, "DQN,
+    /// fourth pass").
+    pub progress_prior: f64,
+    /// The fraction of the budget over which ε falls from 1 to `epsilon_end`: a tenth, since
+    /// with the prior the greedy moves already head for the task's next letter (over half
+    /// the budget, craft task 9 stayed at 0% for 200,000 steps; over a tenth, 79.5%).
     pub exploration: f64,
     pub epsilon_end: f64,
     /// Checks of the greedy policy: after episode e the next is at e × this.
@@ -85,7 +99,8 @@ impl Default for DqnConfig {
             time_aware: false,
             discount: 0.9,
             counterfactual: true,
-            exploration: 0.5,
+            progress_prior: 0.4,
+            exploration: 0.1,
             epsilon_end: 0.05,
             check_growth: 1.5,
         }
@@ -113,6 +128,9 @@ impl DqnConfig {
         }
         if !(self.discount > 0.0 && self.discount <= 1.0) {
             return Err(format!("dqn.discount {}: must be in (0, 1]", self.discount));
+        }
+        if !(0.0..1.0).contains(&self.progress_prior) {
+            return Err(format!("dqn.progress_prior {}: must be in [0, 1) (0: no prior)", self.progress_prior));
         }
         if !(0.0..=1.0).contains(&self.epsilon_end) {
             return Err(format!("dqn.epsilon_end {}: a probability", self.epsilon_end));
@@ -235,6 +253,8 @@ struct Dqn<'a> {
     replay: Vec<Transition>,
     /// The automaton states a run can be in (not ended), for counterfactual experiences.
     live: Vec<u32>,
+    /// The prior's logit for each automaton state (see [`DqnConfig::progress_prior`]).
+    prior: Vec<f32>,
     /// Where the next transition goes once the buffer is full.
     replay_next: usize,
     training_steps: u64,
@@ -267,6 +287,7 @@ impl<'a> Dqn<'a> {
             target,
             replay: Vec::new(),
             live: super::live_automaton_states(product, semantics),
+            prior: prior_logits(product, config.progress_prior),
             replay_next: 0,
             training_steps: 0,
         })
@@ -313,8 +334,8 @@ impl<'a> Dqn<'a> {
 
     /// Follows the automaton from `from` (with `remaining` moves left) along the world states
     /// `ahead`: the outcome if the run ends on the way (acceptance, rejection, or the
-    /// horizon), else the state to bootstrap from. For the run's own automaton state this
-    /// retraces the run; for another it is a counterfactual run.
+    /// horizon for a network that sees the time), else the state to bootstrap from. For the
+    /// run's own automaton state this retraces the run; for another it is a counterfactual run.
     fn walk(&self, from: ProductState, remaining: u32, ahead: &[WorldState]) -> Walked {
         let mut state = from;
         let mut left = remaining;
@@ -325,7 +346,13 @@ impl<'a> Dqn<'a> {
             match self.status(state) {
                 Status::Succeeded => return ended(true),
                 Status::Failed => return ended(false),
-                Status::Running if left == 0 => return ended(self.product.succeeds_at_horizon(state)),
+                Status::Running if left == 0 && self.product.succeeds_at_horizon(state) => return ended(true),
+                // Out of time: a failure to a network that sees the time left; to one blind
+                // to it the state is what it was with time to spare, and a target of 0 there
+                // would contradict the same state's other targets (Pardo et al. 2018, "Time
+                // limits in reinforcement learning"): it bootstraps instead.
+                Status::Running if left == 0 && self.config.time_aware => return ended(false),
+                Status::Running if left == 0 => break,
                 Status::Running => {}
             }
         }
@@ -355,9 +382,10 @@ impl<'a> Dqn<'a> {
             }
             let chosen = self.online.q_logits(&self.batch_inputs, bootstrapped.len())?;
             let valued = self.target.q_logits(&self.batch_inputs, bootstrapped.len())?;
-            next_values.extend(
-                chosen.iter().zip(&valued).map(|(c, v)| success_probability(v[Action::first_best(c) as usize])),
-            );
+            // The prior is one logit for every move of a state: it changes values, not choices.
+            next_values.extend(chosen.iter().zip(&valued).zip(&bootstrapped).map(|((c, v), (state, _))| {
+                success_probability(v[Action::first_best(c) as usize] + self.prior[state.dfa as usize])
+            }));
         }
         let mut next_values = next_values.into_iter();
         let targets: Vec<f32> = picked
@@ -369,7 +397,8 @@ impl<'a> Dqn<'a> {
             self.encoder.encode(self.product, t.state, (t.remaining as usize, self.horizon), chunk);
         }
         let actions: Vec<usize> = picked.iter().map(|t| t.action as usize).collect();
-        self.online.train_step(&self.batch_inputs, &actions, &targets)?;
+        let offsets: Vec<f32> = picked.iter().map(|t| self.prior[t.state.dfa as usize]).collect();
+        self.online.train_step(&self.batch_inputs, &actions, &targets, &offsets)?;
         self.training_steps += 1;
         if self.training_steps % self.config.target_every as u64 == 0 {
             self.target.copy_weights_from(&self.online)?;
@@ -380,6 +409,18 @@ impl<'a> Dqn<'a> {
     fn status(&self, state: ProductState) -> Status {
         self.product.status(state, self.semantics)
     }
+}
+
+/// The prior's logit for each automaton state: logit(β^d) with d its letters from
+/// acceptance, kept off the sigmoid's flat ends (states no word accepts have ended, and are
+/// never valued); all 0 without a prior.
+fn prior_logits(product: &Product, beta: f64) -> Vec<f32> {
+    let logit = |p: f64| (p / (1.0 - p)).ln() as f32;
+    let steps = product.dfa().steps_to_acceptance();
+    if beta == 0.0 {
+        return vec![0.0; steps.len()];
+    }
+    steps.iter().map(|d| logit(d.map_or(0.0, |d| beta.powi(d as i32)).clamp(1e-4, 1.0 - 1e-4))).collect()
 }
 
 /// Runs DQN on `product` at `horizon` until the target or the budget, calling `on_check`
@@ -515,6 +556,22 @@ mod tests {
     }
 
     #[test]
+    fn the_horizon_is_a_failure_only_to_a_network_that_sees_the_time() {
+        // A corridor run that runs out of moves before the goal, with one move per transition.
+        let product = corridor(6, 1.0);
+        let states: Vec<ProductState> = (0..3).map(|c| product.start(c)).collect();
+        let last = |time_aware: bool| {
+            let config = DqnConfig { n_step: 1, counterfactual: false, time_aware, ..DqnConfig::default() };
+            let mut dqn = Dqn::new(&product, 3, Semantics::FirstAcceptance, &config, 0).unwrap();
+            dqn.remember(&states, &[Action::Right; 2]);
+            let t = dqn.replay[1];
+            (t.outcome, t.next.map(|(state, left)| (state.world, left)))
+        };
+        assert_eq!(last(true), (0.0, None), "time-aware: out of time is a failure");
+        assert_eq!(last(false), (0.0, Some((states[2].world, 0))), "blind: the cut bootstraps");
+    }
+
+    #[test]
     fn a_discount_values_a_success_by_the_moves_it_takes() {
         let product = corridor(4, 1.0);
         let config = DqnConfig { n_step: 2, counterfactual: false, discount: 0.5, ..DqnConfig::default() };
@@ -553,7 +610,22 @@ mod tests {
     }
 
     #[test]
+    fn the_prior_values_a_state_by_the_letters_it_lacks() {
+        let product = crate::baseline::tests::a_then_b();
+        let start = product.start(0);
+        let seen_a = product.advance(start, 1);
+        let prior = prior_logits(&product, 0.7);
+        let value = |q: u32| success_probability(prior[q as usize]);
+        assert!((value(start.dfa) - 0.49).abs() < 1e-6, "two letters left: β²");
+        assert!((value(seen_a.dfa) - 0.7).abs() < 1e-6, "one left: β");
+        assert!(value(product.advance(seen_a, 2).dfa) > 0.999, "accepted");
+        assert!(prior_logits(&product, 0.0).iter().all(|&l| l == 0.0), "no prior");
+    }
+
+    #[test]
     fn bad_constants_are_refused_by_name() {
+        let bad = DqnConfig { progress_prior: 1.0, ..DqnConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("progress_prior"));
         let bad = DqnConfig { train_every: 0, ..DqnConfig::default() };
         assert!(bad.validate().unwrap_err().contains("train_every"));
         let bad = DqnConfig { exploration: 0.0, ..DqnConfig::default() };

@@ -524,6 +524,16 @@ pub(crate) mod tests {
         Product::new(world, &parse("F g").unwrap()).unwrap()
     }
 
+    /// A 1×3 row with `a` in the middle, `b` at the right end, the start at the left, and
+    /// the task `F (a & F b)`: three live automaton states on one walk to the right.
+    pub(crate) fn a_then_b() -> Product {
+        let mut cells = vec![CellSpec::default(); 3];
+        cells[1].labels = vec![0];
+        cells[2].labels = vec![1];
+        let world = World::new(1, 3, cells, vec!["a".into(), "b".into()], vec![], 1.0, vec![0]);
+        Product::new(world, &parse("F (a & F b)").unwrap()).unwrap()
+    }
+
     #[test]
     fn peer_constants_are_replaced_by_name_and_checked() {
         let case = crate::world::Case::parse(CORRIDOR_CASE, "c.toml", "c").unwrap();

@@ -45,16 +45,24 @@ impl QNetwork {
     }
 
     /// One Adam step on the cross-entropy between Q(s, a) and its target (a probability)
-    /// plus `c‖θ‖²`, for a minibatch of encoded states, their moves and their targets;
-    /// returns the loss before the step. Cross-entropy on the logit, not the squared error
-    /// of the sigmoid: the latter's gradient vanishes where the sigmoid saturates, and
+    /// plus `c‖θ‖²`, for a minibatch of encoded states, their moves, their targets and a
+    /// fixed logit added to each state's (a prior the network learns the rest from, see
+    /// DQN's `progress_prior`; 0 for none); returns the loss before the step.
+    /// Cross-entropy on the logit, not the squared error of the sigmoid: the latter's gradient vanishes where the sigmoid saturates, and
     /// every value that sank to 0 stayed there (the office world: 0% after 100,000 steps).
-    pub fn train_step(&mut self, inputs: &[f32], actions: &[usize], targets: &[f32]) -> Result<f32, NetworkError> {
+    pub fn train_step(
+        &mut self,
+        inputs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        offsets: &[f32],
+    ) -> Result<f32, NetworkError> {
         let n = actions.len();
-        if targets.len() != n || actions.iter().any(|&a| a >= ACTIONS) {
+        if targets.len() != n || offsets.len() != n || actions.iter().any(|&a| a >= ACTIONS) {
             return Err(NetworkError::Incompatible(format!(
-                "{n} moves (each < {ACTIONS}) for {} targets",
-                targets.len()
+                "{n} moves (each < {ACTIONS}) for {} targets and {} offsets",
+                targets.len(),
+                offsets.len()
             )));
         }
         let device = &self.vars.device;
@@ -64,7 +72,8 @@ impl QNetwork {
         }
         let chosen = Tensor::from_vec(chosen, (n, ACTIONS), device)?;
         let targets = Tensor::from_slice(targets, n, device)?;
-        let z = (self.forward(&self.vars.batch(inputs, n)?)? * chosen)?.sum(1)?;
+        let offsets = Tensor::from_slice(offsets, n, device)?;
+        let z = ((self.forward(&self.vars.batch(inputs, n)?)? * chosen)?.sum(1)? + offsets)?;
         // −[y log σ(z) + (1 − y) log(1 − σ(z))] = softplus(z) − y·z, softplus computed stably.
         let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
         let cross_entropy = (softplus - (z * targets)?)?.mean_all()?;
@@ -110,13 +119,14 @@ mod tests {
         let inputs: Vec<f32> = [vec![1.0; shape().len()], vec![-1.0; shape().len()]].concat();
         let before = net.q_logits(&inputs, 2).unwrap();
         for _ in 0..300 {
-            net.train_step(&inputs, &[2, 0], &[0.9, 0.2]).unwrap();
+            net.train_step(&inputs, &[2, 0], &[0.9, 0.2], &[0.0; 2]).unwrap();
         }
         let after = net.q_logits(&inputs, 2).unwrap();
         let (fitted, other) = (success_probability(after[0][2]), success_probability(after[1][0]));
         assert!((fitted - 0.9).abs() < 0.05 && (other - 0.2).abs() < 0.05, "{after:?}");
         assert_ne!(before, after);
-        assert!(net.train_step(&inputs, &[4, 0], &[1.0, 0.0]).is_err(), "a move past the four is refused");
+        assert!(net.train_step(&inputs, &[4, 0], &[1.0, 0.0], &[0.0; 2]).is_err(), "a move past the four is refused");
+        assert!(net.train_step(&inputs, &[1, 0], &[1.0, 0.0], &[0.0]).is_err(), "an offset for each state");
     }
 
     #[test]
