@@ -72,8 +72,8 @@ pub struct DqnConfig {
     /// Wiewiora's (2003) form of potential-based shaping (Ng et al. 1999), which leaves the
     /// best policy unchanged: with β below γ, a move that advances the task is valued above
     /// one that waits, before any run has succeeded. Reward machines use the same shaping
-    /// (Toro Icarte et al. 2022). It made most deterministic paper cases learn two to five
-    /// times sooner and craft task 9 reach 88.5% (0% without); it costs on the office world
+    /// (Toro Icarte et al. 2022). With it (and ε over a tenth) the deterministic paper cases
+    /// learned 1.1 to 7 times sooner (median 2.9) and craft task 9 reached 88.5% (0% without); it costs on the office world
     /// (p = 0.8, T = 150: 0% after 100,000 steps against 42.9%; docs/measurements.md, "DQN,
     /// fourth pass").
     pub progress_prior: f64,
