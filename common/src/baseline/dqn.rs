@@ -7,8 +7,8 @@
 //! move. By default its input does not hold the moves left and γ = 0.9 (CRM's): with the
 //! time as an input and no discount — a move valued by its success probability alone, as
 //! ours values it — it never learned the office world at p = 1 (0% after 100,000 steps in
-//! every variant tried); blind to time with γ = 0.9, it solves it in the default budget
-//! (docs/measurements.md, "DQN, third pass"). Blind to time, a run cut by the horizon is
+//! every variant tried); blind to time with γ = 0.9 it learned it on one seed of three
+//! (docs/measurements.md, "DQN, third pass"; with today's defaults on none, "fourth pass"). Blind to time, a run cut by the horizon is
 //! not a failure but bootstraps from where it was cut, since to such a network that state is
 //! the same with time to spare (docs/measurements.md, "DQN, fourth pass").
 //!
@@ -72,14 +72,15 @@ pub struct DqnConfig {
     /// Wiewiora's (2003) form of potential-based shaping (Ng et al. 1999), which leaves the
     /// best policy unchanged: with β below γ, a move that advances the task is valued above
     /// one that waits, before any run has succeeded. Reward machines use the same shaping
-    /// (Toro Icarte et al. 2022). With it (and ε over a tenth) the deterministic paper cases
-    /// learned 1.1 to 7 times sooner (median 2.9) and craft task 9 reached 88.5% (0% without); it costs on the office world
-    /// (p = 0.8, T = 150: 0% after 100,000 steps against 42.9%; docs/measurements.md, "DQN,
-    /// fourth pass").
+    /// (Toro Icarte et al. 2022). With it, ε over a tenth and the horizon bootstrapped,
+    /// twelve deterministic paper cases learned 1.1 to 7 times sooner (median 2.9) and craft
+    /// task 9 reached 88.5% (0% without the prior); it costs on the office world (p = 0.8,
+    /// T = 150: 0% after 100,000 steps against 42.9%; docs/measurements.md, "DQN, fourth
+    /// pass"). Refused unless below γ.
     pub progress_prior: f64,
     /// The fraction of the budget over which ε falls from 1 to `epsilon_end`: a tenth, since
-    /// with the prior the greedy moves already head for the task's next letter (over half
-    /// the budget, craft task 9 stayed at 0% for 200,000 steps; over a tenth, 79.5%).
+    /// with the prior the greedy moves already head for the task's next letter (β = 0.7 on
+    /// craft task 9: over half the budget 0% for 200,000 steps, over a tenth 79.5%).
     pub exploration: f64,
     pub epsilon_end: f64,
     /// Checks of the greedy policy: after episode e the next is at e × this.
@@ -131,6 +132,12 @@ impl DqnConfig {
         }
         if !(0.0..1.0).contains(&self.progress_prior) {
             return Err(format!("dqn.progress_prior {}: must be in [0, 1) (0: no prior)", self.progress_prior));
+        }
+        if self.progress_prior >= self.discount {
+            return Err(format!(
+                "dqn.progress_prior {} must be below dqn.discount {}: else waiting is worth as much as advancing",
+                self.progress_prior, self.discount
+            ));
         }
         if !(0.0..=1.0).contains(&self.epsilon_end) {
             return Err(format!("dqn.epsilon_end {}: a probability", self.epsilon_end));
@@ -333,8 +340,9 @@ impl<'a> Dqn<'a> {
     }
 
     /// Follows the automaton from `from` (with `remaining` moves left) along the world states
-    /// `ahead`: the outcome if the run ends on the way (acceptance, rejection, or the
-    /// horizon for a network that sees the time), else the state to bootstrap from. For the
+    /// `ahead`: the outcome if the run ends on the way (acceptance, rejection, a success at
+    /// the horizon, or — for a network that sees the time — its failure there), else the
+    /// state to bootstrap from. For the
     /// run's own automaton state this retraces the run; for another it is a counterfactual run.
     fn walk(&self, from: ProductState, remaining: u32, ahead: &[WorldState]) -> Walked {
         let mut state = from;
@@ -626,6 +634,8 @@ mod tests {
     fn bad_constants_are_refused_by_name() {
         let bad = DqnConfig { progress_prior: 1.0, ..DqnConfig::default() };
         assert!(bad.validate().unwrap_err().contains("progress_prior"));
+        let bad = DqnConfig { discount: 0.3, ..DqnConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("below dqn.discount"));
         let bad = DqnConfig { train_every: 0, ..DqnConfig::default() };
         assert!(bad.validate().unwrap_err().contains("train_every"));
         let bad = DqnConfig { exploration: 0.0, ..DqnConfig::default() };
