@@ -180,4 +180,17 @@ impl Product {
     pub fn succeeds_at_horizon(&self, state: ProductState) -> bool {
         self.dfa.is_accepting(state.dfa)
     }
+
+    /// How a run in `state` with `moves_left` moves left stands: `Some(success)` once it is
+    /// over (accepted or rejected under `semantics`, or out of moves, judged by the trace so
+    /// far), `None` while it goes on. Every rollout, episode and search ends by this.
+    #[inline]
+    pub fn run_outcome(&self, state: ProductState, semantics: Semantics, moves_left: usize) -> Option<bool> {
+        match self.status(state, semantics) {
+            Status::Succeeded => Some(true),
+            Status::Failed => Some(false),
+            Status::Running if moves_left == 0 => Some(self.succeeds_at_horizon(state)),
+            Status::Running => None,
+        }
+    }
 }

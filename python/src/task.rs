@@ -77,12 +77,7 @@ impl TaskData {
     /// Where a run in `state` with `remaining` moves left stands: `Some(reward)` when it
     /// is over (1 for success), `None` while it goes on.
     pub fn outcome(&self, state: ProductState, remaining: usize) -> Option<f64> {
-        match self.product.status(state, self.semantics) {
-            Status::Succeeded => Some(1.0),
-            Status::Failed => Some(0.0),
-            Status::Running if remaining == 0 => Some(f64::from(u8::from(self.product.succeeds_at_horizon(state)))),
-            Status::Running => None,
-        }
+        self.product.run_outcome(state, self.semantics, remaining).map(|success| f64::from(u8::from(success)))
     }
 
     /// Whether a run's end in `state` is the task's verdict (terminated) rather than the

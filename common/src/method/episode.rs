@@ -10,7 +10,7 @@ use super::predictor::Predictor;
 use super::search::{LeafEvaluator, SWEEP_PASSES, Search, SearchTree, visit_policy};
 use crate::encoding::{Encoder, TaskEncoding};
 use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
-use crate::product::{Product, ProductState, Semantics, Status};
+use crate::product::{Product, ProductState, Semantics};
 use crate::world::{Action, CellIndex};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -231,13 +231,8 @@ impl<'a> EpisodeGenerator<'a> {
         let mut steps = Vec::new();
         let mut t = 0;
         let success = loop {
-            match self.product.status(state, self.semantics) {
-                Status::Succeeded => break true,
-                Status::Failed => break false,
-                Status::Running if t + 1 >= self.horizon => {
-                    break self.product.succeeds_at_horizon(state);
-                }
-                Status::Running => {}
+            if let Some(success) = self.product.run_outcome(state, self.semantics, self.horizon.saturating_sub(t + 1)) {
+                break success;
             }
             if between_moves(&mut self.tree) {
                 return Ok(None);

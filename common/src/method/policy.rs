@@ -449,11 +449,7 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
         }
         Ok(queries
             .iter()
-            .map(|&(state, remaining)| {
-                self.table
-                    .get(product, state, remaining)
-                    .unwrap_or_else(|| self.fallback[&(product.index(state) as NodeKey)])
-            })
+            .map(|&(state, remaining)| self.known(state, remaining).expect("every state asked is answered above"))
             .collect())
     }
 }
@@ -596,17 +592,12 @@ pub fn evaluate_sampled<'a>(
             .collect();
         // Every live run has visited `visited` states.
         for visited in 1.. {
-            live.retain(|&state| match product.status(state, semantics) {
-                Status::Succeeded => {
-                    successes += 1;
+            live.retain(|&state| match product.run_outcome(state, semantics, horizon.saturating_sub(visited)) {
+                Some(success) => {
+                    successes += usize::from(success);
                     false
                 }
-                Status::Failed => false,
-                Status::Running if visited >= horizon => {
-                    successes += usize::from(product.succeeds_at_horizon(state));
-                    false
-                }
-                Status::Running => true,
+                None => true,
             });
             if live.is_empty() {
                 break;
@@ -641,11 +632,8 @@ pub fn rollout<'a>(
     let mut state = product.sample_start(start, rng);
     let (mut states, mut actions) = (vec![state], Vec::new());
     let success = loop {
-        match product.status(state, semantics) {
-            Status::Succeeded => break true,
-            Status::Failed => break false,
-            Status::Running if states.len() >= horizon => break product.succeeds_at_horizon(state),
-            Status::Running => {}
+        if let Some(success) = product.run_outcome(state, semantics, horizon.saturating_sub(states.len())) {
+            break success;
         }
         let action = policy.action(state, horizon - states.len())?;
         state = product.advance(state, product.world().sample(state.world, action, rng));

@@ -14,7 +14,7 @@
 use super::config::{Backup, SearchConfig};
 use super::node_index::NodeIndex;
 use crate::network::{ACTIONS, NetworkError};
-use crate::product::{Product, ProductState, Semantics, Status};
+use crate::product::{Product, ProductState, Semantics};
 use crate::world::Action;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -789,14 +789,10 @@ impl<'a> Search<'a> {
             let next = self.product.world().sample(state.world, Action::ALL[action], rng);
             state = self.product.advance(state, next);
             left -= 1;
-            let end = match self.product.status(state, self.semantics) {
-                Status::Succeeded => Some(Target::SUCCESS),
-                Status::Failed => Some(Target::FAILURE),
-                Status::Running if left == 0 => {
-                    Some(if self.product.succeeds_at_horizon(state) { Target::SUCCESS } else { Target::FAILURE })
-                }
-                Status::Running => None,
-            };
+            let end = self
+                .product
+                .run_outcome(state, self.semantics, left)
+                .map(|success| if success { Target::SUCCESS } else { Target::FAILURE });
             if let Some(end) = end {
                 path.push((slot, action, Some(end)));
                 break self.terminal_value(end);
