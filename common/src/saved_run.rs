@@ -185,8 +185,7 @@ impl LoadedRun {
             .map_err(|e| RunError { path: case_path.display().to_string(), message: e.to_string() })?;
         let product =
             Product::new(case.world.clone().with_slip(slip), &case.formula).map_err(|e| RunError::at(&case_path, e))?;
-        if product.states() > crate::solver::MAX_LAYERED_STATES {
-            let too_large = crate::solver::LayersTooLarge { states: product.states() };
+        if let Err(too_large) = crate::solver::check_layers(&product) {
             return Err(RunError::at(dir, format!("the run's tables: {too_large}")));
         }
         let table = saved.table(&product).map_err(|e| RunError::at(&policy_path, e))?;

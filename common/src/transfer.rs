@@ -91,8 +91,7 @@ impl TransferredNetwork {
         let bytes = trained.to_bytes().map_err(|e| RunError::at(dir, e))?;
         net.load_bytes(&bytes).map_err(|e| RunError::at(&dir.join("network.safetensors"), e))?;
         let horizon = horizon.unwrap_or(case.horizon);
-        if product.states() > solver::MAX_LAYERED_STATES {
-            let too_large = solver::LayersTooLarge { states: product.states() };
+        if let Err(too_large) = solver::check_layers(&product) {
             return Err(at_case(format!("horizon {horizon}: {too_large}")));
         }
         let same_task = run.case.formula == case.formula

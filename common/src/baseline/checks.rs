@@ -88,16 +88,17 @@ impl<'a> Referee<'a> {
     }
 
     /// The last check of a tabular learner, at `check`: exact, by layers past the whole
-    /// table, in place of a sampled check made at the same point.
-    pub(crate) fn final_table_check(&mut self, actions: &[Action], check: Check) -> Check {
+    /// table, in place of a sampled check made at the same point; `None` when the last
+    /// check made was already this one, exact (so that nobody hears of it twice).
+    pub(crate) fn final_table_check(&mut self, actions: &[Action], check: Check) -> Option<Check> {
         match self.checks.last() {
-            Some(last) if last.episodes == check.episodes && last.scoring == Scoring::Exact => return *last,
+            Some(last) if last.episodes == check.episodes && last.scoring == Scoring::Exact => return None,
             Some(last) if last.episodes == check.episodes => {
                 self.checks.pop();
             }
             _ => {}
         }
-        self.exact_table(actions, check)
+        Some(self.exact_table(actions, check))
     }
 
     /// The exact score of `actions`: over the whole table where it fits (as every check
@@ -214,8 +215,9 @@ start = "P"
             .collect();
         let along = referee.check_table(&actions, Check::default());
         assert!(along.scoring.interval().is_some(), "sampled past the table");
-        let exact = referee.final_table_check(&actions, Check::default());
+        let exact = referee.final_table_check(&actions, Check::default()).expect("the sampled check is replaced");
         assert_eq!(exact.scoring, Scoring::Exact);
+        assert_eq!(referee.final_table_check(&actions, Check::default()), None, "an exact last check is not repeated");
         assert!(exact.success_exact > 0.05 && exact.success_exact < referee.optimum, "{exact:?}");
         assert_eq!(referee.checks, vec![exact], "the exact last check replaces the sampled one at the same point");
         assert!(agrees(along, exact.success_exact), "{along:?} vs {exact:?}");

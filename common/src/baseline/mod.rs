@@ -176,9 +176,7 @@ impl BaselineConfig {
     /// 32 bytes a state) is refused before anything is allocated.
     pub fn run(&self, product: &Product, on_check: &mut dyn FnMut(&Check)) -> Result<BaselineOutcome, NetworkError> {
         let (horizon, semantics) = (self.horizon, self.semantics);
-        if product.states() > solver::MAX_LAYERED_STATES {
-            return Err(solver::LayersTooLarge { states: product.states() }.into());
-        }
+        solver::check_layers(product)?;
         match self.method {
             Method::Csrl => {
                 let mut learner = csrl::Csrl::new(product, semantics, self.csrl.clone());
@@ -505,7 +503,9 @@ pub fn learn(
     };
     let actions = learner.greedy();
     let last = Check { episodes, steps, seconds: learning.as_secs_f64(), ..Check::default() };
-    on_check(&referee.final_table_check(&actions, last));
+    if let Some(check) = referee.final_table_check(&actions, last) {
+        on_check(&check);
+    }
     let table = StationaryPolicy::new(product, actions).table(semantics, |i| learner.learned(i));
     Ok(referee.outcome(table, (episodes, steps, learning), stop, &met, None))
 }

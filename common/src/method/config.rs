@@ -246,10 +246,8 @@ impl RunConfig {
     /// (movers) the search keeps its statistics in a hash map and the referee samples.
     pub fn product(&self, case: &crate::world::Case) -> Result<Product, ProductBuildError> {
         let product = Product::new(case.world.clone().with_slip(self.slip), &case.formula)?;
-        if crate::solver::check_table(&product, self.horizon).is_err()
-            && product.states() > crate::solver::MAX_LAYERED_STATES
-        {
-            return Err(crate::solver::LayersTooLarge { states: product.states() }.into());
+        if crate::solver::check_table(&product, self.horizon).is_err() {
+            crate::solver::check_layers(&product)?;
         }
         Ok(product)
     }

@@ -435,9 +435,10 @@ impl<'a> Policy<'a> for ExtractedPolicy<'a> {
         // The network decides once per product state, as if the whole horizon were left, so
         // that the answer does not depend on the order of the questions.
         let full = self.network.horizon().saturating_sub(1);
+        let mut seen = rustc_hash::FxHashSet::default();
         let mut asked: Vec<(ProductState, usize)> = Vec::new();
         for &(state, remaining) in queries {
-            if self.known(state, remaining).is_none() && !asked.iter().any(|&(s, _)| s == state) {
+            if self.known(state, remaining).is_none() && seen.insert(product.index(state)) {
                 asked.push((state, full));
             }
         }

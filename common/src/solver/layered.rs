@@ -30,6 +30,15 @@ pub struct LayersTooLarge {
     pub states: usize,
 }
 
+/// Whether the exact solver can hold two layers of values for `product`: the limit past
+/// which nothing can be scored exactly, and which every caller checks before allocating.
+pub fn check_layers(product: &Product) -> Result<(), LayersTooLarge> {
+    match product.states() {
+        states if states > MAX_LAYERED_STATES => Err(LayersTooLarge { states }),
+        _ => Ok(()),
+    }
+}
+
 /// The optimal success probability from every candidate start, sweeping backwards with two
 /// layers; `on_layer` hears each time index as it is done (for a progress bar).
 pub fn optimum_by_layers(
@@ -63,10 +72,8 @@ fn sweep(
     on_layer: &mut dyn FnMut(usize),
 ) -> Result<StartValues, LayersTooLarge> {
     assert!(horizon >= 1, "a trajectory has at least one state");
+    check_layers(product)?;
     let states = product.states();
-    if states > MAX_LAYERED_STATES {
-        return Err(LayersTooLarge { states });
-    }
     crate::referee::note_true_model_read();
     let (world, dfa) = (product.world(), product.dfa());
     let q = dfa.states();

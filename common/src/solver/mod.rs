@@ -11,7 +11,7 @@ use crate::world::{Action, CellIndex, World, WorldState};
 
 mod layered;
 
-pub use layered::{LayersTooLarge, MAX_LAYERED_STATES, evaluate_by_layers, optimum_by_layers};
+pub use layered::{LayersTooLarge, MAX_LAYERED_STATES, check_layers, evaluate_by_layers, optimum_by_layers};
 
 const NO_ACTION: u8 = u8::MAX;
 

@@ -67,14 +67,12 @@ impl BaselineRequest {
 /// optimum with (the Q-learners' tables, 32 bytes a state, would not fit either), and for
 /// the planner past the whole time-indexed table it plans over.
 fn fits(case: &Case, config: &BaselineConfig, product: &Product) -> anyhow::Result<()> {
-    let states = product.states();
-    ensure!(
-        states <= ltlzero::solver::MAX_LAYERED_STATES,
-        "{}: {states} product states: more than the {} the referee can find the optimum for, and more \
-         than a peer's table may hold (learner train runs there, scored by sampled runs)",
-        case.name,
-        ltlzero::solver::MAX_LAYERED_STATES
-    );
+    ltlzero::solver::check_layers(product).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: {e}; nor could a peer's table hold them (learner train runs there, scored by sampled runs)",
+            case.name
+        )
+    })?;
     if config.method == Method::Model {
         ltlzero::solver::check_table(product, config.horizon).map_err(|e| {
             let note = if case.world.movers().is_empty() {
