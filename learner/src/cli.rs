@@ -98,14 +98,16 @@ pub enum Command {
     /// It refuses, by name, worlds whose time-indexed tables do not fit (movers make them
     /// large quickly).
     ///
-    /// `dqn` is double DQN on our encoding with our network's trunk and a Q head, blind to
+    /// `dqn` is double DQN on our encoding with our network's convolutions, dense layers of
+    /// 128 and 64 (the paper's 32 and 16 could not hold the office world) and a Q head, blind to
     /// the time left and discounting by 0.9 a move (`--set dqn.time_aware=true --set
     /// dqn.discount=1` for ours' view of time, which never learned the office world at
     /// p = 1), a run cut by the horizon bootstrapped, not failed, and every value starting
     /// from a prior of 0.4^d for an automaton d letters from acceptance (potential-based
     /// shaping; `--set dqn.progress_prior=0` for none): a replay buffer of 50,000 five-step
     /// transitions plus CRM's counterfactual experiences, ε from 1 to 0.05 over a tenth of
-    /// the budget, one Adam step (batch 32) every 4 steps, the target network refreshed
+    /// the budget, one Adam step (batch 32, the learning rate falling linearly from 3·10⁻³
+    /// to a tenth of it over the budget) every 4 steps, the target network refreshed
     /// every 250 (default budget 200,000 steps). Its network is saved beside the policy
     /// (network.safetensors). Expect a few hundred (the office world) to a few thousand
     /// steps a second on one core: the network, not the simulator, sets its pace.

@@ -1,14 +1,16 @@
 //! Deep Q-learning on the product (Mnih et al. 2015, with van Hasselt et al.'s double Q
 //! targets): the deep model-free peer, the one that can follow us to worlds no table holds.
 //!
-//! It sees what ours sees: the same encoding of a product state and the same trunk
-//! ([`QNetwork`]), with a Q head in place of the policy and value heads. A move's value is
+//! It sees what ours sees: the same encoding of a product state and the same kind of trunk
+//! ([`QNetwork`]: the paper's convolutions, wider dense layers, see
+//! [`DqnConfig::network`]), with a Q head in place of the policy and value heads. A move's value is
 //! the discounted chance of success from there: reward 1 on acceptance, 0 on failure, γ per
 //! move. By default its input does not hold the moves left and γ = 0.9 (CRM's): with the
 //! time as an input and no discount — a move valued by its success probability alone, as
 //! ours values it — it never learned the office world at p = 1 (0% after 100,000 steps in
 //! every variant tried); blind to time with γ = 0.9 it learned it on one seed of three
-//! (docs/measurements.md, "DQN, third pass"; with today's defaults on none, "fourth pass"). Blind to time, a run cut by the horizon is
+//! (docs/measurements.md, "DQN, third pass"), and with today's wider dense layers on each
+//! of three ("fifth pass"). Blind to time, a run cut by the horizon is
 //! not a failure but bootstraps from where it was cut, since to such a network that state is
 //! the same with time to spare (docs/measurements.md, "DQN, fourth pass").
 //!
@@ -38,10 +40,13 @@ use std::time::{Duration, Instant};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnConfig {
-    /// The trunk's layer sizes (ours by default) and Adam's settings: a learning rate of
-    /// 3·10⁻³ and no L2 penalty. With ours (10⁻³, 10⁻⁴) every action value sank towards 0
-    /// and the greedy policy solved no start; the penalty alone made the difference between
-    /// 0% and 94% of the starts after 20,000 steps.
+    /// The trunk and Adam's settings: the paper's two convolutions, dense layers of 128
+    /// and 64 (the paper's 32 and 16 are too few for one network to hold every automaton
+    /// state's values: on the office world, seed 2, they collapsed to one value for most
+    /// states, 0% of the starts after 200,000 steps in every variant tried, against 92.7%
+    /// with 128 and 64 and 95.5% with 64 and 32), a learning rate of 3·10⁻³ and no L2
+    /// penalty (with ours, 10⁻³ and 10⁻⁴, every action value sank towards 0 and the greedy
+    /// policy solved no start).
     pub network: NetworkConfig,
     pub batch: usize,
     /// Transitions the replay buffer keeps (the oldest go first).
@@ -74,15 +79,21 @@ pub struct DqnConfig {
     /// one that waits, before any run has succeeded. Reward machines use the same shaping
     /// (Toro Icarte et al. 2022). With it, ε over a tenth and the horizon bootstrapped,
     /// twelve deterministic paper cases learned 1.1 to 7 times sooner (median 2.9) and craft
-    /// task 9 reached 88.5% (0% without the prior); it costs on the office world (p = 0.8,
-    /// T = 150: 0% after 100,000 steps against 42.9%; docs/measurements.md, "DQN, fourth
-    /// pass"). Refused unless below γ.
+    /// task 9 reached 88.5% (0% without the prior; docs/measurements.md, "DQN, fourth
+    /// pass"). With the paper's narrow dense layers it seemed to cost on the office world at
+    /// p = 0.8 (0% after 100,000 steps against 42.9%); with today's wider ones it scores 49.8%
+    /// there ("fifth pass"). Refused unless below γ.
     pub progress_prior: f64,
     /// The fraction of the budget over which ε falls from 1 to `epsilon_end`: a tenth, since
     /// with the prior the greedy moves already head for the task's next letter (β = 0.7 on
     /// craft task 9: over half the budget 0% for 200,000 steps, over a tenth 79.5%).
     pub exploration: f64,
     pub epsilon_end: f64,
+    /// The fraction of Adam's learning rate left at the end of the budget, reached
+    /// linearly from the start (1: constant). At a constant 3·10⁻³ the greedy policy swung
+    /// between checks long after ε had settled (the office world, seed 2, dense layers of
+    /// 128 and 64: 80%, 99.1%, 86.4%, 92.7% of the starts from 73 k to 200 k steps).
+    pub final_learning_rate: f64,
     /// Checks of the greedy policy: after episode e the next is at e × this.
     pub check_growth: f64,
 }
@@ -90,7 +101,7 @@ pub struct DqnConfig {
 impl Default for DqnConfig {
     fn default() -> Self {
         DqnConfig {
-            network: NetworkConfig { learning_rate: 3e-3, l2: 0.0, ..NetworkConfig::default() },
+            network: NetworkConfig { learning_rate: 3e-3, l2: 0.0, dense: [128, 64], ..NetworkConfig::default() },
             batch: 32,
             replay: 50_000,
             warmup: 1_000,
@@ -103,6 +114,7 @@ impl Default for DqnConfig {
             progress_prior: 0.4,
             exploration: 0.1,
             epsilon_end: 0.05,
+            final_learning_rate: 0.1,
             check_growth: 1.5,
         }
     }
@@ -139,6 +151,9 @@ impl DqnConfig {
                 self.progress_prior, self.discount
             ));
         }
+        if !(self.final_learning_rate > 0.0 && self.final_learning_rate <= 1.0) {
+            return Err(format!("dqn.final_learning_rate {}: a fraction in (0, 1]", self.final_learning_rate));
+        }
         if !(0.0..=1.0).contains(&self.epsilon_end) {
             return Err(format!("dqn.epsilon_end {}: a probability", self.epsilon_end));
         }
@@ -152,6 +167,11 @@ impl DqnConfig {
     fn epsilon(&self, used: f64) -> f64 {
         let fraction = (used / self.exploration).min(1.0);
         1.0 - (1.0 - self.epsilon_end) * fraction
+    }
+
+    /// Adam's learning rate with `used` of the budget spent.
+    fn learning_rate(&self, used: f64) -> f64 {
+        self.network.learning_rate * (1.0 - (1.0 - self.final_learning_rate) * used.min(1.0))
     }
 }
 
@@ -471,6 +491,7 @@ pub fn learn(
             break BaselineStop::Budget;
         }
         let epsilon = config.epsilon(used);
+        dqn.online.set_learning_rate(config.learning_rate(used));
         let start = candidates[rng.random_range(0..candidates.len())];
         let mut state = product.sample_start(start, &mut rng);
         states.clear();
@@ -631,6 +652,16 @@ mod tests {
     }
 
     #[test]
+    fn the_learning_rate_falls_linearly_to_its_final_fraction_over_the_budget() {
+        let config = DqnConfig::default();
+        let rate = config.network.learning_rate;
+        assert_eq!(config.learning_rate(0.0), rate);
+        assert!((config.learning_rate(0.5) - 0.55 * rate).abs() < 1e-12);
+        assert!((config.learning_rate(1.0) - 0.1 * rate).abs() < 1e-12);
+        assert_eq!(config.learning_rate(1.0), config.learning_rate(7.0), "no lower past the budget");
+    }
+
+    #[test]
     fn bad_constants_are_refused_by_name() {
         let bad = DqnConfig { progress_prior: 1.0, ..DqnConfig::default() };
         assert!(bad.validate().unwrap_err().contains("progress_prior"));
@@ -638,6 +669,8 @@ mod tests {
         assert!(bad.validate().unwrap_err().contains("below dqn.discount"));
         let bad = DqnConfig { train_every: 0, ..DqnConfig::default() };
         assert!(bad.validate().unwrap_err().contains("train_every"));
+        let bad = DqnConfig { final_learning_rate: 0.0, ..DqnConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("final_learning_rate"));
         let bad = DqnConfig { exploration: 0.0, ..DqnConfig::default() };
         assert!(bad.validate().unwrap_err().contains("exploration"));
     }

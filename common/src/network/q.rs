@@ -1,7 +1,6 @@
-//! The deep Q-learning peer's network: the same trunk as ours with a Q head, one output per
-//! move. The head's outputs are logits of a sigmoid because a move's value here is a
-//! probability of success (reward 1 on acceptance, 0 otherwise, no discount needed within
-//! a horizon).
+//! The deep Q-learning peer's network: our trunk (with widths of DQN's own) and a Q head,
+//! one output per move. The head's outputs are logits of a sigmoid because a move's value
+//! here is a (discounted) probability of success: reward 1 on acceptance, 0 otherwise.
 
 use super::{ACTIONS, Adam, NetworkConfig, NetworkError, Trunk, Variables};
 use crate::encoding::EncodingShape;
@@ -29,6 +28,11 @@ impl QNetwork {
 
     pub fn shape(&self) -> EncodingShape {
         self.vars.shape
+    }
+
+    /// Sets Adam's step size from here on (DQN anneals it over its budget).
+    pub fn set_learning_rate(&mut self, learning_rate: f64) {
+        self.optimizer.learning_rate = learning_rate;
     }
 
     /// Q logits `[B, 4]` for inputs `[B, C, H, W]`.
