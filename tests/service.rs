@@ -230,6 +230,7 @@ fn one_step(
             steps: vec![EpisodeStep { state, remaining: 5, policy }],
             success: false,
             search_steps: 1,
+            simulator_calls: 1,
             expansions: 1,
         },
         statistics: vec![],

@@ -224,6 +224,7 @@ pub fn session(target: &Target, run_id: &str, mut audit: Option<&mut AckAudit>) 
         instruments.episodes.inc();
         instruments.successful_episodes.inc_by(u64::from(episode.success));
         instruments.search_steps.inc_by(episode.search_steps);
+        instruments.simulator_calls.inc_by(episode.simulator_calls);
         instruments.network_evaluations.inc_by(episode.expansions);
         instruments.weights_version.set(state.version as i64);
         link.send(EpisodeReport { origin, episode, statistics })?;

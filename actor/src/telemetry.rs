@@ -12,8 +12,11 @@ use std::sync::LazyLock;
 pub struct Instruments {
     pub episodes: Counter,
     pub successful_episodes: Counter,
-    /// Simulated moves of the search (simulator calls).
+    /// Simulated moves of the search.
     pub search_steps: Counter,
+    /// Calls to the simulator: moves played, and simulated moves not drawn from its past
+    /// answers.
+    pub simulator_calls: Counter,
     /// Nodes the search expanded: one network evaluation each.
     pub network_evaluations: Counter,
     /// Sessions begun after the first (the link failed, or an experiment ended).
@@ -37,8 +40,13 @@ pub fn registry() -> Registry {
     );
     registry.register(
         "ltlzero_actor_search_steps",
-        "Simulated moves of the search (simulator calls); rate() gives search steps a second",
+        "Simulated moves of the search; rate() gives search steps a second",
         i.search_steps.clone(),
+    );
+    registry.register(
+        "ltlzero_actor_simulator_calls",
+        "Calls to the simulator: moves played, and simulated moves not drawn from its past answers",
+        i.simulator_calls.clone(),
     );
     registry.register(
         "ltlzero_actor_network_evaluations",

@@ -810,7 +810,9 @@ impl Command {
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
     /// Search steps per second on one core: select, simulate one move, step the
-    /// automaton, and the backup's share, with uniform priors (no network).
+    /// automaton, and the backup's share, with uniform priors (no network); asking the
+    /// simulator every simulated move (the paper preset) beside reusing its answers (the
+    /// best preset's search.answers_per_move).
     ///
     /// Example: learner bench search --cases cases
     Search {

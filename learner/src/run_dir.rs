@@ -98,7 +98,8 @@ pub struct Summary {
     pub started_from: Option<String>,
     /// Nodes with search statistics (rows of policy.json).
     pub policy_entries: usize,
-    /// Calls of the simulator while learning: every search step samples it once.
+    /// Calls to the simulator while learning: the moves played, and the search's simulated
+    /// moves not drawn from its past answers (`search.answers_per_move`).
     #[serde(default)]
     pub simulator_calls: u64,
     /// The training process's peak resident memory when the run was saved (with actors,
@@ -223,7 +224,7 @@ pub fn write_run(dir: &Path, parts: &RunParts, online_runs: usize) -> anyhow::Re
         actors: *actors,
         started_from: config.started_from.clone(),
         policy_entries: table.len(),
-        simulator_calls: outcome.search_steps,
+        simulator_calls: outcome.simulator_calls,
         peak_memory_bytes: crate::memory::peak_resident_bytes(),
     };
     write_json(dir, "summary.json", &summary)?;

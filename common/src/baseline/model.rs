@@ -35,10 +35,9 @@ use crate::method::training::Scoring;
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::referee::judge;
 use crate::solver::{self, Dynamics, Solution};
-use crate::world::{Action, World, WorldState};
+use crate::world::{Action, SampledModel, WorldState};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rustc_hash::FxHashMap as HashMap;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -62,77 +61,6 @@ pub struct ModelConfig {
 impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig { initial_samples: 16, tolerance: 0.01, confidence: 0.95 }
-    }
-}
-
-/// What the samples of one (world state, action) pair saw: (next state, times seen), and
-/// the samples taken.
-type Outcomes = (Vec<(WorldState, u32)>, u32);
-
-/// Outcome counts of the sampled (world state, action) pairs: the estimated world.
-#[derive(Clone, Debug, Default)]
-pub struct SampledModel {
-    /// World state → its row in `outcomes`, for the states met so far.
-    slot: HashMap<WorldState, usize>,
-    /// Per met state and action, what its samples saw.
-    outcomes: Vec<[Outcomes; 4]>,
-    /// Simulator calls so far.
-    calls: u64,
-}
-
-impl SampledModel {
-    /// Simulator calls made.
-    pub fn calls(&self) -> u64 {
-        self.calls
-    }
-
-    /// World states met (and sampled).
-    pub fn states(&self) -> usize {
-        self.outcomes.len()
-    }
-
-    /// Samples taken of (`state`, `action`).
-    fn samples(&self, state: WorldState, action: Action) -> u32 {
-        self.slot.get(&state).map_or(0, |&row| self.outcomes[row][action as usize].1)
-    }
-
-    fn row(&mut self, state: WorldState) -> usize {
-        *self.slot.entry(state).or_insert_with(|| {
-            self.outcomes.push(Default::default());
-            self.outcomes.len() - 1
-        })
-    }
-
-    /// Counts `count` more outcomes `next` of (`state`, `action`).
-    fn count(&mut self, state: WorldState, action: Action, next: WorldState, count: u32) {
-        let row = self.row(state);
-        let (seen, taken) = &mut self.outcomes[row][action as usize];
-        match seen.iter_mut().find(|(s, _)| *s == next) {
-            Some((_, c)) => *c += count,
-            None => seen.push((next, count)),
-        }
-        *taken += count;
-    }
-
-    /// Takes `n` more samples of (`state`, `action`) from the simulator.
-    fn draw(&mut self, world: &World, state: WorldState, action: Action, n: u32, rng: &mut ChaCha8Rng) {
-        self.row(state);
-        for _ in 0..n {
-            self.count(state, action, world.sample(state, action, rng), 1);
-        }
-        self.calls += u64::from(n);
-    }
-
-    /// Adds another model's samples (and calls) to this one's.
-    fn absorb(&mut self, other: SampledModel) {
-        for (state, row) in other.slot {
-            for action in Action::ALL {
-                for &(next, count) in &other.outcomes[row][action as usize].0 {
-                    self.count(state, action, next, count);
-                }
-            }
-        }
-        self.calls += other.calls;
     }
 }
 

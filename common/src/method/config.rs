@@ -49,6 +49,11 @@ pub struct SearchConfig {
     /// Bellman backups: after every episode, recompute every node's values from the
     /// successors observed so far, deepest first (see `SearchTree::sweep`).
     pub sweep: bool,
+    /// Simulator answers kept per (world state, move) before the search draws that move's
+    /// outcome from them instead of asking again (certainty equivalence inside the search,
+    /// see `method::simulator`); `None` asks the simulator at every simulated move (the
+    /// paper).
+    pub answers_per_move: Option<u32>,
 }
 
 /// How a simulation's value is backed up.
@@ -89,6 +94,7 @@ impl Default for SearchConfig {
             backup: Backup::Mean,
             extraction: Extraction::Visits,
             sweep: false,
+            answers_per_move: None,
         }
     }
 }
@@ -262,6 +268,9 @@ pub enum ProductBuildError {
     TooLarge(#[from] crate::solver::LayersTooLarge),
 }
 
+/// The best and map presets' `search.answers_per_move`.
+pub const ANSWERS_PER_MOVE: u32 = 8;
+
 /// Named configurations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -277,7 +286,10 @@ pub enum Preset {
     /// the observed successors with failure worth 0 (values are then success probabilities,
     /// the network's scale), a sweep of those backups over the whole tree after every
     /// episode, the policy read off by value, and more exploration: c = 2 on Q values
-    /// rescaled to [0, 1] per node.
+    /// rescaled to [0, 1] per node. A (world state, move) pair asked of the simulator
+    /// [`ANSWERS_PER_MOVE`] times has its later simulated outcomes drawn from those answers
+    /// (`search.answers_per_move`): the search plans on what it has seen, as the
+    /// certainty-equivalence planner does, instead of asking again.
     Best,
     /// For big maps: `best` with the value-iteration network (`network.architecture`) on
     /// the effect planes (`network.task`: it starts out planning toward what the automaton
@@ -300,6 +312,7 @@ impl Preset {
             }
             Preset::Best | Preset::Map => {
                 config.search.time_aware = true;
+                config.search.answers_per_move = Some(ANSWERS_PER_MOVE);
                 config.search.confident_threshold = deterministic.then_some(0.99);
                 config.train_steps_per_episode = 1.0 / 32.0;
                 if !deterministic {
@@ -353,7 +366,7 @@ impl TrainingConfig {
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
         let n = &self.network;
-        let checks: [(bool, &str); 19] = [
+        let checks: [(bool, &str); 20] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
@@ -382,6 +395,7 @@ impl TrainingConfig {
                 "search.simulations must be at least 1 and at most 100000",
             ),
             (s.temperature.is_finite() && s.temperature > 0.0, "search.temperature must be positive"),
+            (s.answers_per_move != Some(0), "search.answers_per_move must be at least 1 (or null: always ask)"),
             (
                 s.success_reward.is_finite() && s.failure_value.is_finite() && s.unknown_leaf_value.is_finite(),
                 "search values must be finite",

@@ -8,6 +8,7 @@
 use super::config::{Backup, SearchConfig};
 use super::predictor::Predictor;
 use super::search::{LeafEvaluator, SWEEP_PASSES, Search, SearchTree, visit_policy};
+use super::simulator::Simulator;
 use crate::encoding::{Encoder, TaskEncoding};
 use crate::network::{ACTIONS, Example, NetworkError, PolicyValueNet};
 use crate::product::{Product, ProductState, Semantics};
@@ -53,6 +54,10 @@ pub struct Episode {
     pub success: bool,
     /// Search steps (simulated moves) spent on it.
     pub search_steps: u64,
+    /// Calls to the simulator: its played moves and the simulated moves not drawn from
+    /// past answers (see `method::simulator`); absent in older logs.
+    #[serde(default)]
+    pub simulator_calls: u64,
     /// Nodes its search expanded (leaf evaluations by the network).
     #[serde(default)]
     pub expansions: u64,
@@ -107,6 +112,7 @@ pub struct EpisodeGenerator<'a> {
     semantics: Semantics,
     config: SearchConfig,
     tree: SearchTree,
+    simulator: Simulator,
     encoder: Encoder,
     c_puct: f64,
     seen_success: bool,
@@ -130,6 +136,7 @@ impl<'a> EpisodeGenerator<'a> {
             product,
             horizon,
             semantics,
+            simulator: Simulator::new(config.answers_per_move),
             config,
             tree,
             encoder,
@@ -228,6 +235,7 @@ impl<'a> EpisodeGenerator<'a> {
             ..Search::new(self.product, self.semantics, &self.config)
         };
         let mut state = self.product.sample_start(start, &mut self.rng);
+        let calls_before = self.simulator.calls();
         let mut steps = Vec::new();
         let mut t = 0;
         let success = loop {
@@ -245,10 +253,18 @@ impl<'a> EpisodeGenerator<'a> {
             };
             let confident = self.confident(state, remaining);
             let simulations = if confident || well_visited { 1 } else { self.config.simulations };
-            let policy = search.policy(&mut self.tree, state, remaining, simulations, &mut leaf, &mut self.rng)?;
+            let policy = search.policy(
+                &mut self.tree,
+                &mut self.simulator,
+                state,
+                remaining,
+                simulations,
+                &mut leaf,
+                &mut self.rng,
+            )?;
             steps.push(EpisodeStep { state, remaining: remaining as u32, policy });
             let action = sample(&policy, &mut self.rng);
-            let next = self.product.world().sample(state.world, action, &mut self.rng);
+            let next = self.simulator.play(self.product.world(), state.world, action, &mut self.rng);
             state = self.product.advance(state, next);
             t += 1;
         };
@@ -256,7 +272,14 @@ impl<'a> EpisodeGenerator<'a> {
         if self.config.backup == Backup::Bellman && self.config.sweep {
             self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
         }
-        Ok(Some(Episode { start, steps, success, search_steps: search.steps, expansions: search.expansions }))
+        Ok(Some(Episode {
+            start,
+            steps,
+            success,
+            search_steps: search.steps,
+            simulator_calls: self.simulator.calls() - calls_before,
+            expansions: search.expansions,
+        }))
     }
 }
 
@@ -309,5 +332,29 @@ mod tests {
         });
         assert_eq!(abandoned.unwrap(), None);
         assert_eq!(asked, 3, "not asked again once refused");
+    }
+
+    /// Every move played is a call; every simulated move is one too unless the search
+    /// draws it from past answers (`answers_per_move`), which then saves most of them.
+    #[test]
+    fn an_episodes_simulator_calls_are_its_moves_and_the_searchs_asks() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
+        let case = Case::load(&path).unwrap();
+        let product = Product::new(case.world.clone().with_slip(0.8), &case.formula).unwrap();
+        let played = |answers_per_move| {
+            let config = SearchConfig { answers_per_move, ..SearchConfig::default() };
+            let mut generator =
+                EpisodeGenerator::new(&product, 30, Semantics::default(), config, TaskEncoding::Atoms, 3);
+            let net = PolicyValueNet::new(generator.encoder().shape(), &NetworkConfig::default(), 3).unwrap();
+            (0..6).map(|i| generator.run(i % 3, &net).unwrap()).collect::<Vec<_>>()
+        };
+        for episode in played(None) {
+            assert_eq!(episode.simulator_calls, episode.search_steps + episode.steps.len() as u64);
+        }
+        let reusing = played(Some(4));
+        let (calls, steps): (u64, u64) =
+            reusing.iter().map(|e| (e.simulator_calls, e.search_steps)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        assert!(reusing.iter().all(|e| e.simulator_calls >= e.steps.len() as u64), "played moves are calls");
+        assert!(calls * 5 < steps, "most simulated moves reuse answers: {calls} calls for {steps} search steps");
     }
 }

@@ -3,7 +3,8 @@
 //! Statistics live per node — a product state, plus the remaining moves in time-aware
 //! mode — and persist across steps and episodes, because the product graph revisits
 //! states. A simulation descends by PUCT, `Q + c·P·sqrt(ΣN)/(1+N)` with random tie-breaks,
-//! samples each move from the simulator, and stops at acceptance (the success reward), the
+//! samples each move from the simulator (or, configured so, from its past answers: see
+//! [`super::simulator`]), and stops at acceptance (the success reward), the
 //! rejecting sink or the depth limit (the failure value), or a node never seen (expanded
 //! with the evaluator's prior; its value is a constant until the first satisfying episode,
 //! the network's after). The value is backed up along the path: as a running mean of
@@ -13,6 +14,7 @@
 
 use super::config::{Backup, SearchConfig};
 use super::node_index::NodeIndex;
+use super::simulator::Simulator;
 use crate::network::{ACTIONS, NetworkError};
 use crate::product::{Product, ProductState, Semantics};
 use crate::world::Action;
@@ -761,10 +763,11 @@ impl<'a> Search<'a> {
         chosen
     }
 
-    /// One simulation from `root` with `remaining` moves left.
+    /// One simulation from `root` with `remaining` moves left, its moves drawn from `simulator`.
     pub fn simulate(
         &mut self,
         tree: &mut SearchTree,
+        simulator: &mut Simulator,
         root: ProductState,
         remaining: usize,
         evaluator: &mut dyn LeafEvaluator,
@@ -786,7 +789,7 @@ impl<'a> Search<'a> {
         let value = loop {
             let action = self.select(&tree.nodes[slot], rng);
             self.steps += 1;
-            let next = self.product.world().sample(state.world, Action::ALL[action], rng);
+            let next = simulator.simulate(self.product.world(), state.world, Action::ALL[action], rng);
             state = self.product.advance(state, next);
             left -= 1;
             let end = self
@@ -837,10 +840,13 @@ impl<'a> Search<'a> {
     }
 
     /// Runs the configured number of simulations from `root` and returns the step's policy
-    /// `π ∝ N^(1/τ)` over the root's actions.
+    /// `π ∝ N^(1/τ)` over the root's actions. (The statistics, the simulator, the root, the
+    /// count, the evaluator and the randomness are each the caller's to keep.)
+    #[allow(clippy::too_many_arguments)]
     pub fn policy(
         &mut self,
         tree: &mut SearchTree,
+        simulator: &mut Simulator,
         root: ProductState,
         remaining: usize,
         simulations: usize,
@@ -848,7 +854,7 @@ impl<'a> Search<'a> {
         rng: &mut impl Rng,
     ) -> Result<[f32; ACTIONS], NetworkError> {
         for _ in 0..simulations.max(1) {
-            self.simulate(tree, root, remaining, evaluator, rng)?;
+            self.simulate(tree, simulator, root, remaining, evaluator, rng)?;
         }
         let key = tree.key(self.product, root, remaining);
         Ok(visit_policy(tree.get(key).expect("the root was expanded"), self.config.temperature))
@@ -921,7 +927,7 @@ mod tests {
         let mut tree = SearchTree::new(&p, 10, true);
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let root = p.start(1);
-        search.simulate(&mut tree, root, 5, &mut UniformLeaf(0.0), &mut rng).unwrap();
+        search.simulate(&mut tree, &mut Simulator::default(), root, 5, &mut UniformLeaf(0.0), &mut rng).unwrap();
         let stats = tree.get(tree.key(&p, root, 5)).unwrap();
         assert_eq!(stats.total_visits(), 1);
         let tried = stats.visits.iter().position(|&n| n == 1).unwrap();
@@ -943,7 +949,7 @@ mod tests {
             tree.nodes[slot].visits = [1, 0, 1, 1];
             tree.nodes[slot].value_sum = [-5.0, 0.0, -5.0, -5.0];
             let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-            search.simulate(&mut tree, root, 5, &mut UniformLeaf(0.25), &mut rng).unwrap();
+            search.simulate(&mut tree, &mut Simulator::default(), root, 5, &mut UniformLeaf(0.25), &mut rng).unwrap();
             // Right from cell 1 reaches cell 2, a node never seen.
             assert_eq!(tree.nodes[slot].visits[1], 1);
             assert_eq!(tree.nodes[slot].value_sum[1], expected, "seen_success = {seen}");
@@ -969,7 +975,7 @@ mod tests {
             let mut tree = SearchTree::new(&p, 10, false);
             let mut leaf = CountingLeaf(0);
             let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-            search.simulate(&mut tree, p.start(1), 5, &mut leaf, &mut rng).unwrap();
+            search.simulate(&mut tree, &mut Simulator::default(), p.start(1), 5, &mut leaf, &mut rng).unwrap();
             assert_eq!(leaf.0 > 0, seen, "evaluations: {}, seen_success = {seen}", leaf.0);
             let root = tree.get(tree.key(&p, p.start(1), 5)).unwrap();
             assert_eq!(root.prior[0], prior, "uniform priors before a success, the network's after");
@@ -984,7 +990,8 @@ mod tests {
         let mut tree = SearchTree::new(&p, 10, false);
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         let root = p.start(2);
-        let policy = search.policy(&mut tree, root, 5, 100, &mut UniformLeaf(0.0), &mut rng).unwrap();
+        let policy =
+            search.policy(&mut tree, &mut Simulator::default(), root, 5, 100, &mut UniformLeaf(0.0), &mut rng).unwrap();
         assert!(policy[Action::Right as usize] > 0.9, "{policy:?}");
         let stats = tree.get(tree.key(&p, root, 5)).unwrap();
         assert_eq!(stats.q(Action::Right as usize), config.success_reward);
@@ -1024,7 +1031,9 @@ mod tests {
                     let config = SearchConfig::default();
                     let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
                     let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-                    search.policy(tree, p.start(1), 6, 60, &mut UniformLeaf(0.2), &mut rng).unwrap()
+                    search
+                        .policy(tree, &mut Simulator::default(), p.start(1), 6, 60, &mut UniformLeaf(0.2), &mut rng)
+                        .unwrap()
                 })
                 .collect();
             assert_eq!(policies[0], policies[1]);
@@ -1048,7 +1057,17 @@ mod tests {
             for start in [1, 2] {
                 let mut tree = SearchTree::new(&p, 10, true);
                 tree.track_deltas(backup);
-                search.policy(&mut tree, p.start(start), 6, 40, &mut UniformLeaf(0.0), &mut rng).unwrap();
+                search
+                    .policy(
+                        &mut tree,
+                        &mut Simulator::default(),
+                        p.start(start),
+                        6,
+                        40,
+                        &mut UniformLeaf(0.0),
+                        &mut rng,
+                    )
+                    .unwrap();
                 let deltas = tree.take_deltas();
                 assert_eq!(deltas.len(), tree.len(), "every node was touched");
                 assert!(tree.take_deltas().is_empty(), "a second report has nothing new");
@@ -1092,7 +1111,9 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         for (round, &start) in starts.iter().enumerate() {
             let root = search.product.start(start);
-            search.policy(actor, root, 6 - round, 15, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            search
+                .policy(actor, &mut Simulator::default(), root, 6 - round, 15, &mut UniformLeaf(0.3), &mut rng)
+                .unwrap();
             let deltas = actor.take_deltas();
             let expanded = deltas.iter().filter(|d| d.expansion.is_some()).count();
             assert_eq!(learner.len() + expanded, actor.len(), "round {round}: each new node once");
@@ -1137,7 +1158,9 @@ mod tests {
         let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
         let mut actor = SearchTree::new(&p, 10, true);
         let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-        search.policy(&mut actor, p.start(1), 6, 10, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        search
+            .policy(&mut actor, &mut Simulator::default(), p.start(1), 6, 10, &mut UniformLeaf(0.3), &mut rng)
+            .unwrap();
         let mut learner = SearchTree::new(&p, 10, true);
         learner.merge(&actor.snapshot()).unwrap();
         actor.track_deltas(Backup::Mean);
@@ -1165,17 +1188,23 @@ mod tests {
             let (mut mine, mut theirs, mut learner) = (tree(), tree(), tree());
             mine.track_deltas(Backup::Bellman);
             theirs.track_deltas(Backup::Bellman);
-            search.policy(&mut theirs, p.start(2), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            search
+                .policy(&mut theirs, &mut Simulator::default(), p.start(2), 6, 20, &mut UniformLeaf(0.3), &mut rng)
+                .unwrap();
             let forwarded = theirs.take_deltas();
             learner.merge(&forwarded).unwrap();
             assert_eq!(mine.absorb(&forwarded, Some((1.0, 0.0))), Ok(0));
             assert!(mine.take_deltas().is_empty(), "absorbed gains are not this actor's to report");
             theirs.sweep(1.0, 0.0, SWEEP_PASSES);
             assert_eq!(mine.snapshot(), theirs.snapshot(), "time-aware {time_aware}: Q recomputed as a sweep would");
-            search.policy(&mut mine, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            search
+                .policy(&mut mine, &mut Simulator::default(), p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng)
+                .unwrap();
             // More of theirs arrives while this actor's own gains wait for its report,
             // on nodes both have touched.
-            search.policy(&mut theirs, p.start(1), 5, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+            search
+                .policy(&mut theirs, &mut Simulator::default(), p.start(1), 5, 20, &mut UniformLeaf(0.3), &mut rng)
+                .unwrap();
             let forwarded = theirs.take_deltas();
             learner.merge(&forwarded).unwrap();
             assert_eq!(mine.absorb(&forwarded, Some((1.0, 0.0))), Ok(0));
@@ -1208,18 +1237,24 @@ mod tests {
             tree.max_nodes = 2;
             let mut search = Search::new(&p, Semantics::FirstAcceptance, &config);
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-            let policy = search.policy(&mut tree, p.start(1), 5, 50, &mut UniformLeaf(0.5), &mut rng).unwrap();
+            let policy = search
+                .policy(&mut tree, &mut Simulator::default(), p.start(1), 5, 50, &mut UniformLeaf(0.5), &mut rng)
+                .unwrap();
             assert_eq!(tree.len(), 2, "{backup:?}: the root and one more, then full");
             assert!((policy.iter().sum::<f32>() - 1.0).abs() < 1e-5);
             // Another root is kept all the same; its children are not.
             assert!(tree.get(tree.key(&p, p.start(1), 3)).is_none());
-            search.policy(&mut tree, p.start(1), 3, 20, &mut UniformLeaf(0.5), &mut rng).unwrap();
+            search
+                .policy(&mut tree, &mut Simulator::default(), p.start(1), 3, 20, &mut UniformLeaf(0.5), &mut rng)
+                .unwrap();
             assert_eq!(tree.len(), 3);
             assert!(tree.get(tree.key(&p, p.start(1), 3)).is_some());
             // Merged reports add no node either.
             let mut other = SearchTree::new(&p, 6, true);
             other.track_deltas(backup);
-            search.policy(&mut other, p.start(2), 2, 20, &mut UniformLeaf(0.5), &mut rng).unwrap();
+            search
+                .policy(&mut other, &mut Simulator::default(), p.start(2), 2, 20, &mut UniformLeaf(0.5), &mut rng)
+                .unwrap();
             let deltas = other.take_deltas();
             tree.merge(&deltas).unwrap();
             assert_eq!(tree.len(), 3, "{backup:?}");
@@ -1233,11 +1268,13 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(8);
         let mut tree = SearchTree::new(&p, 10, true);
         let mut first = Search::new(&p, Semantics::FirstAcceptance, &config);
-        first.policy(&mut tree, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        first.policy(&mut tree, &mut Simulator::default(), p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
         assert_eq!(first.expansions, tree.len() as u64);
         let before = tree.len();
         let mut second = Search::new(&p, Semantics::FirstAcceptance, &config);
-        second.policy(&mut tree, p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng).unwrap();
+        second
+            .policy(&mut tree, &mut Simulator::default(), p.start(1), 6, 20, &mut UniformLeaf(0.3), &mut rng)
+            .unwrap();
         assert_eq!(second.expansions, (tree.len() - before) as u64);
         assert!(second.expansions < first.expansions, "the second search reuses the first one's nodes");
     }

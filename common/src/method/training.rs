@@ -131,6 +131,9 @@ pub struct EpisodeRecord {
     pub success: bool,
     pub steps: usize,
     pub search_steps: u64,
+    /// Calls to the simulator (see [`Episode::simulator_calls`]); absent in older logs.
+    #[serde(default)]
+    pub simulator_calls: u64,
     /// Nodes the episode's search expanded (network evaluations); absent in older logs.
     #[serde(default)]
     pub expansions: u64,
@@ -165,6 +168,8 @@ pub struct TrainingOutcome {
     /// The learner's seconds: the run's, less the referee's (its optimum and evaluations).
     pub train_seconds: f64,
     pub search_steps: u64,
+    /// Calls to the simulator: every episode's (see [`Episode::simulator_calls`]).
+    pub simulator_calls: u64,
     /// Where the time went: generating episodes, training the network, the referee's
     /// evaluations (not in `train_seconds`).
     pub seconds_episodes: f64,
@@ -238,6 +243,9 @@ pub struct LearningState {
     pub episodes: usize,
     pub successful_episodes: usize,
     pub search_steps: u64,
+    /// Absent in checkpoints older than the count.
+    #[serde(default)]
+    pub simulator_calls: u64,
     pub training_steps: u64,
     pub success_exact: f64,
     /// How `success_exact` was found: exactly, or by sampled runs where that cannot be.
@@ -351,6 +359,7 @@ impl Learning {
             episodes: 0,
             successful_episodes: 0,
             search_steps: 0,
+            simulator_calls: 0,
             training_steps: 0,
             success_exact: 0.0,
             scoring: Scoring::Exact,
@@ -449,6 +458,7 @@ impl Learning {
         self.state.episodes = self.state.episodes.saturating_add(1);
         self.state.successful_episodes = self.state.successful_episodes.saturating_add(usize::from(episode.success));
         self.state.search_steps = self.state.search_steps.saturating_add(episode.search_steps);
+        self.state.simulator_calls = self.state.simulator_calls.saturating_add(episode.simulator_calls);
         if train_on {
             let steps = episode.steps.len() as f64;
             self.state.training_credit += match self.config.samples_per_insert {
@@ -663,6 +673,7 @@ pub fn train_from(
             success: episode.success,
             steps: episode.steps.len(),
             search_steps: episode.search_steps,
+            simulator_calls: episode.simulator_calls,
             expansions: episode.expansions,
             loss,
             success_exact: record_exact,
@@ -681,6 +692,7 @@ pub fn train_from(
         successful_episodes: s.successful_episodes,
         train_seconds: seconds(&learning),
         search_steps: s.search_steps,
+        simulator_calls: s.simulator_calls,
         seconds_episodes,
         seconds_training: s.seconds_training,
         seconds_evaluation: s.seconds_evaluation,

@@ -145,6 +145,7 @@ pub(crate) fn episode_of(bytes: usize, sequence: u64, stamp: u64) -> EpisodeRepo
             steps: vec![step; (bytes / 28).max(1)],
             success: true,
             search_steps: stamp,
+            simulator_calls: 0,
             expansions: 0,
         },
         statistics: Vec::new(),

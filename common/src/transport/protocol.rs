@@ -351,7 +351,14 @@ mod tests {
                 sequence: 0,
                 weights_version: 0,
             },
-            episode: Episode { start: 0, steps: Vec::new(), success: false, search_steps: 0, expansions: 0 },
+            episode: Episode {
+                start: 0,
+                steps: Vec::new(),
+                success: false,
+                search_steps: 0,
+                simulator_calls: 0,
+                expansions: 0,
+            },
             statistics: vec![delta; nodes],
         }
     }

@@ -57,6 +57,7 @@ pub(super) fn episode_to_pb(report: &EpisodeReport) -> pb::Episode {
         step_policy: policy_bytes(&episode.steps).into(),
         success: episode.success,
         search_steps: episode.search_steps,
+        simulator_calls: episode.simulator_calls,
         expansions: episode.expansions,
         statistics: Some(deltas_to_pb(statistics.iter())),
     }
@@ -156,6 +157,7 @@ pub(super) fn episode_from_pb(message: pb::Episode) -> Result<EpisodeReport, Wir
             steps,
             success: message.success,
             search_steps: message.search_steps,
+            simulator_calls: message.simulator_calls,
             expansions: message.expansions,
         },
         statistics,
@@ -592,6 +594,7 @@ mod tests {
                 steps: vec![step(7, 4, [0.25; 4]), step(8, 3, [0.0, 1.0, 0.0, 0.0])],
                 success: true,
                 search_steps: 812,
+                simulator_calls: 95,
                 expansions: 31,
             },
             statistics: vec![NodeDelta {

@@ -16,12 +16,14 @@
 
 mod file;
 mod mover;
+mod sampled;
 
 pub use file::{
     Case, CaseError, DEFAULT_STAY, DEFAULT_STEP, MAX_CASE_BYTES, MAX_HORIZON, MAX_MAP_CELLS, MAX_PROGRESS_STATES,
     MAX_WORLD_STATES, PaperReference, horizon_in_range,
 };
 pub use mover::{Motion, Mover, MoverError};
+pub use sampled::SampledModel;
 
 use rand::Rng;
 use std::fmt;

@@ -334,6 +334,7 @@ mod tests {
                 steps: vec![step; 3],
                 success: sequence % 2 == 0,
                 search_steps: 9,
+                simulator_calls: 3,
                 expansions: 2,
             },
             statistics: vec![],

@@ -758,6 +758,7 @@ impl Engine {
             successful_episodes: s.successful_episodes,
             train_seconds: self.seconds(),
             search_steps: s.search_steps,
+            simulator_calls: s.simulator_calls,
             // The actors play throughout: their episodes take the whole run.
             seconds_episodes: self.seconds(),
             seconds_training: s.seconds_training,
@@ -790,6 +791,7 @@ impl Engine {
             success: report.episode.success,
             steps: report.episode.steps.len(),
             search_steps: report.episode.search_steps,
+            simulator_calls: report.episode.simulator_calls,
             expansions: report.episode.expansions,
             loss: self.last_loss.take(),
             success_exact: self.last_exact.take(),

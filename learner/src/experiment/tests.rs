@@ -107,6 +107,7 @@ fn deliver(engine: &mut Engine, weights_versions: &[u64]) -> Vec<bool> {
             steps: vec![step.clone(); 2],
             success: false,
             search_steps: 4,
+            simulator_calls: 2,
             expansions: 1,
         },
         statistics: vec![],
@@ -211,7 +212,14 @@ impl Actor {
                 sequence: self.sequence,
                 weights_version: 0,
             },
-            episode: Episode { start, steps: vec![step], success: false, search_steps: 10, expansions: 1 },
+            episode: Episode {
+                start,
+                steps: vec![step],
+                success: false,
+                search_steps: 10,
+                simulator_calls: 3,
+                expansions: 1,
+            },
             statistics,
         };
         self.sequence += 1;

@@ -9,8 +9,9 @@ use crate::jobs::cases::{load_case, paper_cases};
 use crate::stats::median;
 use ltlzero::dfa::Dfa;
 use ltlzero::encoding::{Encoder, EncodingShape, TaskEncoding};
-use ltlzero::method::config::{Preset, SearchConfig};
+use ltlzero::method::config::{ANSWERS_PER_MOVE, Preset, SearchConfig};
 use ltlzero::method::search::{Search, SearchTree, UniformLeaf};
+use ltlzero::method::simulator::Simulator;
 use ltlzero::method::training;
 use ltlzero::network::{ACTIONS, Architecture, Example, NetworkConfig, PolicyValueNet};
 use ltlzero::product::Product;
@@ -66,12 +67,16 @@ pub fn translate(dir: &Path, repeat: usize) -> anyhow::Result<()> {
 
 pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<()> {
     let cases: Vec<_> = paper_cases(dir)?.into_iter().map(|(_, case)| case).collect();
-    let config = SearchConfig::default();
     println!(
-        "MCTS search steps per second, one core, uniform priors; {simulations} simulations × {repeat} runs per case"
+        "MCTS search steps per second, one core, uniform priors; {simulations} simulations × {repeat} runs per case;"
     );
-    println!("{:<24} {:>5} {:>14} {:>14}", "case", "T", "median Msteps/s", "min–max");
+    println!("asking the simulator every simulated move, and reusing its answers (K = {ANSWERS_PER_MOVE})");
+    println!(
+        "{:<24} {:>5} {:>14} {:>14} {:>14} {:>8}",
+        "case", "T", "ask Msteps/s", "min–max", "reuse Msteps/s", "ratio"
+    );
     let mut all = Vec::new();
+    let mut ratios = Vec::new();
     for case in &cases {
         let product = Product::of_case(case)?;
         let horizon = case.horizon;
@@ -79,25 +84,44 @@ pub fn search(dir: &Path, simulations: usize, repeat: usize) -> anyhow::Result<(
             println!("{:<24} skipped: no move to search (T = {horizon}) or no start", case.name);
             continue;
         }
-        let mut rates: Vec<f64> = Vec::new();
+        // The two rules alternate run by run, so the machine's drift falls on both.
+        let (mut ask, mut reuse) = (Vec::new(), Vec::new());
         for run in 0..repeat.max(1) {
-            let mut tree = SearchTree::new(&product, horizon, false);
-            let mut search = Search::new(&product, case.semantics, &config);
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run as u64);
-            let starts = product.world().starts();
-            let started = Instant::now();
-            for i in 0..simulations {
-                let root = product.start(starts[i % starts.len()]);
-                search.simulate(&mut tree, root, horizon - 1, &mut UniformLeaf(0.6), &mut rng)?;
+            for (answers_per_move, rates) in [(None, &mut ask), (Some(ANSWERS_PER_MOVE), &mut reuse)] {
+                let config = SearchConfig { answers_per_move, ..SearchConfig::default() };
+                let mut tree = SearchTree::new(&product, horizon, false);
+                let mut search = Search::new(&product, case.semantics, &config);
+                let mut simulator = Simulator::new(config.answers_per_move);
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(run as u64);
+                let starts = product.world().starts();
+                let started = Instant::now();
+                for i in 0..simulations {
+                    let root = product.start(starts[i % starts.len()]);
+                    search.simulate(&mut tree, &mut simulator, root, horizon - 1, &mut UniformLeaf(0.6), &mut rng)?;
+                }
+                rates.push(search.steps as f64 / started.elapsed().as_secs_f64() / 1e6);
             }
-            rates.push(search.steps as f64 / started.elapsed().as_secs_f64() / 1e6);
         }
-        rates.sort_by(f64::total_cmp);
-        let middle = median(&rates);
+        ask.sort_by(f64::total_cmp);
+        let (middle, reused) = (median(&ask), median(&reuse));
         all.push(middle);
-        println!("{:<24} {:>5} {:>14.2} {:>7.2}–{:.2}", case.name, horizon, middle, rates[0], rates[rates.len() - 1]);
+        ratios.push(reused / middle);
+        println!(
+            "{:<24} {:>5} {:>14.2} {:>7.2}–{:<6.2} {:>14.2} {:>7.2}×",
+            case.name,
+            horizon,
+            middle,
+            ask[0],
+            ask[ask.len() - 1],
+            reused,
+            reused / middle
+        );
     }
-    println!("median over cases: {:.2} M steps/s", median(&all));
+    println!(
+        "median over cases: {:.2} M steps/s asking; reusing, {:.2}× that (median of the ratios)",
+        median(&all),
+        median(&ratios)
+    );
     Ok(())
 }
 

@@ -187,6 +187,7 @@ fn ingest_round(
                             steps: vec![step; 5],
                             success: false,
                             search_steps: 100,
+                            simulator_calls: 10,
                             expansions: 5,
                         },
                         statistics: vec![delta; 5],

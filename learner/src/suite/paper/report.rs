@@ -265,7 +265,7 @@ impl Suite<'_> {
     }
 
     /// Every case at `slip`: time and simulator calls each contender needed to first meet
-    /// the target (our search steps count as calls).
+    /// the target.
     fn cost_to_target_table(&self, out: &mut String, slip: f64, contenders: &[Contender]) {
         let rows: Vec<String> =
             self.cases().into_iter().filter(|c| self.get(c, slip, contenders[0]).is_some()).collect();
@@ -280,7 +280,9 @@ impl Suite<'_> {
         let _ = writeln!(
             out,
             "Time · simulator calls until the policy first met the target (98% of the optimum), or — when it \
-             never did. Every learner sees the world only through the simulator; our search steps are its calls.\n"
+             never did. Every learner sees the world only through the simulator; ours' calls are the moves its \
+             episodes played and the simulated moves its search did not draw from the simulator's past answers \
+             (with the paper preset, every simulated move).\n"
         );
         let mut header = "| case | T |".to_string();
         for c in contenders {

@@ -75,7 +75,8 @@ impl Suite<'_> {
              does not fit, the optimum and the tabular peers' policies are still scored exactly, by two time \
              layers of values, and ours and DQN by 2000 sampled runs, their 95% interval in brackets; the \
              model-based planner, which plans over that table, does not play there. Time and simulator calls are those \
-             until the target was first met (— when it never was); our search steps are simulator calls. \
+             until the target was first met (— when it never was); ours' calls are the moves its episodes played \
+             and the simulated moves its search did not draw from the simulator's past answers. \
              Peak memory is the resident memory of the suite's process and its actor processes while the \
              contender learned (sampled every 100 ms, beside the process's own exact peak): an upper bound, \
              since one process plays every cell and its allocator keeps memory that an earlier cell freed. \
