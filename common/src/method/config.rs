@@ -21,8 +21,11 @@ pub struct SearchConfig {
     /// Once a step's policy and the root's value both exceed this, the paper's code uses a
     /// single simulation for that step (it does so in the deterministic case only).
     pub confident_threshold: Option<f32>,
-    /// A step whose root already has this many visits runs a single simulation: effort
-    /// goes where the statistics are thin.
+    /// Once an episode has satisfied the task, a step whose root already has this many
+    /// visits runs a single simulation: effort goes where the statistics are thin, and on
+    /// a big map the episodes then cover more starts in the same time. Before the first
+    /// success every step searches in full: capped, a long task's exploration starved
+    /// (docs/measurements.md, "A visit cap on well-searched steps").
     pub visit_cap: Option<u32>,
     /// The value of a new leaf until the first satisfying episode.
     pub unknown_leaf_value: f32,
@@ -271,6 +274,10 @@ pub enum ProductBuildError {
 /// The best and map presets' `search.answers_per_move`.
 pub const ANSWERS_PER_MOVE: u32 = 8;
 
+/// The best and map presets' `search.visit_cap` in stochastic worlds: four steps' worth of
+/// the default 100 simulations.
+pub const VISIT_CAP: u32 = 400;
+
 /// Named configurations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -289,7 +296,9 @@ pub enum Preset {
     /// rescaled to [0, 1] per node. A (world state, move) pair asked of the simulator
     /// [`ANSWERS_PER_MOVE`] times has its later simulated outcomes drawn from those answers
     /// (`search.answers_per_move`): the search plans on what it has seen, as the
-    /// certainty-equivalence planner does, instead of asking again.
+    /// certainty-equivalence planner does, instead of asking again. Once an episode has
+    /// succeeded, a stochastic world's step whose root has [`VISIT_CAP`] visits runs one
+    /// simulation (`search.visit_cap`).
     Best,
     /// For big maps: `best` with the value-iteration network (`network.architecture`) on
     /// the effect planes (`network.task`: it starts out planning toward what the automaton
@@ -322,6 +331,7 @@ impl Preset {
                     config.search.normalize_q = true;
                     config.search.c_puct = 2.0;
                     config.search.sweep = true;
+                    config.search.visit_cap = Some(VISIT_CAP);
                 }
             }
         }

@@ -248,7 +248,7 @@ impl<'a> EpisodeGenerator<'a> {
             let remaining = self.horizon - 1 - t;
             let key = self.tree.key(self.product, state, remaining);
             let well_visited = match (self.tree.get(key), self.config.visit_cap) {
-                (Some(stats), Some(cap)) => stats.total_visits() >= cap,
+                (Some(stats), Some(cap)) => self.seen_success && stats.total_visits() >= cap,
                 _ => false,
             };
             let confident = self.confident(state, remaining);
@@ -334,19 +334,28 @@ mod tests {
         assert_eq!(asked, 3, "not asked again once refused");
     }
 
+    /// Sequential delivery 0 with p = 0.8.
+    fn slippery_sequential_delivery() -> Product {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
+        let case = Case::load(&path).unwrap();
+        Product::new(case.world.clone().with_slip(0.8), &case.formula).unwrap()
+    }
+
+    /// `count` episodes (T = 30) from the first three starts in turn, by one generator.
+    fn episodes(product: &Product, config: SearchConfig, count: usize, seed: u64) -> Vec<Episode> {
+        let mut generator = EpisodeGenerator::new(product, 30, Semantics::default(), config, TaskEncoding::Atoms, seed);
+        let net = PolicyValueNet::new(generator.encoder().shape(), &NetworkConfig::default(), seed).unwrap();
+        (0..count).map(|i| generator.run(i % 3, &net).unwrap()).collect()
+    }
+
     /// Every move played is a call; every simulated move is one too unless the search
     /// draws it from past answers (`answers_per_move`), which then saves most of them.
     #[test]
     fn an_episodes_simulator_calls_are_its_moves_and_the_searchs_asks() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../cases/sequential_delivery_0.toml");
-        let case = Case::load(&path).unwrap();
-        let product = Product::new(case.world.clone().with_slip(0.8), &case.formula).unwrap();
+        let product = slippery_sequential_delivery();
         let played = |answers_per_move| {
             let config = SearchConfig { answers_per_move, ..SearchConfig::default() };
-            let mut generator =
-                EpisodeGenerator::new(&product, 30, Semantics::default(), config, TaskEncoding::Atoms, 3);
-            let net = PolicyValueNet::new(generator.encoder().shape(), &NetworkConfig::default(), 3).unwrap();
-            (0..6).map(|i| generator.run(i % 3, &net).unwrap()).collect::<Vec<_>>()
+            episodes(&product, config, 6, 3)
         };
         for episode in played(None) {
             assert_eq!(episode.simulator_calls, episode.search_steps + episode.steps.len() as u64);
@@ -356,5 +365,27 @@ mod tests {
             reusing.iter().map(|e| (e.simulator_calls, e.search_steps)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         assert!(reusing.iter().all(|e| e.simulator_calls >= e.steps.len() as u64), "played moves are calls");
         assert!(calls * 5 < steps, "most simulated moves reuse answers: {calls} calls for {steps} search steps");
+    }
+
+    /// The visit cap (one simulation where a step's root is well searched) waits for the
+    /// first satisfying episode: before it every step searches in full, since capped, a
+    /// long task's exploration starved.
+    #[test]
+    fn a_visit_cap_applies_only_after_a_satisfying_episode() {
+        let product = slippery_sequential_delivery();
+        let played = |visit_cap| {
+            let config = SearchConfig { visit_cap, ..crate::method::config::Preset::Best.config(0.8).search };
+            episodes(&product, config, 12, 7)
+        };
+        let (capped, free) = (played(Some(1)), played(None));
+        let first = free.iter().position(|e| e.success).expect("an episode satisfies the task");
+        assert!(first < 11, "episodes after the first success to compare");
+        assert_eq!(capped[..=first], free[..=first], "the same episodes up to the first success");
+        let steps = |episodes: &[Episode]| episodes.iter().map(|e| e.search_steps).sum::<u64>();
+        let (after_capped, after_free) = (steps(&capped[first + 1..]), steps(&free[first + 1..]));
+        assert!(
+            after_capped * 2 < after_free,
+            "after it, capped steps search less: {after_capped} against {after_free}"
+        );
     }
 }
