@@ -23,7 +23,7 @@ pub use file::{
     MAX_WORLD_STATES, PaperReference, horizon_in_range,
 };
 pub use mover::{Motion, Mover, MoverError};
-pub use sampled::SampledModel;
+pub(crate) use sampled::SampledModel;
 
 use rand::Rng;
 use std::fmt;

@@ -13,7 +13,7 @@ pub(crate) type Outcomes = (Vec<(WorldState, u32)>, u32);
 
 /// Outcome counts of the sampled (world state, action) pairs: the estimated world.
 #[derive(Clone, Debug, Default)]
-pub struct SampledModel {
+pub(crate) struct SampledModel {
     /// World state → its row in `outcomes`, for the states met so far.
     pub(crate) slot: HashMap<WorldState, usize>,
     /// Per met state and action, what its samples saw.
@@ -24,22 +24,22 @@ pub struct SampledModel {
 
 impl SampledModel {
     /// Simulator calls made.
-    pub fn calls(&self) -> u64 {
+    pub(crate) fn calls(&self) -> u64 {
         self.calls
     }
 
     /// World states met (and sampled).
-    pub fn states(&self) -> usize {
+    pub(crate) fn states(&self) -> usize {
         self.outcomes.len()
     }
 
     /// Whether `state` has been met.
-    pub fn knows(&self, state: WorldState) -> bool {
+    pub(crate) fn knows(&self, state: WorldState) -> bool {
         self.slot.contains_key(&state)
     }
 
     /// Samples taken of (`state`, `action`).
-    pub fn samples(&self, state: WorldState, action: Action) -> u32 {
+    pub(crate) fn samples(&self, state: WorldState, action: Action) -> u32 {
         self.slot.get(&state).map_or(0, |&row| self.outcomes[row][action as usize].1)
     }
 
@@ -52,7 +52,7 @@ impl SampledModel {
     }
 
     /// Counts `count` more outcomes `next` of (`state`, `action`).
-    pub fn count(&mut self, state: WorldState, action: Action, next: WorldState, count: u32) {
+    fn count(&mut self, state: WorldState, action: Action, next: WorldState, count: u32) {
         let row = self.row(state);
         self.count_in(row, action, next, count);
     }
@@ -68,7 +68,7 @@ impl SampledModel {
     }
 
     /// Takes `n` more samples of (`state`, `action`) from the simulator.
-    pub fn draw(&mut self, world: &World, state: WorldState, action: Action, n: u32, rng: &mut impl Rng) {
+    pub(crate) fn draw(&mut self, world: &World, state: WorldState, action: Action, n: u32, rng: &mut impl Rng) {
         self.row(state);
         for _ in 0..n {
             self.count(state, action, world.sample(state, action, rng), 1);
@@ -95,7 +95,7 @@ impl SampledModel {
     }
 
     /// Adds another model's samples (and calls) to this one's.
-    pub fn absorb(&mut self, other: SampledModel) {
+    pub(crate) fn absorb(&mut self, other: SampledModel) {
         for (state, row) in other.slot {
             for action in Action::ALL {
                 for &(next, count) in &other.outcomes[row][action as usize].0 {
