@@ -29,6 +29,16 @@ pub struct SearchConfig {
     pub visit_cap: Option<u32>,
     /// The value of a new leaf until the first satisfying episode.
     pub unknown_leaf_value: f32,
+    /// Until the first satisfying episode, value a new leaf by how near it is, on the
+    /// simulator's answers so far, to an accepting automaton state or to a world state or
+    /// move not tried yet, at this factor per move, and play the move those values rank
+    /// best (`method::exploration`); after it, leaves are worth `unknown_leaf_value`. The
+    /// network is asked only with `network_before_success`. `None`: the network's value,
+    /// and `unknown_leaf_value` before the first success. It reads the answers
+    /// `answers_per_move` keeps. Off in every preset: with 0.99 a 50×50 maze where no
+    /// default episode succeeds ends at 0.865 of the optimum, but a rooms world lower
+    /// than the default (docs/measurements.md, "A frontier to explore toward").
+    pub frontier_discount: Option<f32>,
     /// Whether leaves are evaluated by the network before the first satisfying episode
     /// too (the paper's method). Until then the value is `unknown_leaf_value` whatever the
     /// network says, and off, the prior is uniform: no forward pass, which on a 50×50 map is
@@ -88,6 +98,7 @@ impl Default for SearchConfig {
             confident_threshold: None,
             visit_cap: None,
             unknown_leaf_value: 0.6,
+            frontier_discount: None,
             network_before_success: true,
             success_reward: 1.0,
             failure_value: -0.5,
@@ -376,7 +387,7 @@ impl TrainingConfig {
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
         let n = &self.network;
-        let checks: [(bool, &str); 20] = [
+        let checks: [(bool, &str); 21] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
@@ -406,6 +417,10 @@ impl TrainingConfig {
             ),
             (s.temperature.is_finite() && s.temperature > 0.0, "search.temperature must be positive"),
             (s.answers_per_move != Some(0), "search.answers_per_move must be at least 1 (or null: always ask)"),
+            (
+                s.frontier_discount.is_none_or(|d| d > 0.0 && d <= 1.0),
+                "search.frontier_discount must be in (0, 1] (or null: no frontier)",
+            ),
             (
                 s.success_reward.is_finite() && s.failure_value.is_finite() && s.unknown_leaf_value.is_finite(),
                 "search values must be finite",

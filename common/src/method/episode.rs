@@ -6,6 +6,7 @@
 //! holds.
 
 use super::config::{Backup, SearchConfig};
+use super::exploration::Frontier;
 use super::predictor::Predictor;
 use super::search::{LeafEvaluator, SWEEP_PASSES, Search, SearchTree, visit_policy};
 use super::simulator::Simulator;
@@ -113,6 +114,9 @@ pub struct EpisodeGenerator<'a> {
     config: SearchConfig,
     tree: SearchTree,
     simulator: Simulator,
+    /// Until a first success, what new leaves are worth and where episodes go
+    /// (`search.frontier_discount`).
+    frontier: Option<Frontier>,
     encoder: Encoder,
     c_puct: f64,
     seen_success: bool,
@@ -132,7 +136,12 @@ impl<'a> EpisodeGenerator<'a> {
         let tree = SearchTree::new(product, horizon, config.time_aware);
         let encoder = Encoder::new(product, config.time_aware, task);
         let c_puct = config.c_puct;
+        let frontier = config.frontier_discount.and_then(|discount| {
+            let s = &config;
+            Frontier::new(product, semantics, discount, s.unknown_leaf_value, s.success_reward, s.failure_value)
+        });
         EpisodeGenerator {
+            frontier,
             product,
             horizon,
             semantics,
@@ -229,11 +238,7 @@ impl<'a> EpisodeGenerator<'a> {
         between_moves: &mut dyn FnMut(&mut SearchTree) -> bool,
     ) -> Result<Option<Episode>, NetworkError> {
         let mut leaf = Predictor::new(net, &self.encoder, self.product, self.horizon);
-        let mut search = Search {
-            c_puct: self.c_puct,
-            seen_success: self.seen_success,
-            ..Search::new(self.product, self.semantics, &self.config)
-        };
+        let (mut search_steps, mut expansions) = (0, 0);
         let mut state = self.product.sample_start(start, &mut self.rng);
         let calls_before = self.simulator.calls();
         let mut steps = Vec::new();
@@ -253,6 +258,15 @@ impl<'a> EpisodeGenerator<'a> {
             };
             let confident = self.confident(state, remaining);
             let simulations = if confident || well_visited { 1 } else { self.config.simulations };
+            if let (false, Some(frontier)) = (self.seen_success, &mut self.frontier) {
+                frontier.update(self.product, self.semantics, self.simulator.answers());
+            }
+            let mut search = Search {
+                c_puct: self.c_puct,
+                seen_success: self.seen_success,
+                frontier: self.frontier.as_ref(),
+                ..Search::new(self.product, self.semantics, &self.config)
+            };
             let policy = search.policy(
                 &mut self.tree,
                 &mut self.simulator,
@@ -262,23 +276,43 @@ impl<'a> EpisodeGenerator<'a> {
                 &mut leaf,
                 &mut self.rng,
             )?;
+            (search_steps, expansions) = (search_steps + search.steps, expansions + search.expansions);
             steps.push(EpisodeStep { state, remaining: remaining as u32, policy });
-            let action = sample(&policy, &mut self.rng);
+            // Before a first success the frontier's optimism is the exploration, and its
+            // best move is played (see `Frontier::best_move`).
+            let action = match (self.seen_success, &self.frontier) {
+                (false, Some(frontier)) => frontier.best_move(self.product, self.simulator.answers(), state, remaining),
+                _ => sample(&policy, &mut self.rng),
+            };
             let next = self.simulator.play(self.product.world(), state.world, action, &mut self.rng);
             state = self.product.advance(state, next);
             t += 1;
         };
         self.seen_success |= success;
         if self.config.backup == Backup::Bellman && self.config.sweep {
+            // Leaves valued by an older frontier are valued again: by the current one, and
+            // once an episode has succeeded as any leaf is from then on.
+            if let Some(frontier) = &mut self.frontier {
+                frontier.update(self.product, self.semantics, self.simulator.answers());
+                let product = self.product;
+                match (self.seen_success, self.config.network_before_success) {
+                    (false, _) => self.tree.revalue_leaves(product, |s, left| frontier.value(product, s, left)),
+                    (true, false) => self.tree.revalue_leaves(product, |_, _| self.config.unknown_leaf_value),
+                    (true, true) => {} // the network's values, as it gave them
+                }
+            }
             self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
+        }
+        if self.seen_success {
+            self.frontier = None; // not asked again
         }
         Ok(Some(Episode {
             start,
             steps,
             success,
-            search_steps: search.steps,
+            search_steps,
             simulator_calls: self.simulator.calls() - calls_before,
-            expansions: search.expansions,
+            expansions,
         }))
     }
 }

@@ -7,11 +7,13 @@
 //! - [`policy`]: policy extraction (Eq. 4.2) and its exact and sampled evaluation.
 //! - [`predictor`]: the network's answers about states, once per context where it can.
 //! - [`node_index`]: node key → slot, dense or (past a size) a hash map.
+//! - [`exploration`]: what the search explores toward before the first success.
 //! - [`simulator`]: the simulator as the search sees it, reusing a move's answers once it
 //!   has enough of them.
 
 pub mod config;
 pub mod episode;
+pub mod exploration;
 pub mod node_index;
 pub mod policy;
 pub mod predictor;

@@ -13,6 +13,7 @@
 //! the empirical model and converges much faster in stochastic worlds.
 
 use super::config::{Backup, SearchConfig};
+use super::exploration::Frontier;
 use super::node_index::NodeIndex;
 use super::simulator::Simulator;
 use crate::network::{ACTIONS, NetworkError};
@@ -592,6 +593,23 @@ impl SearchTree {
         self.by_time = by_time;
     }
 
+    /// Values again every node no action has been tried at, by `value` of its product
+    /// state. Before the first success a leaf is valued by the frontier (see
+    /// `method::exploration`), which moves as the simulator answers: a leaf expanded
+    /// episodes ago would otherwise keep the optimism of a place explored since, and
+    /// draw the search back to it. A sweep then carries the new values up.
+    /// `value` is given the state and its moves left (`usize::MAX` without time-awareness).
+    pub fn revalue_leaves(&mut self, product: &Product, value: impl Fn(ProductState, usize) -> f32) {
+        for slot in 0..self.nodes.len() {
+            if self.nodes[slot].total_visits() == 0 {
+                let state = product.state_at(self.keys[slot] as usize / self.time_slots);
+                let remaining = if self.time_slots > 1 { self.time_slot(slot) } else { usize::MAX };
+                self.leaf_values[slot] = value(state, remaining);
+                self.refresh(slot);
+            }
+        }
+    }
+
     /// How many passes recomputing values takes: one when time slots order the nodes
     /// (successors always have fewer moves left), else `passes` (the tree may have cycles).
     fn passes(&self, passes: usize) -> usize {
@@ -681,6 +699,8 @@ pub struct Search<'a> {
     pub c_puct: f64,
     /// Whether an episode has satisfied the formula yet: leaves then ask the network's value.
     pub seen_success: bool,
+    /// Until then, what values a new leaf (`None`: `unknown_leaf_value`).
+    pub frontier: Option<&'a Frontier>,
     /// Search steps taken (one per simulated move), for speed figures.
     pub steps: u64,
     /// Nodes expanded, each with one leaf evaluation (a network forward pass in training):
@@ -691,7 +711,16 @@ pub struct Search<'a> {
 impl<'a> Search<'a> {
     /// A search with the configured c, before any satisfying episode.
     pub fn new(product: &'a Product, semantics: Semantics, config: &'a SearchConfig) -> Search<'a> {
-        Search { product, semantics, config, c_puct: config.c_puct, seen_success: false, steps: 0, expansions: 0 }
+        Search {
+            product,
+            semantics,
+            config,
+            c_puct: config.c_puct,
+            seen_success: false,
+            frontier: None,
+            steps: 0,
+            expansions: 0,
+        }
     }
 
     /// Makes sure the node for `state` exists, or, in a full tree, values a new state other
@@ -708,12 +737,19 @@ impl<'a> Search<'a> {
         if let Some(slot) = tree.slot(key) {
             return Ok(Expanded::Known(slot));
         }
-        let (prior, value) = if self.seen_success || self.config.network_before_success {
-            evaluator.evaluate(state, remaining)?
-        } else {
-            UniformLeaf(0.0).evaluate(state, remaining)?
+        // In a run with a frontier the network is asked only where it plans from the
+        // start (`network_before_success`): on a big map its forward passes were most of
+        // an episode's time, and after a first success it is not asked either.
+        let frontier_run = self.config.frontier_discount.is_some();
+        let ask = self.config.network_before_success || (self.seen_success && !frontier_run);
+        let (prior, value) =
+            if ask { evaluator.evaluate(state, remaining)? } else { UniformLeaf(0.0).evaluate(state, remaining)? };
+        let value = match (self.seen_success, self.frontier) {
+            (false, Some(frontier)) => frontier.value(self.product, state, remaining),
+            (false, None) => self.config.unknown_leaf_value,
+            (true, _) if ask => value,
+            (true, _) => self.config.unknown_leaf_value,
         };
-        let value = if self.seen_success { value } else { self.config.unknown_leaf_value };
         if tree.is_full() && !root {
             return Ok(Expanded::Dropped(value));
         }

@@ -80,6 +80,11 @@ impl Simulator {
         world.sample(state, action, rng)
     }
 
+    /// What the simulator has answered so far.
+    pub(crate) fn answers(&self) -> &SampledModel {
+        &self.answers
+    }
+
     /// Calls to the simulator so far.
     pub fn calls(&self) -> u64 {
         self.calls
