@@ -293,10 +293,12 @@ impl<'a> EpisodeGenerator<'a> {
             // Leaves valued by an older frontier are valued again: by the current one, and
             // once an episode has succeeded as any leaf is from then on.
             if let Some(frontier) = &mut self.frontier {
-                frontier.update(self.product, self.semantics, self.simulator.answers());
                 let product = self.product;
                 match (self.seen_success, self.config.network_before_success) {
-                    (false, _) => self.tree.revalue_leaves(product, |s, left| frontier.value(product, s, left)),
+                    (false, _) => {
+                        frontier.update(product, self.semantics, self.simulator.answers());
+                        self.tree.revalue_leaves(product, |s, left| frontier.value(product, s, left));
+                    }
                     (true, false) => self.tree.revalue_leaves(product, |_, _| self.config.unknown_leaf_value),
                     (true, true) => {} // the network's values, as it gave them
                 }

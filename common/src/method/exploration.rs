@@ -16,6 +16,7 @@
 //! (docs/measurements.md, "A frontier to explore toward"). Only the counts of the
 //! simulator's answers are read, never the true model.
 
+use crate::network::ACTIONS;
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, SampledModel, WorldState};
 
@@ -92,7 +93,7 @@ impl Frontier {
         remaining: usize,
     ) -> Action {
         let row = answers.slot.get(&state.world).copied();
-        let worth = |action: Action| match row.map(|row| &answers.outcomes[row][action as usize]) {
+        let worth = Action::ALL.map(|action| match row.map(|row| &answers.outcomes[row][action as usize]) {
             Some((seen, taken)) if *taken > 0 => {
                 let left = remaining.saturating_sub(1);
                 let total: f32 = seen
@@ -102,8 +103,9 @@ impl Frontier {
                 total / *taken as f32
             }
             _ => self.untried,
-        };
-        Action::ALL.into_iter().fold(Action::ALL[0], |best, a| if worth(a) > worth(best) { a } else { best })
+        });
+        let best = (0..ACTIONS).fold(0, |best, a| if worth[a] > worth[best] { a } else { best });
+        Action::ALL[best]
     }
 
     /// Brings the distances up to date with `answers`. Each tried move is taken to lead to
