@@ -32,12 +32,15 @@ pub struct SearchConfig {
     /// Until the first satisfying episode, value a new leaf by how near it is, on the
     /// simulator's answers so far, to an accepting automaton state or to a world state or
     /// move not tried yet, at this factor per move, and play the move those values rank
-    /// best (`method::exploration`); after it, leaves are worth `unknown_leaf_value`. The
-    /// network is asked only with `network_before_success`. `None`: the network's value,
-    /// and `unknown_leaf_value` before the first success. It reads the answers
-    /// `answers_per_move` keeps. Off in every preset: with 0.99 a 50×50 maze where no
-    /// default episode succeeds ends at 0.865 of the optimum, but a rooms world lower
-    /// than the default (docs/measurements.md, "A frontier to explore toward").
+    /// best (`method::exploration`); after it, by its chance of success on the answers'
+    /// frequencies, discounted by this factor per move (`method::calibration`). The
+    /// network is asked only with `network_before_success` (and after the first success
+    /// it then values the leaves instead). `None`: the network's value, and
+    /// `unknown_leaf_value` before the first success. It reads the answers
+    /// `answers_per_move` keeps. Off in every preset: with 0.99 it ended above the best
+    /// preset on five of six generated 50×50 worlds in 120 s (0.52–0.97 of the optimum,
+    /// against 0.00–0.90), but two paper cases then stall below their target
+    /// (docs/measurements.md, "Calibrated values after the first success").
     pub frontier_discount: Option<f32>,
     /// Whether leaves are evaluated by the network before the first satisfying episode
     /// too (the paper's method). Until then the value is `unknown_leaf_value` whatever the

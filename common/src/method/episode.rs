@@ -289,24 +289,21 @@ impl<'a> EpisodeGenerator<'a> {
             t += 1;
         };
         self.seen_success |= success;
-        if self.config.backup == Backup::Bellman && self.config.sweep {
-            // Leaves valued by an older frontier are valued again: by the current one, and
-            // once an episode has succeeded as any leaf is from then on.
-            if let Some(frontier) = &mut self.frontier {
-                let product = self.product;
-                match (self.seen_success, self.config.network_before_success) {
-                    (false, _) => {
-                        frontier.update(product, self.semantics, self.simulator.answers());
-                        self.tree.revalue_leaves(product, |s, left| frontier.value(product, s, left));
-                    }
-                    (true, false) => self.tree.revalue_leaves(product, |_, _| self.config.unknown_leaf_value),
-                    (true, true) => {} // the network's values, as it gave them
-                }
+        // Leaves valued by an older frontier are valued again by the current one: before a
+        // first success by its distances, after it by its calibrated chances of success.
+        if let (Some(frontier), false) = (&mut self.frontier, self.seen_success && self.config.network_before_success) {
+            let (product, answers) = (self.product, self.simulator.answers());
+            match self.seen_success {
+                false => frontier.update(product, self.semantics, answers),
+                true => frontier.calibrate(product, self.semantics, answers),
             }
+            self.tree.revalue_leaves(product, |s, left| frontier.value(product, s, left));
+        }
+        if self.config.backup == Backup::Bellman && self.config.sweep {
             self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
         }
-        if self.seen_success {
-            self.frontier = None; // not asked again
+        if self.seen_success && self.config.network_before_success {
+            self.frontier = None; // the network is asked from now on
         }
         Ok(Some(Episode {
             start,
@@ -423,5 +420,28 @@ mod tests {
             after_capped * 2 < after_free,
             "after it, capped steps search less: {after_capped} against {after_free}"
         );
+    }
+
+    /// The frontier (`search.frontier_discount`) brings the first satisfying episode of a
+    /// generated maze with three targets sooner than a constant optimism does: before it,
+    /// episodes from far starts wandered until the horizon.
+    #[test]
+    fn a_frontier_brings_the_first_success_sooner_on_a_generated_maze() {
+        use crate::generate::{Family, GenerateSpec, generate};
+        let spec = GenerateSpec { targets: Some(3), ..GenerateSpec::new(Family::Maze, 20, 5) };
+        let case = generate(&spec).unwrap().case;
+        let product = Product::new(case.world.clone(), &case.formula).unwrap();
+        let starts = product.world().starts();
+        const EPISODES: usize = 30;
+        let first_success = |frontier_discount| {
+            let config = SearchConfig { frontier_discount, ..crate::method::config::Preset::Best.config(0.8).search };
+            let mut generator =
+                EpisodeGenerator::new(&product, case.horizon, case.semantics, config, TaskEncoding::Atoms, 11);
+            let net = PolicyValueNet::new(generator.encoder().shape(), &NetworkConfig::default(), 11).unwrap();
+            (0..EPISODES).position(|i| generator.run(starts[i * 7919 % starts.len()], &net).unwrap().success)
+        };
+        let with = first_success(Some(0.99)).expect("an episode with the frontier satisfies the task");
+        let without = first_success(None);
+        assert!(without.is_none_or(|without| with < without), "first success {with} with it, {without:?} without");
     }
 }

@@ -38,6 +38,9 @@ pub struct Frontier {
     success: f32,
     /// The value of a state from which nothing known leads anywhere in time.
     failure: f32,
+    /// Once a run has succeeded, per product state its chance of success on the answers
+    /// and its least number of moves to acceptance (`method::calibration`).
+    calibrated: Option<(Vec<f32>, Vec<u32>)>,
 }
 
 impl Frontier {
@@ -63,18 +66,24 @@ impl Frontier {
                 None => (u32::MAX, 0), // a world state never met
             })
             .unzip();
-        Some(Frontier { to_goal, to_untried, discount, untried, success, failure })
+        Some(Frontier { to_goal, to_untried, discount, untried, success, failure, calibrated: None })
     }
 
     /// The value of `state` with `remaining` moves left: from a known way to acceptance
-    /// that fits in them, `success_reward · (1 + d^n) / 2` (above any untried move, however
-    /// far); else from an untried move within reach, `untried · d^m`; else `failure`.
+    /// that fits in them, its chance of success once calibrated, before that
+    /// `success_reward · (1 + d^n) / 2` (above any untried move, however far); else from an
+    /// untried move within reach, `untried · d^m`; else `failure`.
     pub fn value(&self, product: &Product, state: ProductState, remaining: usize) -> f32 {
         let i = product.index(state);
         let near = |distance: u32| self.discount.powi(distance as i32);
+        if let (Some((chance, moves)), false) = (&self.calibrated, self.to_goal[i] == 0) {
+            if moves[i] as usize <= remaining {
+                return chance[i];
+            }
+        }
         match (self.to_goal[i], self.to_untried[i]) {
             (0, _) => self.success,
-            (n, _) if (n as usize) <= remaining => self.success * (1.0 + near(n)) / 2.0,
+            (n, _) if self.calibrated.is_none() && (n as usize) <= remaining => self.success * (1.0 + near(n)) / 2.0,
             (_, m) if (m as usize) <= remaining => self.untried * near(m),
             _ => self.failure,
         }
@@ -106,6 +115,28 @@ impl Frontier {
         });
         let best = (0..ACTIONS).fold(0, |best, a| if worth[a] > worth[best] { a } else { best });
         Action::ALL[best]
+    }
+
+    /// Values states by their chance of success on `answers` from now on (after a first
+    /// success), and the distances to what is untried with it.
+    pub(crate) fn calibrate(&mut self, product: &Product, semantics: Semantics, answers: &SampledModel) {
+        self.update(product, semantics, answers);
+        let found = super::calibration::calibrate(
+            product,
+            semantics,
+            answers,
+            self.failure,
+            self.success,
+            self.failure,
+            self.discount,
+        );
+        let (chance, moves) = self
+            .calibrated
+            .get_or_insert_with(|| (vec![self.failure; product.states()], vec![u32::MAX; product.states()]));
+        for (k, &state) in found.states.iter().enumerate() {
+            let i = product.index(state);
+            (chance[i], moves[i]) = (found.chance[k], found.moves_to_goal[k]);
+        }
     }
 
     /// Brings the distances up to date with `answers`. Each tried move is taken to lead to
@@ -169,7 +200,7 @@ impl Frontier {
 
 /// Where a state's value is fixed: `Some(true)` where the run has succeeded or its
 /// automaton accepts (the goal of exploring), `Some(false)` where it has failed.
-fn end(product: &Product, semantics: Semantics, state: ProductState) -> Option<bool> {
+pub(super) fn end(product: &Product, semantics: Semantics, state: ProductState) -> Option<bool> {
     match product.status(state, semantics) {
         Status::Failed => Some(false),
         Status::Succeeded => Some(true),
@@ -184,14 +215,14 @@ fn end(product: &Product, semantics: Semantics, state: ProductState) -> Option<b
 const RISK_LENGTH: u32 = 8;
 
 /// The tried moves backwards, as adjacency lists (compressed rows) with their lengths.
-struct Predecessors {
+pub(super) struct Predecessors {
     start: Vec<u32>,
     from: Vec<(u32, u32)>,
 }
 
 impl Predecessors {
     /// From (node, a node one tried move leads to it from, the move's length) triples.
-    fn new(nodes: usize, mut edges: Vec<(u32, u32, u32)>) -> Predecessors {
+    pub(super) fn new(nodes: usize, mut edges: Vec<(u32, u32, u32)>) -> Predecessors {
         edges.sort_unstable();
         let mut start = vec![0u32; nodes + 1];
         for &(to, _, _) in &edges {
@@ -206,7 +237,7 @@ impl Predecessors {
     /// Lowers each node's distance to the least, over its moves, of the move's length plus
     /// the distance where it leads (Dijkstra from the distances already set, with a bucket
     /// per distance: the lengths are small integers).
-    fn spread(&self, distance: &mut [u32]) {
+    pub(super) fn spread(&self, distance: &mut [u32]) {
         let mut buckets: Vec<Vec<u32>> = Vec::new();
         for (node, &d) in distance.iter().enumerate().filter(|&(_, &d)| d != u32::MAX) {
             bucket(&mut buckets, d).push(node as u32);

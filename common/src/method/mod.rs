@@ -8,9 +8,11 @@
 //! - [`predictor`]: the network's answers about states, once per context where it can.
 //! - [`node_index`]: node key → slot, dense or (past a size) a hash map.
 //! - [`exploration`]: what the search explores toward before the first success.
+//! - [`calibration`]: what a state is worth after it, on the simulator's answers.
 //! - [`simulator`]: the simulator as the search sees it, reusing a move's answers once it
 //!   has enough of them.
 
+pub mod calibration;
 pub mod config;
 pub mod episode;
 pub mod exploration;

@@ -748,7 +748,8 @@ impl<'a> Search<'a> {
             (false, Some(frontier)) => frontier.value(self.product, state, remaining),
             (false, None) => self.config.unknown_leaf_value,
             (true, _) if ask => value,
-            (true, _) => self.config.unknown_leaf_value,
+            (true, Some(frontier)) => frontier.value(self.product, state, remaining),
+            (true, None) => self.config.unknown_leaf_value,
         };
         if tree.is_full() && !root {
             return Ok(Expanded::Dropped(value));
@@ -923,14 +924,14 @@ pub fn visit_policy(stats: &NodeStats, temperature: f64) -> [f32; ACTIONS] {
 }
 
 #[cfg(test)]
-mod tests {
+pub(in crate::method) mod tests {
     use super::*;
     use crate::ltlf::parse;
     use crate::world::{CellSpec, World};
     use rand::SeedableRng;
 
     /// A 1×4 corridor with `g` at the right end and `x` (forbidden) at the left.
-    fn corridor() -> Product {
+    pub(in crate::method) fn corridor() -> Product {
         let mut cells = vec![CellSpec::default(); 4];
         cells[0].labels = vec![1];
         cells[3].labels = vec![0];
