@@ -10,17 +10,18 @@
 //! backwards over the simulator's answers, after every played move). A leaf is worth a
 //! known way to acceptance above any untried move, and the nearest untried move above a
 //! farther one; the episode plays the move those values rank best, as an R-max learner
-//! acts greedily on its optimistic model. After the first success the leaves are worth
-//! `unknown_leaf_value` again and the episodes sample the search's visits: the distances
-//! ignore where slips lead, and as values they misled the policy read off the statistics
-//! (docs/measurements.md, "A frontier to explore toward"). Only the counts of the
-//! simulator's answers are read, never the true model.
+//! acts greedily on its optimistic model. After the first success the episodes sample the
+//! search's visits and a leaf is worth its discounted chance of success on the answers
+//! (`method::calibration`): the distances ignore where slips lead, and as values they
+//! misled the policy read off the statistics (docs/measurements.md, "A frontier to explore
+//! toward"). Only the counts of the simulator's answers are read, never the true model.
 
 use crate::network::ACTIONS;
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, SampledModel, WorldState};
 
-/// The most product states whose distances a frontier keeps (8 bytes each): past it
+/// The most product states whose distances a frontier keeps (8 bytes each, 16 once
+/// calibrated): past it
 /// (worlds with many movers) new leaves are worth `unknown_leaf_value`, as without one.
 pub const MAX_FRONTIER_STATES: usize = 1 << 21;
 
@@ -69,21 +70,26 @@ impl Frontier {
         Some(Frontier { to_goal, to_untried, discount, untried, success, failure, calibrated: None })
     }
 
-    /// The value of `state` with `remaining` moves left: from a known way to acceptance
-    /// that fits in them, its chance of success once calibrated, before that
-    /// `success_reward · (1 + d^n) / 2` (above any untried move, however far); else from an
-    /// untried move within reach, `untried · d^m`; else `failure`.
+    /// The value of `state` with `remaining` moves left. Before a first success: from a
+    /// known way to acceptance that fits in them, `success_reward · (1 + d^n) / 2` (above
+    /// any untried move, however far); else from an untried move within reach,
+    /// `untried · d^m`; else `failure`. Once calibrated: its chance of success where a
+    /// way fits, else `failure`, a world state never met included (worth `untried`, it
+    /// outranked every known way less likely than that in worlds whose optimum is below
+    /// one half).
     pub fn value(&self, product: &Product, state: ProductState, remaining: usize) -> f32 {
         let i = product.index(state);
         let near = |distance: u32| self.discount.powi(distance as i32);
-        if let (Some((chance, moves)), false) = (&self.calibrated, self.to_goal[i] == 0) {
-            if moves[i] as usize <= remaining {
-                return chance[i];
-            }
+        if let Some((chance, moves)) = &self.calibrated {
+            return match (self.to_goal[i], moves[i]) {
+                (0, _) => self.success,
+                (_, n) if n as usize <= remaining => chance[i],
+                _ => self.failure,
+            };
         }
         match (self.to_goal[i], self.to_untried[i]) {
             (0, _) => self.success,
-            (n, _) if self.calibrated.is_none() && (n as usize) <= remaining => self.success * (1.0 + near(n)) / 2.0,
+            (n, _) if (n as usize) <= remaining => self.success * (1.0 + near(n)) / 2.0,
             (_, m) if (m as usize) <= remaining => self.untried * near(m),
             _ => self.failure,
         }
@@ -364,5 +370,25 @@ mod tests {
         for cell in 0..5 {
             assert_eq!(frontier.best_move(&p, &answers, at(&p, cell), 100), Action::Right, "cell {cell}");
         }
+    }
+
+    #[test]
+    fn once_calibrated_a_state_is_worth_its_chance_in_time_and_nothing_untried_is_worth_more() {
+        let p = corridor();
+        // Every move of cells 2..=4 tried: the goal is 3 moves from cell 2, and cells 0
+        // and 1 never met.
+        let tried: Vec<_> = (2..5).flat_map(|c| Action::ALL.map(|a| (c, a))).collect();
+        let mut frontier = frontier_after(&p, &tried);
+        assert_eq!(frontier.value(&p, at(&p, 0), 100), 0.4, "before: a cell never met is untried");
+        let mut answers = SampledModel::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for &(cell, action) in &tried {
+            answers.draw(p.world(), cell, action, 1, &mut rng);
+        }
+        frontier.calibrate(&p, Semantics::FirstAcceptance, &answers);
+        let here = frontier.value(&p, at(&p, 2), 100);
+        assert!((here - 0.9f32.powi(3)).abs() < 1e-5, "three certain moves, discounted: {here}");
+        assert_eq!(frontier.value(&p, at(&p, 2), 2), 0.0, "the goal is out of reach in two moves");
+        assert_eq!(frontier.value(&p, at(&p, 0), 100), 0.0, "after: a cell never met is worth failure");
     }
 }
