@@ -38,7 +38,7 @@ pub struct SearchConfig {
     /// it then values the leaves instead). `None`: the network's value, and
     /// `unknown_leaf_value` before the first success. It reads the answers
     /// `answers_per_move` keeps. Off in every preset: with 0.99 it ended above the best
-    /// preset on five of six generated 50×50 worlds in 120 s (0.52–0.97 of the optimum,
+    /// preset on five of six generated 50×50 worlds in 120 s (0.50–0.98 of the optimum,
     /// against 0.00–0.90), but two paper cases then stall below their target
     /// (docs/measurements.md, "Calibrated values after the first success").
     pub frontier_discount: Option<f32>,
