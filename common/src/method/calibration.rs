@@ -19,7 +19,7 @@
 
 use super::exploration::{Predecessors, end};
 use crate::product::{Product, ProductState, Semantics};
-use crate::world::{Action, SampledModel, WorldState};
+use crate::world::{Action, SampledModel};
 
 /// The most sweeps of value iteration one calibration makes; in the order of the distance
 /// to the goal, a slip-free way converges in one and the sweeps stop once no value moves
@@ -59,10 +59,7 @@ pub(crate) fn calibrate(
     discount: f32,
 ) -> Calibration {
     let dfa_states = product.dfa().states();
-    let mut worlds = vec![0 as WorldState; answers.states()];
-    for (&world, &row) in &answers.slot {
-        worlds[row] = world;
-    }
+    let worlds = answers.states_by_row();
     let nodes = worlds.len() * dfa_states;
     let states: Vec<ProductState> = (0..nodes)
         .map(|node| ProductState { world: worlds[node / dfa_states], dfa: (node % dfa_states) as _ })

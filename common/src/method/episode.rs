@@ -289,9 +289,12 @@ impl<'a> EpisodeGenerator<'a> {
             t += 1;
         };
         self.seen_success |= success;
+        if self.seen_success && self.config.network_before_success {
+            self.frontier = None; // the network is asked from now on
+        }
         // Leaves valued by an older frontier are valued again by the current one: before a
         // first success by its distances, after it by its calibrated chances of success.
-        if let (Some(frontier), false) = (&mut self.frontier, self.seen_success && self.config.network_before_success) {
+        if let Some(frontier) = &mut self.frontier {
             let (product, answers) = (self.product, self.simulator.answers());
             match self.seen_success {
                 false => frontier.update(product, self.semantics, answers),
@@ -301,9 +304,6 @@ impl<'a> EpisodeGenerator<'a> {
         }
         if self.config.backup == Backup::Bellman && self.config.sweep {
             self.tree.sweep(self.config.success_reward, self.config.failure_value, SWEEP_PASSES);
-        }
-        if self.seen_success && self.config.network_before_success {
-            self.frontier = None; // the network is asked from now on
         }
         Ok(Some(Episode {
             start,

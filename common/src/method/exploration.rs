@@ -124,9 +124,8 @@ impl Frontier {
     }
 
     /// Values states by their chance of success on `answers` from now on (after a first
-    /// success), and the distances to what is untried with it.
+    /// success). The distances are no longer read then, and are not brought up to date.
     pub(crate) fn calibrate(&mut self, product: &Product, semantics: Semantics, answers: &SampledModel) {
-        self.update(product, semantics, answers);
         let found = super::calibration::calibrate(
             product,
             semantics,
@@ -153,10 +152,7 @@ impl Frontier {
     /// it.
     pub(crate) fn update(&mut self, product: &Product, semantics: Semantics, answers: &SampledModel) {
         let dfa_states = product.dfa().states();
-        let mut worlds = vec![0 as WorldState; answers.states()];
-        for (&world, &row) in &answers.slot {
-            worlds[row] = world;
-        }
+        let worlds = answers.states_by_row();
         let nodes = worlds.len() * dfa_states;
         let node_state = |node: usize| ProductState { world: worlds[node / dfa_states], dfa: (node % dfa_states) as _ };
         // Per met node (row · dfa_states + q), the nodes whose tried move leads to it and

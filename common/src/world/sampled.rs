@@ -33,6 +33,15 @@ impl SampledModel {
         self.outcomes.len()
     }
 
+    /// The met states, each at its row in `outcomes`.
+    pub(crate) fn states_by_row(&self) -> Vec<WorldState> {
+        let mut worlds = vec![0 as WorldState; self.states()];
+        for (&world, &row) in &self.slot {
+            worlds[row] = world;
+        }
+        worlds
+    }
+
     /// Whether `state` has been met.
     pub(crate) fn knows(&self, state: WorldState) -> bool {
         self.slot.contains_key(&state)
