@@ -150,7 +150,7 @@ fn children_of(parent: u32) -> Vec<u32> {
 /// `learner train --actors 2` on a case that runs for a while, once both actors have sent
 /// episodes: the run and its actors' ids. The actors die with the learner (parent-death
 /// signal), so the guard's kill ends them too when a test fails.
-fn local_run_with_two_actors(out: &std::path::Path) -> (Spawned, Vec<u32>) {
+fn local_run_with_two_actors(out: &std::path::Path, stderr: Stdio) -> (Spawned, Vec<u32>) {
     let _ = std::fs::remove_dir_all(out);
     let train = Spawned::spawn(
         command("learner")
@@ -158,7 +158,7 @@ fn local_run_with_two_actors(out: &std::path::Path) -> (Spawned, Vec<u32>) {
             .args(["--actors", "2", "--json", "--out"])
             .arg(out)
             .stdout(Stdio::piped())
-            .stderr(Stdio::null()),
+            .stderr(stderr),
     );
     let pid = train.0.id();
     let metrics = out.join("metrics.jsonl");
@@ -178,14 +178,22 @@ fn is_running(pid: u32) -> bool {
 }
 
 /// SIGTERM (what a service manager or Kubernetes sends) stops `learner train --actors 2`
-/// as Ctrl-C does: the run's files are written and no actor outlives it.
+/// as Ctrl-C does: the run's files are written and no actor outlives it. The stop is said
+/// once: the loop that watches the run used to say it at every poll (every 20 ms) until
+/// the experiment ended, 4588 lines in 34 s while a 100×100 world's evaluation ran.
 #[test]
 fn sigterm_stops_a_local_run_and_its_actors() {
     let out = std::env::temp_dir().join(format!("ltlzero-sigterm-{}", std::process::id()));
-    let (mut train, actors) = local_run_with_two_actors(&out);
+    let log = out.with_extension("stderr");
+    let (mut train, actors) = local_run_with_two_actors(&out, std::fs::File::create(&log).unwrap().into());
+    // The run has evaluated at least once: the stop then waits on its loop as a user's would.
+    std::thread::sleep(std::time::Duration::from_secs(2));
     // SAFETY: a plain signal to a child this test started and still holds.
     assert_eq!(unsafe { libc::kill(train.0.id() as i32, libc::SIGTERM) }, 0);
     wait_until(30.0, "learner train to exit", || train.0.try_wait().unwrap().is_some());
+    let said = std::fs::read_to_string(&log).unwrap().matches("interrupted: stopping the experiment").count();
+    assert_eq!(said, 1, "the stop said {said} times");
+    std::fs::remove_file(&log).unwrap();
     assert!(train.0.wait().unwrap().success());
     let mut stdout = String::new();
     std::io::Read::read_to_string(train.0.stdout.as_mut().unwrap(), &mut stdout).unwrap();
@@ -202,7 +210,7 @@ fn sigterm_stops_a_local_run_and_its_actors() {
 #[test]
 fn a_killed_local_run_takes_its_actors_with_it() {
     let out = std::env::temp_dir().join(format!("ltlzero-sigkill-{}", std::process::id()));
-    let (mut train, actors) = local_run_with_two_actors(&out);
+    let (mut train, actors) = local_run_with_two_actors(&out, Stdio::null());
     train.kill();
     wait_until(10.0, "the actors to die with the learner", || !actors.iter().any(|&a| is_running(a)));
     std::fs::remove_dir_all(&out).unwrap();

@@ -318,7 +318,9 @@ fn run_with_actors(request: &TrainRequest) -> anyhow::Result<Summary> {
         if status.state != ExperimentState::Running {
             break Ok(status);
         }
-        if interrupted.load(Ordering::SeqCst) {
+        // Said and asked once: the run goes on until its loop sees the stop, which an
+        // evaluation of a big world can hold up for minutes.
+        if interrupted.swap(false, Ordering::SeqCst) {
             tracing::warn!("interrupted: stopping the experiment");
             handle.request_stop();
         }
