@@ -180,13 +180,14 @@ fn is_running(pid: u32) -> bool {
 /// SIGTERM (what a service manager or Kubernetes sends) stops `learner train --actors 2`
 /// as Ctrl-C does: the run's files are written and no actor outlives it. The stop is said
 /// once: the loop that watches the run used to say it at every poll (every 20 ms) until
-/// the experiment ended, 4588 lines in 34 s while a 100×100 world's evaluation ran.
+/// the experiment ended, 4978 lines in 101 s while a 100×100 world's evaluation ran.
 #[test]
 fn sigterm_stops_a_local_run_and_its_actors() {
     let out = std::env::temp_dir().join(format!("ltlzero-sigterm-{}", std::process::id()));
     let log = out.with_extension("stderr");
     let (mut train, actors) = local_run_with_two_actors(&out, std::fs::File::create(&log).unwrap().into());
-    // The run has evaluated at least once: the stop then waits on its loop as a user's would.
+    // Two seconds more of training, so that the stop meets a loop with work under way, as
+    // a user's does.
     std::thread::sleep(std::time::Duration::from_secs(2));
     // SAFETY: a plain signal to a child this test started and still holds.
     assert_eq!(unsafe { libc::kill(train.0.id() as i32, libc::SIGTERM) }, 0);

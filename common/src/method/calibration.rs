@@ -86,13 +86,12 @@ pub(crate) fn calibrate(
                 for &(world, count) in seen {
                     let p = count as f32 / *taken as f32;
                     let next = product.advance(state, world);
-                    match (fixed_value(next), answers.slot.get(&next.world)) {
-                        (Some(v), _) => {
-                            fixed += p * v;
-                            if v == success {
-                                moves_to_goal[node] = 1;
-                            }
+                    match (end(product, semantics, next), answers.slot.get(&next.world)) {
+                        (Some(true), _) => {
+                            fixed += p * success;
+                            moves_to_goal[node] = 1;
                         }
+                        (Some(false), _) => fixed += p * failure,
                         (None, None) => fixed += p * untried,
                         (None, Some(&next_row)) => {
                             let to = (next_row * dfa_states + next.dfa as usize) as u32;
