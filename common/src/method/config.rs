@@ -90,6 +90,9 @@ pub enum Extraction {
     Visits,
     /// The tried action with the highest Q.
     Value,
+    /// The action with the highest Q among those visited at least half as often as the
+    /// most visited.
+    WellVisitedValue,
 }
 
 impl Default for SearchConfig {
@@ -288,6 +291,12 @@ pub enum ProductBuildError {
 /// The best and map presets' `search.answers_per_move`.
 pub const ANSWERS_PER_MOVE: u32 = 8;
 
+/// The best preset's `search.frontier_discount` in stochastic worlds: nearer 1, the
+/// calibrated chances of success favour short ways too little (0.999: a 50×50 warehouse at
+/// 0.765 of the optimum in 120 s, 0.93 with 0.99); 1 values nearly every state as certain,
+/// a slip into a wall costing only time.
+pub const FRONTIER_DISCOUNT: f32 = 0.99;
+
 /// The best and map presets' `search.visit_cap` in stochastic worlds: four steps' worth of
 /// the default 100 simulations.
 pub const VISIT_CAP: u32 = 400;
@@ -306,8 +315,11 @@ pub enum Preset {
     /// statistics carry most of the learning). In stochastic worlds, Bellman backups over
     /// the observed successors with failure worth 0 (values are then success probabilities,
     /// the network's scale), a sweep of those backups over the whole tree after every
-    /// episode, the policy read off by value, and more exploration: c = 2 on Q values
-    /// rescaled to [0, 1] per node. A (world state, move) pair asked of the simulator
+    /// episode, the policy read off by value (among the moves visited at least half as
+    /// often as the most visited), more exploration: c = 2 on Q values rescaled to [0, 1]
+    /// per node, and the frontier (`search.frontier_discount` = [`FRONTIER_DISCOUNT`]):
+    /// toward what the simulator has not answered until a first success, leaves worth their
+    /// calibrated chances after it. A (world state, move) pair asked of the simulator
     /// [`ANSWERS_PER_MOVE`] times has its later simulated outcomes drawn from those answers
     /// (`search.answers_per_move`): the search plans on what it has seen, as the
     /// certainty-equivalence planner does, instead of asking again. Once an episode has
@@ -355,6 +367,15 @@ impl Preset {
         // all still reach their target, in 0.72× the time). The map preset's network
         // plans toward the task before any training, so it is asked from the start.
         config.search.network_before_success = self != Preset::Best;
+        // In slippery worlds the best preset explores toward its frontier and values leaves
+        // by their calibrated chances; its policy is then the best valued move among the
+        // well visited: the highest Q of all trusted the few answers of rarely tried moves
+        // (a 20×20 hazard maze: 0.13–0.92 of the optimum in six runs, 0.98 among the well
+        // visited; docs/measurements.md, "The luckiest move beside a frontier").
+        if self == Preset::Best && !deterministic {
+            config.search.frontier_discount = Some(FRONTIER_DISCOUNT);
+            config.search.extraction = Extraction::WellVisitedValue;
+        }
         if self == Preset::Map {
             config.network.architecture = crate::network::Architecture::ValueIteration;
             config.network.task = crate::encoding::TaskEncoding::Effects;
@@ -499,16 +520,24 @@ mod tests {
         assert_eq!((paper.search.unknown_leaf_value, paper.search.failure_value), (0.6, -0.5));
         let best = Preset::Best.config(0.8);
         assert!(best.search.time_aware && best.search.normalize_q && best.search.sweep);
-        assert_eq!((best.search.backup, best.search.extraction), (Backup::Bellman, Extraction::Value));
-        assert_eq!(Preset::Best.config(1.0).search.backup, Backup::Mean);
+        assert_eq!((best.search.backup, best.search.extraction), (Backup::Bellman, Extraction::WellVisitedValue));
+        assert_eq!(best.search.frontier_discount, Some(FRONTIER_DISCOUNT));
+        let deterministic = Preset::Best.config(1.0).search;
+        assert_eq!((deterministic.backup, deterministic.frontier_discount), (Backup::Mean, None));
         let map = Preset::Map.config(0.8);
+        assert_eq!((map.search.extraction, map.search.frontier_discount), (Extraction::Value, None));
         assert_eq!(map.network.architecture, crate::network::Architecture::ValueIteration);
         assert_eq!((map.network.learning_rate, map.batch_size, map.train_steps_per_episode), (0.001, 512, 4.0));
         assert_eq!(map.network.task, crate::encoding::TaskEncoding::Effects);
         assert_eq!(
             map.search,
-            SearchConfig { network_before_success: true, ..best.search.clone() },
-            "the search is best's, but for asking the network from the start"
+            SearchConfig {
+                network_before_success: true,
+                frontier_discount: None,
+                extraction: Extraction::Value,
+                ..best.search.clone()
+            },
+            "the search is best's, but for asking the network from the start, without a frontier"
         );
         assert!(paper.search.network_before_success, "the paper's method asks the network at every leaf");
         assert!(!best.search.network_before_success && !Preset::Best.config(1.0).search.network_before_success);

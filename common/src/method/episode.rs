@@ -281,7 +281,9 @@ impl<'a> EpisodeGenerator<'a> {
             // Before a first success the frontier's optimism is the exploration, and its
             // best move is played (see `Frontier::best_move`).
             let action = match (self.seen_success, &self.frontier) {
-                (false, Some(frontier)) => frontier.best_move(self.product, self.simulator.answers(), state, remaining),
+                (false, Some(frontier)) => {
+                    frontier.best_move(self.product, self.semantics, self.simulator.answers(), state, remaining)
+                }
                 _ => sample(&policy, &mut self.rng),
             };
             let next = self.simulator.play(self.product.world(), state.world, action, &mut self.rng);

@@ -79,7 +79,6 @@ impl Frontier {
     /// one half).
     pub fn value(&self, product: &Product, state: ProductState, remaining: usize) -> f32 {
         let i = product.index(state);
-        let near = |distance: u32| self.discount.powi(distance as i32);
         if let Some((chance, moves)) = &self.calibrated {
             return match (self.to_goal[i], moves[i]) {
                 (0, _) => self.success,
@@ -87,37 +86,62 @@ impl Frontier {
                 _ => self.failure,
             };
         }
-        match (self.to_goal[i], self.to_untried[i]) {
+        self.by_distances(self.to_goal[i], self.to_untried[i], remaining)
+    }
+
+    /// The value before a first success of `to_goal` moves to acceptance and `to_untried`
+    /// to something untried (`u32::MAX`: no way), with `remaining` moves left.
+    fn by_distances(&self, to_goal: u32, to_untried: u32, remaining: usize) -> f32 {
+        let fits = |distance: u32| distance != u32::MAX && distance as usize <= remaining;
+        let near = |distance: u32| self.discount.powi(distance.min(i32::MAX as u32) as i32);
+        match (to_goal, to_untried) {
             (0, _) => self.success,
-            (n, _) if (n as usize) <= remaining => self.success * (1.0 + near(n)) / 2.0,
-            (_, m) if (m as usize) <= remaining => self.untried * near(m),
+            (n, _) if fits(n) => self.success * (1.0 + near(n)) / 2.0,
+            (_, m) if fits(m) => self.untried * near(m),
             _ => self.failure,
         }
     }
 
     /// The move to play from `state`: the best by the values of its answers' outcomes in
-    /// proportion (an untried move is worth `untried`), lowest index on ties. An R-max
-    /// learner acts greedily on its optimistic model: the search's own values are
-    /// undiscounted, so they rank a wandering way to a promising leaf as high as the
-    /// direct one, and episodes that played them ran out of time.
+    /// proportion (an untried move is worth `untried`); among equals, the best by the
+    /// distances through its most frequent answer as if time were no limit; lowest index
+    /// on ties. An R-max learner acts greedily on its optimistic model: the search's own
+    /// values are undiscounted, so they rank a wandering way to a promising leaf as high
+    /// as the direct one, and episodes that played them ran out of time. Without the
+    /// second rank, where no way fits in the moves left (a risky move counts longer than it
+    /// takes) every move was worth failure and the tie went to Up: beside hazards the robot
+    /// waited against a wall until the horizon. Ranked by the distances alone, the paper's
+    /// cases took twice as long (docs/measurements.md).
     pub(crate) fn best_move(
         &self,
         product: &Product,
+        semantics: Semantics,
         answers: &SampledModel,
         state: ProductState,
         remaining: usize,
     ) -> Action {
         let row = answers.slot.get(&state.world).copied();
-        let worth = Action::ALL.map(|action| match row.map(|row| &answers.outcomes[row][action as usize]) {
-            Some((seen, taken)) if *taken > 0 => {
-                let left = remaining.saturating_sub(1);
-                let total: f32 = seen
-                    .iter()
-                    .map(|&(next, n)| n as f32 * self.value(product, product.advance(state, next), left))
-                    .sum();
-                total / *taken as f32
-            }
-            _ => self.untried,
+        let worth = Action::ALL.map(|action| {
+            let Some((row, (next, length))) =
+                row.and_then(|row| Some((row, likely_move(product, semantics, answers, state, row, action)?)))
+            else {
+                return (self.untried, self.untried);
+            };
+            let (seen, taken) = &answers.outcomes[row][action as usize];
+            let left = remaining.saturating_sub(1);
+            let in_proportion = seen
+                .iter()
+                .map(|&(next, n)| n as f32 * self.value(product, product.advance(state, next), left))
+                .sum::<f32>()
+                / *taken as f32;
+            let i = product.index(next);
+            let (to_goal, to_untried) = match end(product, semantics, next) {
+                Some(true) => (length, u32::MAX),
+                Some(false) => return (in_proportion, self.failure),
+                None if !answers.knows(next.world) => (u32::MAX, length),
+                None => (length.saturating_add(self.to_goal[i]), length.saturating_add(self.to_untried[i])),
+            };
+            (in_proportion, self.by_distances(to_goal, to_untried, usize::MAX))
         });
         let best = (0..ACTIONS).fold(0, |best, a| if worth[a] > worth[best] { a } else { best });
         Action::ALL[best]
@@ -167,15 +191,10 @@ impl Frontier {
                 }
                 let node = row * dfa_states + q;
                 for action in Action::ALL {
-                    let (seen, taken) = &answers.outcomes[row][action as usize];
-                    let Some(&(next, _)) = seen.iter().max_by_key(|&&(_, n)| n).filter(|_| *taken > 0) else {
+                    let Some((next, length)) = likely_move(product, semantics, answers, state, row, action) else {
                         to_untried[node] = 0;
                         continue;
                     };
-                    let fails =
-                        |&(s, _): &(WorldState, u32)| end(product, semantics, product.advance(state, s)) == Some(false);
-                    let length = if seen.iter().any(fails) { 1 + RISK_LENGTH } else { 1 };
-                    let next = product.advance(state, next);
                     match (end(product, semantics, next), answers.slot.get(&next.world)) {
                         (Some(true), _) => to_goal[node] = to_goal[node].min(length),
                         (Some(false), _) => {} // the move ends the run in failure
@@ -198,6 +217,24 @@ impl Frontier {
             }
         }
     }
+}
+
+/// Where a tried move from `state` (met, at `row` of `answers`) leads as the distances
+/// count it: to its most frequent answer, in 1 move, or 1 + [`RISK_LENGTH`] if one of its
+/// answers ended the run in failure. `None` for a move never asked.
+fn likely_move(
+    product: &Product,
+    semantics: Semantics,
+    answers: &SampledModel,
+    state: ProductState,
+    row: usize,
+    action: Action,
+) -> Option<(ProductState, u32)> {
+    let (seen, taken) = &answers.outcomes[row][action as usize];
+    let &(next, _) = seen.iter().max_by_key(|&&(_, n)| n).filter(|_| *taken > 0)?;
+    let fails = |&(s, _): &(WorldState, u32)| end(product, semantics, product.advance(state, s)) == Some(false);
+    let length = if seen.iter().any(fails) { 1 + RISK_LENGTH } else { 1 };
+    Some((product.advance(state, next), length))
 }
 
 /// Where a state's value is fixed: `Some(true)` where the run has succeeded or its
@@ -356,7 +393,11 @@ mod tests {
         // Only Left tried at cell 2: any other move there is untried, and so worth more.
         answers.draw(p.world(), 2, Action::Left, 1, &mut rng);
         frontier.update(&p, Semantics::FirstAcceptance, &answers);
-        assert_ne!(frontier.best_move(&p, &answers, at(&p, 2), 100), Action::Left, "an untried move beats a known one");
+        assert_ne!(
+            frontier.best_move(&p, Semantics::FirstAcceptance, &answers, at(&p, 2), 100),
+            Action::Left,
+            "an untried move beats a known one"
+        );
         for cell in 0..5 {
             for action in Action::ALL {
                 answers.draw(p.world(), cell, action, 1, &mut rng);
@@ -364,7 +405,43 @@ mod tests {
         }
         frontier.update(&p, Semantics::FirstAcceptance, &answers);
         for cell in 0..5 {
-            assert_eq!(frontier.best_move(&p, &answers, at(&p, cell), 100), Action::Right, "cell {cell}");
+            assert_eq!(
+                frontier.best_move(&p, Semantics::FirstAcceptance, &answers, at(&p, cell), 100),
+                Action::Right,
+                "cell {cell}"
+            );
+        }
+    }
+
+    /// Guards the first success on worlds with hazards beside the way (the paper's
+    /// sequential delivery 5 saw none in 5747 episodes): where the known way, each risky
+    /// move counted longer, seems not to fit in the moves left, every move is worth
+    /// failure, and the tie went to Up, against the wall. (With time to spare the answers'
+    /// proportions still rank waiting above a move that may slip onto a hazard, until the
+    /// way no longer fits.)
+    #[test]
+    fn the_best_move_takes_a_risky_way_to_the_goal_rather_than_wait_against_a_wall() {
+        // Row 0 free with the goal at its end, row 1 all hazards: every move right may
+        // slip down onto one, a move up meets the wall and stays.
+        let mut cells = vec![CellSpec::default(); 12];
+        cells[5].labels = vec![0];
+        cells[6..].iter_mut().for_each(|cell| cell.labels = vec![1]);
+        let world = World::new(2, 6, cells, vec!["g".into(), "h".into()], vec![], 0.8, vec![0]);
+        let p = Product::new(world, &parse("F g & G !h").unwrap()).unwrap();
+        let mut answers = SampledModel::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for cell in 0..5 {
+            for action in Action::ALL {
+                answers.draw(p.world(), cell, action, 50, &mut rng);
+            }
+        }
+        let mut frontier = Frontier::new(&p, Semantics::FirstAcceptance, 0.99, 0.4, 1.0, 0.0).unwrap();
+        frontier.update(&p, Semantics::FirstAcceptance, &answers);
+        for cell in 0..5 {
+            for remaining in [8, 4] {
+                let best = frontier.best_move(&p, Semantics::FirstAcceptance, &answers, at(&p, cell), remaining);
+                assert_eq!(best, Action::Right, "cell {cell}, {remaining} moves left");
+            }
         }
     }
 

@@ -93,6 +93,7 @@ impl PolicyTable {
         let pick = |stats: &super::search::NodeStats| match extraction {
             Extraction::Visits => stats.most_visited(),
             Extraction::Value => stats.best_valued(),
+            Extraction::WellVisitedValue => stats.best_well_visited(),
         };
         let actions = tree.nodes().filter_map(|(key, stats)| Some((key, pick(stats)?)));
         PolicyTable::new(tree.key_space(), tree.time_slots(), actions)

@@ -46,7 +46,20 @@ impl NodeStats {
 
     /// The tried action with the highest Q, lowest index on ties; `None` if none was tried.
     pub fn best_valued(&self) -> Option<Action> {
-        let tried = (0..ACTIONS).filter(|&a| self.visits[a] > 0);
+        self.best_valued_from(1)
+    }
+
+    /// [`best_valued`](Self::best_valued) among the actions visited at least half as often
+    /// as the most visited: a rarely tried move's Q rests on few answers, and the highest
+    /// of such estimates is the luckiest, not the best.
+    pub fn best_well_visited(&self) -> Option<Action> {
+        let most = self.visits.iter().copied().max().unwrap_or(0);
+        self.best_valued_from(most.div_ceil(2).max(1))
+    }
+
+    /// The action with the highest Q among those visited at least `least` times.
+    fn best_valued_from(&self, least: u32) -> Option<Action> {
+        let tried = (0..ACTIONS).filter(|&a| self.visits[a] >= least);
         let best = tried.fold(None, |best: Option<usize>, a| match best {
             Some(b) if self.q(b) >= self.q(a) => Some(b),
             _ => Some(a),
@@ -1314,6 +1327,19 @@ pub(in crate::method) mod tests {
             .unwrap();
         assert_eq!(second.expansions, (tree.len() - before) as u64);
         assert!(second.expansions < first.expansions, "the second search reuses the first one's nodes");
+    }
+
+    /// Guards the best preset's extraction beside a frontier: a move tried twice whose two
+    /// answers were lucky has the highest Q, and the move with the highest Q of all
+    /// (`best_valued`) is it.
+    #[test]
+    fn the_best_well_visited_move_passes_over_a_rarely_tried_lucky_one() {
+        let stats = NodeStats { visits: [40, 2, 30, 19], value_sum: [24.0, 2.0, 21.0, 17.1], ..NodeStats::default() };
+        assert_eq!(stats.best_valued(), Some(Action::Right), "Q = 1 on 2 visits");
+        assert_eq!(stats.best_well_visited(), Some(Action::Down), "0.7 on 30 visits, above 0.6 on 40; 19 too few");
+        let even = NodeStats { visits: [5, 5, 5, 5], value_sum: [1.0, 4.0, 2.0, 3.0], ..NodeStats::default() };
+        assert_eq!(even.best_well_visited(), even.best_valued(), "all as often: the best valued");
+        assert_eq!(NodeStats::default().best_well_visited(), None, "nothing tried");
     }
 
     #[test]
