@@ -156,7 +156,9 @@ impl<'a> EpisodeGenerator<'a> {
     }
 
     /// A generator that goes on from existing statistics (after training: the online
-    /// mode of Alg. 1, which searches at every step of a deployed run).
+    /// mode of Alg. 1, which searches at every step of a deployed run). It holds no
+    /// frontier: one begun afresh knows none of training's answers, and its new leaves
+    /// would be worth its optimism where the network's value is known.
     pub fn resume(
         product: &'a Product,
         horizon: usize,
@@ -169,6 +171,7 @@ impl<'a> EpisodeGenerator<'a> {
         EpisodeGenerator {
             tree,
             seen_success: true,
+            frontier: None,
             ..EpisodeGenerator::new(product, horizon, semantics, config, task, seed)
         }
     }

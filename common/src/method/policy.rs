@@ -1,7 +1,7 @@
 //! Policy extraction (Eq. 4.2) and its evaluation.
 //!
 //! The extracted policy plays `argmax_a N(s*, a)` (or, configured so, the tried action with
-//! the highest Q) where the search has statistics, and the network's most probable move
+//! the highest Q, or the highest Q among the well visited) where the search has statistics, and the network's most probable move
 //! elsewhere. It is scored exactly by the solver's policy
 //! evaluation (the number we report) and by sampled runs from uniformly random valid
 //! starts (the paper's protocol), which must agree within sampling error.
@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 // Integer keys: Fx hashing is several times cheaper than SipHash.
 use rustc_hash::FxHashMap as HashMap;
 
-/// The chosen action (argmax N, or argmax Q) for every node the search visited. In time-aware tables a state
+/// The chosen action (argmax N, argmax Q, or argmax Q among the well visited) for every node the search visited. In time-aware tables a state
 /// seen with another time left answers for the times it was not seen with, nearest first.
 #[derive(Clone, Debug)]
 pub struct PolicyTable {

@@ -753,7 +753,8 @@ impl<'a> Search<'a> {
         // In a run with a frontier the network is asked only where it plans from the
         // start (`network_before_success`): on a big map its forward passes were most of
         // an episode's time, and after a first success it is not asked either.
-        let frontier_run = self.config.frontier_discount.is_some();
+        // A run past the frontier's limit has none, and is asked as a run without one.
+        let frontier_run = self.frontier.is_some();
         let ask = self.config.network_before_success || (self.seen_success && !frontier_run);
         let (prior, value) =
             if ask { evaluator.evaluate(state, remaining)? } else { UniformLeaf(0.0).evaluate(state, remaining)? };
@@ -1030,6 +1031,24 @@ pub(in crate::method) mod tests {
             let root = tree.get(tree.key(&p, p.start(1), 5)).unwrap();
             assert_eq!(root.prior[0], prior, "uniform priors before a success, the network's after");
         }
+    }
+
+    /// Guards runs past the frontier's limit (`MAX_FRONTIER_STATES`: worlds with movers):
+    /// their configuration names a frontier they cannot hold, and reading the configuration
+    /// alone, their leaves after a first success were worth the constant, never the
+    /// network's value.
+    #[test]
+    fn past_the_frontiers_limit_the_network_is_asked_after_a_first_success() {
+        let p = corridor();
+        let config =
+            SearchConfig { network_before_success: false, frontier_discount: Some(0.99), ..SearchConfig::default() };
+        let mut search = Search { seen_success: true, ..Search::new(&p, Semantics::FirstAcceptance, &config) };
+        assert!(search.frontier.is_none());
+        let mut tree = SearchTree::new(&p, 10, false);
+        let mut leaf = CountingLeaf(0);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        search.simulate(&mut tree, &mut Simulator::default(), p.start(1), 5, &mut leaf, &mut rng).unwrap();
+        assert!(leaf.0 > 0, "the network was not asked");
     }
 
     #[test]
