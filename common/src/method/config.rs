@@ -352,7 +352,11 @@ impl Preset {
                 config.train_steps_per_episode = 1.0 / 32.0;
                 if !deterministic {
                     config.search.backup = Backup::Bellman;
-                    config.search.extraction = Extraction::Value;
+                    // Why the best preset's differs: with its frontier, below.
+                    config.search.extraction = match self {
+                        Preset::Best => Extraction::WellVisitedValue,
+                        _ => Extraction::Value,
+                    };
                     config.search.failure_value = 0.0;
                     config.search.normalize_q = true;
                     config.search.c_puct = 2.0;
@@ -374,7 +378,6 @@ impl Preset {
         // visited; docs/measurements.md, "The luckiest move beside a frontier").
         if self == Preset::Best && !deterministic {
             config.search.frontier_discount = Some(FRONTIER_DISCOUNT);
-            config.search.extraction = Extraction::WellVisitedValue;
         }
         if self == Preset::Map {
             config.network.architecture = crate::network::Architecture::ValueIteration;

@@ -168,10 +168,10 @@ impl<'a> EpisodeGenerator<'a> {
         tree: SearchTree,
         seed: u64,
     ) -> Self {
+        let config = SearchConfig { frontier_discount: None, ..config };
         EpisodeGenerator {
             tree,
             seen_success: true,
-            frontier: None,
             ..EpisodeGenerator::new(product, horizon, semantics, config, task, seed)
         }
     }

@@ -4,6 +4,7 @@
 //! - [`search`]: MCTS over product states with a persistent transposition table.
 //! - [`episode`]: Alg. 1 — one episode from a start, the actor's job.
 //! - [`training`]: smart starts, the replay buffer and training, the stopping rule.
+//! - [`judging`]: the referee's verdict on a policy, in place or on a thread of its own.
 //! - [`policy`]: policy extraction (Eq. 4.2) and its exact and sampled evaluation.
 //! - [`predictor`]: the network's answers about states, once per context where it can.
 //! - [`node_index`]: node key → slot, dense or (past a size) a hash map.
@@ -16,6 +17,7 @@ pub mod calibration;
 pub mod config;
 pub mod episode;
 pub mod exploration;
+pub mod judging;
 pub mod node_index;
 pub mod policy;
 pub mod predictor;

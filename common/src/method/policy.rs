@@ -493,8 +493,9 @@ pub fn network_greedy(
     let mut network = Predictor::new(net, encoder, product, train_horizon);
     // Without time the moves left are not read: ask once, as the fallback does.
     let full = train_horizon.saturating_sub(1);
+    // Time by time: the paper's network keeps one robot-free map per context and time left.
     let queries: Vec<(ProductState, usize)> =
-        occupied.iter().flat_map(|&s| (0..times).map(move |r| (s, if times > 1 { r } else { full }))).collect();
+        (0..times).flat_map(|r| occupied.iter().map(move |&s| (s, if times > 1 { r } else { full }))).collect();
     let mut rows = Vec::with_capacity(queries.len());
     for batch in queries.chunks(GREEDY_BATCH) {
         let moves = greedy_moves(&mut network, batch)?;

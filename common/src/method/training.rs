@@ -12,7 +12,8 @@
 
 use super::config::TrainingConfig;
 use super::episode::{Episode, EpisodeGenerator, Sample};
-use super::policy::{ExtractedPolicy, PolicyTable, Rollout, evaluate_exact, evaluate_sampled, rollout};
+use super::judging::{Judged, PolicySnapshot, Scorer};
+use super::policy::{ExtractedPolicy, PolicyTable, Rollout, evaluate_sampled};
 use super::search::SearchTree;
 use crate::encoding::Encoder;
 use crate::network::{Example, NetworkError, PolicyValueNet};
@@ -24,6 +25,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The replay buffer and the network's training.
@@ -305,17 +307,14 @@ impl LearningState {
 /// evaluate and when to stop.
 pub struct Learning {
     horizon: usize,
-    semantics: Semantics,
     config: TrainingConfig,
     encoder: Encoder,
     /// The case's candidate starts: where episodes start.
     starts: Vec<CellIndex>,
-    /// The referee's: the starts from which success is possible, for scoring only.
-    valid: Vec<CellIndex>,
+    /// The referee's: its valid starts (from which success is possible) are for scoring only.
+    scorer: Scorer,
     optimum: f64,
     deterministic: bool,
-    /// Whether the referee can score the policy exactly (its table fits); else it samples.
-    exact_fits: bool,
     /// Per candidate start, episodes handed out and not yet back (several actors at once).
     in_flight: Vec<u32>,
     /// The seed of the one-process trainer's search (see [`Learning::new`]).
@@ -373,9 +372,14 @@ impl Learning {
         };
         // Drawn last, so that every other seed is what it was before playbacks existed.
         let playback_rng = ChaCha8Rng::seed_from_u64(seeds.random());
-        Ok(Learning {
+        let scorer = Scorer {
             horizon,
             semantics,
+            valid: valid.into(),
+            exact_fits: solver::check_table(product, horizon).is_ok(),
+        };
+        Ok(Learning {
+            horizon,
             config: config.clone(),
             encoder,
             in_flight: vec![0; starts.len()],
@@ -383,9 +387,8 @@ impl Learning {
             referee_seconds,
             optimum: optimum.mean_over_valid(),
             deterministic: product.world().slip() >= 1.0,
-            exact_fits: solver::check_table(product, horizon).is_ok(),
             starts,
-            valid,
+            scorer,
             playback: None,
             playback_rng,
             trainer,
@@ -400,7 +403,7 @@ impl Learning {
 
     /// The referee's valid starts (where success is possible), for scoring and reports.
     pub fn valid_starts(&self) -> &[CellIndex] {
-        &self.valid
+        &self.scorer.valid
     }
 
     /// The candidate starts episodes start from.
@@ -425,7 +428,7 @@ impl Learning {
     /// failed, preferring those with the fewest episodes under way; any start once all are
     /// solved. `None` when the referee finds that no start can succeed.
     pub fn next_start(&mut self) -> Option<CellIndex> {
-        if self.valid.is_empty() {
+        if self.scorer.valid.is_empty() {
             return None;
         }
         let unsolved: Vec<usize> = (0..self.starts.len()).filter(|&i| !self.state.solved[i]).collect();
@@ -519,40 +522,49 @@ impl Learning {
         self.config.evaluate_every > 0 && self.state.episodes > self.state.last_evaluation
     }
 
-    /// Evaluates the policy extracted from `tree` exactly; returns why to stop, if the
-    /// goal is met.
+    /// Evaluates the policy extracted from `tree` in place (exactly where the solver's
+    /// table fits); returns why to stop, if the goal is met. The referee's seconds are
+    /// not the learner's.
     pub fn evaluate(&mut self, product: &Product, tree: &SearchTree) -> Result<Option<StopReason>, NetworkError> {
-        let clock = Instant::now();
         self.state.last_evaluation = self.state.episodes;
         let table = PolicyTable::from_tree(tree, self.config.search.extraction);
         let mut policy = ExtractedPolicy::new(&table, &self.trainer.net, &self.encoder, product, self.horizon);
-        let values = if self.exact_fits {
-            let values = judge(|| evaluate_exact(&mut policy, self.horizon, self.semantics, &self.valid))?;
-            (self.state.success_exact, self.state.scoring) = (values.mean_over(&self.valid), Scoring::Exact);
-            Some(values)
-        } else {
-            let rng = &mut self.playback_rng;
-            (self.state.success_exact, self.state.scoring) =
-                judge(|| referee_sampled(&mut policy, self.horizon, self.semantics, &self.valid, rng))?;
-            None
-        };
-        // The exact evaluation asked the policy about every state a run can reach: this run
-        // asks nothing new of the network.
-        if !self.valid.is_empty() {
-            let start = self.valid[self.playback_rng.random_range(0..self.valid.len())];
-            self.playback = Some(rollout(&mut policy, self.horizon, self.semantics, start, &mut self.playback_rng)?);
-        }
-        let seconds = clock.elapsed().as_secs_f64();
-        self.state.seconds_evaluation += seconds;
-        self.referee_seconds += seconds;
-        let every_start_solved = values.is_some_and(|v| v.values.iter().all(|(_, v)| *v >= 1.0 - 1e-9));
-        Ok(if self.deterministic && every_start_solved {
+        let judged = self.scorer.judge(&mut policy, &mut self.playback_rng)?;
+        self.referee_seconds += judged.seconds;
+        Ok(self.conclude(judged))
+    }
+
+    /// The policy extracted from `tree` with a copy of the network, for judging elsewhere
+    /// ([`PolicySnapshot::judge`], then [`Self::conclude_snapshot`]); counts as the
+    /// evaluation of the episodes so far.
+    pub fn snapshot(&mut self, product: Arc<Product>, tree: &SearchTree) -> Result<PolicySnapshot, NetworkError> {
+        self.state.last_evaluation = self.state.episodes;
+        let table = PolicyTable::from_tree(tree, self.config.search.extraction);
+        let mut net = PolicyValueNet::new(self.encoder.shape(), &self.config.network, 0)?;
+        net.load_bytes(&self.trainer.net.to_bytes()?)?;
+        let (encoder, scorer, rng) = (self.encoder.clone(), self.scorer.clone(), self.playback_rng.clone());
+        Ok(PolicySnapshot::new(table, net, self.state.episodes, encoder, product, scorer, rng))
+    }
+
+    /// Takes in the verdict on a snapshot judged beside the learning: its seconds ran
+    /// alongside the learner's, so they are not taken out of the learner's time.
+    pub fn conclude_snapshot(&mut self, snapshot: &PolicySnapshot, judged: Judged) -> Option<StopReason> {
+        self.playback_rng = snapshot.rng.clone();
+        self.conclude(judged)
+    }
+
+    /// Records a verdict; returns why to stop, if the goal is met.
+    fn conclude(&mut self, judged: Judged) -> Option<StopReason> {
+        self.state.seconds_evaluation += judged.seconds;
+        (self.state.success_exact, self.state.scoring) = (judged.success, judged.scoring);
+        self.playback = judged.playback;
+        if self.deterministic && judged.every_start_solved {
             Some(StopReason::Solved)
         } else if !self.deterministic && self.state.success_exact >= self.config.target_fraction * self.optimum {
             Some(StopReason::TargetReached)
         } else {
             None
-        })
+        }
     }
 
     /// One sampled run of the policy as it was at the last evaluation.
@@ -568,7 +580,7 @@ impl Learning {
 
     /// Why to stop before the next episode, if a budget is spent (or nothing can be learned).
     pub fn exhausted(&self, seconds: f64) -> Option<StopReason> {
-        if self.valid.is_empty() {
+        if self.scorer.valid.is_empty() {
             Some(StopReason::Impossible)
         } else if self.state.episodes >= self.config.max_episodes {
             Some(StopReason::EpisodeBudget)
@@ -742,6 +754,32 @@ mod tests {
         assert_eq!(run.success, product.status(last, Semantics::FirstAcceptance) == Status::Succeeded);
     }
 
+    /// A snapshot judged on its own gets the verdict the policy got in place, and keeps it
+    /// while the learner's network changes: the snapshot's network is a copy.
+    #[test]
+    fn a_snapshot_keeps_its_verdict_while_the_learners_network_changes() {
+        let mut cells = vec![CellSpec::default(); 20];
+        cells[19].labels = vec![0];
+        cells[6].trap = true;
+        let world = World::new(4, 5, cells, vec!["g".into()], vec![], 0.8, (0..6).collect());
+        let product = Product::new(world, &parse("F g").unwrap()).unwrap();
+        let config = Preset::Best.config(0.8);
+        // An empty tree: the network answers for every state.
+        let tree = SearchTree::new(&product, 12, config.search.time_aware);
+        let mut learning = Learning::new(&product, 12, Semantics::FirstAcceptance, &config).unwrap();
+        learning.evaluate(&product, &tree).unwrap();
+        let in_place = learning.state.success_exact;
+        let mut snapshot = learning.snapshot(Arc::new(product.clone()), &tree).unwrap();
+        let other = PolicyValueNet::new(learning.encoder().shape(), &config.network, 99).unwrap();
+        learning.trainer.net.load_bytes(&other.to_bytes().unwrap()).unwrap();
+        let judged = snapshot.judge().unwrap();
+        assert_eq!(judged.success, in_place, "the snapshot's network did not change");
+        learning.conclude_snapshot(&snapshot, judged);
+        assert_eq!(learning.state.success_exact, in_place);
+        learning.evaluate(&product, &tree).unwrap();
+        assert_ne!(learning.state.success_exact, in_place, "another network, another policy");
+    }
+
     /// Where the exact evaluation does not fit, the referee samples: its score and interval
     /// agree with the exact score of the same policy, and the run says how it was scored.
     #[test]
@@ -757,7 +795,7 @@ mod tests {
         learning.evaluate(&product, &model.tree).unwrap();
         let exact = learning.state.success_exact;
         assert!(exact > 0.2, "30 episodes learn something: {exact}");
-        learning.exact_fits = false;
+        learning.scorer.exact_fits = false;
         learning.evaluate(&product, &model.tree).unwrap();
         let Scoring::Sampled { runs, low, high } = learning.state.scoring else { panic!("sampled") };
         assert_eq!(runs, REFEREE_SAMPLED_RUNS);

@@ -14,10 +14,12 @@
 
 mod policy_value;
 mod q;
+mod robot_sweep;
 mod value_iteration;
 
 pub use policy_value::{Example, PolicyValueNet, Prediction};
 pub use q::{QNetwork, success_probability};
+pub use robot_sweep::{RobotFree, RobotSweep};
 
 use crate::encoding::{EncodingShape, TaskEncoding};
 use candle_core::{DType, Device, Module, Tensor, Var};

@@ -3,6 +3,7 @@
 //! `(r − v)² − πᵀ log p + c‖θ‖²`, minimised with Adam. On big maps the trunk and heads
 //! can be a [value-iteration network](super::value_iteration) instead, with the same loss.
 
+use super::robot_sweep::RobotSweep;
 use super::value_iteration::ValueIteration;
 use super::{ACTIONS, Adam, Architecture, NetworkConfig, NetworkError, Trunk, Variables};
 use crate::encoding::EncodingShape;
@@ -105,6 +106,32 @@ impl PolicyValueNet {
         predictions(&outputs.narrow(1, 0, ACTIONS)?, &outputs.narrow(1, ACTIONS, 1)?.squeeze(1)?)
     }
 
+    /// The paper's network as plain arrays, to answer about the robot on many cells of one
+    /// context at the cost of one pass ([`RobotSweep`]; `robot_channel` is the input plane of
+    /// the robot's cell); `None` for a network that answers every cell at once anyway.
+    pub fn robot_sweep(&self, robot_channel: usize) -> Result<Option<RobotSweep>, NetworkError> {
+        let Body::Paper { trunk, policy, value } = &self.body else {
+            return Ok(None);
+        };
+        fn with_bias<'t>(
+            weight: &'t Tensor,
+            bias: Option<&'t Tensor>,
+        ) -> Result<(&'t Tensor, &'t Tensor), NetworkError> {
+            Ok((weight, bias.ok_or_else(|| NetworkError::Incompatible("a layer without a bias".into()))?))
+        }
+        let conv = |i: usize| with_bias(trunk.conv[i].weight(), trunk.conv[i].bias());
+        let s = self.vars.shape;
+        Ok(Some(RobotSweep::new(
+            (s.channels, s.height, s.width),
+            robot_channel,
+            [conv(0)?, conv(1)?],
+            with_bias(trunk.dense[0].weight(), trunk.dense[0].bias())?,
+            with_bias(trunk.dense[1].weight(), trunk.dense[1].bias())?,
+            with_bias(policy.weight(), policy.bias())?,
+            with_bias(value.weight(), value.bias())?,
+        )?))
+    }
+
     /// The loss of Eq. 4.1 on a minibatch, as a scalar tensor.
     fn loss(&self, examples: &[&Example]) -> Result<Tensor, NetworkError> {
         let n = examples.len();
@@ -154,6 +181,14 @@ impl PolicyValueNet {
     pub fn load(&mut self, path: &std::path::Path) -> Result<(), NetworkError> {
         self.load_bytes(&std::fs::read(path)?)
     }
+}
+
+/// One state's prediction from its policy and value logits, as [`predictions`] computes it.
+pub(super) fn softmax_sigmoid(logits: [f32; ACTIONS], value: f32) -> Prediction {
+    let top = logits.iter().fold(f32::NEG_INFINITY, |m, &l| m.max(l));
+    let exp = logits.map(|l| (l - top).exp());
+    let sum: f32 = exp.iter().sum();
+    Prediction { policy: exp.map(|e| e / sum), value: 1.0 / (1.0 + (-value).exp()) }
 }
 
 /// Move probabilities and values from policy logits `[B, 4]` and value logits `[B]`.

@@ -117,6 +117,9 @@ pub(super) struct StatusBoard {
     newest_episode: Mutex<Option<EpisodeView>>,
     policy_playback: Mutex<Option<EpisodeView>>,
     ended: std::sync::Condvar,
+    /// The experiment has ended and the loop is writing its end (the policy's last
+    /// verdict, the checkpoint, the run files), which it posts when done.
+    ending: AtomicBool,
 }
 
 impl StatusBoard {
@@ -129,7 +132,12 @@ impl StatusBoard {
             newest_episode: Mutex::new(None),
             policy_playback: Mutex::new(None),
             ended: std::sync::Condvar::new(),
+            ending: AtomicBool::new(false),
         }
+    }
+
+    pub(super) fn post_ending(&self) {
+        self.ending.store(true, Ordering::SeqCst);
     }
 
     pub(super) fn post_episode(&self, view: EpisodeView) {
@@ -163,6 +171,12 @@ pub struct ExperimentHandle {
 }
 
 impl ExperimentHandle {
+    /// Whether the experiment has ended and its end is being written (on a 100×100 map the
+    /// policy's last verdict takes minutes), to be posted as the status once it is.
+    pub fn ending(&self) -> bool {
+        self.status.ending.load(Ordering::SeqCst)
+    }
+
     pub fn status(&self) -> ExperimentStatus {
         let mut status = self.status.status.lock().expect("status lock").clone();
         let ended = self.thread.lock().expect("thread lock").as_ref().is_none_or(|t| t.is_finished());

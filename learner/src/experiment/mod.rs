@@ -1,8 +1,9 @@
 //! One experiment's learner loop: it takes joins and episodes from the transports in
 //! batches (one durable log write, then the acknowledgements), merges every actor's
 //! search statistics into one tree, trains the network, broadcasts versioned weights,
-//! evaluates the policy extracted from the merged statistics, and applies the stopping
-//! rule. It runs on its own thread; transports reach it through an [`ExperimentLink`].
+//! has the policy extracted from the merged statistics judged beside it (`judging`), and
+//! applies the stopping rule. It runs on its own thread; transports reach it through an
+//! [`ExperimentLink`].
 //!
 //! The experiment's directory holds `spec.json`, the episode log `episodes.log`, the
 //! latest `checkpoint/`, and — once it has ended — the same run files `learner train`
@@ -13,6 +14,7 @@
 mod checkpoint;
 mod disk;
 mod handle;
+mod judging;
 mod log;
 #[cfg(test)]
 pub(crate) mod tests;
@@ -23,8 +25,10 @@ use checkpoint::{Checkpoint, CheckpointState};
 use disk::{PendingLines, Stall};
 pub use handle::{CoursePoint, EpisodeView, ExperimentHandle, launch};
 use handle::{Shutdown, StatusBoard};
+use judging::JudgingBeside;
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
+use ltlzero::method::judging::PolicySnapshot;
 use ltlzero::method::policy::PolicyTable;
 use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree, check_value_ranges};
 use ltlzero::method::training::{Learning, StopReason};
@@ -45,8 +49,11 @@ pub const CREDITS: usize = 4;
 // A local actor's queue holds its acknowledgements and the rest (welcome, weights, shared statistics).
 const _: () =
     assert!(CREDITS + ltlzero::transport::shm::TO_ACTOR_BESIDES_ACKS <= ltlzero::transport::shm::TO_ACTOR_BUFFER);
-/// Evaluations beyond the schedule take at most 1/this of the loop's time.
+/// Evaluations beyond the schedule take at most 1/this of the time...
 const SPARE_EVALUATION_SHARE: u32 = 20;
+/// ...and those on it start no sooner than this many times the last one's length after
+/// it ended: the referee, beside the loop, takes at most a quarter of the time.
+const DUE_EVALUATION_PACE: u32 = 3;
 /// Messages waiting for the learner loop, across all actors; senders wait beyond it.
 const INBOUND_CAPACITY: usize = 1024;
 /// How long a loop with nothing to do waits for a message: with actors, whose silence it
@@ -134,7 +141,7 @@ struct Engine {
     dir: PathBuf,
     spec: SpecFile,
     case: Case,
-    product: Product,
+    product: Arc<Product>,
     learning: Learning,
     /// Every actor's statistics, merged.
     tree: SearchTree,
@@ -182,6 +189,12 @@ struct Engine {
     trained_since_publish: bool,
     /// When the last evaluation ended, and how long it took.
     evaluation_timing: Option<(Instant, Duration)>,
+    /// The evaluation being judged beside the loop, if any...
+    judging: Option<JudgingBeside>,
+    /// ...which wakes the loop when its verdict is in.
+    verdict_ready: Arc<tokio::sync::Notify>,
+    /// The snapshot whose verdict ended the experiment: its policy is the run's.
+    final_snapshot: Option<PolicySnapshot>,
     /// Episode and search-step counts a few seconds ago, for rates.
     rate_mark: (Instant, u64, u64),
     rates: (f64, f64),
@@ -264,7 +277,7 @@ impl Engine {
             dir: dir.to_path_buf(),
             spec,
             case,
-            product,
+            product: Arc::new(product),
             learning,
             tree,
             log,
@@ -286,6 +299,9 @@ impl Engine {
             last_publish: now,
             trained_since_publish: false,
             evaluation_timing: None,
+            judging: None,
+            verdict_ready: Arc::default(),
+            final_snapshot: None,
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
         };
@@ -345,10 +361,12 @@ impl Engine {
                 // With no actor to forget, an idle loop wakes once a second (for its clocks:
                 // checkpoints, time budgets); hundreds of idle experiments then cost no CPU.
                 let nap = if self.actors.is_empty() { IDLE_NAP } else { ACTIVE_NAP };
+                let verdict_ready = self.verdict_ready.clone();
                 let wait = async {
                     tokio::select! {
                         message = inbound.recv() => Some(message),
                         () = shutdown.wake.notified() => None,
+                        () = verdict_ready.notified() => None,
                         () = tokio::time::sleep(nap) => None,
                     }
                 };
@@ -369,6 +387,7 @@ impl Engine {
             let may_write = self.stall.as_mut().is_none_or(Stall::begin_try);
             let mut done = self.step(batch, stop.load(Ordering::SeqCst), idle, may_write);
             if done.is_ok() && self.end_unwritten && may_write {
+                status.post_ending();
                 done = self.write_end(&mut inbound);
             }
             if self.stall.as_ref().is_some_and(Stall::recovered) {
@@ -418,14 +437,21 @@ impl Engine {
         if self.trained_since_publish && self.last_publish.elapsed() >= self.options.publish_every {
             self.publish()?;
         }
-        if self.learning.evaluation_due() || (idle && self.spare_evaluation_due()) {
-            let started = Instant::now();
-            let done = self.evaluate()?;
-            self.evaluation_timing = Some((Instant::now(), started.elapsed()));
-            self.last_exact = Some(self.learning.state.success_exact);
+        if self.judging.as_ref().is_some_and(JudgingBeside::is_finished) {
+            let judging = self.judging.take().expect("checked");
+            let seconds_at = judging.seconds_at;
+            let (snapshot, done) = self.conclude(judging)?;
             if let Some(reason) = done {
+                self.ended_seconds = Some(seconds_at);
+                self.final_snapshot = Some(snapshot);
                 return self.finish(Some(reason));
             }
+        }
+        let due = self.learning.evaluation_due() && self.evaluation_paced(DUE_EVALUATION_PACE);
+        if self.judging.is_none() && (due || (idle && self.spare_evaluation_due())) {
+            self.sweep();
+            let snapshot = self.learning.snapshot(self.product.clone(), &self.tree)?;
+            self.judging = Some(JudgingBeside::start(snapshot, self.seconds(), self.verdict_ready.clone())?);
         }
         if may_write && (self.checkpoint_owed || self.last_checkpoint.elapsed() >= self.options.checkpoint_every) {
             let written = self.checkpoint();
@@ -470,8 +496,12 @@ impl Engine {
     /// so an earlier evaluation notices a solved task sooner, and costs them little as
     /// long as evaluations take at most 1/[`SPARE_EVALUATION_SHARE`] of the loop's time.
     fn spare_evaluation_due(&self) -> bool {
-        self.learning.unevaluated()
-            && self.evaluation_timing.is_none_or(|(ended, took)| ended.elapsed() >= took * SPARE_EVALUATION_SHARE)
+        self.learning.unevaluated() && self.evaluation_paced(SPARE_EVALUATION_SHARE)
+    }
+
+    /// Whether `pace` times the last evaluation's length has passed since it ended.
+    fn evaluation_paced(&self, pace: u32) -> bool {
+        self.evaluation_timing.is_none_or(|(ended, took)| ended.elapsed() >= took * pace)
     }
 
     fn publish(&mut self) -> anyhow::Result<()> {
@@ -485,20 +515,34 @@ impl Engine {
         Ok(())
     }
 
-    fn evaluate(&mut self) -> anyhow::Result<Option<StopReason>> {
+    /// With Bellman backups, sweeps the tree before a policy is read off it: the
+    /// learner's work, not the referee's.
+    fn sweep(&mut self) {
         let search = &self.spec.config.training.search;
         if search.backup == Backup::Bellman {
-            // The learner's work (the policy is read off the swept tree), not the referee's.
             let clock = Instant::now();
             self.tree.sweep(search.success_reward, search.failure_value, SWEEP_PASSES);
             self.learning.state.seconds_training += clock.elapsed().as_secs_f64();
         }
-        let done = self.learning.evaluate(&self.product, &self.tree)?;
+    }
+
+    /// Takes in a verdict from beside the loop: the snapshot it judged, and why to stop if
+    /// it meets the goal.
+    fn conclude(&mut self, judging: JudgingBeside) -> anyhow::Result<(PolicySnapshot, Option<StopReason>)> {
+        let (snapshot, judged) = judging.wait()?;
+        self.evaluation_timing = Some((Instant::now(), Duration::from_secs_f64(judged.seconds)));
+        let done = self.learning.conclude_snapshot(&snapshot, judged);
+        self.verdict_posted();
+        Ok((snapshot, done))
+    }
+
+    /// The newest verdict for the metrics and the dashboard.
+    fn verdict_posted(&mut self) {
+        self.last_exact = Some(self.learning.state.success_exact);
         self.policy_playback = self
             .learning
             .playback()
             .map(|run| EpisodeView::of_rollout(&self.product, run, self.learning.state.episodes));
-        Ok(done)
     }
 
     fn handle(&mut self, batch: Vec<Inbound>, may_write: bool) -> anyhow::Result<()> {
@@ -713,12 +757,11 @@ impl Engine {
     }
 
     fn finish(&mut self, reason: Option<StopReason>) -> anyhow::Result<()> {
-        if self.learning.state.last_evaluation != self.learning.state.episodes
-            && !self.learning.valid_starts().is_empty()
-        {
-            self.evaluate()?;
+        // The learner's time ends here (or when the snapshot whose verdict ends it was
+        // taken); the referee's last word comes once the actors have heard (`write_end`).
+        if self.final_snapshot.is_none() {
+            self.ended_seconds = Some(self.seconds());
         }
-        self.ended_seconds = Some(self.seconds());
         (self.state, self.reason) = match reason {
             Some(r) if r.met() => (ExperimentState::Solved, r.name().to_string()),
             Some(r) => (ExperimentState::Stopped, r.name().to_string()),
@@ -729,7 +772,6 @@ impl Engine {
             state = self.state.name(),
             reason = %self.reason,
             episodes = self.learning.state.episodes,
-            success_exact = self.learning.state.success_exact,
             "experiment ended"
         );
         self.publish()?;
@@ -737,12 +779,32 @@ impl Engine {
         Ok(())
     }
 
+    /// After the end, the referee's last word on the policy the run ends with, unless a
+    /// verdict ended it: the verdict under way, then one in place if episodes came in
+    /// since its snapshot. Nothing to do when tried again (no episode counts after the end).
+    fn judge_the_end(&mut self) -> anyhow::Result<()> {
+        if let Some(judging) = self.judging.take() {
+            self.conclude(judging)?;
+        }
+        let s = &self.learning.state;
+        if self.final_snapshot.is_none() && s.last_evaluation != s.episodes && !self.learning.valid_starts().is_empty()
+        {
+            self.sweep();
+            self.learning.evaluate(&self.product, &self.tree)?;
+            self.verdict_posted();
+        }
+        tracing::info!(experiment = %self.id, success_exact = self.learning.state.success_exact, "the run's policy judged");
+        Ok(())
+    }
+
     /// After the end: answers what waits for the loop first, so that the transports pass
     /// the end on at once (the shared-memory server forwards the last weights only once
-    /// its episodes are answered), then writes the final checkpoint and the run files,
-    /// which takes a while on a large tree (about 0.2 s on the office world).
+    /// its episodes are answered), then has the policy judged (80 s or so on a 100×100
+    /// map, which the actors no longer wait for) and writes the final checkpoint and the
+    /// run files, which takes a while on a large tree (about 0.2 s on the office world).
     fn write_end(&mut self, inbound: &mut mpsc::Receiver<Inbound>) -> anyhow::Result<()> {
         self.handle(std::iter::from_fn(|| inbound.try_recv().ok()).collect(), true)?;
+        self.judge_the_end()?;
         let written = self.checkpoint().and_then(|()| self.write_run());
         // Without space, the end is written again on the next try.
         self.end_unwritten = !self.durable(written)?;
@@ -751,7 +813,14 @@ impl Engine {
 
     /// The run files, as `learner train` writes them.
     fn write_run(&self) -> anyhow::Result<()> {
-        let table = PolicyTable::from_tree(&self.tree, self.spec.config.training.search.extraction);
+        let extracted;
+        let (table, net) = match &self.final_snapshot {
+            Some(snapshot) => (&snapshot.table, &snapshot.net),
+            None => {
+                extracted = PolicyTable::from_tree(&self.tree, self.spec.config.training.search.extraction);
+                (&extracted, &self.learning.trainer.net)
+            }
+        };
         let s = &self.learning.state;
         let outcome = ltlzero::method::training::TrainingOutcome {
             episodes: s.episodes,
@@ -774,8 +843,8 @@ impl Engine {
             config: &self.spec.config,
             product: &self.product,
             tree: &self.tree,
-            table: &table,
-            net: &self.learning.trainer.net,
+            table,
+            net,
             encoder: self.learning.encoder(),
             outcome: &outcome,
             actors: self.joined,

@@ -77,7 +77,7 @@ fn a_dropped_episode_stays_dropped_after_a_resume() {
     let dir = scratch("dropped");
     let mut engine = Engine::open(&dir, spec.clone(), LoopOptions::default()).unwrap();
     engine.weights_version = 5;
-    let accepted = deliver(&mut engine, &[0, 4]);
+    let accepted = deliver(&mut engine, 0, &[0, 4]);
     assert_eq!(accepted, [false, true], "5 versions behind is dropped, 1 behind is not");
     let live = (engine.dropped, engine.learning.state.episodes, engine.learning.trainer.fill().0);
     assert_eq!(live, (1, 2, 2), "both counted, only the accepted one's two samples trained on");
@@ -91,7 +91,7 @@ fn a_dropped_episode_stays_dropped_after_a_resume() {
 /// Joins actor `a` and hands the engine one two-step episode per entry of
 /// `weights_versions` (played with that version) in one batch; returns whether each
 /// was accepted.
-fn deliver(engine: &mut Engine, weights_versions: &[u64]) -> Vec<bool> {
+fn deliver(engine: &mut Engine, first: usize, weights_versions: &[u64]) -> Vec<bool> {
     let starts = join_as(engine, "a").unwrap().starts;
     let step =
         EpisodeStep { state: ltlzero::product::ProductState { world: 0, dfa: 0 }, remaining: 3, policy: [0.25; 4] };
@@ -119,7 +119,7 @@ fn deliver(engine: &mut Engine, weights_versions: &[u64]) -> Vec<bool> {
         .iter()
         .enumerate()
         .map(|(sequence, &version)| {
-            let r = report(sequence, version);
+            let r = report(first + sequence, version);
             let (reply, answer) = tokio::sync::oneshot::channel();
             answers.push(answer);
             Inbound::Episode { reserved: waiter.block_on(budget.reserve(&r)), report: Box::new(r), reply }
@@ -138,7 +138,7 @@ fn a_damaged_checkpoint_is_refused_by_name_not_by_a_crash() {
     let (spec, _) = spec_with("damaged", &[]);
     let dir = scratch("damaged");
     let mut engine = Engine::open(&dir, spec.clone(), LoopOptions::default()).unwrap();
-    assert_eq!(deliver(&mut engine, &[0]), [true]);
+    assert_eq!(deliver(&mut engine, 0, &[0]), [true]);
     engine.checkpoint().unwrap();
     drop(engine);
     Engine::open(&dir, spec.clone(), LoopOptions::default()).expect("the checkpoint as written resumes");
@@ -456,4 +456,30 @@ fn an_idle_loop_evaluates_before_its_schedule() {
         }
         let _ = std::fs::remove_dir_all(dir);
     }
+}
+
+/// The loop hands an evaluation to the referee's thread and goes on: an episode that comes
+/// while the policy is judged is acknowledged at once, and the verdict is taken in at a
+/// later step. (Judged in the loop, a 100×100 map's policy held every acknowledgement for
+/// about 80 s, and the actors gave up on the learner.)
+#[test]
+fn episodes_are_acknowledged_while_the_referee_judges() {
+    let (spec, _) = spec_with("judging", &[("evaluate_every", "1")]);
+    let dir = scratch("judging");
+    let mut engine = Engine::open(&dir, spec, LoopOptions::default()).unwrap();
+    assert_eq!(deliver(&mut engine, 0, &[0]), [true]);
+    engine.step(Vec::new(), false, true, true).unwrap();
+    assert!(engine.judging.is_some(), "an evaluation is due, and under way beside the loop");
+    assert_eq!(engine.learning.state.last_evaluation, 1);
+    assert_eq!(deliver(&mut engine, 1, &[0]), [true], "acknowledged while it is judged");
+    for _ in 0..1000 {
+        if engine.judging.is_none() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+        engine.step(Vec::new(), false, false, true).unwrap();
+    }
+    assert!(engine.judging.is_none() && engine.evaluation_timing.is_some(), "the verdict is in");
+    assert_eq!(engine.learning.state.episodes, 2);
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -191,14 +191,17 @@ fn run_here(request: &TrainRequest) -> anyhow::Result<Summary> {
 }
 
 /// What a local run concludes once every actor process has exited. Actors leave as soon
-/// as the end is broadcast, which is before the loop has written the run files and posted
-/// the end, so it gets `grace` to post it; an experiment still running then has lost its
-/// actors.
+/// as the end is broadcast, which is before the loop has judged the policy, written the run
+/// files and posted the end: it gets `grace` to end, and as long as it takes once it is
+/// writing the end; an experiment still running then has lost its actors.
 fn once_actors_left(
     handle: &experiment::ExperimentHandle,
     grace: Duration,
 ) -> anyhow::Result<ltlzero::transport::protocol::ExperimentStatus> {
-    let status = handle.status_within(grace);
+    let mut status = handle.status_within(grace);
+    while status.state == ExperimentState::Running && handle.ending() {
+        status = handle.status_within(Duration::from_secs(1));
+    }
     if status.state != ExperimentState::Running {
         return Ok(status);
     }

@@ -93,7 +93,9 @@ impl Suite<'_> {
              1000 sampled runs follows in parentheses. The optimum is the exact finite-horizon optimum, the \
              ceiling of every policy. \"Time\" is the time until the policy first met the target — every valid \
              start solved (p = 1) or 98% of the optimum (p = 0.8) — or — when it never did; no contender's \
-             time counts the referee's work (the optimum, the exact checks of its policy).\n"
+             time counts the referee's optimum, nor the checks of its policy made while it waits; ours, with \
+             local actors, has its checks made beside its loop while the actors play on, and those seconds \
+             count.\n"
         );
         let _ = writeln!(
             out,

@@ -81,8 +81,9 @@ impl Suite<'_> {
              contender learned (sampled every 100 ms, beside the process's own exact peak): an upper bound, \
              since one process plays every cell and its allocator keeps memory that an earlier cell freed. \
              Disk is what the run directory holds once saved. No contender's time counts the referee's \
-             work (the optimum, the exact checks of its policy): on the 50×50 worlds each check of ours \
-             takes seconds. DQN plays \
+             optimum, nor the checks of its policy made while it waits (the peers'); ours, with local actors, \
+             has its checks made on a thread beside its loop while the actors play on (at most a quarter of \
+             the time; on the 50×50 worlds a check takes seconds), and those seconds count. DQN plays \
              only the worlds where scoring its greedy policy exactly stays within {} network queries a check \
              (one per product state, and per moves left when its input holds the time, at each of its checks); elsewhere it is \"not run\".\n",
             super::DQN_MAX_QUERIES
