@@ -1,8 +1,9 @@
 //! The referee's judgement of an extracted policy, apart from the learning that made it.
 //!
 //! Scoring a policy exactly asks it about every state a run can reach; where the table has
-//! no move the network answers, one forward pass on the whole map each. On a 100×100 map
-//! that is about 80 s. The single-process trainer judges in place
+//! no move the network answers. With a forward pass on the whole map per state, a 100×100
+//! map's check took about 80 s (now one pass per context, `network::RobotSweep`, and some
+//! 9 s beside two actors). The single-process trainer judges in place
 //! ([`super::training::Learning::evaluate`]). The experiment loop must not stop for that
 //! long: its actors wait for their acknowledgements and give up. It takes a
 //! [`PolicySnapshot`] (the table and a copy of the network) and has it judged on a thread
@@ -70,13 +71,22 @@ impl Scorer {
     }
 }
 
+/// The learner's counts when a policy was taken: what a run that its verdict ends reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Counts {
+    pub episodes: usize,
+    pub successful_episodes: usize,
+    pub search_steps: u64,
+    pub simulator_calls: u64,
+    pub training_steps: u64,
+}
+
 /// A policy as it was when taken, owned, so that another thread can judge it.
 pub struct PolicySnapshot {
     pub table: PolicyTable,
     /// A copy of the network: training goes on changing the learner's own.
     pub net: PolicyValueNet,
-    /// Episodes when it was taken.
-    pub episodes: usize,
+    pub counts: Counts,
     encoder: Encoder,
     product: Arc<Product>,
     scorer: Scorer,
@@ -88,13 +98,13 @@ impl PolicySnapshot {
     pub(super) fn new(
         table: PolicyTable,
         net: PolicyValueNet,
-        episodes: usize,
+        counts: Counts,
         encoder: Encoder,
         product: Arc<Product>,
         scorer: Scorer,
         rng: ChaCha8Rng,
     ) -> PolicySnapshot {
-        PolicySnapshot { table, net, episodes, encoder, product, scorer, rng }
+        PolicySnapshot { table, net, counts, encoder, product, scorer, rng }
     }
 
     /// The referee's verdict on the snapshot's policy.

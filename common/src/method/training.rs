@@ -12,7 +12,7 @@
 
 use super::config::TrainingConfig;
 use super::episode::{Episode, EpisodeGenerator, Sample};
-use super::judging::{Judged, PolicySnapshot, Scorer};
+use super::judging::{Counts, Judged, PolicySnapshot, Scorer};
 use super::policy::{ExtractedPolicy, PolicyTable, Rollout, evaluate_sampled};
 use super::search::SearchTree;
 use crate::encoding::Encoder;
@@ -142,7 +142,7 @@ pub struct EpisodeRecord {
     pub loss: Option<f32>,
     /// The extracted policy's exact success at the training horizon, when evaluated.
     pub success_exact: Option<f64>,
-    /// The learner's seconds so far (the referee's excluded).
+    /// The learner's seconds so far (without the referee's in place; see [`Learning::learning_seconds`]).
     pub seconds: f64,
 }
 
@@ -167,13 +167,15 @@ impl TrainedModel {
 pub struct TrainingOutcome {
     pub episodes: usize,
     pub successful_episodes: usize,
-    /// The learner's seconds: the run's, less the referee's (its optimum and evaluations).
+    /// The learner's seconds: the run's, less what the referee did in place (its optimum,
+    /// and the evaluations of a run without actors; with actors they run beside the loop
+    /// and count).
     pub train_seconds: f64,
     pub search_steps: u64,
     /// Calls to the simulator: every episode's (see [`Episode::simulator_calls`]).
     pub simulator_calls: u64,
     /// Where the time went: generating episodes, training the network, the referee's
-    /// evaluations (not in `train_seconds`).
+    /// evaluations (in `train_seconds` only where they ran beside the loop).
     pub seconds_episodes: f64,
     pub seconds_training: f64,
     pub seconds_evaluation: f64,
@@ -537,18 +539,31 @@ impl Learning {
     /// The policy extracted from `tree` with a copy of the network, for judging elsewhere
     /// ([`PolicySnapshot::judge`], then [`Self::conclude_snapshot`]); counts as the
     /// evaluation of the episodes so far.
-    pub fn snapshot(&mut self, product: Arc<Product>, tree: &SearchTree) -> Result<PolicySnapshot, NetworkError> {
-        self.state.last_evaluation = self.state.episodes;
+    pub fn snapshot(&self, product: Arc<Product>, tree: &SearchTree) -> Result<PolicySnapshot, NetworkError> {
         let table = PolicyTable::from_tree(tree, self.config.search.extraction);
         let mut net = PolicyValueNet::new(self.encoder.shape(), &self.config.network, 0)?;
         net.load_bytes(&self.trainer.net.to_bytes()?)?;
         let (encoder, scorer, rng) = (self.encoder.clone(), self.scorer.clone(), self.playback_rng.clone());
-        Ok(PolicySnapshot::new(table, net, self.state.episodes, encoder, product, scorer, rng))
+        Ok(PolicySnapshot::new(table, net, self.counts(), encoder, product, scorer, rng))
     }
 
-    /// Takes in the verdict on a snapshot judged beside the learning: its seconds ran
-    /// alongside the learner's, so they are not taken out of the learner's time.
+    /// The counts a policy is judged at.
+    pub fn counts(&self) -> Counts {
+        let s = &self.state;
+        Counts {
+            episodes: s.episodes,
+            successful_episodes: s.successful_episodes,
+            search_steps: s.search_steps,
+            simulator_calls: s.simulator_calls,
+            training_steps: s.training_steps,
+        }
+    }
+
+    /// Takes in the verdict on a snapshot judged beside the learning, as the evaluation of
+    /// the episodes it had (a checkpoint taken while it was judged still owes one): its
+    /// seconds ran alongside the learner's, so they are not taken out of the learner's time.
     pub fn conclude_snapshot(&mut self, snapshot: &PolicySnapshot, judged: Judged) -> Option<StopReason> {
+        self.state.last_evaluation = snapshot.counts.episodes;
         self.playback_rng = snapshot.rng.clone();
         self.conclude(judged)
     }

@@ -28,7 +28,7 @@ use handle::{Shutdown, StatusBoard};
 use judging::JudgingBeside;
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
-use ltlzero::method::judging::PolicySnapshot;
+use ltlzero::method::judging::{Counts, Judged, PolicySnapshot};
 use ltlzero::method::policy::PolicyTable;
 use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree, check_value_ranges};
 use ltlzero::method::training::{Learning, StopReason};
@@ -193,8 +193,10 @@ struct Engine {
     judging: Option<JudgingBeside>,
     /// ...which wakes the loop when its verdict is in.
     verdict_ready: Arc<tokio::sync::Notify>,
-    /// The snapshot whose verdict ended the experiment: its policy is the run's.
+    /// The snapshot whose verdict ended the experiment: its policy is the run's...
     final_snapshot: Option<PolicySnapshot>,
+    /// ...and the counts of the policy last judged.
+    last_judged: Option<Counts>,
     /// Episode and search-step counts a few seconds ago, for rates.
     rate_mark: (Instant, u64, u64),
     rates: (f64, f64),
@@ -302,6 +304,7 @@ impl Engine {
             judging: None,
             verdict_ready: Arc::default(),
             final_snapshot: None,
+            last_judged: None,
             rate_mark: (now, 0, 0),
             rates: (0.0, 0.0),
         };
@@ -324,7 +327,8 @@ impl Engine {
         Ok(engine)
     }
 
-    /// The learner's seconds so far, over every process (the referee's excluded).
+    /// The learner's seconds so far, over every process (without what the referee did in
+    /// place: the optimum, the end's last verdict; its checks beside the loop count).
     fn seconds(&self) -> f64 {
         let here = || self.learning.learning_seconds(self.started.elapsed().as_secs_f64());
         self.ended_seconds.unwrap_or_else(|| self.seconds_before + here())
@@ -424,6 +428,14 @@ impl Engine {
         if self.state != ExperimentState::Running {
             return Ok(());
         }
+        // A verdict first: a policy that met the target ends the run at its snapshot's
+        // time, though the budget ran out since.
+        if let Some(verdict) = self.judging.as_ref().and_then(JudgingBeside::try_take) {
+            let seconds_at = self.judging.take().map_or(0.0, |j| j.seconds_at);
+            if let Some(reason) = self.take_verdict(seconds_at, verdict?) {
+                return self.finish(Some(reason));
+            }
+        }
         if stop_requested {
             return self.finish(None);
         }
@@ -436,16 +448,6 @@ impl Engine {
         }
         if self.trained_since_publish && self.last_publish.elapsed() >= self.options.publish_every {
             self.publish()?;
-        }
-        if self.judging.as_ref().is_some_and(JudgingBeside::is_finished) {
-            let judging = self.judging.take().expect("checked");
-            let seconds_at = judging.seconds_at;
-            let (snapshot, done) = self.conclude(judging)?;
-            if let Some(reason) = done {
-                self.ended_seconds = Some(seconds_at);
-                self.final_snapshot = Some(snapshot);
-                return self.finish(Some(reason));
-            }
         }
         let due = self.learning.evaluation_due() && self.evaluation_paced(DUE_EVALUATION_PACE);
         if self.judging.is_none() && (due || (idle && self.spare_evaluation_due())) {
@@ -526,14 +528,18 @@ impl Engine {
         }
     }
 
-    /// Takes in a verdict from beside the loop: the snapshot it judged, and why to stop if
-    /// it meets the goal.
-    fn conclude(&mut self, judging: JudgingBeside) -> anyhow::Result<(PolicySnapshot, Option<StopReason>)> {
-        let (snapshot, judged) = judging.wait()?;
+    /// Takes in a verdict from beside the loop on a snapshot taken at `seconds_at`; returns
+    /// why to stop if it meets the goal, and then keeps the snapshot as the run's end.
+    fn take_verdict(&mut self, seconds_at: f64, (snapshot, judged): (PolicySnapshot, Judged)) -> Option<StopReason> {
         self.evaluation_timing = Some((Instant::now(), Duration::from_secs_f64(judged.seconds)));
         let done = self.learning.conclude_snapshot(&snapshot, judged);
+        self.last_judged = Some(snapshot.counts);
         self.verdict_posted();
-        Ok((snapshot, done))
+        if done.is_some() {
+            self.ended_seconds = Some(seconds_at);
+            self.final_snapshot = Some(snapshot);
+        }
+        done
     }
 
     /// The newest verdict for the metrics and the dashboard.
@@ -780,17 +786,23 @@ impl Engine {
     }
 
     /// After the end, the referee's last word on the policy the run ends with, unless a
-    /// verdict ended it: the verdict under way, then one in place if episodes came in
-    /// since its snapshot. Nothing to do when tried again (no episode counts after the end).
+    /// verdict ended it: the verdict under way (which ends the run at its target if it met
+    /// it), then one in place if episodes or training steps came since the last. Nothing to
+    /// do when tried again (nothing counts after the end).
     fn judge_the_end(&mut self) -> anyhow::Result<()> {
         if let Some(judging) = self.judging.take() {
-            self.conclude(judging)?;
+            let seconds_at = judging.seconds_at;
+            if let Some(reason) = self.take_verdict(seconds_at, judging.wait()?) {
+                (self.state, self.reason) = (ExperimentState::Solved, reason.name().to_string());
+                tracing::info!(experiment = %self.id, reason = %self.reason, "the policy had met its target before the end");
+            }
         }
-        let s = &self.learning.state;
-        if self.final_snapshot.is_none() && s.last_evaluation != s.episodes && !self.learning.valid_starts().is_empty()
-        {
+        let (s, now) = (&self.learning.state, self.learning.counts());
+        let changed = s.last_evaluation != s.episodes || self.last_judged.is_some_and(|judged| judged != now);
+        if self.final_snapshot.is_none() && changed && !self.learning.valid_starts().is_empty() {
             self.sweep();
             self.learning.evaluate(&self.product, &self.tree)?;
+            self.last_judged = Some(now);
             self.verdict_posted();
         }
         tracing::info!(experiment = %self.id, success_exact = self.learning.state.success_exact, "the run's policy judged");
@@ -813,21 +825,22 @@ impl Engine {
 
     /// The run files, as `learner train` writes them.
     fn write_run(&self) -> anyhow::Result<()> {
+        // A run its verdict ended reports what it had played and saves what was judged.
         let extracted;
-        let (table, net) = match &self.final_snapshot {
-            Some(snapshot) => (&snapshot.table, &snapshot.net),
+        let (table, net, counts) = match &self.final_snapshot {
+            Some(snapshot) => (&snapshot.table, &snapshot.net, snapshot.counts),
             None => {
                 extracted = PolicyTable::from_tree(&self.tree, self.spec.config.training.search.extraction);
-                (&extracted, &self.learning.trainer.net)
+                (&extracted, &self.learning.trainer.net, self.learning.counts())
             }
         };
         let s = &self.learning.state;
         let outcome = ltlzero::method::training::TrainingOutcome {
-            episodes: s.episodes,
-            successful_episodes: s.successful_episodes,
+            episodes: counts.episodes,
+            successful_episodes: counts.successful_episodes,
             train_seconds: self.seconds(),
-            search_steps: s.search_steps,
-            simulator_calls: s.simulator_calls,
+            search_steps: counts.search_steps,
+            simulator_calls: counts.simulator_calls,
             // The actors play throughout: their episodes take the whole run.
             seconds_episodes: self.seconds(),
             seconds_training: s.seconds_training,

@@ -470,7 +470,7 @@ fn episodes_are_acknowledged_while_the_referee_judges() {
     assert_eq!(deliver(&mut engine, 0, &[0]), [true]);
     engine.step(Vec::new(), false, true, true).unwrap();
     assert!(engine.judging.is_some(), "an evaluation is due, and under way beside the loop");
-    assert_eq!(engine.learning.state.last_evaluation, 1);
+    assert_eq!(engine.learning.state.last_evaluation, 0, "a checkpoint now still owes the evaluation");
     assert_eq!(deliver(&mut engine, 1, &[0]), [true], "acknowledged while it is judged");
     for _ in 0..1000 {
         if engine.judging.is_none() {
@@ -481,5 +481,7 @@ fn episodes_are_acknowledged_while_the_referee_judges() {
     }
     assert!(engine.judging.is_none() && engine.evaluation_timing.is_some(), "the verdict is in");
     assert_eq!(engine.learning.state.episodes, 2);
+    assert_eq!(engine.learning.state.last_evaluation, 1, "the verdict is on the snapshot's episode");
+    assert_eq!(engine.last_judged.map(|c| c.episodes), Some(1));
     std::fs::remove_dir_all(&dir).unwrap();
 }
