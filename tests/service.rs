@@ -460,9 +460,9 @@ fn case_with_formula(dir: &Path, case: &str, formula: &str) -> std::path::PathBu
 fn a_deeply_nested_formula_is_refused_while_another_experiment_keeps_training() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let data = scratch_dir("deep-formula");
-    let (_learner, port) = serve_with(&data, 0, &["--max-experiments".as_ref(), "2".as_ref()]);
+    let (learner, port) = serve_with(&data, 0, &["--max-experiments".as_ref(), "2".as_ref()]);
     let id = start(port, "office_world", LONG);
-    let _actor = actor(port);
+    let playing = actor(port);
     wait_until(60.0, "the first episodes", || episodes(port, &id) > 0);
     let deep = case_with_formula(&data, "office_world", &format!("{}a", "F ".repeat(20_000)));
     // `ctl start` refuses the file itself, located, before it sends anything...
@@ -495,5 +495,7 @@ fn a_deeply_nested_formula_is_refused_while_another_experiment_keeps_training() 
     let before = episodes(port, &id);
     wait_until(60.0, "more episodes after the refusals", || episodes(port, &id) > before);
     assert_eq!(status(port, &id)["state"], "running");
+    // Stopped first: the learner checkpoints every second into the directory.
+    drop((playing, learner));
     std::fs::remove_dir_all(&data).unwrap();
 }
