@@ -825,7 +825,9 @@ impl Engine {
 
     /// The run files, as `learner train` writes them.
     fn write_run(&self) -> anyhow::Result<()> {
-        // A run its verdict ended reports what it had played and saves what was judged.
+        // A run its verdict ended saves what was judged, and reports the search and the
+        // simulator calls until its snapshot; its episodes are all those played (the log
+        // and metrics.jsonl hold each).
         let extracted;
         let (table, net, counts) = match &self.final_snapshot {
             Some(snapshot) => (&snapshot.table, &snapshot.net, snapshot.counts),
@@ -836,8 +838,8 @@ impl Engine {
         };
         let s = &self.learning.state;
         let outcome = ltlzero::method::training::TrainingOutcome {
-            episodes: counts.episodes,
-            successful_episodes: counts.successful_episodes,
+            episodes: s.episodes,
+            successful_episodes: s.successful_episodes,
             train_seconds: self.seconds(),
             search_steps: counts.search_steps,
             simulator_calls: counts.simulator_calls,
