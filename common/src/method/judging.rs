@@ -71,11 +71,11 @@ impl Scorer {
     }
 }
 
-/// The learner's counts when a policy was taken: what a run that its verdict ends reports.
+/// The learner's counts when a policy was taken: whether it is still the learner's, and
+/// the search and simulator calls a run that its verdict ends reports.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Counts {
     pub episodes: usize,
-    pub successful_episodes: usize,
     pub search_steps: u64,
     pub simulator_calls: u64,
     pub training_steps: u64,

@@ -552,7 +552,6 @@ impl Learning {
         let s = &self.state;
         Counts {
             episodes: s.episodes,
-            successful_episodes: s.successful_episodes,
             search_steps: s.search_steps,
             simulator_calls: s.simulator_calls,
             training_steps: s.training_steps,

@@ -16,11 +16,18 @@ use tokio::sync::Notify;
 
 type Verdict = (PolicySnapshot, Result<Judged, NetworkError>);
 
+/// A verdict taken in, with the snapshot it judged and when that was taken.
+pub(super) struct Taken {
+    pub seconds_at: f64,
+    pub snapshot: PolicySnapshot,
+    pub judged: Judged,
+}
+
 /// A snapshot under judgement.
 pub(super) struct JudgingBeside {
     /// The learner's seconds when the snapshot was taken: the time to the target if its
     /// verdict meets it.
-    pub seconds_at: f64,
+    seconds_at: f64,
     verdict: Receiver<Verdict>,
 }
 
@@ -42,20 +49,20 @@ impl JudgingBeside {
     }
 
     /// The verdict, if it is in.
-    pub fn try_take(&self) -> Option<anyhow::Result<(PolicySnapshot, Judged)>> {
+    pub fn try_take(&self) -> Option<anyhow::Result<Taken>> {
         match self.verdict.try_recv() {
-            Ok(verdict) => Some(Self::checked(verdict)),
+            Ok(verdict) => Some(self.checked(verdict)),
             Err(TryRecvError::Empty) => None,
             Err(TryRecvError::Disconnected) => Some(Err(anyhow::anyhow!("the referee's thread panicked"))),
         }
     }
 
     /// Waits for the verdict.
-    pub fn wait(self) -> anyhow::Result<(PolicySnapshot, Judged)> {
-        Self::checked(self.verdict.recv().map_err(|_| anyhow::anyhow!("the referee's thread panicked"))?)
+    pub fn wait(self) -> anyhow::Result<Taken> {
+        self.checked(self.verdict.recv().map_err(|_| anyhow::anyhow!("the referee's thread panicked"))?)
     }
 
-    fn checked((snapshot, judged): Verdict) -> anyhow::Result<(PolicySnapshot, Judged)> {
-        Ok((snapshot, judged.context("the referee's evaluation")?))
+    fn checked(&self, (snapshot, judged): Verdict) -> anyhow::Result<Taken> {
+        Ok(Taken { seconds_at: self.seconds_at, snapshot, judged: judged.context("the referee's evaluation")? })
     }
 }

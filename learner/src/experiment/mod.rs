@@ -25,10 +25,10 @@ use checkpoint::{Checkpoint, CheckpointState};
 use disk::{PendingLines, Stall};
 pub use handle::{CoursePoint, EpisodeView, ExperimentHandle, launch};
 use handle::{Shutdown, StatusBoard};
-use judging::JudgingBeside;
+use judging::{JudgingBeside, Taken};
 use log::EpisodeLog;
 use ltlzero::method::config::Backup;
-use ltlzero::method::judging::{Counts, Judged, PolicySnapshot};
+use ltlzero::method::judging::{Counts, PolicySnapshot};
 use ltlzero::method::policy::PolicyTable;
 use ltlzero::method::search::{NodeDelta, SWEEP_PASSES, SearchTree, check_value_ranges};
 use ltlzero::method::training::{Learning, StopReason};
@@ -431,8 +431,8 @@ impl Engine {
         // A verdict first: a policy that met the target ends the run at its snapshot's
         // time, though the budget ran out since.
         if let Some(verdict) = self.judging.as_ref().and_then(JudgingBeside::try_take) {
-            let seconds_at = self.judging.take().map_or(0.0, |j| j.seconds_at);
-            if let Some(reason) = self.take_verdict(seconds_at, verdict?) {
+            self.judging = None;
+            if let Some(reason) = self.take_verdict(verdict?) {
                 return self.finish(Some(reason));
             }
         }
@@ -528,9 +528,9 @@ impl Engine {
         }
     }
 
-    /// Takes in a verdict from beside the loop on a snapshot taken at `seconds_at`; returns
-    /// why to stop if it meets the goal, and then keeps the snapshot as the run's end.
-    fn take_verdict(&mut self, seconds_at: f64, (snapshot, judged): (PolicySnapshot, Judged)) -> Option<StopReason> {
+    /// Takes in a verdict from beside the loop; returns why to stop if it meets the goal,
+    /// and then keeps its snapshot as the run's end.
+    fn take_verdict(&mut self, Taken { seconds_at, snapshot, judged }: Taken) -> Option<StopReason> {
         self.evaluation_timing = Some((Instant::now(), Duration::from_secs_f64(judged.seconds)));
         let done = self.learning.conclude_snapshot(&snapshot, judged);
         self.last_judged = Some(snapshot.counts);
@@ -791,8 +791,7 @@ impl Engine {
     /// do when tried again (nothing counts after the end).
     fn judge_the_end(&mut self) -> anyhow::Result<()> {
         if let Some(judging) = self.judging.take() {
-            let seconds_at = judging.seconds_at;
-            if let Some(reason) = self.take_verdict(seconds_at, judging.wait()?) {
+            if let Some(reason) = self.take_verdict(judging.wait()?) {
                 (self.state, self.reason) = (ExperimentState::Solved, reason.name().to_string());
                 tracing::info!(experiment = %self.id, reason = %self.reason, "the policy had met its target before the end");
             }
@@ -811,8 +810,8 @@ impl Engine {
 
     /// After the end: answers what waits for the loop first, so that the transports pass
     /// the end on at once (the shared-memory server forwards the last weights only once
-    /// its episodes are answered), then has the policy judged (80 s or so on a 100×100
-    /// map, which the actors no longer wait for) and writes the final checkpoint and the
+    /// its episodes are answered), then has the policy judged (seconds on a 100×100 map,
+    /// which the actors no longer wait for) and writes the final checkpoint and the
     /// run files, which takes a while on a large tree (about 0.2 s on the office world).
     fn write_end(&mut self, inbound: &mut mpsc::Receiver<Inbound>) -> anyhow::Result<()> {
         self.handle(std::iter::from_fn(|| inbound.try_recv().ok()).collect(), true)?;
