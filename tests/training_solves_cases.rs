@@ -260,6 +260,24 @@ fn bench_train_compares_actor_counts_seed_by_seed() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Guards `search.mover_sight`: among people the best preset's keys forget the far ones,
+/// so what it learns serves again. On a generated 10×10 rooms world with one person (made
+/// here, never tuned for), 300 single-process episodes reach 0.85 of the optimum; with
+/// every mover told apart the same run reached 0.56 (and took 44 s, against 5 s).
+#[test]
+fn the_best_preset_learns_among_people_once_far_movers_are_one() {
+    use ltlzero::generate::{Family, GenerateSpec, generate};
+    use ltlzero::method::config::RunConfig;
+    let generated = generate(&GenerateSpec { movers: 1, ..GenerateSpec::new(Family::Rooms, 10, 0) }).unwrap();
+    let settings = [("max_episodes".to_string(), "300".to_string()), ("evaluate_every".to_string(), "0".to_string())];
+    let run = RunConfig::build(&generated.case, &settings).unwrap();
+    assert_eq!(run.training.search.mover_sight, Some(2));
+    let product = run.product(&generated.case).unwrap();
+    let (_, outcome) = train(&product, run.horizon, run.semantics, &run.training, &mut |_| {}).unwrap();
+    assert_eq!(outcome.episodes, 300);
+    assert!(outcome.success_exact >= 0.85 * outcome.optimum, "{} of {}", outcome.success_exact, outcome.optimum);
+}
+
 /// The value-iteration network (`--preset map`) learns to play on its own: on a generated
 /// warehouse (made here, never tuned for), a deterministic single-process run of 400
 /// episodes leaves a network whose greedy move alone, with no search and no table, scores

@@ -7,7 +7,7 @@
 
 use crate::dfa::{Dfa, DfaState, TranslateError, atom_order};
 use crate::letter::Letter;
-use crate::world::{Case, CellIndex, World, WorldState};
+use crate::world::{Case, CellIndex, MoverSight, World, WorldState};
 use serde::{Deserialize, Serialize};
 
 /// How a trajectory of at most T states is judged.
@@ -74,6 +74,8 @@ pub struct Product {
     dfa: Dfa,
     /// Letter index in the DFA's alphabet of every world state.
     letter: Vec<u32>,
+    /// What the search's node keys see of movers ([`Product::key_index`]).
+    sight: Option<MoverSight>,
 }
 
 impl Product {
@@ -97,7 +99,7 @@ impl Product {
             .collect();
         let dfa = Dfa::for_letters(formula, letters.iter().copied())?;
         let letter = letters.iter().map(|&l| dfa.letter_index(l).expect("alphabet built from these") as u32).collect();
-        Ok(Product { world, dfa, letter })
+        Ok(Product { world, dfa, letter, sight: None })
     }
 
     pub fn world(&self) -> &World {
@@ -117,6 +119,26 @@ impl Product {
     #[inline]
     pub fn index(&self, state: ProductState) -> usize {
         state.world as usize * self.dfa.states() + state.dfa as usize
+    }
+
+    /// This product with the search's node keys forgetting movers farther than `sight`
+    /// moves from the robot (`search.mover_sight`, [`MoverSight`]); `None`, or a world
+    /// without movers, keeps every state apart.
+    pub fn with_mover_sight(mut self, sight: Option<u32>) -> Product {
+        self.sight =
+            sight.filter(|_| !self.world.movers().is_empty()).map(|d| MoverSight::new(&self.world, d as usize));
+        self
+    }
+
+    /// The dense index the search keys `state` by: [`Product::index`] of the state as
+    /// its mover sight sees it. The solver, the frontier and the simulator's answers keep
+    /// exact indices.
+    #[inline]
+    pub fn key_index(&self, state: ProductState) -> usize {
+        match &self.sight {
+            Some(sight) => self.index(ProductState { world: sight.seen(&self.world, state.world), dfa: state.dfa }),
+            None => self.index(state),
+        }
     }
 
     /// The product state with dense index `index`.

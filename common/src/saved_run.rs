@@ -183,8 +183,10 @@ impl LoadedRun {
         let text = read_capped(&case_path, MAX_CASE_BYTES as u64)?;
         let case = Case::parse(&text, &case_path.display().to_string(), name)
             .map_err(|e| RunError { path: case_path.display().to_string(), message: e.to_string() })?;
-        let product =
-            Product::new(case.world.clone().with_slip(slip), &case.formula).map_err(|e| RunError::at(&case_path, e))?;
+        // Ours keys its table as its search did (`search.mover_sight`).
+        let product = Product::new(case.world.clone().with_slip(slip), &case.formula)
+            .map_err(|e| RunError::at(&case_path, e))?
+            .with_mover_sight(ours.as_ref().and_then(|c| c.training.search.mover_sight));
         if let Err(too_large) = crate::solver::check_layers(&product) {
             return Err(RunError::at(dir, format!("the run's tables: {too_large}")));
         }

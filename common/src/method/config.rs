@@ -70,6 +70,11 @@ pub struct SearchConfig {
     /// see `method::simulator`); `None` asks the simulator at every simulated move (the
     /// paper).
     pub answers_per_move: Option<u32>,
+    /// Movers farther than this many moves from the robot are one and the same in the
+    /// search's node keys (`world::MoverSight`): statistics gathered with people far away
+    /// serve again. `None` keeps every state apart (the paper: it has no movers). No effect
+    /// on worlds without movers. The best and map presets' is [`MOVER_SIGHT`].
+    pub mover_sight: Option<u32>,
 }
 
 /// How a simulation's value is backed up.
@@ -115,6 +120,7 @@ impl Default for SearchConfig {
             extraction: Extraction::Visits,
             sweep: false,
             answers_per_move: None,
+            mover_sight: None,
         }
     }
 }
@@ -271,7 +277,8 @@ impl RunConfig {
     /// refused when the referee could not even find its optimum. Past the whole-table limit
     /// (movers) the search keeps its statistics in a hash map and the referee samples.
     pub fn product(&self, case: &crate::world::Case) -> Result<Product, ProductBuildError> {
-        let product = Product::new(case.world.clone().with_slip(self.slip), &case.formula)?;
+        let product = Product::new(case.world.clone().with_slip(self.slip), &case.formula)?
+            .with_mover_sight(self.training.search.mover_sight);
         if crate::solver::check_table(&product, self.horizon).is_err() {
             crate::solver::check_layers(&product)?;
         }
@@ -300,6 +307,13 @@ pub const FRONTIER_DISCOUNT: f32 = 0.99;
 /// The best and map presets' `search.visit_cap` in stochastic worlds: four steps' worth of
 /// the default 100 simulations.
 pub const VISIT_CAP: u32 = 400;
+
+/// The best and map presets' `search.mover_sight`: a mover two moves away can meet the
+/// robot on its next move (both move at once), one farther cannot.
+pub const MOVER_SIGHT: u32 = 2;
+
+/// The largest `search.mover_sight`; past a map's size it forgets nothing anyway.
+pub const MAX_MOVER_SIGHT: u32 = 1 << 16;
 
 /// Named configurations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -348,6 +362,7 @@ impl Preset {
             Preset::Best | Preset::Map => {
                 config.search.time_aware = true;
                 config.search.answers_per_move = Some(ANSWERS_PER_MOVE);
+                config.search.mover_sight = Some(MOVER_SIGHT);
                 config.search.confident_threshold = deterministic.then_some(0.99);
                 config.train_steps_per_episode = 1.0 / 32.0;
                 if !deterministic {
@@ -414,7 +429,7 @@ impl TrainingConfig {
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.search;
         let n = &self.network;
-        let checks: [(bool, &str); 21] = [
+        let checks: [(bool, &str); 22] = [
             (self.max_episodes >= 1, "max_episodes must be at least 1"),
             (self.max_seconds > 0.0, "max_seconds must be positive"),
             (self.target_fraction > 0.0 && self.target_fraction <= 1.0, "target_fraction must be in (0, 1]"),
@@ -444,6 +459,10 @@ impl TrainingConfig {
             ),
             (s.temperature.is_finite() && s.temperature > 0.0, "search.temperature must be positive"),
             (s.answers_per_move != Some(0), "search.answers_per_move must be at least 1 (or null: always ask)"),
+            (
+                s.mover_sight.is_none_or(|d| d <= MAX_MOVER_SIGHT),
+                "search.mover_sight must be from 0 to 65536 (or null: every mover seen)",
+            ),
             (
                 s.frontier_discount.is_none_or(|d| d > 0.0 && d <= 1.0),
                 "search.frontier_discount must be in (0, 1] (or null: no frontier)",

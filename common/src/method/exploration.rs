@@ -21,8 +21,7 @@ use crate::product::{Product, ProductState, Semantics, Status};
 use crate::world::{Action, SampledModel, WorldState};
 
 /// The most product states whose distances a frontier keeps (8 bytes each, 16 once
-/// calibrated): past it
-/// (worlds with many movers) new leaves are worth `unknown_leaf_value`, as without one.
+/// calibrated): past it new leaves are worth `unknown_leaf_value`, as without one.
 pub const MAX_FRONTIER_STATES: usize = 1 << 21;
 
 /// Per product state, how far it is from acceptance and from what is untried, on the
@@ -46,7 +45,10 @@ pub struct Frontier {
 
 impl Frontier {
     /// A frontier where nothing has been tried yet, or `None` where the product is too
-    /// big to hold one.
+    /// big to hold one, or the world has movers: its distances are per exact state, which
+    /// among movers is seldom met again, and updating them after every move took most of
+    /// an episode (a 12×12 rooms world with one person: 206 episodes in 60 s with it, 0.876
+    /// of the optimum; 2996 without, 0.950).
     pub fn new(
         product: &Product,
         semantics: Semantics,
@@ -55,7 +57,7 @@ impl Frontier {
         success: f32,
         failure: f32,
     ) -> Option<Frontier> {
-        if product.states() > MAX_FRONTIER_STATES {
+        if product.states() > MAX_FRONTIER_STATES || !product.world().movers().is_empty() {
             return None;
         }
         // A known way to acceptance ranks above every untried move, however far.
@@ -339,6 +341,21 @@ mod tests {
 
     fn at(product: &Product, cell: u32) -> ProductState {
         product.advance(ProductState { world: cell, dfa: product.dfa().initial() }, cell)
+    }
+
+    /// Guards worlds with movers, whose runs a frontier of exact states slowed fifteenfold
+    /// and did not guide: they get none, however small.
+    #[test]
+    fn a_world_with_movers_has_no_frontier() {
+        use crate::world::{Motion, Mover};
+        let mut cells = vec![CellSpec::default(); 6];
+        cells[5].labels = vec![0];
+        let walker = Mover { label: 1, starts: vec![0], motion: Motion::RandomWalk { stay: 0.5 } };
+        let world = World::new(1, 6, cells, vec!["g".into(), "person".into()], vec![], 1.0, vec![0]);
+        let p = Product::new(world.with_movers(vec![walker]).unwrap(), &parse("F g & G !person").unwrap()).unwrap();
+        assert!(p.states() < MAX_FRONTIER_STATES);
+        assert!(Frontier::new(&p, Semantics::FirstAcceptance, 0.9, 0.4, 1.0, 0.0).is_none());
+        assert!(Frontier::new(&corridor(), Semantics::FirstAcceptance, 0.9, 0.4, 1.0, 0.0).is_some());
     }
 
     #[test]

@@ -10,7 +10,7 @@ use super::config::{Extraction, SearchConfig, TrainingConfig};
 use super::episode::EpisodeGenerator;
 use super::predictor::Predictor;
 use super::search::{NodeKey, SearchTree, node_key};
-use crate::encoding::Encoder;
+use crate::encoding::{AGENT_CHANNEL, Encoder};
 use crate::network::{NetworkError, PolicyValueNet};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::solver;
@@ -465,10 +465,11 @@ fn greedy_moves(network: &mut Predictor, queries: &[(ProductState, usize)]) -> R
 /// Queries the network is asked at once by [`network_greedy`].
 const GREEDY_BATCH: usize = 256;
 
-/// The work past which [`network_greedy`] declines for the paper's network: queries × map
-/// cells (about a minute of inference on two cores; the office world at T = 150 is a ninth
-/// of it, 5 s). A network that answers every cell at once is asked once per context.
-pub const NETWORK_GREEDY_MAX_WORK: usize = 1 << 27;
+/// The multiplications past which [`network_greedy`] declines for the paper's network, asked
+/// through its [`RobotSweep`](crate::network::RobotSweep): a full pass per context and time
+/// left, a few thousand multiplications per query (about a minute on this machine). A network
+/// that answers every cell at once is asked once per context.
+pub const NETWORK_GREEDY_MAX_WORK: usize = 1 << 36;
 
 /// The network's own policy, with no search and no table: in every product state, with
 /// every number of moves up to `horizon` left (once per state for a network without time),
@@ -485,10 +486,17 @@ pub fn network_greedy(
     let times = if net.reads_time() { horizon.max(1) } else { 1 };
     let occupied: Vec<ProductState> =
         (0..product.states()).map(|i| product.state_at(i)).filter(|s| !world.is_wall(world.cell_of(s.world))).collect();
-    let cells = world.rows() * world.cols();
-    if !net.answers_every_cell() && occupied.len().saturating_mul(times).saturating_mul(cells) > NETWORK_GREEDY_MAX_WORK
-    {
-        return Ok(None);
+    if let Some(sweep) = net.robot_sweep(AGENT_CHANNEL)? {
+        let (per_context, per_query) = sweep.work();
+        let contexts = occupied
+            .iter()
+            .map(|s| (world.with_robot_on(s.world, 0), s.dfa))
+            .collect::<rustc_hash::FxHashSet<_>>()
+            .len();
+        let work = contexts.saturating_mul(per_context).saturating_add(occupied.len().saturating_mul(per_query));
+        if work.saturating_mul(times) > NETWORK_GREEDY_MAX_WORK {
+            return Ok(None);
+        }
     }
     let mut network = Predictor::new(net, encoder, product, train_horizon);
     // Without time the moves left are not read: ask once, as the fallback does.
@@ -714,6 +722,56 @@ mod tests {
         let tie = PolicyTable::new(p.states() * 10, 10, tie);
         assert_eq!(tie.get(&p, state, 4), Some(Action::Down), "a tie goes to more time left");
         assert_eq!(tie.get(&p, state, 0), Some(Action::Right));
+    }
+
+    /// Guards the work limit of the network alone: weighed as the robot sweep asks (a full
+    /// pass per context), the paper network's greedy policy on a generated 25×25 warehouse
+    /// at its horizon is within it; counted as a full pass per query, it was over, and the
+    /// scale suite printed "—" for every 25×25 world.
+    #[test]
+    fn the_paper_networks_greedy_policy_is_found_on_a_25_by_25_world() {
+        use crate::generate::{Family, GenerateSpec, generate};
+        let case = generate(&GenerateSpec::new(Family::Warehouse, 25, 0)).unwrap().case;
+        let product = Product::new(case.world.clone(), &case.formula).unwrap();
+        let encoder = Encoder::new(&product, true, crate::encoding::TaskEncoding::Atoms);
+        let net = PolicyValueNet::new(encoder.shape(), &crate::network::NetworkConfig::default(), 0).unwrap();
+        let (world, times) = (product.world(), case.horizon);
+        let occupied = (0..product.states()).filter(|&i| !world.is_wall(world.cell_of(product.state_at(i).world)));
+        assert!(occupied.count() * times * world.rows() * world.cols() > 1 << 27, "the old limit declined it");
+        let table = network_greedy(&product, &net, &encoder, times, times).unwrap().expect("within the limit");
+        assert!(table.filled() > 0);
+    }
+
+    /// Guards `search.mover_sight` through a saved table: a move learned with a person far
+    /// away answers wherever far that person is, one learned with a person beside the robot
+    /// only there, and policy.json's rows (which list the far person where the keys put it)
+    /// load back to the same table.
+    #[test]
+    fn a_table_keyed_through_a_mover_sight_answers_wherever_far_movers_are() {
+        use crate::world::{Motion, Mover};
+        let mut cells = vec![CellSpec::default(); 9];
+        cells[8].labels = vec![0];
+        let walker = Mover { label: 1, starts: vec![0], motion: Motion::RandomWalk { stay: 0.5 } };
+        let world = World::new(1, 9, cells, vec!["g".into(), "person".into()], vec![], 0.8, vec![0])
+            .with_movers(vec![walker])
+            .unwrap();
+        let p = Product::new(world, &parse("F g & G !person").unwrap()).unwrap().with_mover_sight(Some(2));
+        let at = |robot: usize, person: usize| {
+            let world = p.world().compose(robot, 0, &[(person, 0)]).unwrap();
+            ProductState { world, dfa: p.start(robot).dfa }
+        };
+        let learned = [(node_key(&p, at(4, 0), 3, 10), Action::Right), (node_key(&p, at(4, 5), 3, 10), Action::Left)];
+        let table = PolicyTable::new(p.states() * 10, 10, learned);
+        for far in [0, 1, 7, 8] {
+            assert_eq!(table.get(&p, at(4, far), 3), Some(Action::Right), "the person on {far}: far");
+        }
+        assert_eq!(table.get(&p, at(4, 5), 3), Some(Action::Left));
+        assert_eq!(table.get(&p, at(4, 6), 3), None, "a person near, elsewhere: another state");
+        let loaded = PolicyTable::from_rows(&p, 10, &table.rows(&p)).unwrap();
+        assert_eq!(loaded, table);
+        assert_eq!(loaded.get(&p, at(4, 8), 3), Some(Action::Right));
+        let blind = Product::new(p.world().clone(), &parse("F g & G !person").unwrap()).unwrap();
+        assert_ne!(node_key(&blind, at(4, 0), 3, 10), node_key(&blind, at(4, 8), 3, 10), "without a sight");
     }
 
     /// The network's own policy, asked in batches, plays what the extracted policy's

@@ -301,7 +301,7 @@ pub type NodeKey = u64;
 #[inline]
 pub fn node_key(product: &Product, state: ProductState, remaining: usize, time_slots: usize) -> NodeKey {
     let slot = if time_slots > 1 { remaining.min(time_slots - 1) } else { 0 };
-    (product.index(state) * time_slots + slot) as NodeKey
+    (product.key_index(state) * time_slots + slot) as NodeKey
 }
 
 impl SearchTree {

@@ -98,6 +98,16 @@ impl RobotSweep {
         })
     }
 
+    /// Multiplications of one [`RobotSweep::context`] and of one [`RobotSweep::predict`]:
+    /// what a caller weighs before asking about every state of a big map.
+    pub fn work(&self) -> (usize, usize) {
+        let plane = self.height * self.width;
+        let ([f1, f2], [d1, d2]) = (self.filters, self.widths);
+        let context = plane * (4 * f1 * self.channels + 4 * f2 * f1 + f2 * d1);
+        let state = 9 * f2 * (4 * f1 + d1) + d1 * d2 + 5 * d2;
+        (context, state)
+    }
+
     /// One output of a 2×2 "same" convolution at (y, x): `input(c, y', x')` reads the
     /// input, zero past the bottom and right edges.
     fn conv_at(

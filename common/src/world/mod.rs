@@ -17,6 +17,7 @@
 mod file;
 mod mover;
 mod sampled;
+mod sight;
 
 pub use file::{
     Case, CaseError, DEFAULT_STAY, DEFAULT_STEP, MAX_CASE_BYTES, MAX_HORIZON, MAX_MAP_CELLS, MAX_PROGRESS_STATES,
@@ -24,6 +25,7 @@ pub use file::{
 };
 pub use mover::{Motion, Mover, MoverError};
 pub(crate) use sampled::SampledModel;
+pub use sight::MoverSight;
 
 use rand::Rng;
 use std::fmt;
@@ -270,6 +272,12 @@ impl World {
             }
         }
         Ok(self.pack_movers(movers.iter().copied()) + self.state(cell, progress))
+    }
+
+    /// Moves between two cells with no wall in the way (Manhattan distance).
+    pub fn moves_apart(&self, a: CellIndex, b: CellIndex) -> usize {
+        let (a, b) = (self.position(a), self.position(b));
+        a.row.abs_diff(b.row) + a.col.abs_diff(b.col)
     }
 
     /// `state` with the robot on `cell` instead, progress and movers kept: what the robot
