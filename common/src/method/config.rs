@@ -36,11 +36,11 @@ pub struct SearchConfig {
     /// frequencies, discounted by this factor per move (`method::calibration`). The
     /// network is asked only with `network_before_success` (and after the first success
     /// it then values the leaves instead). `None`: the network's value, and
-    /// `unknown_leaf_value` before the first success. It reads the answers
-    /// `answers_per_move` keeps. The best preset's in stochastic worlds
-    /// ([`FRONTIER_DISCOUNT`]): on six generated 50×50 worlds in 120 s it ended at
-    /// 0.85–0.98 of the optimum against 0.00–0.90 without (docs/measurements.md, "The
-    /// luckiest move beside a frontier").
+    /// `unknown_leaf_value` before the first success, as on worlds with movers, which get
+    /// no frontier (`Frontier::new`). It reads the answers `answers_per_move` keeps. The
+    /// best preset's in stochastic worlds ([`FRONTIER_DISCOUNT`]): on six generated 50×50
+    /// worlds in 120 s it ended at 0.85–0.98 of the optimum against 0.00–0.90 without
+    /// (docs/measurements.md, "The luckiest move beside a frontier").
     pub frontier_discount: Option<f32>,
     /// Whether leaves are evaluated by the network before the first satisfying episode
     /// too (the paper's method). Until then the value is `unknown_leaf_value` whatever the

@@ -10,7 +10,7 @@ use super::config::{Extraction, SearchConfig, TrainingConfig};
 use super::episode::EpisodeGenerator;
 use super::predictor::Predictor;
 use super::search::{NodeKey, SearchTree, node_key};
-use crate::encoding::{AGENT_CHANNEL, Encoder};
+use crate::encoding::Encoder;
 use crate::network::{NetworkError, PolicyValueNet};
 use crate::product::{Product, ProductState, Semantics, Status};
 use crate::solver;
@@ -486,19 +486,10 @@ pub fn network_greedy(
     let times = if net.reads_time() { horizon.max(1) } else { 1 };
     let occupied: Vec<ProductState> =
         (0..product.states()).map(|i| product.state_at(i)).filter(|s| !world.is_wall(world.cell_of(s.world))).collect();
-    if let Some(sweep) = net.robot_sweep(AGENT_CHANNEL)? {
-        let (per_context, per_query) = sweep.work();
-        let contexts = occupied
-            .iter()
-            .map(|s| (world.with_robot_on(s.world, 0), s.dfa))
-            .collect::<rustc_hash::FxHashSet<_>>()
-            .len();
-        let work = contexts.saturating_mul(per_context).saturating_add(occupied.len().saturating_mul(per_query));
-        if work.saturating_mul(times) > NETWORK_GREEDY_MAX_WORK {
-            return Ok(None);
-        }
-    }
     let mut network = Predictor::new(net, encoder, product, train_horizon);
+    if network.batch_work(&occupied, times)?.is_some_and(|work| work > NETWORK_GREEDY_MAX_WORK) {
+        return Ok(None);
+    }
     // Without time the moves left are not read: ask once, as the fallback does.
     let full = train_horizon.saturating_sub(1);
     // Time by time: the paper's network keeps one robot-free map per context and time left.

@@ -12,7 +12,7 @@
 use crate::encoding::{AGENT_CHANNEL, Encoder};
 use crate::network::{NetworkError, PolicyValueNet, Prediction, RobotFree, RobotSweep};
 use crate::product::{Product, ProductState};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// The most contexts whose answers are kept at once (each holds one prediction per cell);
 /// past it the kept answers are dropped and asked again as needed.
@@ -88,9 +88,7 @@ impl<'a> Predictor<'a> {
         if self.net.answers_every_cell() {
             return queries.iter().map(|&(state, remaining)| self.predict(state, remaining)).collect();
         }
-        if self.sweep.is_none() {
-            self.sweep = self.net.robot_sweep(AGENT_CHANNEL)?;
-        }
+        self.make_sweep()?;
         let Some(sweep) = self.sweep.as_ref() else {
             return Err(NetworkError::Incompatible("a network that answers every cell, and does not".into()));
         };
@@ -111,6 +109,27 @@ impl<'a> Predictor<'a> {
             answers.push(sweep.predict(&self.robot_free[&key], world.cell_of(state.world)));
         }
         Ok(answers)
+    }
+
+    /// The multiplications [`Self::predict_all`] takes to answer about every one of `states`
+    /// at each of `times` times left: a full pass per context and a little per query
+    /// ([`RobotSweep::work`]). `None` for a network that answers every cell at once.
+    pub fn batch_work(&mut self, states: &[ProductState], times: usize) -> Result<Option<usize>, NetworkError> {
+        self.make_sweep()?;
+        let Some(sweep) = self.sweep.as_ref() else { return Ok(None) };
+        let (per_context, per_query) = sweep.work();
+        let world = self.product.world();
+        let contexts = states.iter().map(|s| (world.with_robot_on(s.world, 0), s.dfa)).collect::<HashSet<_>>().len();
+        let work = contexts.saturating_mul(per_context).saturating_add(states.len().saturating_mul(per_query));
+        Ok(Some(work.saturating_mul(times)))
+    }
+
+    /// The paper network's sweep, made once, at the first batch or estimate.
+    fn make_sweep(&mut self) -> Result<(), NetworkError> {
+        if self.sweep.is_none() && !self.net.answers_every_cell() {
+            self.sweep = self.net.robot_sweep(AGENT_CHANNEL)?;
+        }
+        Ok(())
     }
 }
 
